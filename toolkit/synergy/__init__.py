@@ -1,0 +1,6 @@
+"""Synergies that map measured user-joint motion to prosthetic joint motion.
+
+- ``toolkit.synergy.planar``: the paper's closed form in the direction-of-motion frame {D}.
+- ``toolkit.synergy.general``: the same constraint on any Pinocchio model (frame Jacobians).
+- ``toolkit.synergy.symbolic``: the CasADi formulation, QP with limits, C code generation.
+"""

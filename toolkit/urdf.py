@@ -1,0 +1,353 @@
+"""Per-subject URDF of a standing human with a transhumeral prosthesis, and URDF validation.
+
+Frame convention (world = "standing frame"): origin on the floor below the hip joint centre,
+x forward, y up, z to the subject's right. At q = 0 the trunk is upright and the arm hangs
+straight down (-y); every link frame is then aligned with the world.
+
+Chain (joint -> child link):
+
+    base --trunk_flexion--> trunk_flexion_link --trunk_lateral_bend--> trunk_lateral_bend_link
+         --trunk_rotation--> trunk  (fixed frames: shoulder = {R}, acromion, c7)
+    trunk --shoulder_rotation (y)--> --shoulder_abduction (x)--> --shoulder_flexion (z)--> upper_arm
+    upper_arm (fixed frame: elbow) --elbow_flexion--> forearm --wrist_rotation | wrist (fixed)-->
+         prosthetic_hand (fixed frame: hand = grasp point)
+
+The shoulder follows the paper's Y-X-Z sequence in {R}: the last joint (``shoulder_flexion``)
+turns about the upper arm's own z axis, the same axis as ``elbow_flexion``, so together they
+move the hand in the shoulder-elbow-hand plane: the plane of the planar synergy.
+
+Signs: positive trunk_flexion leans forward, positive trunk_lateral_bend bends towards the
+prosthetic side, positive trunk_rotation brings the prosthetic shoulder forward, positive
+shoulder_rotation is internal rotation, positive shoulder_abduction lifts the arm sideways,
+positive shoulder_flexion lifts it forwards, positive elbow_flexion flexes (0 = straight).
+A left-side model is the mirror image (z -> -z) of the right-side one at the same q.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from toolkit import anthropometry as anth
+from toolkit.errors import ModelError
+from toolkit.io.atomic import write_atomic
+from toolkit.prosthesis import PAPER_ELBOW, Prosthesis
+from toolkit.subject import Subject
+
+_DEG = math.pi / 180.0
+
+# Human ranges of motion, rad (lower, upper). Shoulder: AAOS values in method.md section 7
+# (flexion 180 / extension 60, abduction 180, internal 70 / external 90 rotation); the 30 deg
+# of adduction is not in that table and lets the arm cross in front of the body.
+# Trunk (thoracolumbar, Norkin & White): flexion 80 / extension 25, lateral bend 35, rotation 45.
+HUMAN_LIMITS = {
+    "trunk_flexion": (-25.0 * _DEG, 80.0 * _DEG),
+    "trunk_lateral_bend": (-35.0 * _DEG, 35.0 * _DEG),
+    "trunk_rotation": (-45.0 * _DEG, 45.0 * _DEG),
+    "shoulder_rotation": (-90.0 * _DEG, 70.0 * _DEG),
+    "shoulder_abduction": (-30.0 * _DEG, 180.0 * _DEG),
+    "shoulder_flexion": (-60.0 * _DEG, 180.0 * _DEG),
+}
+HUMAN_VELOCITY_LIMIT = 10.0  # rad/s, above the peak joint speeds of reaching
+EFFORT = {"trunk": 300.0, "shoulder": 120.0, "prosthesis": 40.0}  # N m
+
+TRUNK_JOINTS = ("trunk_flexion", "trunk_lateral_bend", "trunk_rotation")
+SHOULDER_JOINTS = ("shoulder_rotation", "shoulder_abduction", "shoulder_flexion")
+ELBOW_JOINT = "elbow_flexion"
+WRIST_JOINT = "wrist_rotation"
+FRAMES = ("shoulder", "elbow", "hand", "c7", "acromion")
+
+# Right-side axes. A left model mirrors the geometry with M = diag(1, 1, -1); a rotation about
+# axis a then becomes a rotation about -M a by the same angle, which keeps every sign above.
+_AXES = {
+    "trunk_flexion": (0.0, 0.0, -1.0),
+    "trunk_lateral_bend": (1.0, 0.0, 0.0),
+    "trunk_rotation": (0.0, 1.0, 0.0),
+    "shoulder_rotation": (0.0, 1.0, 0.0),
+    "shoulder_abduction": (-1.0, 0.0, 0.0),
+    "shoulder_flexion": (0.0, 0.0, 1.0),
+    "elbow_flexion": (0.0, 0.0, 1.0),
+    "wrist_rotation": (0.0, -1.0, 0.0),  # about the forearm axis, pointing distally
+}
+
+
+def _num(x: float) -> str:
+    """Deterministic text for a float: 15 significant digits, no negative zero."""
+    s = format(float(x), ".15g")
+    return "0" if s in ("-0", "0") else s
+
+
+def _vec(v) -> str:
+    return " ".join(_num(c) for c in v)
+
+
+@dataclass(frozen=True)
+class _Inertial:
+    mass: float
+    com: tuple[float, float, float]
+    diag: tuple[float, float, float]  # Ixx, Iyy, Izz about the CoM, link axes
+
+
+def _segment(ratios: anth.SegmentRatios, mass: float, length: float, com_down: float) -> _Inertial:
+    """Segment along -y of its link: CoM ``com_down`` below the link origin, de Leva radii.
+
+    Sagittal radius about x (antero-posterior axis), longitudinal about y, transverse about z.
+    """
+    return _Inertial(
+        mass=mass,
+        com=(0.0, -com_down, 0.0),
+        diag=(
+            mass * (ratios.r_sagittal * length) ** 2,
+            mass * (ratios.r_longitudinal * length) ** 2,
+            mass * (ratios.r_transverse * length) ** 2,
+        ),
+    )
+
+
+class _Writer:
+    """Accumulates URDF elements for one side; mirrors positions and axes for the left side."""
+
+    def __init__(self, name: str, left: bool) -> None:
+        self.left = left
+        self.lines = [
+            '<?xml version="1.0"?>',
+            "<!-- Generated by synergy-toolkit (toolkit.urdf.build_urdf); do not edit by hand. -->",
+            f'<robot name="{name}">',
+        ]
+
+    def pos(self, p) -> tuple:
+        return (p[0], p[1], -p[2]) if self.left else tuple(p)
+
+    def axis(self, a) -> tuple:
+        return (-a[0], -a[1], a[2]) if self.left else tuple(a)
+
+    def link(self, name: str, inertial: _Inertial | None = None) -> None:
+        if inertial is None:
+            self.lines.append(f'  <link name="{name}"/>')
+            return
+        ixx, iyy, izz = inertial.diag
+        self.lines += [
+            f'  <link name="{name}">',
+            "    <inertial>",
+            f'      <origin xyz="{_vec(self.pos(inertial.com))}" rpy="0 0 0"/>',
+            f'      <mass value="{_num(inertial.mass)}"/>',
+            f'      <inertia ixx="{_num(ixx)}" ixy="0" ixz="0" iyy="{_num(iyy)}" iyz="0" izz="{_num(izz)}"/>',
+            "    </inertial>",
+            "  </link>",
+        ]
+
+    def joint(self, name, kind, parent, child, xyz, axis=None, limits=None, effort=0.0) -> None:
+        self.lines += [
+            f'  <joint name="{name}" type="{kind}">',
+            f'    <parent link="{parent}"/>',
+            f'    <child link="{child}"/>',
+            f'    <origin xyz="{_vec(self.pos(xyz))}" rpy="0 0 0"/>',
+        ]
+        if axis is not None:
+            lower, upper, velocity = limits
+            self.lines += [
+                f'    <axis xyz="{_vec(self.axis(axis))}"/>',
+                f'    <limit lower="{_num(lower)}" upper="{_num(upper)}" velocity="{_num(velocity)}"'
+                f' effort="{_num(effort)}"/>',
+            ]
+        self.lines.append("  </joint>")
+
+    def text(self) -> str:
+        return "\n".join([*self.lines, "</robot>", ""])
+
+
+def build_urdf(subject: Subject, prosthesis: Prosthesis = PAPER_ELBOW) -> str:
+    """URDF text of ``subject`` standing, with ``prosthesis`` on ``subject.side``.
+
+    Deterministic: identical input gives identical text. The result is validated with
+    :func:`validate_urdf` before it is returned.
+    """
+    if not isinstance(subject, Subject):
+        raise ModelError(f"subject: expected a toolkit Subject, got {type(subject).__name__}")
+    if not isinstance(prosthesis, Prosthesis):
+        raise ModelError(f"prosthesis: expected a toolkit Prosthesis, got {type(prosthesis).__name__}")
+    h, mass, table = subject.height, subject.body_mass, subject.table
+    l_u, l_f, l_h = subject.upper_arm_length, subject.forearm_length, subject.hand_length
+    hip_y = anth.HIP_HEIGHT * h
+    # Shoulder joint centre relative to the hip pivot; the prosthetic side is +z before mirroring.
+    shoulder = (0.0, (anth.ACROMION_HEIGHT - anth.SHOULDER_BELOW_ACROMION) * h - hip_y,
+                0.5 * anth.BIACROMIAL_WIDTH * h)
+    acromion = (0.0, anth.ACROMION_HEIGHT * h - hip_y, shoulder[2])
+    c7 = (-anth.C7_BEHIND_SHOULDER * h, anth.C7_HEIGHT * h - hip_y, 0.0)
+
+    w = _Writer(f"synergy_{subject.name}_{subject.side}", left=subject.side == "left")
+    w.link("base")
+    human = lambda j: (*HUMAN_LIMITS[j], HUMAN_VELOCITY_LIMIT)  # noqa: E731
+    w.joint("trunk_flexion", "revolute", "base", "trunk_flexion_link", (0.0, hip_y, 0.0),
+            _AXES["trunk_flexion"], human("trunk_flexion"), EFFORT["trunk"])
+    w.link("trunk_flexion_link")
+    w.joint("trunk_lateral_bend", "revolute", "trunk_flexion_link", "trunk_lateral_bend_link", (0, 0, 0),
+            _AXES["trunk_lateral_bend"], human("trunk_lateral_bend"), EFFORT["trunk"])
+    w.link("trunk_lateral_bend_link")
+    w.joint("trunk_rotation", "revolute", "trunk_lateral_bend_link", "trunk", (0, 0, 0),
+            _AXES["trunk_rotation"], human("trunk_rotation"), EFFORT["trunk"])
+    trunk_len = table["trunk"].length * h
+    # de Leva's trunk CoM is measured from cervicale (top) towards the hips.
+    trunk = _segment(table["trunk"], table["trunk"].mass * mass, trunk_len, 0.0)
+    w.link("trunk", _Inertial(trunk.mass, (0.0, (1.0 - table["trunk"].com) * trunk_len, 0.0), trunk.diag))
+    for name, xyz in (("shoulder", shoulder), ("acromion", acromion), ("c7", c7)):
+        w.joint(f"{name}_frame", "fixed", "trunk", name, xyz)
+        w.link(name)
+
+    parent, xyz = "trunk", shoulder
+    for joint in SHOULDER_JOINTS:
+        child = "upper_arm" if joint == "shoulder_flexion" else f"{joint}_link"
+        w.joint(joint, "revolute", parent, child, xyz, _AXES[joint], human(joint), EFFORT["shoulder"])
+        if child != "upper_arm":
+            w.link(child)
+        parent, xyz = child, (0.0, 0.0, 0.0)
+    ua = table["upper_arm"]
+    w.link("upper_arm", _segment(ua, ua.mass * mass, l_u, ua.com * l_u))
+    w.joint("elbow_frame", "fixed", "upper_arm", "elbow", (0.0, -l_u, 0.0))
+    w.link("elbow")
+
+    w.joint(ELBOW_JOINT, "revolute", "upper_arm", "forearm", (0.0, -l_u, 0.0), _AXES[ELBOW_JOINT],
+            (prosthesis.elbow_min, prosthesis.elbow_max, prosthesis.elbow_velocity_limit),
+            EFFORT["prosthesis"])
+    fa, hd = table["forearm"], table["hand"]
+    w.link("forearm", _segment(fa, prosthesis.forearm_mass, l_f, fa.com * l_f))
+    if prosthesis.wrist:
+        w.joint(WRIST_JOINT, "revolute", "forearm", "prosthetic_hand", (0.0, -l_f, 0.0), _AXES[WRIST_JOINT],
+                (prosthesis.wrist_min, prosthesis.wrist_max, prosthesis.wrist_velocity_limit),
+                EFFORT["prosthesis"])
+    else:
+        w.joint("wrist", "fixed", "forearm", "prosthetic_hand", (0.0, -l_f, 0.0))
+    w.link("prosthetic_hand", _segment(hd, prosthesis.hand_mass, l_h, hd.com * l_h))
+    # Grasp point: half the hand length beyond the wrist, as the VR platform placed it.
+    w.joint("hand_frame", "fixed", "prosthetic_hand", "hand", (0.0, -0.5 * l_h, 0.0))
+    w.link("hand")
+    text = w.text()
+    validate_urdf(text, source="build_urdf")
+    return text
+
+
+def write_urdf(subject: Subject, path: str | Path, prosthesis: Prosthesis = PAPER_ELBOW,
+               force: bool = False) -> Path:
+    """Write :func:`build_urdf` to ``path`` atomically; an existing file needs ``force``."""
+    return write_atomic(path, build_urdf(subject, prosthesis), force=force)
+
+
+# --- validation -------------------------------------------------------------------------------
+
+_MOVING = ("revolute", "continuous", "prismatic")
+_KINDS = (*_MOVING, "fixed", "floating", "planar")
+
+
+def _floats(text: str | None, n: int, where: str, default: str) -> np.ndarray:
+    parts = (text if text is not None else default).split()
+    try:
+        values = np.array([float(p) for p in parts])
+    except ValueError:
+        raise ModelError(f"{where}: {text!r} is not {n} numbers") from None
+    if values.shape != (n,) or not np.all(np.isfinite(values)):
+        raise ModelError(f"{where}: {text!r} must be {n} finite numbers")
+    return values
+
+
+def validate_urdf(text: str, source: str = "URDF") -> ET.Element:
+    """Check a URDF the way neither yourdfpy nor Pinocchio does, and return its XML root.
+
+    Raises :class:`ModelError` naming the element for: duplicate link/joint names, joints whose
+    parent or child link is missing, a child with two parents, more than one root (or a cycle),
+    a moving joint whose axis is not a finite unit vector, limits that are not ordered or a
+    non-positive velocity limit, an ``<inertial>`` without ``<origin>``, a non-positive or
+    non-finite mass, and an inertia that is not positive definite or violates the triangle
+    inequality (Ixx + Iyy >= Izz and permutations, principal moments).
+    """
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise ModelError(f"{source}: not well-formed XML ({exc})") from None
+    if root.tag != "robot":
+        raise ModelError(f"{source}: root element is <{root.tag}>, expected <robot>")
+    links = [link.get("name") for link in root.findall("link")]
+    joints = [joint.get("name") for joint in root.findall("joint")]
+    for kind, names in (("link", links), ("joint", joints)):
+        if any(not n for n in names):
+            raise ModelError(f"{source}: a <{kind}> has no name")
+        seen: set[str] = set()
+        for n in names:
+            if n in seen:
+                raise ModelError(f"{source}: duplicate {kind} name {n!r}")
+            seen.add(n)
+    link_set = set(links)
+    for link in root.findall("link"):
+        _check_inertial(link, source)
+    parent_of: dict[str, str] = {}
+    for joint in root.findall("joint"):
+        name, kind = joint.get("name"), joint.get("type")
+        where = f"{source}: joint {name!r}"
+        if kind not in _KINDS:
+            raise ModelError(f"{where}: type {kind!r} is not one of {', '.join(_KINDS)}")
+        parent, child = joint.find("parent"), joint.find("child")
+        p = parent.get("link") if parent is not None else None
+        c = child.get("link") if child is not None else None
+        for role, ln in (("parent", p), ("child", c)):
+            if ln not in link_set:
+                raise ModelError(f"{where}: {role} link {ln!r} does not exist")
+        if c in parent_of:
+            raise ModelError(f"{where}: link {c!r} already has parent joint to {parent_of[c]!r}")
+        parent_of[c] = p
+        origin = joint.find("origin")
+        if origin is not None:
+            _floats(origin.get("xyz"), 3, f"{where} origin xyz", "0 0 0")
+            _floats(origin.get("rpy"), 3, f"{where} origin rpy", "0 0 0")
+        if kind in _MOVING:
+            axis_el = joint.find("axis")
+            axis = _floats(axis_el.get("xyz") if axis_el is not None else None, 3, f"{where} axis", "1 0 0")
+            if abs(np.linalg.norm(axis) - 1.0) > 1e-6:
+                raise ModelError(f"{where}: axis {axis.tolist()} has norm {np.linalg.norm(axis):.6g}, expected 1")
+        if kind in ("revolute", "prismatic"):
+            limit = joint.find("limit")
+            if limit is None:
+                raise ModelError(f"{where}: a {kind} joint needs a <limit>")
+            lo, hi, vel = (_floats(limit.get(k), 1, f"{where} limit {k}", d)[0]
+                           for k, d in (("lower", "0"), ("upper", "0"), ("velocity", "nan")))
+            if not lo < hi:
+                raise ModelError(f"{where}: limit lower ({lo:g}) must be below upper ({hi:g})")
+            if not vel > 0:
+                raise ModelError(f"{where}: limit velocity {vel:g} must be positive")
+    roots = link_set - set(parent_of)
+    if len(roots) != 1:
+        raise ModelError(f"{source}: expected one root link, found {sorted(roots) or 'none (a cycle)'}")
+    for link in link_set:  # walk to the root; a cycle never gets there
+        seen, at = set(), link
+        while at in parent_of:
+            if at in seen:
+                raise ModelError(f"{source}: kinematic cycle through link {at!r}")
+            seen.add(at)
+            at = parent_of[at]
+    return root
+
+
+def _check_inertial(link: ET.Element, source: str) -> None:
+    inertial = link.find("inertial")
+    if inertial is None:
+        return
+    where = f"{source}: link {link.get('name')!r} inertial"
+    if inertial.find("origin") is None:
+        raise ModelError(f"{where}: no <origin> (write one; adam-robotics needs it)")
+    mass_el = inertial.find("mass")
+    mass = _floats(mass_el.get("value") if mass_el is not None else None, 1, f"{where} mass", "nan")[0]
+    if not mass > 0:
+        raise ModelError(f"{where}: mass {mass:g} kg must be positive")
+    el = inertial.find("inertia")
+    if el is None:
+        raise ModelError(f"{where}: no <inertia>")
+    v = {k: _floats(el.get(k), 1, f"{where} {k}", "0")[0] for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+    inertia = np.array([[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]],
+                        [v["ixz"], v["iyz"], v["izz"]]])
+    moments = np.linalg.eigvalsh(inertia)
+    if moments[0] <= 0:
+        raise ModelError(f"{where}: inertia is not positive definite (principal moments {moments.tolist()})")
+    if moments[0] + moments[1] < moments[2] * (1 - 1e-9):
+        raise ModelError(f"{where}: principal moments {moments.tolist()} violate the triangle inequality")
