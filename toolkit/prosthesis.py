@@ -37,22 +37,44 @@ class Prosthesis:
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        set_(self, "elbow_min", finite_in_range(ProsthesisError, "elbow_min", self.elbow_min, 0.0, math.pi, " rad"))
-        set_(self, "elbow_max", finite_in_range(ProsthesisError, "elbow_max", self.elbow_max, 0.0, math.pi, " rad"))
+        set_(
+            self,
+            "elbow_min",
+            finite_in_range(ProsthesisError, "elbow_min", self.elbow_min, 0.0, math.pi, " rad"),
+        )
+        set_(
+            self,
+            "elbow_max",
+            finite_in_range(ProsthesisError, "elbow_max", self.elbow_max, 0.0, math.pi, " rad"),
+        )
         if not self.elbow_min < self.elbow_max:
             raise ProsthesisError(
                 f"elbow_min ({self.elbow_min:g} rad) must be below elbow_max ({self.elbow_max:g} rad)"
             )
-        set_(self, "wrist_min", finite_in_range(ProsthesisError, "wrist_min", self.wrist_min, -math.pi, math.pi, " rad"))
-        set_(self, "wrist_max", finite_in_range(ProsthesisError, "wrist_max", self.wrist_max, -math.pi, math.pi, " rad"))
+        set_(
+            self,
+            "wrist_min",
+            finite_in_range(ProsthesisError, "wrist_min", self.wrist_min, -math.pi, math.pi, " rad"),
+        )
+        set_(
+            self,
+            "wrist_max",
+            finite_in_range(ProsthesisError, "wrist_max", self.wrist_max, -math.pi, math.pi, " rad"),
+        )
         if not self.wrist_min < self.wrist_max:
             raise ProsthesisError(
                 f"wrist_min ({self.wrist_min:g} rad) must be below wrist_max ({self.wrist_max:g} rad)"
             )
         for field in ("elbow_velocity_limit", "wrist_velocity_limit"):
-            set_(self, field, finite_in_range(ProsthesisError, field, getattr(self, field), 1e-3, 100.0, " rad/s"))
+            set_(
+                self,
+                field,
+                finite_in_range(ProsthesisError, field, getattr(self, field), 1e-3, 100.0, " rad/s"),
+            )
         for field in ("forearm_mass", "hand_mass"):
-            set_(self, field, finite_in_range(ProsthesisError, field, getattr(self, field), 1e-3, 20.0, " kg"))
+            set_(
+                self, field, finite_in_range(ProsthesisError, field, getattr(self, field), 1e-3, 20.0, " kg")
+            )
         if not isinstance(self.wrist, bool):
             raise ProsthesisError(f"wrist: expected True or False, got {self.wrist!r}")
 
@@ -60,4 +82,6 @@ class Prosthesis:
 PAPER_ELBOW = Prosthesis()
 # The VR platform's elbow (data README): reference saturated to 0..145 deg flexion. Its logs show
 # elbow speeds up to about 4 rad/s, so the platform's velocity limit is set well above that.
-VRPROEP_ELBOW = Prosthesis(elbow_min=0.0, elbow_max=145.0 * _DEG, elbow_velocity_limit=20.0, name="vrproep-elbow")
+VRPROEP_ELBOW = Prosthesis(
+    elbow_min=0.0, elbow_max=145.0 * _DEG, elbow_velocity_limit=20.0, name="vrproep-elbow"
+)

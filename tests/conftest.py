@@ -1,0 +1,27 @@
+"""Shared test helpers: where the shared real data lives, and the skip-unless-CI rule."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared"
+DATA = ROOT / "tests" / "data"
+
+
+def require_shared(*parts: str) -> Path:
+    """Path under ``../shared``; skip when absent, but fail under CI, where it is always laid."""
+    path = SHARED.joinpath(*parts)
+    if not path.exists():
+        if os.environ.get("CI"):
+            pytest.fail(f"{path} is missing, and CI always has ../shared beside the clone")
+        pytest.skip(f"{path} not present (the shared data sits beside the clone only in CI and dev sessions)")
+    return path
+
+
+@pytest.fixture
+def shared_vrproep() -> Path:
+    return require_shared("data", "vrproep")

@@ -1,0 +1,136 @@
+import sysconfig
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from toolkit.errors import ModelError, SynergyInputError
+from toolkit.model import ArmModel
+from toolkit.prosthesis import Prosthesis
+from toolkit.subject import DEFAULT_SUBJECT, Subject
+
+MODEL = ArmModel.from_subject(DEFAULT_SUBJECT, Prosthesis(wrist=True))
+ROBOTS = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix/share/example-robot-data/robots"
+HUMAN_URDF = ROBOTS / "human_description/robots/human.urdf"
+
+
+def configs(model):
+    return st.lists(st.floats(0.0, 1.0), min_size=model.nq, max_size=model.nq).map(
+        lambda u: model.lower + np.array(u) * (model.upper - model.lower))
+
+
+@settings(max_examples=200, deadline=None)
+@given(q=configs(MODEL))
+def test_shoulder_to_hand_distance_depends_only_on_the_elbow(q):
+    s = DEFAULT_SUBJECT
+    q_e = q[MODEL.idx_q("elbow_flexion")[0]]
+    d = np.linalg.norm(MODEL.frame_position(q, "hand") - MODEL.frame_position(q, "shoulder"))
+    assert abs(d - np.sqrt(s.l_u**2 + s.l_l**2 + 2 * s.l_u * s.l_l * np.cos(q_e))) < 1e-12
+
+
+def _fd_jacobian(model, q, position, eps=1e-6):
+    cols = []
+    for k in range(model.nv):
+        dv = np.zeros(model.nv)
+        dv[k] = eps
+        plus, minus = pin.integrate(model.model, q, dv), pin.integrate(model.model, q, -dv)
+        cols.append((position(plus) - position(minus)) / (2 * eps))
+    return np.array(cols).T
+
+
+@pytest.mark.parametrize("frame", ["hand", "elbow"])
+def test_world_jacobian_matches_finite_differences(frame):
+    rng = np.random.default_rng(7)
+    for _ in range(10):
+        q = MODEL.random_q(rng)
+        fd = _fd_jacobian(MODEL, q, lambda x: MODEL.frame_position(x, frame))
+        np.testing.assert_allclose(MODEL.frame_jacobian(q, frame, "world")[:3], fd, atol=1e-8)
+
+
+def test_shoulder_jacobian_is_relative_to_the_trunk_and_matches_finite_differences():
+    rng = np.random.default_rng(8)
+    trunk = MODEL.idx_q("trunk")
+    for _ in range(10):
+        q = MODEL.random_q(rng)
+        j = MODEL.frame_jacobian(q, "hand", "shoulder")
+        fd = _fd_jacobian(MODEL, q, lambda x: MODEL.position_in_reference(x, "hand"))
+        np.testing.assert_allclose(j[:3], fd, atol=1e-8)
+        np.testing.assert_allclose(j[:, trunk], 0.0, atol=1e-12)
+
+
+def test_local_jacobian_rotates_to_world():
+    q = MODEL.random_q(np.random.default_rng(9))
+    rot = MODEL.frame_placement(q, "hand").rotation
+    np.testing.assert_allclose(rot @ MODEL.frame_jacobian(q, "hand", "local")[:3],
+                               MODEL.frame_jacobian(q, "hand", "world")[:3], atol=1e-12)
+
+
+def test_neutral_is_within_limits_and_zero_where_allowed():
+    q = MODEL.neutral()
+    assert MODEL.within_limits(q)
+    e = MODEL.idx_q("elbow_flexion")[0]
+    assert q[e] == MODEL.lower[e]
+    assert np.count_nonzero(q) == 1
+
+
+def test_groups_and_frames():
+    assert MODEL.groups == {
+        "trunk": ["trunk_flexion", "trunk_lateral_bend", "trunk_rotation"],
+        "shoulder": ["shoulder_rotation", "shoulder_abduction", "shoulder_flexion"],
+        "prosthesis": ["elbow_flexion", "wrist_rotation"],
+    }
+    np.testing.assert_array_equal(MODEL.idx_q("prosthesis"), [6, 7])
+    for frame in ("shoulder", "elbow", "hand", "c7", "acromion"):
+        MODEL.frame_id(frame)
+
+
+@pytest.mark.parametrize("q", [np.zeros(3), np.full(8, np.nan), [0, 0, 0, 0, 0, 0, np.inf, 0]])
+def test_bad_configuration_is_a_toolkit_error(q):
+    with pytest.raises(SynergyInputError, match="q:"):
+        MODEL.hand_position(q)
+
+
+def test_unknown_names_are_model_errors(tmp_path):
+    with pytest.raises(ModelError, match="'knee'"):
+        MODEL.frame_position(MODEL.neutral(), "knee")
+    with pytest.raises(ModelError, match="reference"):
+        MODEL.frame_jacobian(MODEL.neutral(), "hand", "body")
+    with pytest.raises(ModelError, match="'elbow_pitch'"):
+        MODEL.idx_q(["elbow_pitch"])
+    path = tmp_path / "arm.urdf"
+    path.write_text(MODEL.urdf)
+    with pytest.raises(ModelError, match="groups\\['prosthesis'\\]: joint 'elbow'"):
+        ArmModel.from_urdf(path, groups={"shoulder": ["shoulder_flexion"], "prosthesis": ["elbow"]})
+    with pytest.raises(ModelError, match="'palm'"):
+        ArmModel.from_urdf(path, frames={"hand": "palm"})
+    with pytest.raises(ModelError, match="cannot read"):
+        ArmModel.from_urdf(tmp_path / "missing.urdf")
+
+
+def test_from_urdf_roundtrip_equals_from_subject(tmp_path):
+    s = Subject.from_height(1.6, side="left")
+    direct = ArmModel.from_subject(s)
+    path = tmp_path / "arm.urdf"
+    path.write_text(direct.urdf)
+    loaded = ArmModel.from_urdf(path)
+    assert loaded.groups == direct.groups
+    q = direct.random_q(np.random.default_rng(3))
+    np.testing.assert_allclose(loaded.hand_position(q), direct.hand_position(q), atol=1e-15)
+
+
+def test_example_robot_data_human_loads_with_explicit_groups():
+    m = ArmModel.from_urdf(
+        HUMAN_URDF,
+        groups={"trunk": ["middle_lumbar_Z", "middle_lumbar_X"],
+                "shoulder": ["left_shoulder_Z", "left_shoulder_X", "left_shoulder_Y"],
+                "prosthesis": ["left_elbow_Z"]},
+        frames={"shoulder": "left_clavicle", "elbow": "left_elbow_Z", "hand": "left_hand"},
+    )
+    q = m.random_q(np.random.default_rng(4))
+    j = m.frame_jacobian(q, "hand", "shoulder")
+    np.testing.assert_allclose(j[:, m.idx_q("trunk")], 0.0, atol=1e-12)
+    fd = _fd_jacobian(m, q, lambda x: m.position_in_reference(x, "hand"))
+    np.testing.assert_allclose(j[:3], fd, atol=1e-8)

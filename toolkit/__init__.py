@@ -1,0 +1,28 @@
+"""synergy-toolkit: task-space synergies for upper-limb prostheses.
+
+The public API is re-exported here; see the README for the data flow.
+"""
+
+from toolkit.errors import (
+    FrameError,
+    LogFormatError,
+    ModelError,
+    OutputExistsError,
+    PlannerError,
+    ProsthesisError,
+    SubjectError,
+    SynergyError,
+    SynergyInputError,
+)
+from toolkit.model import ArmModel
+from toolkit.prosthesis import PAPER_ELBOW, VRPROEP_ELBOW, Prosthesis
+from toolkit.subject import DEFAULT_SUBJECT, Subject
+from toolkit.trial import Tracker, Trial
+from toolkit.urdf import build_urdf, validate_urdf, write_urdf
+
+__all__ = [
+    "ArmModel", "DEFAULT_SUBJECT", "FrameError", "LogFormatError", "ModelError", "OutputExistsError",
+    "PAPER_ELBOW", "PlannerError", "Prosthesis", "ProsthesisError", "Subject", "SubjectError",
+    "SynergyError", "SynergyInputError", "Tracker", "Trial", "VRPROEP_ELBOW", "build_urdf",
+    "validate_urdf", "write_urdf",
+]
