@@ -114,9 +114,10 @@ def test_bad_prosthesis_names_the_field(kwargs, field):
 
 def test_vrproep_roundtrip(tmp_path):
     p = tmp_path / "userInfo.json"
-    s = Subject(1.65, 0.28, 0.23, 0.165, side="left", name="S9")
-    p.write_text(json.dumps(s.to_vrproep()))
-    assert Subject.from_vrproep(p) == s
+    for s in (Subject(1.65, 0.28, 0.23, 0.165, side="left", name="S9"),
+              Subject.from_height(1.8, sex="female", name="sim", mass=64.0)):
+        p.write_text(json.dumps(s.to_vrproep()))
+        assert Subject.from_vrproep(p) == s
 
 
 def test_from_height_rejects_segments_outside_range():

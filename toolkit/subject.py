@@ -120,12 +120,16 @@ class Subject:
                 **{ours: info[theirs] for theirs, ours in fields.items()},
                 side="left" if info["lefty"] else "right",
                 name=name,
+                # Not VRProEP fields: written by to_vrproep so simulated subjects round-trip.
+                sex=info.get("sex"),
+                mass=info.get("mass"),
             )
         except SubjectError as exc:
             raise SubjectError(f"{path}: {exc}") from None
 
     def to_vrproep(self) -> dict:
-        """The ``userInfo.json`` content VRProEP would write for this subject."""
+        """The ``userInfo.json`` content VRProEP would write for this subject, plus ``sex`` and
+        ``mass`` when they are set (VRProEP ignores them; the toolkit reads them back)."""
         return {
             "id": self.name,
             "height": self.height,
@@ -133,7 +137,7 @@ class Subject:
             "forearmLength": self.forearm_length,
             "handLength": self.hand_length,
             "lefty": self.side == "left",
-        }
+        } | ({"sex": self.sex} if self.sex else {}) | ({"mass": self.mass} if self.mass is not None else {})
 
 
 DEFAULT_SUBJECT = Subject.from_height(1.75, sex="male", name="default")

@@ -1,0 +1,400 @@
+"""VRProEP trial logs and subject files: read them into ``Trial``/``Subject``, write them back.
+
+Layout on disk (as published in ``Rigaro/TaskSpaceSynergyData2019``)::
+
+    Raw/<S>/userInfo.json, Raw/<S>/avatarInfo.json
+    Raw/<S>/Data/<Folder>/Motion/session_<k>/i_<n>.csv
+    Raw/S16/Jacobian/<Folder>/Motion/session_<k>/i_<n>.csv     (one case study; avatarInfo_<Type>.json)
+
+``<Folder>`` is ``Able``/``EMG``/``Jac``/``Lin`` for modality AB/EP/TS/JS (``MODALITY_FOLDERS``).
+
+Log conventions (one CSV row per physics step, ``dt = 1/90 s``; columns found by header name):
+
+- ``loc`` target index 0 close, 1 mid, 2 far, 3 high (constant within a trial); ``t`` s since grasp.
+- Tracker ``UA`` upper arm, ``SH`` acromion, ``UB`` C7, ``E`` forearm (AB only): 9 channels each,
+  ``aDot,bDot,gDot`` angular velocity in the tracker's own frame (rad/s); ``a,b,g`` unwrapped angles
+  (rad) ``a = 270deg - eulerX``, ``b = 90deg - eulerY``, ``g = 180deg - eulerZ`` of Unity's Euler
+  angles; ``x,y,z`` position (m) in the world frame: y up, the subject faces -x. The platform used
+  ``q_s = gUA + pi/2`` (upper arm horizontal = 0) and ``aDotUA`` (about ``-d(gUA)/dt``) as shoulder input.
+- ``qE, qDotE`` prosthetic elbow hinge (rad, rad/s), negative = flexion (``q_e = -qE``), rest about
+  -90 deg; ``emgA, emgB`` sEMG 0..100 (EP only, A flexor, B extensor site).
+- ``xHand..zHand`` hand position (m); ``aHand..gHand`` hand orientation in **degrees** (0..360):
+  converted to radians in ``Trial.hand_orientation`` and back to degrees on writing.
+- ``enable`` ``True``/``False``: interface enabled; it lags the interface's own state by one step.
+
+Every malformed input raises ``LogFormatError`` naming the file (and the line/column).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from toolkit.errors import LogFormatError
+from toolkit.io.atomic import write_atomic
+from toolkit.subject import Subject
+from toolkit.trial import MODALITIES, MODALITY_FOLDERS, TARGETS, TRACKER_SUFFIX, Tracker, Trial
+
+TRACKER_CHANNELS = ("aDot", "bDot", "gDot", "a", "b", "g", "x", "y", "z")
+"""Per-tracker channels, in log order; the column name is channel + tracker suffix."""
+
+
+def _tracker_columns(suffix: str) -> tuple[str, ...]:
+    return tuple(channel + suffix for channel in TRACKER_CHANNELS)
+
+
+HAND_COLUMNS = ("xHand", "yHand", "zHand", "aHand", "bHand", "gHand")
+_UA, _E, _SH, _UB = (_tracker_columns(s) for s in ("UA", "E", "SH", "UB"))
+_JOINT = ("loc", "t", *_UA, "qE", "qDotE", *_SH, *_UB, *HAND_COLUMNS, "enable")
+COLUMNS: dict[str, tuple[str, ...]] = {
+    "AB": ("loc", "t", *_UA, *_E, *_SH, *_UB, *HAND_COLUMNS),
+    "EP": ("loc", "t", *_UA, "qE", "qDotE", "emgA", "emgB", *_SH, *_UB, *HAND_COLUMNS, "enable"),
+    "TS": _JOINT,
+    "JS": _JOINT,
+}
+"""Column order of each modality's log, as in the recorded files (S1 headers)."""
+
+FOLDER_MODALITY = {folder: modality for modality, folder in MODALITY_FOLDERS.items()}
+GROUP_FOLDERS = ("Data", "Jacobian")
+"""Folder between ``Raw/<S>`` and ``<Folder>``: ``Data`` normally, ``Jacobian`` for S16."""
+_TRACKERS_OF = {m: ("upper_arm", "acromion", "c7") for m in MODALITIES}
+_TRACKERS_OF["AB"] = ("upper_arm", "forearm", "acromion", "c7")
+_SESSION_RE = re.compile(r"session_(\d+)")
+_ITERATION_RE = re.compile(r"i_(\d+)\.csv")
+_BOOL = {"True": 1.0, "False": 0.0}
+
+
+@dataclass(frozen=True)
+class TrialFile:
+    """One trial log found on disk, identified from its path alone."""
+
+    path: Path
+    subject: str
+    modality: str
+    session: int
+    iteration: int
+
+
+def parse_trial_path(path: str | Path) -> TrialFile:
+    """Identify a log from its path ``.../Raw/<S>/{Data|Jacobian}/<Folder>/Motion/session_k/i_n.csv``.
+
+    ``subject`` is the folder above ``Data``/``Jacobian`` (``""`` if the path is shorter).
+    """
+    path = Path(path)
+    parts = path.parts
+    expected = "<Subject>/Data/<Able|EMG|Jac|Lin>/Motion/session_<k>/i_<n>.csv"
+    iteration = _ITERATION_RE.fullmatch(path.name)
+    session = _SESSION_RE.fullmatch(parts[-2]) if len(parts) >= 2 else None
+    if iteration is None or session is None or len(parts) < 4 or parts[-3] != "Motion":
+        raise LogFormatError(f"{path}: cannot identify the trial from its path; expected .../{expected}")
+    folder = parts[-4]
+    if folder not in FOLDER_MODALITY:
+        raise LogFormatError(
+            f"{path}: unknown modality folder {folder!r}; accepted: {', '.join(FOLDER_MODALITY)}"
+        )
+    subject = parts[-6] if len(parts) >= 6 and parts[-5] in GROUP_FOLDERS else ""
+    return TrialFile(path, subject, FOLDER_MODALITY[folder], int(session.group(1)), int(iteration.group(1)))
+
+
+def _natural_key(text: str) -> tuple:
+    return tuple(int(tok) if tok.isdigit() else tok for tok in re.split(r"(\d+)", text))
+
+
+def find_trials(dataset_root: str | Path) -> list[TrialFile]:
+    """Every trial log under ``dataset_root/Raw`` (both layouts), sorted by subject (natural order:
+    S2 before S10), modality (AB, EP, TS, JS), session and iteration (numerically)."""
+    root = Path(dataset_root)
+    if not root.is_dir():
+        raise LogFormatError(f"{root}: data set folder not found")
+    raw = root / "Raw"
+    if not raw.is_dir():
+        raise LogFormatError(f"{root}: no Raw/ folder; expected {root}/Raw/<Subject>/Data/...")
+    found = []
+    for group in GROUP_FOLDERS:
+        for folder in sorted(raw.glob(f"*/{group}/*")):
+            if not folder.is_dir():
+                continue
+            if folder.name not in FOLDER_MODALITY:
+                accepted = ", ".join(FOLDER_MODALITY)
+                message = f"unknown modality folder {folder.name!r}; accepted: {accepted}"
+                raise LogFormatError(f"{folder}: {message}")
+            found += [parse_trial_path(p) for p in folder.glob("Motion/session_*/i_*.csv")
+                      if _ITERATION_RE.fullmatch(p.name) and _SESSION_RE.fullmatch(p.parent.name)]
+    if not found:
+        raise LogFormatError(
+            f"{raw}: no trial logs found (expected <Subject>/Data/<Folder>/Motion/session_k/i_n.csv)"
+        )
+    order = {m: k for k, m in enumerate(MODALITIES)}
+    found.sort(key=lambda f: (_natural_key(f.subject), order[f.modality], f.session, f.iteration))
+    return found
+
+
+def find_user_info(subject_dir: str | Path) -> Path:
+    """``subject_dir/userInfo.json``; ``LogFormatError`` if absent."""
+    path = Path(subject_dir) / "userInfo.json"
+    if not path.is_file():
+        raise LogFormatError(f"{path}: userInfo file not found")
+    return path
+
+
+def find_avatar_info(subject_dir: str | Path) -> list[Path]:
+    """The avatar file(s) of a subject: ``avatarInfo.json`` or ``avatarInfo_<Type>.json`` (sorted)."""
+    subject_dir = Path(subject_dir)
+    paths = sorted(subject_dir.glob("avatarInfo*.json"))
+    paths = [p for p in paths if p.name == "avatarInfo.json" or p.name.startswith("avatarInfo_")]
+    if not paths:
+        raise LogFormatError(f"{subject_dir}: no avatarInfo.json or avatarInfo_<Type>.json")
+    return paths
+
+
+def read_subject(userinfo_path: str | Path) -> Subject:
+    """A subject from ``userInfo.json``: exactly ``Subject.from_vrproep``."""
+    return Subject.from_vrproep(userinfo_path)
+
+
+def _enable_value(cell: str) -> float:
+    try:
+        return _BOOL[cell.strip()]
+    except KeyError:
+        raise ValueError(cell) from None
+
+
+def _diagnose(path: Path, names: list[str], enable_col: int | None) -> LogFormatError:
+    """Slow pass after the fast parser failed: the first bad line/cell, by file line number."""
+    with open(path, encoding="utf-8-sig") as fh:
+        lines = fh.read().splitlines()
+    for lineno, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        cells = line.split(",")
+        if len(cells) != len(names):
+            last = " (truncated last row?)" if lineno == len(lines) else ""
+            return LogFormatError(
+                f"{path}: line {lineno} has {len(cells)} fields, the header has {len(names)}{last}"
+            )
+        for col, cell in enumerate(cells):
+            if col == enable_col:
+                if cell.strip() not in _BOOL:
+                    return LogFormatError(
+                        f"{path}: line {lineno}, column enable: {cell!r} is not True or False"
+                    )
+                continue
+            try:
+                value = float(cell)
+            except ValueError:
+                return LogFormatError(f"{path}: line {lineno}, column {names[col]}: {cell!r} is not a number")
+            if not np.isfinite(value):
+                return LogFormatError(f"{path}: line {lineno}, column {names[col]}: {cell!r} is not finite")
+    return LogFormatError(f"{path}: could not parse the data rows")
+
+
+def read_trial(csv_path: str | Path, modality: str | None = None) -> Trial:
+    """Read one VRProEP trial log into a ``Trial`` (log world frame, SI units, radians).
+
+    Modality, subject, session and iteration come from the path (``parse_trial_path``). A file
+    outside that layout can be read by naming ``modality`` (then session/iteration are 0); inside
+    it, ``modality`` must agree with the folder. Columns outside the modality's layout (numeric)
+    are kept in ``Trial.extra`` by name. ``t`` must strictly increase; its spacing is not checked.
+    """
+    path = Path(csv_path)
+    try:
+        info = parse_trial_path(path)
+    except LogFormatError:
+        if modality is None:
+            raise
+        if modality not in MODALITIES:
+            accepted = ", ".join(MODALITIES)
+            raise LogFormatError(f"{path}: modality {modality!r} is not one of {accepted}") from None
+        info = TrialFile(path, "", modality, 0, 0)
+    if modality is not None and modality != info.modality:
+        raise LogFormatError(f"{path}: modality {modality!r} given, but the folder says {info.modality!r}")
+    modality = info.modality
+    try:
+        fh = open(path, encoding="utf-8-sig")
+    except FileNotFoundError:
+        raise LogFormatError(f"{path}: trial file not found") from None
+    except OSError as exc:
+        raise LogFormatError(f"{path}: cannot open ({exc.strerror})") from None
+    with fh:
+        try:
+            header = fh.readline()
+        except UnicodeDecodeError:
+            raise LogFormatError(f"{path}: not a UTF-8 text file") from None
+        if not header.strip():
+            raise LogFormatError(f"{path}: empty file (no header line)")
+        names = [name.strip() for name in header.rstrip("\r\n").split(",")]
+        col = {}
+        for k, name in enumerate(names):
+            if name in col:
+                raise LogFormatError(f"{path}: header repeats column {name!r}")
+            col[name] = k
+        missing = [name for name in COLUMNS[modality] if name not in col]
+        if missing:
+            raise LogFormatError(
+                f"{path}: missing column(s) {', '.join(missing)} required for modality {modality}"
+            )
+        enable_col = col.get("enable")
+        converters = {enable_col: _enable_value} if enable_col is not None else None
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)  # "input contained no data": handled below
+                data = np.loadtxt(fh, delimiter=",", dtype=np.float64, ndmin=2, comments=None,
+                                  converters=converters)
+        except UnicodeDecodeError:
+            raise LogFormatError(f"{path}: not a UTF-8 text file") from None
+        except ValueError:
+            raise _diagnose(path, names, enable_col) from None
+    if data.shape[0] == 0:
+        raise LogFormatError(f"{path}: header only, no data rows")
+    if data.shape[1] != len(names):
+        raise _diagnose(path, names, enable_col)
+    if not np.isfinite(data).all():
+        raise _diagnose(path, names, enable_col)
+
+    t = data[:, col["t"]]
+    dt = np.diff(t)
+    if dt.size and not (dt > 0).all():
+        k = int(np.argmax(dt <= 0)) + 1
+        raise LogFormatError(
+            f"{path}: column t must increase; line {k + 2} has t={t[k]:g} after t={t[k - 1]:g}"
+        )
+    loc = data[:, col["loc"]]
+    if not (loc == loc[0]).all():
+        k = int(np.argmax(loc != loc[0]))
+        raise LogFormatError(
+            f"{path}: column loc must be constant in a trial; line {k + 2} has {loc[k]:g}, line 2 {loc[0]:g}"
+        )
+    if loc[0] not in (0, 1, 2, 3):
+        raise LogFormatError(
+            f"{path}: column loc is {loc[0]:g}; accepted 0 (close), 1 (mid), 2 (far), 3 (high)"
+        )
+
+    def cols(names_: tuple[str, ...]) -> np.ndarray:
+        return data[:, [col[n] for n in names_]]
+
+    trackers = {}
+    for name in _TRACKERS_OF[modality]:
+        block = cols(_tracker_columns(TRACKER_SUFFIX[name]))
+        trackers[name] = Tracker(position=block[:, 6:9], angles=block[:, 3:6], angular_velocity=block[:, 0:3])
+    hand = cols(HAND_COLUMNS)
+    layout = set(COLUMNS[modality])
+    prosthetic = modality != "AB"
+    return Trial(
+        modality=modality,
+        target=TARGETS[int(loc[0])],
+        t=t.copy(),
+        hand=hand[:, 0:3],
+        hand_orientation=np.deg2rad(hand[:, 3:6]),
+        trackers=trackers,
+        elbow_angle=data[:, col["qE"]].copy() if prosthetic else None,
+        elbow_velocity=data[:, col["qDotE"]].copy() if prosthetic else None,
+        emg=cols(("emgA", "emgB")) if modality == "EP" else None,
+        enable=data[:, enable_col] != 0 if prosthetic else None,
+        subject=info.subject,
+        session=info.session,
+        iteration=info.iteration,
+        source=path,
+        extra={name: data[:, k].copy() for name, k in col.items() if name not in layout},
+    )
+
+
+def _trial_columns(trial: Trial, path: Path) -> dict[str, np.ndarray]:
+    """The log columns of ``trial`` (log units), checked for presence, length and finiteness."""
+    modality = trial.modality
+    if modality not in COLUMNS:
+        raise LogFormatError(f"{path}: trial modality {modality!r} is not one of {', '.join(MODALITIES)}")
+    if trial.target not in TARGETS:
+        raise LogFormatError(f"{path}: trial target {trial.target!r} is not one of {', '.join(TARGETS)}")
+    n = trial.n
+    out: dict[str, np.ndarray] = {"loc": np.full(n, float(TARGETS.index(trial.target))), "t": trial.t}
+
+    def put(names: tuple[str, ...], value, field: str) -> None:
+        if value is None:
+            raise LogFormatError(f"{path}: trial field {field} is required for modality {modality}, got None")
+        arr = np.asarray(value, dtype=np.float64)
+        arr = arr.reshape(n, -1) if arr.ndim == 1 and len(names) == 1 else arr
+        if arr.shape != (n, len(names)):
+            raise LogFormatError(
+                f"{path}: trial field {field} has shape {arr.shape}, expected ({n}, {len(names)})"
+            )
+        for k, name in enumerate(names):
+            out[name] = arr[:, k]
+
+    for name in _TRACKERS_OF[modality]:
+        tracker = trial.trackers.get(name)
+        if tracker is None:
+            raise LogFormatError(f"{path}: trial has no {name} tracker, required for modality {modality}")
+        cols = _tracker_columns(TRACKER_SUFFIX[name])
+        put(cols[0:3], tracker.angular_velocity, f"trackers[{name!r}].angular_velocity")
+        put(cols[3:6], tracker.angles, f"trackers[{name!r}].angles")
+        put(cols[6:9], tracker.position, f"trackers[{name!r}].position")
+    put(HAND_COLUMNS[:3], trial.hand, "hand")
+    put(HAND_COLUMNS[3:], None if trial.hand_orientation is None else np.rad2deg(trial.hand_orientation),
+        "hand_orientation")
+    put(("t",), trial.t, "t")
+    if modality != "AB":
+        put(("qE",), trial.elbow_angle, "elbow_angle")
+        put(("qDotE",), trial.elbow_velocity, "elbow_velocity")
+        put(("enable",), trial.enable, "enable")
+    if modality == "EP":
+        put(("emgA", "emgB"), trial.emg, "emg")
+    for name, value in trial.extra.items():
+        if name in out or name in COLUMNS[modality]:
+            raise LogFormatError(f"{path}: trial extra column {name!r} clashes with a log column")
+        put((name,), value, f"extra[{name!r}]")
+    for name, arr in out.items():
+        if not np.isfinite(arr).all():
+            raise LogFormatError(f"{path}: trial column {name} has non-finite values")
+    if n == 0 or not (np.diff(out["t"]) > 0).all():
+        raise LogFormatError(f"{path}: trial t must be non-empty and strictly increasing")
+    return out
+
+
+def _format_number(x: float) -> str:
+    text = repr(x)  # shortest string that parses back to the same float64
+    return text[:-2] if text.endswith(".0") else text
+
+
+def write_trial(trial: Trial, path: str | Path, force: bool = False) -> Path:
+    """Write ``trial`` as a VRProEP log: the column order of its modality (``COLUMNS``), then any
+    ``extra`` columns; hand orientation in degrees, ``enable`` as ``True``/``False``, numbers in
+    the shortest form that reads back to the same float64. Atomic; refuses an existing file
+    unless ``force`` (``OutputExistsError``)."""
+    path = Path(path)
+    columns = _trial_columns(trial, path)
+    names = [*COLUMNS[trial.modality], *trial.extra]
+    text_columns = []
+    for name in names:
+        values = columns[name]
+        if name == "enable":
+            text_columns.append(["True" if v else "False" for v in values.tolist()])
+        elif name == "loc":
+            text_columns.append([str(int(v)) for v in values.tolist()])
+        else:
+            text_columns.append([_format_number(v) for v in values.tolist()])
+    rows = [",".join(row) for row in zip(*text_columns, strict=True)]
+    return write_atomic(path, ",".join(names) + "\n" + "".join(r + "\n" for r in rows), force=force)
+
+
+def write_subject(subject: Subject, path: str | Path, force: bool = False) -> Path:
+    """Write ``subject`` as a VRProEP ``userInfo.json`` (``Subject.to_vrproep``), atomically."""
+    return write_atomic(path, json.dumps(subject.to_vrproep(), separators=(",", ":")), force=force)
+
+
+def trial_path(root: str | Path, subject: str | Subject, modality: str, session: int, iteration: int) -> Path:
+    """``root/Raw/<subject>/Data/<Folder>/Motion/session_<session>/i_<iteration>.csv``."""
+    name = subject.name if isinstance(subject, Subject) else subject
+    if not isinstance(name, str) or not name.strip() or "/" in name or "\\" in name:
+        raise LogFormatError(f"subject: expected a folder name without '/', got {name!r}")
+    if modality not in MODALITY_FOLDERS:
+        raise LogFormatError(f"modality: {modality!r} is not one of {', '.join(MODALITIES)}")
+    for field, value in (("session", session), ("iteration", iteration)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise LogFormatError(f"{field}: expected an integer >= 1, got {value!r}")
+    return (Path(root) / "Raw" / name / "Data" / MODALITY_FOLDERS[modality] / "Motion"
+            / f"session_{int(session)}" / f"i_{int(iteration)}.csv")
