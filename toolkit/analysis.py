@@ -1,0 +1,385 @@
+"""The paper's analysis of recorded VRProEP experiments: one row per trial, then per subject x
+modality x target aggregates over the last 10 trials of each target.
+
+Definitions (method.md section 6), as applied to logs in which targets are not recorded:
+
+- ``completion_time_s``: last log time minus the first (the log starts at grasp), what the
+  original analysis used. It includes the ~0.3 s the platform logged after the release.
+- ``release_time_s``: time of the release detected from the hand stopping near its final
+  position (``metrics.release_index``); empty when no stop is found (``release_detected``).
+  On S1 a release is found in 150 of 160 logs; the log then runs on for a median 0.32 s
+  (quartiles 0.30-0.36 s, matching the platform's ~0.3 s), but 10 % are found > 0.65 s early,
+  where the hand paused near the end before a final correction.
+- ``terminal_error_m``: distance from the final logged hand position to the target estimate
+  ``p_d`` = per-axis median of the final hand positions of the same subject's last 10 AB trials
+  at that target (the AB hand is the tracked real hand, placed in the target: on S1 these end
+  points scatter by 2-8 mm per axis). For AB trials this is therefore the end-point scatter about
+  their own median, a lower bound of the true error. Empty when the subject has no AB trial for
+  the target (``terminal_error_reference`` says which). ``terminal_error_release_m``: the same at
+  the detected release sample.
+- ``hand_sparc``: SPARC of the hand speed over the whole log (fs from the log's time step).
+- ``c7_displacement_m``, ``acromion_displacement_m``: distance between the first and last logged
+  positions of the C7 and acromion trackers.
+- Joint path: ``q_s = gUA + pi/2`` (upper arm horizontal = 0, the platform's own input) and the
+  elbow flexion ``q_e`` (0 straight, + flexion): ``-qE`` for prosthetic trials; for AB trials
+  ``q_e = gE - gUA - pi``, the sagittal angle of the forearm tracker relative to the upper-arm
+  tracker (the same ``g`` channel the platform used for ``q_s``; the offset makes the S1 start
+  posture, elbow at 90 deg by protocol, read 74-88 deg, and the far-target end 18-30 deg, within
+  the prosthetic trials' 0.5-61 deg). Angles are wrapped to [-pi, pi) then unwrapped in time:
+  the log's "unwrapped" ``g`` channels jump by 2 pi on some trials.
+- Hand paths are normalised (``metrics.normalise_path``, start -> final logged hand position) and
+  resampled to 200 samples; joint paths (rad) are resampled only. Path variability and
+  difference are computed per subject x modality x target over the last 10 trials; the path
+  difference compares the mean prosthetic path with the same subject's mean AB path at the target.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import sys
+import zipfile
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from hashlib import sha1
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from toolkit import metrics
+from toolkit.errors import LogFormatError, SynergyError
+from toolkit.io.atomic import write_atomic
+from toolkit.io.vrproep import find_trials, read_trial
+from toolkit.trial import MODALITIES, TARGETS, Trial
+
+ANALYSIS_VERSION = "1"
+"""Bumped whenever a per-trial definition changes: invalidates caches."""
+LAST_TRIALS = 10
+"""Trials per subject x modality x target used for the aggregates (the paper: the last set)."""
+
+TRIAL_COLUMNS = (
+    "subject", "modality", "target", "session", "iteration",
+    "completion_time_s", "release_time_s", "terminal_error_m", "hand_sparc",
+    "c7_displacement_m", "acromion_displacement_m",
+    "release_detected", "terminal_error_release_m", "terminal_error_reference", "joint_sparc",
+    "hand_path_length_m", "reach_length_m", "peak_hand_speed_m_s", "n_samples", "in_last_10", "file",
+)
+"""Schema of ``AnalysisResult.trials`` (``trials.csv``); the first eleven columns are stable."""
+
+_SCALARS = (
+    "completion_time_s", "release_time_s", "hand_sparc", "c7_displacement_m", "acromion_displacement_m",
+    "joint_sparc", "hand_path_length_m", "reach_length_m", "peak_hand_speed_m_s", "n_samples",
+    "target_index",
+)
+"""Per-trial numbers that need no other trial (cached); terminal error needs the AB trials."""
+
+SUMMARY_COLUMNS = (
+    "subject", "modality", "target", "n_trials",
+    "completion_time_s", "release_time_s", "terminal_error_m", "hand_sparc",
+    "c7_displacement_m", "acromion_displacement_m", "joint_sparc",
+    "hand_path_variability", "hand_path_difference", "joint_path_variability_rad",
+    "joint_path_difference_rad",
+)
+"""Schema of ``AnalysisResult.summary`` (``summary.csv``): medians of the times (the paper's
+median completion time), means of the other per-trial metrics; path variability (normalised
+units / rad) and difference from the same subject's AB mean path (empty for AB rows)."""
+
+
+@dataclass
+class TrialPaths:
+    """Normalised hand path (n, 3), joint path (n, 2) rad [q_s, q_e], final and release hand
+    positions (3,) m in the log world frame, of one trial."""
+
+    hand: np.ndarray
+    joint: np.ndarray
+    end: np.ndarray
+    release: np.ndarray
+
+
+@dataclass
+class AnalysisResult:
+    """Output of ``analyze``: tables, the paths behind the path metrics, and what was skipped.
+
+    ``mean_paths[(subject, modality, target)]`` = (mean normalised hand path (n, 3), mean joint
+    path (n, 2)) over the last 10 trials. ``skipped`` lists (file, message) of bad files left out
+    with ``skip_bad``. ``cache_hits`` counts trials taken from the cache."""
+
+    trials: pd.DataFrame
+    summary: pd.DataFrame
+    mean_paths: dict[tuple[str, str, str], tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    skipped: list[tuple[Path, str]] = field(default_factory=list)
+    cache_hits: int = 0
+
+
+def joint_angles(trial: Trial) -> tuple[np.ndarray, np.ndarray]:
+    """Shoulder ``q_s`` and elbow ``q_e`` (rad) of a trial, see the module notes."""
+    g_ua = trial.upper_arm.angles[:, 2]
+    q_s = _continuous(g_ua + np.pi / 2)
+    if trial.is_prosthetic:
+        if trial.elbow_angle is None:
+            raise LogFormatError(f"{trial.source}: prosthetic trial without qE")
+        q_e = -np.asarray(trial.elbow_angle, dtype=np.float64)
+    else:
+        forearm = trial.trackers.get("forearm")
+        if forearm is None:
+            raise LogFormatError(f"{trial.source}: AB trial without the forearm (E) tracker")
+        q_e = _continuous(forearm.angles[:, 2] - g_ua - np.pi)
+    return q_s, q_e
+
+
+def _continuous(angle: np.ndarray) -> np.ndarray:
+    """Wrapped to [-pi, pi) at the first sample, continuous afterwards."""
+    return np.unwrap(metrics.wrap_angle(angle))
+
+
+def trial_metrics(trial: Trial, n: int = metrics.N_SAMPLES) -> tuple[dict[str, float], TrialPaths]:
+    """The per-trial numbers of ``_SCALARS`` and the paths of one trial (see the module notes)."""
+    t = trial.t
+    if trial.n < 3:
+        raise LogFormatError(f"{trial.source}: {trial.n} samples; a reach needs at least 3")
+    fs = 1.0 / float(np.median(np.diff(t)))
+    hand = trial.hand
+    joint = np.column_stack(joint_angles(trial))
+    try:
+        hand_speed = metrics.speed(hand, t)
+        k = metrics.release_index(hand, t)
+        hand_path = metrics.resample(metrics.normalise_path(hand), n, t=t)
+        joint_speed = metrics.speed(joint, t)
+        joint_sparc = metrics.sparc(joint_speed, fs) if joint_speed.max() > 0 else 0.0
+        values = {
+            "completion_time_s": metrics.completion_time(t),
+            "release_time_s": float(t[k] - t[0]) if k is not None else math.nan,
+            "hand_sparc": metrics.sparc(hand_speed, fs),
+            "c7_displacement_m": metrics.displacement(trial.c7),
+            "acromion_displacement_m": metrics.displacement(trial.acromion),
+            "joint_sparc": joint_sparc,
+            "hand_path_length_m": float(np.linalg.norm(np.diff(hand, axis=0), axis=1).sum()),
+            "reach_length_m": float(np.linalg.norm(hand[-1] - hand[0])),
+            "peak_hand_speed_m_s": float(hand_speed.max()),
+            "n_samples": float(trial.n),
+            "target_index": float(TARGETS.index(trial.target)),
+        }
+        paths = TrialPaths(hand_path, metrics.resample(joint, n, t=t), hand[-1].copy(),
+                           hand[k if k is not None else -1].copy())
+    except SynergyError as exc:
+        raise LogFormatError(f"{trial.source}: {exc}") from None
+    return values, paths
+
+
+def _measure(path: str) -> tuple[str, object]:
+    """Worker: ("ok", (values, paths)) or ("bad", message) for one file."""
+    try:
+        return "ok", trial_metrics(read_trial(path))
+    except SynergyError as exc:
+        return "bad", str(exc)
+
+
+# --- cache -------------------------------------------------------------------------------
+
+def _key(path: Path) -> str:
+    # Absolute path as found (not symlink-resolved: two links are two trials), size, mtime.
+    name = os.path.abspath(path)
+    st = os.stat(name)
+    return f"{name}|{st.st_size}|{st.st_mtime_ns}"
+
+
+def _cache_file(cache_dir: Path) -> Path:
+    tag = sha1(f"{ANALYSIS_VERSION}|{metrics.N_SAMPLES}|{'|'.join(_SCALARS)}".encode()).hexdigest()[:10]
+    return Path(cache_dir) / f"trial-metrics-{tag}.npz"
+
+
+def _load_cache(cache_dir: Path | None) -> dict[str, tuple[dict[str, float], TrialPaths]]:
+    if cache_dir is None:
+        return {}
+    path = _cache_file(cache_dir)
+    if not path.is_file():
+        return {}
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            keys = z["keys"].tolist()
+            scalars, hand, joint, end, release = z["scalars"], z["hand"], z["joint"], z["end"], z["release"]
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        return {}  # unreadable cache: recompute everything, it is rewritten afterwards
+    return {key: (dict(zip(_SCALARS, map(float, scalars[i]), strict=True)),
+                  TrialPaths(hand[i], joint[i], end[i], release[i]))
+            for i, key in enumerate(keys)}
+
+
+def _save_cache(cache_dir: Path, entries: dict[str, tuple[dict[str, float], TrialPaths]]) -> None:
+    keys = list(entries)
+    buf = io.BytesIO()
+    np.savez(
+        buf,
+        keys=np.array(keys, dtype=str),
+        scalars=np.array([[entries[k][0][c] for c in _SCALARS] for k in keys]).reshape(len(keys), -1),
+        hand=np.array([entries[k][1].hand for k in keys]).reshape(len(keys), metrics.N_SAMPLES, 3),
+        joint=np.array([entries[k][1].joint for k in keys]).reshape(len(keys), metrics.N_SAMPLES, 2),
+        end=np.array([entries[k][1].end for k in keys]).reshape(len(keys), 3),
+        release=np.array([entries[k][1].release for k in keys]).reshape(len(keys), 3),
+    )
+    write_atomic(_cache_file(cache_dir), buf.getvalue(), force=True)
+
+
+# --- analysis ----------------------------------------------------------------------------
+
+def _compute(paths: list[str], progress: Callable[[int, int], None] | None, done: int, total: int,
+             workers: int) -> list[tuple[str, object]]:
+    out: list[tuple[str, object]] = []
+    if workers > 1 and len(paths) >= 64:
+        chunk = max(8, len(paths) // (workers * 16))
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for res in pool.map(_measure, paths, chunksize=chunk):
+                out.append(res)
+                if progress is not None:
+                    progress(done + len(out), total)
+    else:
+        for p in paths:
+            out.append(_measure(p))
+            if progress is not None:
+                progress(done + len(out), total)
+    return out
+
+
+def analyze(dataset_root: str | Path, skip_bad: bool = False, cache_dir: str | Path | None = None,
+            progress: Callable[[int, int], None] | None = None, workers: int | None = None) -> AnalysisResult:
+    """Analyse every trial log under ``dataset_root`` (``Raw/<S>/{Data|Jacobian}/<Folder>/Motion/
+    session_<k>/i_<n>.csv``).
+
+    A bad file raises ``LogFormatError`` naming it, unless ``skip_bad``: then it is left out and
+    listed in ``AnalysisResult.skipped``. ``cache_dir``: per-trial results are kept there in one
+    ``.npz``, keyed by the file's absolute path, size and modification time (and the analysis
+    version), and reused on the next run. ``progress(done, total)`` is called as trials finish.
+    ``workers``: processes (default: 2, or 1 below 64 trials to compute).
+    """
+    files = find_trials(dataset_root)
+    cache_dir = Path(cache_dir) if cache_dir is not None else None
+    cached = _load_cache(cache_dir)
+    keys = [_key(f.path) for f in files]
+    results: dict[str, tuple[dict[str, float], TrialPaths]] = {}
+    todo = []
+    for f, key in zip(files, keys, strict=True):
+        if key in cached:
+            results[key] = cached[key]
+        else:
+            todo.append((f, key))
+    hits = len(results)
+    if progress is not None and hits:
+        progress(hits, len(files))
+    workers = workers if workers is not None else min(2, os.cpu_count() or 1)
+    computed = _compute([str(f.path) for f, _ in todo], progress, hits, len(files), workers)
+    skipped: list[tuple[Path, str]] = []
+    for (f, key), (status, value) in zip(todo, computed, strict=True):
+        if status == "ok":
+            results[key] = value  # type: ignore[assignment]
+        else:
+            skipped.append((f.path, str(value)))
+    if cache_dir is not None and todo and results:
+        # This data set's good trials only (stale entries drop out), saved even when a bad file
+        # stops the run, so the re-run after fixing it is fast.
+        _save_cache(cache_dir, results)
+    if skipped and not skip_bad:
+        more = f" (and {len(skipped) - 1} more bad file(s))" if len(skipped) > 1 else ""
+        raise LogFormatError(skipped[0][1] + more)
+
+    rows, trial_paths = [], []
+    for f, key in zip(files, keys, strict=True):
+        if key not in results:
+            continue
+        values, tp = results[key]
+        rows.append({"subject": f.subject, "modality": f.modality,
+                     "target": TARGETS[int(values["target_index"])], "session": f.session,
+                     "iteration": f.iteration, **values, "file": str(f.path)})
+        trial_paths.append(tp)
+    if not rows:
+        raise LogFormatError(f"{dataset_root}: every trial log was bad; nothing to analyse")
+    trials = pd.DataFrame(rows)
+    trials["in_last_10"] = _last_trials(trials)
+    _terminal_errors(trials, trial_paths)
+    trials["release_detected"] = trials["release_time_s"].notna()
+    trials["n_samples"] = trials["n_samples"].astype(int)
+    trials = trials[list(TRIAL_COLUMNS)]
+    summary, mean_paths = _summarise(trials, trial_paths)
+    return AnalysisResult(trials, summary, mean_paths, skipped, hits)
+
+
+def _last_trials(trials: pd.DataFrame) -> np.ndarray:
+    """True for the last ``LAST_TRIALS`` trials (by session, iteration) of each subject x modality x
+    target."""
+    order = trials.sort_values(["session", "iteration"]).groupby(["subject", "modality", "target"],
+                                                                 sort=False)
+    rank_from_end = order.cumcount(ascending=False)
+    return (rank_from_end.reindex(trials.index) < LAST_TRIALS).to_numpy()
+
+
+def _terminal_errors(trials: pd.DataFrame, paths: list[TrialPaths]) -> None:
+    ends = np.array([p.end for p in paths])
+    releases = np.array([p.release for p in paths])
+    err = np.full(len(trials), np.nan)
+    err_rel = np.full(len(trials), np.nan)
+    ref = np.full(len(trials), "none: no AB trials for this subject and target", dtype=object)
+    ab = trials["modality"].eq("AB") & trials["in_last_10"]
+    for idx in trials.groupby(["subject", "target"]).groups.values():
+        idx = np.asarray(idx)
+        ref_rows = idx[ab.to_numpy()[idx]]
+        if ref_rows.size == 0:
+            continue
+        p_d = np.median(ends[ref_rows], axis=0)
+        err[idx] = np.linalg.norm(ends[idx] - p_d, axis=1)
+        err_rel[idx] = np.linalg.norm(releases[idx] - p_d, axis=1)
+        ref[idx] = f"median end of {ref_rows.size} AB trials"
+    trials["terminal_error_m"] = err
+    trials["terminal_error_release_m"] = err_rel
+    trials["terminal_error_reference"] = ref
+
+
+def _summarise(trials: pd.DataFrame, paths: list[TrialPaths]):
+    last = trials[trials["in_last_10"]]
+    keys = ["subject", "modality", "target"]
+    means = ["terminal_error_m", "hand_sparc", "c7_displacement_m", "acromion_displacement_m", "joint_sparc"]
+    grouped = last.groupby(keys, sort=False)
+    agg = grouped[["completion_time_s", "release_time_s"]].median().join(grouped[means].mean())
+    agg["n_trials"] = grouped.size()
+    order = {m: k for k, m in enumerate(MODALITIES)}
+    torder = {t: k for k, t in enumerate(TARGETS)}
+    groups = sorted(grouped.indices.items(), key=lambda kv: (kv[0][0], order[kv[0][1]], torder[kv[0][2]]))
+    positions = last.index.to_numpy()
+    mean_paths: dict[tuple[str, str, str], tuple[np.ndarray, np.ndarray]] = {}
+    rows = []
+    for key, pos in groups:
+        idx = positions[pos]
+        hand = np.stack([paths[i].hand for i in idx])
+        joint = np.stack([paths[i].joint for i in idx])
+        mean_paths[key] = (hand.mean(axis=0), joint.mean(axis=0))
+        rows.append({
+            "subject": key[0], "modality": key[1], "target": key[2], **agg.loc[key].to_dict(),
+            "hand_path_variability": metrics.path_variability(hand) if len(idx) > 1 else math.nan,
+            "joint_path_variability_rad": metrics.path_variability(joint) if len(idx) > 1 else math.nan,
+        })
+    for row in rows:
+        key = (row["subject"], row["modality"], row["target"])
+        ab = mean_paths.get((row["subject"], "AB", row["target"]))
+        if row["modality"] == "AB" or ab is None:
+            row["hand_path_difference"] = row["joint_path_difference_rad"] = math.nan
+        else:
+            row["hand_path_difference"] = metrics.path_difference(ab[0], mean_paths[key][0])
+            row["joint_path_difference_rad"] = metrics.path_difference(ab[1], mean_paths[key][1])
+    summary = pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))
+    summary["n_trials"] = summary["n_trials"].astype(int)
+    return summary, mean_paths
+
+
+def print_progress(done: int, total: int, stream=None) -> None:
+    """A one-line text progress bar (``\\r``-updated) on ``stream`` (default stderr); redrawn only
+    when the bar changes."""
+    stream = stream if stream is not None else sys.stderr
+    width = 30
+    filled = width * done // total if total else width
+    if done != total and filled == width * (done - 1) // max(total, 1):
+        return
+    stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} trials")
+    if done == total:
+        stream.write("\n")
+    stream.flush()

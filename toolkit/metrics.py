@@ -1,0 +1,311 @@
+"""Motion metrics of reaches: pure functions on numpy arrays (method.md section 6).
+
+Positions are in metres in whatever fixed frame the caller uses (the VRProEP log world frame
+for recorded trials: y up, the subject faces -x); times in seconds; angles in radians.
+
+Definitions, and where they depart from the published MATLAB scripts:
+
+- Velocities are second-order finite differences of positions over the logged times
+  (``numpy.gradient``), not the scripts' ``x(k) - x(k-1)/dt`` (an operator-precedence bug).
+- ``sparc``: spectral arc length (Balasubramanian 2015) of a speed profile.
+- ``normalise_path`` (Yang 2002): start at the origin, the end of the reach at (1, 0, 0); the
+  second axis is the direction of maximum deviation from the start->end line (see there).
+- ``resample``: anti-aliasing FIR low-pass, then linear interpolation onto ``n`` samples.
+- ``path_variability`` and ``path_difference`` work on any number of coordinates; the z
+  component of the difference uses both paths' z (the scripts subtracted the AB x).
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+from scipy import signal
+
+from toolkit.errors import SynergyInputError
+
+N_SAMPLES = 200
+"""Samples per resampled path (the paper)."""
+FILTER_HALF_LENGTH = 5
+"""Anti-aliasing filter half-length in output samples (MATLAB ``resample``'s ``n``; the paper: 5)."""
+KAISER_BETA = 20.0
+"""Kaiser window parameter of the anti-aliasing filter (the paper: 20)."""
+UP = (0.0, 1.0, 0.0)
+"""Vertical axis of the VRProEP log world frame: fixes the sign of the reach plane's second axis."""
+
+
+def _array(name: str, value, ndim: tuple[int, ...], min_len: int = 1) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise SynergyInputError(f"{name}: expected a numeric array, got {type(value).__name__}") from None
+    if arr.ndim not in ndim:
+        dims = " or ".join(f"{d}-D" for d in ndim)
+        raise SynergyInputError(f"{name}: expected a {dims} array, got shape {arr.shape}")
+    if arr.shape[0] < min_len:
+        raise SynergyInputError(f"{name}: needs at least {min_len} samples, got {arr.shape[0]}")
+    if not np.isfinite(arr).all():
+        raise SynergyInputError(f"{name}: contains NaN or infinite values")
+    return arr
+
+
+def _times(t, n: int) -> np.ndarray:
+    t = _array("t", t, (1,), min_len=2)
+    if t.shape[0] != n:
+        raise SynergyInputError(f"t: has {t.shape[0]} samples, the signal has {n}")
+    if not (np.diff(t) > 0).all():
+        raise SynergyInputError("t: must be strictly increasing")
+    return t
+
+
+def velocity(position, t) -> np.ndarray:
+    """Velocity (N, d) of positions ``position`` (N, d) sampled at times ``t`` (N,): second-order
+    central differences inside, one-sided at the ends (``numpy.gradient`` over ``t``)."""
+    p = _array("position", position, (1, 2), min_len=2)
+    return np.gradient(p, _times(t, p.shape[0]), axis=0)
+
+
+def speed(position, t) -> np.ndarray:
+    """Speed (N,) = |velocity|, in the positions' unit per second."""
+    v = velocity(position, t)
+    return np.abs(v) if v.ndim == 1 else np.linalg.norm(v, axis=1)
+
+
+def sparc(speed, fs: float, fc: float = 10.0, amp_th: float = 0.05, padlevel: int = 4) -> float:
+    """Spectral arc length (SPARC, Balasubramanian et al. 2015) of a speed profile sampled at
+    ``fs`` Hz: the negative arc length of the normalised Fourier magnitude spectrum over
+    frequencies normalised by the selected band. Zero padding to ``2**(ceil(log2 N) + padlevel)``
+    points; the band runs from 0 Hz up to ``fc`` and is cut to the last frequency whose magnitude
+    is at least ``amp_th`` of the peak. Dimensionless, negative; more negative = less smooth."""
+    v = _array("speed", speed, (1,), min_len=2)
+    for name, value in (("fs", fs), ("fc", fc)):
+        try:
+            ok = not isinstance(value, bool) and math.isfinite(float(value)) and float(value) > 0
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise SynergyInputError(f"{name}: expected a positive frequency in Hz, got {value!r}")
+    if not (0 < amp_th < 1):
+        raise SynergyInputError(f"amp_th: expected a fraction in (0, 1), got {amp_th!r}")
+    if isinstance(padlevel, bool) or not isinstance(padlevel, (int, np.integer)) or not 0 <= padlevel <= 10:
+        raise SynergyInputError(f"padlevel: expected an integer in [0, 10], got {padlevel!r}")
+    nfft = 2 ** (int(math.ceil(math.log2(v.shape[0]))) + int(padlevel))
+    magnitude = np.abs(np.fft.rfft(v, nfft))
+    peak = magnitude.max()
+    if peak == 0:
+        raise SynergyInputError("speed: all zero, smoothness is undefined for a still signal")
+    magnitude /= peak
+    f = np.arange(magnitude.shape[0]) * (float(fs) / nfft)
+    band = f <= float(fc)
+    f, magnitude = f[band], magnitude[band]
+    above = np.nonzero(magnitude >= amp_th)[0]
+    # The band keeps every bin from the first to the last one above the threshold (the
+    # authors' code), so gaps below the threshold inside the band still count.
+    f, magnitude = f[above[0] : above[-1] + 1], magnitude[above[0] : above[-1] + 1]
+    if f.shape[0] < 2:
+        return 0.0
+    df = np.diff(f) / (f[-1] - f[0])
+    return -float(np.sum(np.sqrt(df**2 + np.diff(magnitude) ** 2)))
+
+
+def reach_frame(path, end=None, up=UP) -> tuple[np.ndarray, np.ndarray, float]:
+    """Origin, rotation and length of the normalised frame of a 3-D reach.
+
+    ``e1`` points from the start ``path[0]`` to ``end`` (default ``path[-1]``). ``e2`` is the unit
+    vector perpendicular to ``e1`` that maximises the sum over samples of the squared
+    projection of the path's deviation from the start->end line (first right singular vector of
+    the deviations); its sign makes ``e2 . up > 0`` (ties: the largest deviation is positive).
+    When the path is straight, ``e2`` is ``up`` made perpendicular to ``e1``. ``e3 = e1 x e2``.
+    Returns ``(origin (3,), R (3, 3) with rows e1, e2, e3, length)``.
+    """
+    p = _array("path", path, (2,), min_len=2)
+    if p.shape[1] != 3:
+        raise SynergyInputError(f"path: expected (N, 3) positions, got shape {p.shape}")
+    origin = p[0]
+    end = p[-1] if end is None else _array("end", end, (1,))
+    if end.shape != (3,):
+        raise SynergyInputError(f"end: expected a 3-D position, got shape {end.shape}")
+    length = float(np.linalg.norm(end - origin))
+    scale = max(float(np.abs(p).max()), 1.0)
+    if length <= 1e-9 * scale:
+        raise SynergyInputError("path: start and end of the reach coincide, cannot normalise")
+    e1 = (end - origin) / length
+    up = _array("up", up, (1,))
+    d = p - origin
+    dev = d - np.outer(d @ e1, e1)
+    _, s, vt = np.linalg.svd(dev, full_matrices=False)
+    if s[0] > 1e-9 * length:
+        e2 = vt[0] - (vt[0] @ e1) * e1
+    else:
+        e2 = up - (up @ e1) * e1
+        if np.linalg.norm(e2) < 1e-9:  # straight vertical reach: any perpendicular will do
+            e2 = np.array([1.0, 0.0, 0.0]) - e1[0] * e1
+    e2 /= np.linalg.norm(e2)
+    along_up = float(e2 @ up)
+    if abs(along_up) > 1e-9 * np.linalg.norm(up):
+        e2 *= math.copysign(1.0, along_up)
+    else:
+        proj = dev @ e2
+        e2 *= 1.0 if proj[np.argmax(np.abs(proj))] >= 0 else -1.0
+    return origin, np.vstack([e1, e2, np.cross(e1, e2)]), length
+
+
+def normalise_path(path, end=None, up=UP) -> np.ndarray:
+    """Spatially normalised path (Yang 2002), dimensionless: translated so the start is the
+    origin, rotated and scaled so ``end`` (default: the last sample, the end of the reach) is at
+    (1, 0[, 0]). 3-D: columns along the reach, along the direction of maximum deviation, and out
+    of that plane (``reach_frame``). 2-D (N, 2): rotation in the plane, second axis
+    counter-clockwise from the first."""
+    p = _array("path", path, (2,), min_len=2)
+    if p.shape[1] == 3:
+        origin, rot, length = reach_frame(p, end, up)
+        return (p - origin) @ rot.T / length
+    if p.shape[1] != 2:
+        raise SynergyInputError(f"path: expected (N, 2) or (N, 3) positions, got shape {p.shape}")
+    end = p[-1] if end is None else _array("end", end, (1,))
+    if end.shape != (2,):
+        raise SynergyInputError(f"end: expected a 2-D position, got shape {end.shape}")
+    d = end - p[0]
+    length = float(np.linalg.norm(d))
+    if length <= 1e-9 * max(float(np.abs(p).max()), 1.0):
+        raise SynergyInputError("path: start and end of the reach coincide, cannot normalise")
+    c, s = d / length
+    return (p - p[0]) @ np.array([[c, -s], [s, c]]) / length
+
+
+@lru_cache(maxsize=1024)
+def antialias_taps(n_in: int, n_out: int) -> np.ndarray:
+    """Anti-aliasing FIR taps, at the input rate, for taking ``n_in`` samples to ``n_out`` over the
+    same span (decimation factor ``r = (n_in - 1) / (n_out - 1) > 1``).
+
+    The same design as MATLAB ``resample(x, p, q, 5, 20)``, which the paper used ("order 5,
+    Kaiser beta 20"): a windowed sinc whose cutoff is the output Nyquist frequency and whose
+    half-length is 5 output sample periods, Kaiser window beta 20. MATLAB builds it at the
+    upsampled rate ``p fs``; here it is built directly at the input rate (cutoff ``1/r`` of the
+    input Nyquist, ``2 ceil(5 r) + 1`` taps), the same continuous response. Unit DC gain.
+    """
+    r = (n_in - 1) / (n_out - 1)
+    half = int(math.ceil(FILTER_HALF_LENGTH * r))
+    return signal.firwin(2 * half + 1, 1.0 / r, window=("kaiser", KAISER_BETA))
+
+
+def resample(x, n: int = N_SAMPLES, t=None) -> np.ndarray:
+    """``x`` (N,) or (N, d) resampled to ``n`` samples evenly spaced from its first to its last
+    sample (in time ``t`` if given, else in sample index).
+
+    Non-uniform ``t`` is first interpolated linearly onto N uniform times. When N > n the signal
+    is low-pass filtered (``antialias_taps``; symmetric taps, centred: zero phase) and then
+    interpolated linearly at the ``n`` output instants. Before filtering the straight line from the
+    first to the last sample is removed and the remainder padded by odd reflection, so the first
+    and last samples are kept exactly (MATLAB pads with zeros, which drags the ends of a
+    normalised path away from (0,0) and (1,0)); the line is added back afterwards.
+    """
+    arr = _array("x", x, (1, 2), min_len=2)
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
+        raise SynergyInputError(f"n: expected an integer >= 2 samples, got {n!r}")
+    flat = arr.ndim == 1
+    y = arr[:, None] if flat else arr
+    m = y.shape[0]
+    if t is not None:
+        t = _times(t, m)
+        uniform = np.linspace(t[0], t[-1], m)
+        if not np.allclose(t, uniform, rtol=0, atol=1e-6 * (t[-1] - t[0])):
+            y = np.column_stack([np.interp(uniform, t, col) for col in y.T])
+    if m > n:
+        s = np.linspace(0.0, 1.0, m)[:, None]
+        line = y[0] + s * (y[-1] - y[0])
+        taps = antialias_taps(m, n)
+        half = taps.shape[0] // 2
+        rest = np.pad(y - line, ((half, half), (0, 0)), mode="reflect", reflect_type="odd")
+        y = np.column_stack([np.convolve(col, taps, mode="valid") for col in rest.T]) + line
+    positions = np.linspace(0.0, m - 1.0, n)
+    out = np.column_stack([np.interp(positions, np.arange(m), col) for col in y.T])
+    return out[:, 0] if flat else out
+
+
+def _paths(name: str, paths) -> np.ndarray:
+    arr = _array(name, paths, (2, 3))
+    return arr[:, :, None] if arr.ndim == 2 else arr
+
+
+def mean_path(paths) -> np.ndarray:
+    """Mean over iterations of equally sampled paths (K, n[, d]) -> (n[, d])."""
+    return np.asarray(_array("paths", paths, (2, 3)).mean(axis=0))
+
+
+def path_variability(paths) -> float:
+    """``sigma_mu``: mean over samples of the spread across iterations of equally sampled paths
+    (K, n[, d]). Spread at a sample = sqrt(sum over coordinates of the sample variance, ddof=1),
+    i.e. the RMS distance from the mean path (rotation invariant; one coordinate: the std).
+    Units of the paths."""
+    p = _paths("paths", paths)
+    if p.shape[0] < 2:
+        raise SynergyInputError(f"paths: path variability needs at least 2 paths, got {p.shape[0]}")
+    return float(np.sqrt(p.var(axis=0, ddof=1).sum(axis=1)).mean())
+
+
+def path_difference(path_a, path_b) -> float:
+    """``Delta_mu``: sum over samples of the Euclidean distance between two equally sampled paths
+    (n[, d]) (e.g. the mean AB and mean prosthetic paths), every coordinate from both paths."""
+    a = _array("path_a", path_a, (1, 2))
+    b = _array("path_b", path_b, (1, 2))
+    if a.shape != b.shape:
+        raise SynergyInputError(
+            f"path_a, path_b: shapes differ ({a.shape} vs {b.shape}); resample both first"
+        )
+    d = a - b
+    return float(np.abs(d).sum() if d.ndim == 1 else np.linalg.norm(d, axis=1).sum())
+
+
+def displacement(position) -> float:
+    """``phi_mu``: distance (m) between the first and last positions (N, 3) of a tracker."""
+    p = _array("position", position, (2,), min_len=1)
+    return float(np.linalg.norm(p[-1] - p[0]))
+
+
+def completion_time(t) -> float:
+    """Task time (s): last logged time minus the first (the log starts at grasp)."""
+    t = _array("t", t, (1,), min_len=1)
+    return float(t[-1] - t[0])
+
+
+RELEASE_SPEED = 0.03
+"""Hand speed (m/s) below which the hand counts as stopped for ``release_index``."""
+RELEASE_RADIUS = 0.03
+"""Distance (m) from the final hand position within which a stop counts as the release."""
+
+
+def release_index(hand, t, stop_speed: float = RELEASE_SPEED, radius: float = RELEASE_RADIUS,
+                  window: int = 3) -> int | None:
+    """Sample at which the object was released, or ``None`` if no stop is found.
+
+    The platform released the object automatically when the hand stopped inside the target
+    area, then logged about 0.3 s more. The release is taken as the first sample at which the
+    trailing ``window``-sample mean of the hand speed (backward differences, what the platform
+    saw online) is below ``stop_speed`` while the hand is within ``radius`` of its final logged
+    position (a stand-in for the unlogged target area).
+    """
+    h = _array("hand", hand, (2,), min_len=2)
+    t = _times(t, h.shape[0])
+    step = np.linalg.norm(np.diff(h, axis=0), axis=1) / np.diff(t)
+    kernel = np.ones(window) / window
+    trailing = np.convolve(step, kernel, mode="full")[: step.shape[0]]
+    trailing[: window - 1] = np.inf  # incomplete windows
+    near = np.linalg.norm(h[1:] - h[-1], axis=1) < radius
+    hits = np.nonzero((trailing < stop_speed) & near)[0]
+    return int(hits[0]) + 1 if hits.size else None
+
+
+def terminal_error(end_position, target) -> float:
+    """``delta``: distance (m) between a final hand position (3,) and a target position (3,)."""
+    p = _array("end_position", end_position, (1,))
+    q = _array("target", target, (1,))
+    if p.shape != q.shape:
+        raise SynergyInputError(f"end_position, target: shapes differ ({p.shape} vs {q.shape})")
+    return float(np.linalg.norm(p - q))
+
+
+def wrap_angle(angle) -> np.ndarray:
+    """Angles (rad) wrapped to [-pi, pi)."""
+    return (np.asarray(angle, dtype=np.float64) + np.pi) % (2 * np.pi) - np.pi

@@ -1,0 +1,160 @@
+"""The paper's statistics: per target and metric, a general linear model with subject and
+modality as factors, a two-way ANOVA and Tukey-adjusted pairwise comparisons of modalities.
+
+What is computed, exactly:
+
+- Data: per-trial metrics from the last 10 trials of each subject x modality x target
+  (``in_last_10``); per-group metrics (path variability, path difference) from the summary, one
+  value per subject x modality x target.
+- Transform: natural log of every metric except smoothness (``hand_sparc``, ``joint_sparc``)
+  and shoulder (acromion) displacement, as the paper did. A metric with a value <= 0 where a log
+  is needed is not tested (note).
+- Model: OLS ``y ~ C(modality) + C(subject)`` (main effects, no interaction, as a two-factor
+  GLM). With one subject the subject factor has one level and is dropped: the model is
+  ``y ~ C(modality)`` (one-way), said in the ``note`` and ``model`` columns.
+- ANOVA: Type II sums of squares (``statsmodels.stats.anova.anova_lm(typ=2)``); one row per term.
+- Pairwise comparisons: Tukey-Kramer on the model's adjusted (least-squares) modality means:
+  each difference of modality coefficients, its standard error from the fitted covariance
+  (statsmodels), ``q = |diff| / se * sqrt(2)`` and ``p = P(Q_{k, df_resid} > q)`` from scipy's
+  studentized range, with ``k`` modalities and the model's residual degrees of freedom (what
+  Minitab's GLM comparisons do). Significant when ``p < alpha`` (0.05). Differences are on the
+  transformed scale (log ratios for logged metrics).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import warnings
+
+import numpy as np
+import pandas as pd
+import statsmodels.formula.api as smf
+from scipy.stats import studentized_range
+from statsmodels.stats.anova import anova_lm
+
+from toolkit.errors import SynergyInputError
+from toolkit.trial import MODALITIES, TARGETS
+
+STAT_METRICS: dict[str, tuple[str, bool]] = {
+    "completion_time_s": ("trials", True),
+    "release_time_s": ("trials", True),
+    "terminal_error_m": ("trials", True),
+    "hand_sparc": ("trials", False),
+    "joint_sparc": ("trials", False),
+    "c7_displacement_m": ("trials", True),
+    "acromion_displacement_m": ("trials", False),
+    "hand_path_variability": ("summary", True),
+    "joint_path_variability_rad": ("summary", True),
+    "hand_path_difference": ("summary", True),
+    "joint_path_difference_rad": ("summary", True),
+}
+"""Metric -> (table it comes from, log-transformed?)."""
+VERSUS_AB = ("hand_path_difference", "joint_path_difference_rad")
+"""Metrics defined against AB: AB rows are not applicable and left out of their tests."""
+
+STATS_COLUMNS = (
+    "target", "metric", "transform", "test", "term", "group1", "group2", "df", "statistic",
+    "p_value", "significant", "n_obs", "n_subjects", "model", "note",
+)
+"""Schema of ``stats.csv``: ``test`` is ``anova`` (``term`` = modality/subject/Residual,
+``statistic`` = F) or ``tukey`` (``group1``/``group2``, ``statistic`` = adjusted mean of group2
+minus group1, transformed scale), or ``none`` when the metric could not be tested (``note``)."""
+
+
+def _row(**kw) -> dict:
+    return {c: kw.get(c, math.nan if c in ("df", "statistic", "p_value") else "") for c in STATS_COLUMNS}
+
+
+def tukey_glm(fit, modalities: list[str], alpha: float = 0.05) -> list[dict]:
+    """Tukey-Kramer comparisons of the levels of ``C(modality)`` in a fitted statsmodels OLS
+    formula model (treatment coding, first level = reference): adjusted mean differences, their
+    standard errors from ``fit.cov_params()``, studentized-range p-values with the model's
+    residual df."""
+    params = fit.params
+    cov = fit.cov_params()
+    names = list(params.index)
+    k = len(modalities)
+    df = float(fit.df_resid)
+
+    def contrast(level: str) -> np.ndarray:
+        c = np.zeros(len(names))
+        if level != modalities[0]:
+            c[names.index(f"C(modality)[T.{level}]")] = 1.0
+        return c
+
+    out = []
+    for a, b in itertools.combinations(modalities, 2):
+        c = contrast(b) - contrast(a)
+        diff = float(c @ params.to_numpy())
+        se = float(np.sqrt(c @ cov.to_numpy() @ c))
+        q = abs(diff) / se * math.sqrt(2.0) if se > 0 else math.inf
+        p = float(studentized_range.sf(q, k, df)) if math.isfinite(q) else 0.0
+        out.append({"group1": a, "group2": b, "statistic": diff, "p_value": p, "significant": p < alpha,
+                    "df": df})
+    return out
+
+
+def _test_one(data: pd.DataFrame, metric: str, log: bool, target: str, alpha: float) -> list[dict]:
+    base = {"target": target, "metric": metric, "transform": "log" if log else "none"}
+    if metric in VERSUS_AB:
+        data = data[data["modality"] != "AB"]
+    d = data[["subject", "modality", metric]].dropna()
+    dropped = len(data) - len(d)
+    note = [f"{dropped} missing value(s) left out"] if dropped else []
+    modalities = [m for m in MODALITIES if m in set(d["modality"])]
+    subjects = sorted(set(d["subject"]))
+    base.update(n_obs=len(d), n_subjects=len(subjects))
+    if len(modalities) < 2:
+        return [_row(**base, test="none", note="; ".join(note + ["fewer than 2 modalities"]))]
+    y = d[metric].to_numpy(dtype=float)
+    if log:
+        if (y <= 0).any():
+            return [_row(**base, test="none", note="; ".join(note + ["values <= 0: cannot log-transform"]))]
+        y = np.log(y)
+    frame = pd.DataFrame({"y": y, "modality": pd.Categorical(d["modality"], categories=modalities),
+                          "subject": d["subject"].astype(str).to_numpy()})
+    use_subject = len(subjects) > 1
+    formula = "y ~ C(modality) + C(subject)" if use_subject else "y ~ C(modality)"
+    n_params = len(modalities) + (len(subjects) - 1 if use_subject else 0)
+    if not use_subject:
+        note.append("one subject: subject factor dropped (one-way model)")
+    if len(frame) - n_params < 1:
+        note.append("no residual degrees of freedom (one value per cell): not testable")
+        return [_row(**base, test="none", model=formula, note="; ".join(note))]
+    base.update(model=formula, note="; ".join(note))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # exact fits: F = inf/nan handled below
+        fit = smf.ols(formula, data=frame).fit()
+        table = anova_lm(fit, typ=2)
+    rows = []
+    for term, rec in table.iterrows():
+        name = {"C(modality)": "modality", "C(subject)": "subject"}.get(str(term), str(term))
+        f_value = float(rec["F"]) if "F" in rec and pd.notna(rec["F"]) else math.nan
+        p_value = float(rec["PR(>F)"]) if pd.notna(rec.get("PR(>F)")) else math.nan
+        rows.append(_row(**base, test="anova", term=name, df=float(rec["df"]), statistic=f_value,
+                         p_value=p_value, significant=bool(p_value < alpha) if math.isfinite(p_value) else ""))
+    rows += [_row(**base, test="tukey", term="modality", **r) for r in tukey_glm(fit, modalities, alpha)]
+    return rows
+
+
+def glm_tests(trials: pd.DataFrame, summary: pd.DataFrame, alpha: float = 0.05,
+              metrics: dict[str, tuple[str, bool]] | None = None) -> pd.DataFrame:
+    """The paper's tests for every target and metric (``STAT_METRICS`` by default) on the tables of
+    ``analysis.analyze``; returns a table with ``STATS_COLUMNS`` (see the module notes)."""
+    if not (0 < alpha < 1):
+        raise SynergyInputError(f"alpha: expected a significance level in (0, 1), got {alpha!r}")
+    metrics = STAT_METRICS if metrics is None else metrics
+    tables = {"trials": trials[trials["in_last_10"]] if "in_last_10" in trials else trials,
+              "summary": summary}
+    rows = []
+    for target in TARGETS:
+        for metric, (source, log) in metrics.items():
+            table = tables[source]
+            if metric not in table:
+                raise SynergyInputError(f"metric: {metric!r} is not a column of the {source} table")
+            data = table[table["target"] == target]
+            if data.empty:
+                continue
+            rows += _test_one(data, metric, log, target, alpha)
+    return pd.DataFrame(rows, columns=list(STATS_COLUMNS))
