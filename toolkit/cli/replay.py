@@ -1,0 +1,67 @@
+"""``synergy replay``: replay a recorded VRProEP trial through a toolkit interface and print the
+agreement with the logged elbow (RMS and max, deg; sample-aligned and at the best lag)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from toolkit.errors import LogFormatError, OutputExistsError
+from toolkit.io.atomic import write_atomic
+from toolkit.io.vrproep import read_subject, read_trial
+from toolkit.replay import agreement, replay
+
+_DEFAULT_INTERFACE = {"TS": "ts", "JS": "js", "EP": "ep"}
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("replay", help="replay a VRProEP trial through an interface", description=__doc__)
+    p.add_argument("trial", metavar="TRIAL.csv", help="VRProEP trial log (EMG, Jac or Lin modality)")
+    p.add_argument("--user", metavar="USERINFO",
+                   help="the subject's userInfo.json (default: Raw/<S>/userInfo.json above the trial)")
+    p.add_argument("--interface", choices=("ts", "js", "ep"),
+                   help="interface to replay (default: the trial's own, from its folder)")
+    p.add_argument("--max-lag", type=int, default=15, help="largest lag searched, samples (default 15)")
+    p.add_argument("-o", "--output", help="write t, qE, ref (rad, log convention) and enabled as CSV")
+    p.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    p.set_defaults(run=run)
+
+
+def _user_path(args: argparse.Namespace, trial_path: Path) -> Path:
+    if args.user is not None:
+        return Path(args.user)
+    # .../Raw/<S>/{Data|Jacobian}/<Folder>/Motion/session_k/i_n.csv
+    parents = trial_path.resolve().parents
+    candidate = parents[4] / "userInfo.json" if len(parents) > 4 else None
+    if candidate is None or not candidate.is_file():
+        raise LogFormatError(f"{trial_path}: no --user given and no userInfo.json found at {candidate}")
+    return candidate
+
+
+def run(args: argparse.Namespace) -> int:
+    path = Path(args.trial)
+    if args.output and Path(args.output).exists() and not args.force:
+        raise OutputExistsError(f"{args.output}: exists; pass --force to overwrite")
+    trial = read_trial(path)
+    subject = read_subject(_user_path(args, path))
+    interface = args.interface or _DEFAULT_INTERFACE.get(trial.modality)
+    if interface is None:
+        raise LogFormatError(f"{path}: modality {trial.modality} has no prosthetic interface to replay")
+    ref = replay(trial, subject, interface)
+    a = agreement(ref, trial, max_lag=args.max_lag)
+    print(f"{path}: {trial.modality} trial ({trial.target}, {trial.n} samples), interface {interface}, "
+          f"subject {subject.name} (l_u {subject.l_u:.4f} m, l_l {subject.l_l:.4f} m)")
+    print(f"  enabled samples replayed: {a.n}")
+    print(f"  sample-aligned: RMS {a.rms_deg:.3f} deg, max {a.max_deg:.3f} deg")
+    print(f"  best lag {a.lag} samples ({a.lag * 1000 / 90:.0f} ms): RMS {a.rms_lag_deg:.3f} deg, "
+          f"max {a.max_lag_deg:.3f} deg")
+    if args.output:
+        on = np.isfinite(ref)
+        rows = "".join(f"{t!r},{q!r},{'' if not e else repr(r)},{e}\n"
+                       for t, q, r, e in zip(trial.t.tolist(), trial.elbow_angle.tolist(), ref.tolist(),
+                                             on.tolist(), strict=True))
+        out = write_atomic(args.output, "t,qE,ref,enabled\n" + rows, force=args.force)
+        print(f"wrote {out}")
+    return 0

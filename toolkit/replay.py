@@ -1,0 +1,205 @@
+"""Replay a recorded VRProEP trial through the toolkit's online interfaces, and measure how well
+the replayed elbow reference agrees with the logged elbow.
+
+Inputs are rebuilt as the platform fed its interfaces (data README, checked on the S1 logs):
+``q_s = gUA + pi/2``, ``qd_s = -aDotUA`` (the platform's shoulder input ``aDotUA`` is about
+``-d(gUA)/dt``), measured elbow ``q_e = -qE``, sEMG ``emgA``/``emgB``, ``l_l = forearm + hand/2``,
+``dt = 1/90 s``. The logged ``enable`` lags the interface by one step, so the interface is on at
+sample ``k`` when ``enable[k + 1]`` is (the last sample keeps the last flag). The platform's
+reference carries over between trials and is not logged: at each switch-on the replay starts it
+from the logged ``qE`` (clamped to the elbow range, which the hinge overshoots by < 0.2 deg).
+A trial that starts enabled: TS cannot replay that first stretch (its line was frozen before the
+log; NaN there); JS and EP start from ``qE[0]``, EP with its filters in steady state on the first
+sEMG sample. EP reproduces the platform's rounding (``EMGProportional(quantize=True)``).
+
+The logged ``qE`` is a simulated hinge that follows the reference about 7 samples (75-80 ms)
+later; :func:`agreement` therefore reports both the sample-aligned error and the error at the
+best lag ``L`` in ``0..max_lag`` (replayed ``ref[k]`` against ``qE[k + L]``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from toolkit.errors import LogFormatError, SynergyInputError
+from toolkit.interfaces import INTERFACES, EMGProportional, JointSpaceSynergy, Measurement, TaskSpaceSynergy
+from toolkit.io.vrproep import read_subject, read_trial
+from toolkit.prosthesis import VRPROEP_ELBOW, Prosthesis
+from toolkit.subject import Subject
+from toolkit.trial import Trial
+
+DT = 1.0 / 90.0
+"""The platform's physics step, s."""
+HALF_PI = 0.5 * math.pi
+
+
+def _make_interface(interface, subject: Subject, prosthesis: Prosthesis):
+    if isinstance(interface, str):
+        if interface not in INTERFACES:
+            raise SynergyInputError(f"interface: {interface!r} is not one of {', '.join(INTERFACES)}")
+        if interface == "ep":
+            return EMGProportional(subject, prosthesis, DT, quantize=True)
+        return INTERFACES[interface](subject, prosthesis, DT)
+    if isinstance(interface, (TaskSpaceSynergy, JointSpaceSynergy, EMGProportional)):
+        return interface
+    raise SynergyInputError(f"interface: expected one of {', '.join(INTERFACES)} or an interface object, "
+                            f"got {interface!r}")
+
+
+def _interface_state(trial: Trial) -> np.ndarray:
+    """The interface's own on/off state per sample: ``enable`` advanced by one step."""
+    en = np.asarray(trial.enable, dtype=bool)
+    state = np.empty_like(en)
+    state[:-1] = en[1:]
+    state[-1] = en[-1]
+    return state
+
+
+def replay(trial: Trial | str | Path, subject: Subject | str | Path, interface="ts",
+           prosthesis: Prosthesis = VRPROEP_ELBOW) -> np.ndarray:
+    """Elbow reference per sample (rad, the log's convention: same sign as ``qE``, negative =
+    flexion) that ``interface`` (``"ts"``, ``"js"``, ``"ep"`` or an interface object) produces
+    from the trial's logged inputs; NaN where the interface was off or cannot be replayed.
+
+    ``trial`` may be a path (read with ``read_trial``, ``LogFormatError`` on a malformed log) and
+    ``subject`` a ``userInfo.json`` path. Needs a prosthetic trial (``qE`` and ``enable``; EP
+    needs ``emgA``/``emgB``), else ``LogFormatError`` naming the file. An interface object is
+    ``reset`` at the start of the trial; its own prosthesis limits apply.
+    """
+    if not isinstance(trial, Trial):
+        trial = read_trial(trial)
+    if not isinstance(subject, Subject):
+        subject = read_subject(subject)
+    where = str(trial.source) if trial.source is not None else f"trial {trial.modality}/{trial.target}"
+    iface = _make_interface(interface, subject, prosthesis)
+    if trial.elbow_angle is None or trial.enable is None:
+        raise LogFormatError(f"{where}: modality {trial.modality} has no qE/enable columns; replay needs a "
+                             "prosthetic trial (EP, TS or JS)")
+    is_ep = isinstance(iface, EMGProportional)
+    if is_ep and trial.emg is None:
+        raise LogFormatError(f"{where}: no emgA/emgB columns; the EP interface needs an EMG trial")
+    n = trial.n
+    if n == 0:
+        raise LogFormatError(f"{where}: no samples")
+    if "upper_arm" not in trial.trackers:
+        raise LogFormatError(f"{where}: no upper-arm tracker (UA columns); the interfaces need the shoulder input")
+    qE = np.asarray(trial.elbow_angle, dtype=float)
+    ua = trial.upper_arm
+    inputs = (qE, ua.angles[:, 2], ua.angular_velocity[:, 0])
+    if is_ep:
+        inputs += (trial.emg[:, 0], trial.emg[:, 1])
+    for arr in inputs:
+        if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+            raise LogFormatError(f"{where}: replay inputs (qE, gUA, aDotUA, emg) must be finite, one per sample")
+
+    state = _interface_state(trial)
+    desired = state.copy()
+    is_ts = isinstance(iface, TaskSpaceSynergy)
+    if state[0] and is_ts:
+        off = np.flatnonzero(~state)
+        desired[: off[0] if off.size else n] = False  # first stretch: line frozen before the log
+    press = np.empty(n, dtype=bool)
+    press[0] = False
+    press[1:] = desired[1:] != desired[:-1]
+    if np.any(press[1:] & press[:-1]):
+        k = int(np.flatnonzero(press[1:] & press[:-1])[0]) + 1
+        raise LogFormatError(f"{where}: the interface toggles on two consecutive samples ({k - 1}, {k}); "
+                             "a button cannot do that")
+
+    lo, hi = iface.prosthesis.elbow_min, iface.prosthesis.elbow_max
+    q_e = (-qE).tolist()
+    start = [min(max(v, lo), hi) for v in q_e]
+    q_s = (ua.angles[:, 2] + HALF_PI).tolist()
+    qd_s = (-ua.angular_velocity[:, 0]).tolist()
+    if is_ep:
+        emg_a, emg_b = trial.emg[:, 0].tolist(), trial.emg[:, 1].tolist()
+        iface.reset(start[0], enabled=bool(desired[0]), v0=emg_b[0] - emg_a[0] if desired[0] else None)
+    else:
+        emg_a = emg_b = [0.0] * n
+        iface.reset(start[0], enabled=bool(desired[0]))
+
+    out = np.full(n, np.nan)
+    m = Measurement()
+    press_l, desired_l = press.tolist(), desired.tolist()
+    step = iface.step
+    for k in range(n):
+        on = desired_l[k]
+        if press_l[k] and on:
+            iface.set_reference(start[k])
+        m.button = press_l[k]
+        m.q_s = q_s[k]
+        m.qd_s = qd_s[k]
+        m.q_e = q_e[k]
+        m.emg_a = emg_a[k]
+        m.emg_b = emg_b[k]
+        r = step(m)
+        if on:
+            out[k] = -r
+    return out
+
+
+@dataclass(frozen=True)
+class Agreement:
+    """Replayed reference vs logged ``qE`` over enabled (replayed) samples, degrees.
+
+    ``rms_deg``/``max_deg`` sample-aligned over ``n`` samples; ``rms_lag_deg``/``max_lag_deg`` at
+    the best ``lag`` (samples, ``ref[k]`` against ``qE[k + lag]``) over ``n_lag`` samples.
+    """
+
+    n: int
+    rms_deg: float
+    max_deg: float
+    lag: int
+    n_lag: int
+    rms_lag_deg: float
+    max_lag_deg: float
+
+    def __str__(self) -> str:
+        return (f"aligned: RMS {self.rms_deg:.3f} deg, max {self.max_deg:.3f} deg (n={self.n}); "
+                f"best lag {self.lag} samples ({self.lag * DT * 1000:.0f} ms): RMS {self.rms_lag_deg:.3f} deg, "
+                f"max {self.max_lag_deg:.3f} deg (n={self.n_lag})")
+
+
+def _errors_at(replayed: np.ndarray, qE: np.ndarray, lag: int) -> np.ndarray:
+    n = replayed.shape[0]
+    a = replayed[: n - lag]
+    b = qE[lag:]
+    ok = np.isfinite(a)
+    return a[ok] - b[ok]
+
+
+def agreement(replayed: np.ndarray | Sequence[np.ndarray], trial: Trial | Sequence[Trial],
+              max_lag: int = 15) -> Agreement:
+    """Agreement (:class:`Agreement`) of replayed references with the logged ``qE``; pass lists
+    to pool several trials (one common lag for the pool)."""
+    if isinstance(trial, Trial):
+        trial, replayed = [trial], [replayed]
+    if len(trial) != len(replayed) or not trial:
+        raise SynergyInputError(f"agreement: {len(replayed)} replayed arrays for {len(trial)} trials")
+    if isinstance(max_lag, bool) or not isinstance(max_lag, (int, np.integer)) or max_lag < 0:
+        raise SynergyInputError(f"max_lag: expected an integer >= 0, got {max_lag!r}")
+    pairs = []
+    for r, t in zip(replayed, trial, strict=True):
+        r = np.asarray(r, dtype=float)
+        if t.elbow_angle is None or r.shape != (t.n,):
+            raise SynergyInputError(f"agreement: replayed shape {r.shape} does not match trial with "
+                                    f"{t.n} samples and qE {'absent' if t.elbow_angle is None else 'present'}")
+        pairs.append((r, np.asarray(t.elbow_angle, dtype=float)))
+    stats = []
+    for lag in range(int(max_lag) + 1):
+        e = np.concatenate([_errors_at(r, q, lag) for r, q in pairs])
+        if e.size == 0:
+            stats.append((math.inf, math.nan, 0))
+            continue
+        stats.append((math.degrees(math.sqrt(float(np.mean(e * e)))), math.degrees(float(np.max(np.abs(e)))),
+                      int(e.size)))
+    if stats[0][2] == 0:
+        raise SynergyInputError("agreement: no enabled (replayed) samples to compare")
+    best = min(range(len(stats)), key=lambda k: stats[k][0])
+    return Agreement(n=stats[0][2], rms_deg=stats[0][0], max_deg=stats[0][1], lag=best, n_lag=stats[best][2],
+                     rms_lag_deg=stats[best][0], max_lag_deg=stats[best][1])
