@@ -20,12 +20,13 @@ from toolkit.model import ArmModel
 from toolkit.prosthesis import PAPER_ELBOW, VRPROEP_ELBOW, Prosthesis
 from toolkit.replay import Agreement, agreement, replay
 from toolkit.subject import DEFAULT_SUBJECT, Subject
+from toolkit.synergy.general import GeneralSynergy
 from toolkit.trial import Tracker, Trial
 from toolkit.urdf import build_urdf, validate_urdf, write_urdf
 
 __all__ = [
     "Agreement", "EMGProportional", "ElbowInterface", "JointSpaceSynergy", "Measurement", "TaskSpaceSynergy",
-    "agreement", "direction_frame", "planar_angles", "replay",
+    "GeneralSynergy", "agreement", "direction_frame", "planar_angles", "replay",
     "ArmModel", "DEFAULT_SUBJECT", "FrameError", "LogFormatError", "ModelError", "OutputExistsError",
     "PAPER_ELBOW", "PlannerError", "Prosthesis", "ProsthesisError", "Subject", "SubjectError",
     "SynergyError", "SynergyInputError", "Tracker", "Trial", "VRPROEP_ELBOW", "build_urdf",

@@ -10,11 +10,15 @@ import sys
 from toolkit.errors import SynergyError
 
 # Subcommand modules under toolkit.cli, in the order ``synergy --help`` lists them.
-SUBCOMMANDS = ["urdf", "demo", "analyze", "replay"]
+SUBCOMMANDS = ["urdf", "demo", "analyze", "replay", "codegen"]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="synergy", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="synergy",
+        description="Task-space synergies for upper-limb prostheses: subject models, replay of recorded "
+        "VRProEP logs, analysis, simulation, previews and C code generation.",
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in SUBCOMMANDS:
         importlib.import_module(f"toolkit.cli.{name}").add_parser(sub)

@@ -21,7 +21,8 @@ def add_subject_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--forearm", type=float, help="forearm length, m")
     g.add_argument("--hand", type=float, help="hand length, m (grasp point at half of it)")
     g.add_argument("--side", choices=("right", "left"), default=None, help="prosthetic side")
-    g.add_argument("--from-vrproep", "--user", dest="user", metavar="USERINFO", help="VRProEP userInfo.json")
+    g.add_argument("--from-vrproep", "--user", "--subject", dest="user", metavar="USERINFO",
+                   help="VRProEP userInfo.json")
     g.add_argument("--from-height", type=float, metavar="H", help="de Leva lengths from height H, m")
     g.add_argument("--sex", choices=("male", "female"), default=None, help="de Leva table (with --from-height)")
     g.add_argument("--name", default=None, help="subject name")

@@ -2,5 +2,6 @@
 
 - ``toolkit.synergy.planar``: the paper's closed form in the direction-of-motion frame {D}.
 - ``toolkit.synergy.general``: the same constraint on any Pinocchio model (frame Jacobians).
-- ``toolkit.synergy.symbolic``: the CasADi formulation, QP with limits, C code generation.
+- ``toolkit.synergy.symbolic``: the CasADi formulation (symbolic kinematics, QP with limits).
+- ``toolkit.synergy.codegen``: C source + header of the closed-form step (one prosthetic joint).
 """

@@ -1,0 +1,124 @@
+"""General synergy step speed (run by ``make bench``): one line per figure, target beside it."""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import subprocess
+import sysconfig
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from toolkit.model import ArmModel
+from toolkit.prosthesis import Prosthesis
+from toolkit.synergy.codegen import generate_c
+from toolkit.synergy.general import GeneralSynergy
+from toolkit.synergy.symbolic import SymbolicSynergy
+
+HUMAN_URDF = Path(sysconfig.get_paths()["purelib"]) / (
+    "cmeel.prefix/share/example-robot-data/robots/human_description/robots/human.urdf")
+
+
+def _best_us(fn, number: int, repeat: int = 5) -> float:
+    best = float("inf")
+    for _ in range(repeat):
+        start = time.perf_counter()
+        for _ in range(number):
+            fn()
+        best = min(best, (time.perf_counter() - start) / number)
+    return best * 1e6
+
+
+def _line(label: str, us: float, target_us: float | None = None) -> None:
+    if target_us is None:
+        print(f"{label}: {us:.2f} us (reported, no target)")
+    else:
+        print(f"{label}: {us:.2f} us (target <= {target_us:g} us) {'ok' if us <= target_us else 'MISSED'}")
+
+
+def _posture(arm):
+    q = arm.neutral()
+    q[3:7] = [0.1, 0.2, 0.5, 1.2]
+    return q, np.array([0.05, -0.02, 0.03, 0.1, 0.2, 0.8])
+
+
+@pytest.mark.parametrize("gain", [0.0, 20.0])
+def test_general_step_one_elbow(gain):
+    arm = ArmModel.from_subject()
+    syn = GeneralSynergy(arm, gain=gain)
+    q, qd_u = _posture(arm)
+    syn.engage(q)
+    loop = "closed" if gain else "open"
+    _line(f"general step, Pinocchio Jacobians, toolkit arm, elbow, {loop} loop", _best_us(
+        lambda: syn.step(q, qd_u), 20000), 10.0)
+
+
+def test_general_step_elbow_and_wrist_with_secondary():
+    arm = ArmModel.from_subject(prosthesis=Prosthesis(wrist=True))
+    syn = GeneralSynergy(arm, secondary="neutral")
+    q = arm.neutral()
+    q[3:8] = [0.1, 0.2, 0.5, 1.2, 0.3]
+    syn.engage(q)
+    qd_u = np.array([0.05, -0.02, 0.03, 0.1, 0.2, 0.8])
+    _line("general step, elbow + wrist, null-space secondary (neutral wrist)", _best_us(
+        lambda: syn.step(q, qd_u), 5000))
+
+
+def test_general_step_human_description():
+    arm = ArmModel.from_urdf(HUMAN_URDF, groups={
+        "trunk": ["middle_lumbar_Z", "middle_lumbar_X", "middle_thoracic_Z", "middle_thoracic_X", "middle_thoracic_Y"],
+        "shoulder": ["left_shoulder_Z", "left_shoulder_X", "left_shoulder_Y"], "prosthesis": ["left_elbow_Z"]},
+        frames={"shoulder": "left_clavicle", "elbow": "left_elbow_Z", "hand": "left_hand"})
+    syn = GeneralSynergy(arm, origin_frame="left_shoulder_Z")
+    q = np.zeros(arm.nq)
+    q[arm.idx_q(["left_shoulder_X", "left_elbow_Z"])] = [0.4, 1.2]
+    syn.engage(q)
+    qd_u = np.full(len(syn.user_joints), 0.1)
+    _line(f"general step, human_description left arm (nq={arm.nq}), elbow", _best_us(lambda: syn.step(q, qd_u), 10000))
+
+
+def test_casadi_steps():
+    arm = ArmModel.from_subject()
+    syn = GeneralSynergy(arm, gain=20.0)
+    sym = SymbolicSynergy(arm, gain=20.0)
+    q, qd_u = _posture(arm)
+    syn.engage(q)
+    d, p0 = syn.d, syn.p0
+    f = sym.step_function()
+    _line("CasADi closed-form step (SX Function, called from Python)", _best_us(lambda: f(q, qd_u, d, p0), 2000))
+    for solver in ("qrqp", "qpoases", "osqp"):
+        qp = sym.qp_function(solver)
+        _line(f"CasADi QP step ({solver}, one Function, called from Python)",
+              _best_us(lambda qp=qp: qp(q, qd_u, d, p0), 500))
+
+
+def test_generated_c_step(tmp_path):
+    cc = shutil.which("cc")
+    if cc is None:
+        pytest.skip("no C compiler 'cc' on PATH")
+    arm = ArmModel.from_subject()
+    source, _ = generate_c(arm, tmp_path, gain=20.0)
+    lib_path = tmp_path / "libstep.so"
+    subprocess.run([cc, "-O2", "-shared", "-fPIC", "-o", str(lib_path), str(source), "-lm"], check=True)
+    lib = ctypes.CDLL(str(lib_path))
+    ptr = ctypes.POINTER(ctypes.c_double)
+    lib.synergy_step_simple.argtypes = [ptr] * 8
+    lib.synergy_step_batch.argtypes = [ctypes.c_int] + [ptr] * 8
+    syn = GeneralSynergy(arm, gain=20.0)
+    q, qd_u = _posture(arm)
+    syn.engage(q)
+    n = 100_000
+    rng = np.random.default_rng(0)
+    Q = np.tile(q, (n, 1)) + rng.normal(0, 0.01, (n, arm.nq))
+    Q[:, 6] = np.clip(Q[:, 6], arm.lower[6], arm.upper[6])
+    ins = [Q, np.tile(qd_u, (n, 1)), np.tile(syn.d, (n, 1)), np.tile(syn.p0, (n, 1))]
+    outs = [np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n)]
+    p = [a.ctypes.data_as(ptr) for a in ins + outs]
+    _line(f"generated C step, amortised over a batch of {n} (cc -O2)",
+          _best_us(lambda: lib.synergy_step_batch(n, *p), 3) / n, 1.0)
+    one = [a[:1].ctypes.data_as(ptr) for a in ins + outs]
+    _line("generated C step, one ctypes call from Python (call overhead included)",
+          _best_us(lambda: lib.synergy_step_simple(*one), 20000))

@@ -1,0 +1,142 @@
+"""Generated C step: compiled with the system C compiler, loaded with ctypes, checked against the
+Python step; and the ``synergy codegen`` command."""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from toolkit.cli import main
+from toolkit.errors import ModelError, OutputExistsError, SynergyInputError
+from toolkit.model import ArmModel
+from toolkit.prosthesis import Prosthesis
+from toolkit.subject import Subject
+from toolkit.synergy.codegen import generate_c
+from toolkit.synergy.general import GeneralSynergy
+from toolkit.synergy.symbolic import ACTIVE_CODES
+
+GAIN = 25.0
+
+
+def compile_shared(source, out):
+    cc = shutil.which("cc")
+    if cc is None:
+        if os.environ.get("CI"):
+            pytest.fail("no C compiler 'cc' on PATH, and CI must compile the generated step")
+        pytest.skip("no C compiler 'cc' on PATH")
+    subprocess.run([cc, "-O2", "-shared", "-fPIC", "-Wall", "-Werror", "-o", str(out), str(source), "-lm"],
+                   check=True, capture_output=True, text=True)
+    return out
+
+
+class CStep:
+    """ctypes binding of ``<name>_simple`` / ``<name>_batch``."""
+
+    def __init__(self, lib_path, name="synergy_step"):
+        self.lib = ctypes.CDLL(str(lib_path))
+        ptr = ctypes.POINTER(ctypes.c_double)
+        self.simple = getattr(self.lib, f"{name}_simple")
+        self.simple.argtypes = [ptr] * 8
+        self.simple.restype = ctypes.c_int
+        self.batch = getattr(self.lib, f"{name}_batch")
+        self.batch.argtypes = [ctypes.c_int] + [ptr] * 8
+        self.batch.restype = ctypes.c_int
+
+    @staticmethod
+    def _p(a):
+        return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+    def __call__(self, q, qd_u, d, p0):
+        outs = [np.zeros(1), np.zeros(3), np.zeros(3), np.zeros(1)]
+        args = [np.ascontiguousarray(x, dtype=float) for x in (q, qd_u, d, p0)]
+        assert self.simple(*[self._p(a) for a in args + outs]) == 0
+        return outs
+
+    def many(self, q, qd_u, d, p0):
+        n = q.shape[0]
+        outs = [np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n)]
+        args = [np.ascontiguousarray(x, dtype=float) for x in (q, qd_u, d, p0)]
+        assert self.batch(n, *[self._p(a) for a in args + outs]) == 0
+        return outs
+
+
+@pytest.fixture(scope="module")
+def c_step(tmp_path_factory):
+    out = tmp_path_factory.mktemp("codegen")
+    arm = ArmModel.from_subject()
+    source, header = generate_c(arm, out, gain=GAIN)
+    assert header.read_text().count("synergy_step_simple") == 1
+    return arm, CStep(compile_shared(source, out / "libsynergy_step.so"))
+
+
+def _cases(arm, syn, rng, n):
+    for _ in range(n):
+        q0 = arm.random_q(rng)
+        q0[6] = rng.choice([arm.lower[6], arm.upper[6], rng.uniform(0.2, 2.3)])
+        syn.engage(q0)
+        q = q0.copy()
+        q[:6] = np.clip(q0[:6] + rng.normal(0, 0.03, 6), arm.lower[:6], arm.upper[:6])
+        yield q, rng.normal(0, 1.5, 6)
+
+
+def test_compiled_c_step_matches_python_step_to_1e_9(c_step):
+    arm, f = c_step
+    syn = GeneralSynergy(arm, gain=GAIN)
+    rng = np.random.default_rng(12)
+    kinds = set()
+    for q, qd_u in _cases(arm, syn, rng, 150):
+        ref = syn.step(q, qd_u)
+        qd_p, v_perp, e_perp, active = f(q, qd_u, syn.d, syn.p0)
+        np.testing.assert_allclose(qd_p, ref.qd_p, atol=1e-9)
+        np.testing.assert_allclose(v_perp, ref.v_perp, atol=1e-9)
+        np.testing.assert_allclose(e_perp, ref.e_perp, atol=1e-9)
+        kind = ACTIVE_CODES[int(active[0])]
+        assert ref.active == (() if kind is None else (("elbow_flexion", kind),))
+        kinds.add(kind)
+    assert len(kinds) >= 4
+
+
+def test_compiled_batch_equals_single_steps(c_step):
+    arm, f = c_step
+    syn = GeneralSynergy(arm, gain=GAIN)
+    rng = np.random.default_rng(13)
+    rows = [(q, qd_u, syn.d.copy(), syn.p0.copy()) for q, qd_u in _cases(arm, syn, rng, 20)]
+    batched = f.many(*(np.array([r[k] for r in rows]) for k in range(4)))
+    for i, r in enumerate(rows):
+        single = f(*r)
+        for a, b in zip(single, batched, strict=True):
+            np.testing.assert_array_equal(a.ravel(), np.atleast_1d(b[i]).ravel())
+
+
+def test_codegen_refuses_existing_files_and_bad_requests(tmp_path):
+    arm = ArmModel.from_subject()
+    generate_c(arm, tmp_path)
+    with pytest.raises(OutputExistsError, match="synergy_step.c"):
+        generate_c(arm, tmp_path)
+    generate_c(arm, tmp_path, force=True)
+    with pytest.raises(SynergyInputError, match="C identifier"):
+        generate_c(arm, tmp_path, name="2step")
+    with pytest.raises(ModelError, match="exactly one prosthetic joint"):
+        generate_c(ArmModel.from_subject(prosthesis=Prosthesis(wrist=True)), tmp_path / "w")
+
+
+def test_cli_codegen_default_subject_user_file_and_force(tmp_path, capsys):
+    out = tmp_path / "c"
+    assert main(["codegen", "-o", str(out)]) == 0
+    assert "default" in (out / "synergy_step.h").read_text()
+    assert main(["codegen", "-o", str(out)]) == 2
+    assert "exists" in capsys.readouterr().err
+    user = Subject(1.68, 0.30, 0.26, 0.18, side="left", name="p07")
+    info = tmp_path / "userInfo.json"
+    info.write_text(json.dumps(user.to_vrproep()))
+    assert main(["codegen", "--user", str(info), "--gain", "20", "--force", "-o", str(out)]) == 0
+    header = (out / "synergy_step.h").read_text()
+    assert f"l_u {user.l_u:.4f} m, l_l {user.l_l:.4f} m, side left" in header
+    assert "gain 20 1/s" in header
+    assert main(["codegen", "--rate", "0", "-o", str(tmp_path / "x")]) == 2

@@ -1,0 +1,40 @@
+"""``synergy codegen``: write the C source and header of a subject's synergy step (one prosthetic
+elbow, limits compiled in, no solver library needed)."""
+
+from __future__ import annotations
+
+import argparse
+
+from toolkit.cli.urdf import PROSTHESES, add_subject_arguments, subject_from_args
+from toolkit.errors import SynergyInputError
+from toolkit.model import ArmModel
+from toolkit.synergy.codegen import generate_c
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("codegen", help="write the synergy step as C source + header", description=__doc__)
+    add_subject_arguments(p)
+    p.add_argument("--prosthesis", choices=sorted(PROSTHESES), default="paper",
+                   help="paper: elbow 5..140 deg, 3 rad/s (default); vrproep: 0..145 deg")
+    p.add_argument("--gain", type=float, default=0.0,
+                   help="closed-loop gain on the perpendicular hand error, 1/s (default 0: open loop, the paper's)")
+    p.add_argument("--damping", type=float, default=1e-6, help="damping of the least squares, m^2 (default 1e-6)")
+    p.add_argument("--rate", type=float, default=90.0, help="control rate, Hz (default 90, the VR platform's)")
+    p.add_argument("--function", dest="function_name", default="synergy_step", help="C function and file name")
+    p.add_argument("-o", "--output", required=True, help="output folder")
+    p.add_argument("--force", action="store_true", help="overwrite existing files")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    subject = subject_from_args(args)
+    if not args.rate > 0:
+        raise SynergyInputError(f"--rate: {args.rate!r} Hz is not accepted; expected a positive number")
+    model = ArmModel.from_subject(subject, PROSTHESES[args.prosthesis])
+    paths = generate_c(model, args.output, name=args.function_name, gain=args.gain, damping=args.damping,
+                       dt=1.0 / args.rate, force=args.force)
+    for path in paths:
+        print(f"wrote {path}")
+    print(f"subject {subject.name}: l_u {subject.l_u:.4f} m, l_l {subject.l_l:.4f} m, {subject.side} side; "
+          f"compile with: cc -O2 -c {paths[0].name} (C99, needs -lm)")
+    return 0

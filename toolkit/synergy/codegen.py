@@ -1,0 +1,125 @@
+"""C code of the synergy step for a prosthesis controller (CasADi ``Function.generate``).
+
+The generated step is :meth:`toolkit.synergy.symbolic.SymbolicSynergy.step_function`: symbolic
+kinematics of the subject's arm from {R} to the hand, and the exact bounded least squares for
+ONE prosthetic joint in closed form (the clip of the unconstrained minimiser is exact for a 1-D
+convex quadratic), so the C needs no QP solver library, only ``<math.h>``. Limits, damping,
+control period and feedback gain are compiled in as constants.
+
+Besides CasADi's own entry point (``<name>(arg, res, iw, w, mem)``), the source ends with a plain
+API that owns its work arrays:
+
+    int <name>_simple(const double q[NQ], const double qd_u[NU], const double d[3],
+                      const double p0[3], double qd_p[1], double v_perp[3], double e_perp[3],
+                      double *active);
+    int <name>_batch(int n, ...same arrays, each with n consecutive rows...);
+"""
+
+from __future__ import annotations
+
+import re
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+from toolkit.errors import OutputExistsError, SynergyInputError
+from toolkit.io.atomic import write_atomic
+from toolkit.model import ArmModel
+from toolkit.synergy.symbolic import ACTIVE_CODES, SymbolicSynergy
+
+_C_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,62}$")
+
+
+def _wrapper(f: ca.Function, name: str) -> tuple[str, str]:
+    """Plain-C convenience functions (source, declarations) around CasADi's entry point."""
+    sizes = {k: max(1, int(v)) for k, v in
+             (("ARG", f.sz_arg()), ("RES", f.sz_res()), ("IW", f.sz_iw()), ("W", f.sz_w()))}
+    nq, nu = f.size1_in(0), f.size1_in(1)
+    decl = f"""
+/* --- plain API (synergy-toolkit) ------------------------------------------------------------ */
+#define {name.upper()}_NQ {nq}
+#define {name.upper()}_NU {nu}
+/* One step. Returns 0 on success. active: {", ".join(f"{k} {v or 'none'}" for k, v in ACTIVE_CODES.items())}. */
+int {name}_simple(const double *q, const double *qd_u, const double *d, const double *p0,
+                  double *qd_p, double *v_perp, double *e_perp, double *active);
+/* n steps; row i of each array starts at i * (its length). Returns 0 on success. */
+int {name}_batch(int n, const double *q, const double *qd_u, const double *d, const double *p0,
+                 double *qd_p, double *v_perp, double *e_perp, double *active);
+"""
+    src = f"""
+/* --- plain API (synergy-toolkit) ------------------------------------------------------------ */
+int {name}_simple(const double *q, const double *qd_u, const double *d, const double *p0,
+                  double *qd_p, double *v_perp, double *e_perp, double *active) {{
+  const casadi_real *arg[{sizes['ARG']}];
+  casadi_real *res[{sizes['RES']}];
+  casadi_int iw[{sizes['IW']}];
+  casadi_real w[{sizes['W']}];
+  arg[0] = q; arg[1] = qd_u; arg[2] = d; arg[3] = p0;
+  res[0] = qd_p; res[1] = v_perp; res[2] = e_perp; res[3] = active;
+  return {name}(arg, res, iw, w, 0);
+}}
+
+int {name}_batch(int n, const double *q, const double *qd_u, const double *d, const double *p0,
+                 double *qd_p, double *v_perp, double *e_perp, double *active) {{
+  int i, flag;
+  for (i = 0; i < n; ++i) {{
+    flag = {name}_simple(q + i * {nq}, qd_u + i * {nu}, d + 3 * i, p0 + 3 * i,
+                         qd_p + i, v_perp + 3 * i, e_perp + 3 * i, active + i);
+    if (flag) return flag;
+  }}
+  return 0;
+}}
+"""
+    return src, decl
+
+
+def generate_c(arm_model: ArmModel, out_dir: str | Path, name: str = "synergy_step", gain: float = 0.0,
+               damping: float = 1e-6, dt: float = 1.0 / 90.0, force: bool = False) -> list[Path]:
+    """Write ``<name>.c`` and ``<name>.h`` into ``out_dir`` and return their paths.
+
+    Inputs of the C step: ``q`` (nq, rad, the model's joint order), ``qd_u`` (rad/s, user joints:
+    trunk + shoulder groups), ``d`` (unit reach direction in {R}), ``p0`` (hand at switch-on in
+    {R}, m); outputs ``qd_p`` (rad/s), ``v_perp`` and ``e_perp`` ({R}, m/s and m), ``active``.
+    Existing files need ``force`` (checked before anything is written).
+    """
+    if not isinstance(name, str) or not _C_NAME.match(name):
+        raise SynergyInputError(f"name: {name!r} is not a C identifier (letters, digits, _; not starting with a digit)")
+    out_dir = Path(out_dir)
+    targets = [out_dir / f"{name}.c", out_dir / f"{name}.h"]
+    if not force:
+        for path in targets:
+            if path.exists():
+                raise OutputExistsError(f"{path}: exists; pass --force to overwrite")
+    syn = SymbolicSynergy(arm_model, damping=damping, dt=dt, gain=gain)
+    f = syn.step_function(name)
+    with tempfile.TemporaryDirectory() as tmp:
+        cg = ca.CodeGenerator(f"{name}.c", {"with_header": True, "casadi_real": "double"})
+        cg.add(f)
+        cg.generate(tmp + "/")
+        source = (Path(tmp) / f"{name}.c").read_text()
+        header = (Path(tmp) / f"{name}.h").read_text()
+    src_extra, decl = _wrapper(f, name)
+    s = arm_model.subject
+    who = (f"subject {s.name}: height {s.height:.4f} m, l_u {s.l_u:.4f} m, l_l {s.l_l:.4f} m, side {s.side}"
+           if s is not None else f"model {arm_model.model.name}")
+    names = arm_model.joint_names
+    codes = ", ".join(f"{k} {v or 'none'}" for k, v in ACTIVE_CODES.items())
+    about = (f"/* Task-space synergy step generated by synergy-toolkit (toolkit.synergy.codegen).\n"
+             f" * {who}\n"
+             f" * q order: {', '.join(names)}\n"
+             f" * user joints (qd_u): {', '.join(syn.user_joints)}; prosthetic joint: {syn.prosthetic_joints[0]}\n"
+             f" * constants: gain {syn.gain:g} 1/s, damping {syn.damping:g} m^2, dt {syn.dt:.9g} s, limits "
+             f"[{arm_model.lower[syn.p_idx[0]]:.9g}, {arm_model.upper[syn.p_idx[0]]:.9g}] rad, "
+             f"{arm_model.velocity_limit[syn.p_idx[0]]:.9g} rad/s\n"
+             f" * inputs: q[{arm_model.nq}] rad (q order above); qd_u[{len(syn.user_joints)}] rad/s; d[3] unit reach\n"
+             f" *   direction in {{R}} (trunk-fixed shoulder frame, x fwd, y up); p0[3] hand at switch-on in {{R}}, m\n"
+             f" * outputs: qd_p[1] rad/s; v_perp[3] predicted perpendicular hand velocity in {{R}}, m/s;\n"
+             f" *   e_perp[3] perpendicular hand error in {{R}}, m; active: {codes}\n"
+             f" * qd_p = clip(a.b / (a.a + damping), lo, hi), a = P J_p, b = -P J_u qd_u - gain e_perp: the exact\n"
+             f" *   bounded least squares for one joint (a 1-D convex quadratic is minimised by the clip).\n */\n")
+    guard = f"{name.upper()}_PLAIN_API_H"
+    header = about + header + f"\n#ifndef {guard}\n#define {guard}\n#ifdef __cplusplus\nextern \"C\" {{\n#endif\n" \
+        + decl + f"#ifdef __cplusplus\n}}\n#endif\n#endif /* {guard} */\n"
+    source = about + source + src_extra
+    return [write_atomic(targets[0], source, force=force), write_atomic(targets[1], header, force=force)]
