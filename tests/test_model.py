@@ -134,3 +134,11 @@ def test_example_robot_data_human_loads_with_explicit_groups():
     np.testing.assert_allclose(j[:, m.idx_q("trunk")], 0.0, atol=1e-12)
     fd = _fd_jacobian(m, q, lambda x: m.position_in_reference(x, "hand"))
     np.testing.assert_allclose(j[:3], fd, atol=1e-8)
+
+
+def test_supporting_joints_are_the_chain_to_the_frame():
+    names = [MODEL.joint_names[i] for i in MODEL.supporting_joints("hand")]
+    assert names == MODEL.joint_names  # the hand sits on the wrist rotator, the last joint
+    assert [MODEL.joint_names[i] for i in MODEL.supporting_joints("shoulder")] == MODEL.groups["trunk"]
+    elbow_only = ArmModel.from_subject(DEFAULT_SUBJECT)
+    assert [elbow_only.joint_names[i] for i in elbow_only.supporting_joints("hand")] == elbow_only.joint_names

@@ -147,6 +147,11 @@ class ArmModel:
                                  f"(joints: {', '.join(self.joint_names)})")
         return np.array(sorted(self._joint_q[n] for n in names), dtype=int)
 
+    def supporting_joints(self, frame: str) -> np.ndarray:
+        """Indices in v of the joints that move ``frame`` (name or role), root first."""
+        joint = self.model.frames[self.frame_id(frame)].parentJoint
+        return np.array([self.model.joints[j].idx_v for j in self.model.supports[joint][1:]], dtype=int)
+
     def neutral(self) -> np.ndarray:
         """Zero for every joint whose range contains zero, else its limit nearest zero (the
         paper's elbow, 5..140 deg, starts at 5 deg)."""

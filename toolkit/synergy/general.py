@@ -198,16 +198,14 @@ class GeneralSynergy:
             first_shoulder = arm_model.idx_q(arm_model.groups["shoulder"])[0]
             origin_frame = names[first_shoulder]  # Pinocchio names each joint's frame after it
         self._oid = arm_model.frame_id(origin_frame)
-        h_joint = model.frames[self._hid].parentJoint
-        r_joint = model.frames[self._rid].parentJoint
-        support = set(model.supports[h_joint])
-        if r_joint not in support:
+        hand_support = arm_model.supporting_joints(hand_frame)
+        r_support = set(arm_model.supporting_joints("shoulder").tolist())
+        if not r_support <= set(hand_support.tolist()):
             raise ModelError(f"frame {arm_model.frame_names['shoulder']!r} ({{R}}) is not on the kinematic chain "
                              f"of hand frame {hand_frame!r}")
         # Joints supporting {R} move {R} and the hand rigidly together: their columns relative to
         # {R} are zero. Every other joint leaves {R} still, so its column is R^T times the
         # world-aligned hand column. Columns of joints off the hand's chain are zero as well.
-        r_support = {model.joints[j].idx_v for j in model.supports[r_joint]}
         self._u_live = np.array([k for k, i in enumerate(self.u_idx) if i not in r_support], dtype=int)
 
         self.damping = self._positive("damping", damping, allow_zero=True)
