@@ -1,0 +1,51 @@
+"""Far reach of the default subject: able-bodied, the three simulated prosthesis users, and the
+optimal task-space-synergy reach; prints hand error and trunk (C7) travel of each.
+
+Run: .venv/bin/python examples/simulate_far_reach.py
+"""
+
+import numpy as np
+
+from planners.optimal import optimal_reach, resimulate
+from planners.reach import HUMAN_ELBOW, Kinematics, able_bodied_reach
+from planners.targets import target_position
+from planners.users import ep_reach, js_reach, ts_reach
+from toolkit import interfaces
+from toolkit.model import ArmModel
+from toolkit.prosthesis import PAPER_ELBOW
+from toolkit.subject import DEFAULT_SUBJECT
+
+subject = DEFAULT_SUBJECT
+target = target_position(subject, "far")
+kin_ab = Kinematics(ArmModel.from_subject(subject, HUMAN_ELBOW))
+kin = Kinematics(ArmModel.from_subject(subject, PAPER_ELBOW))
+rng = np.random.default_rng(0)
+
+
+def report(name, k, motion):
+    p = k.positions(motion.q, ("hand", "c7"))
+    err = np.linalg.norm(p["hand"][-1] - target)
+    c7 = np.linalg.norm(p["c7"][-1] - p["c7"][0])
+    print(f"{name:<12} {motion.t[-1]:5.2f} s   hand error {err * 1e3:5.1f} mm   C7 travel {c7 * 1e3:6.1f} mm")
+
+
+print(
+    f"subject {subject.name}: h = {subject.height} m, target Far at {np.round(target, 3)} m (standing frame)"
+)
+shoulder = kin.arm.frame_position(kin.arm.neutral(), "shoulder")
+print(f"arm reach {kin.reach:.3f} m; target {np.linalg.norm(target - shoulder):.3f} m from the shoulder")
+report("AB", kin_ab, able_bodied_reach(kin_ab, target, "far", rng))
+heuristic = ts_reach(kin, interfaces.TaskSpaceSynergy(subject, PAPER_ELBOW, 1 / 90), target, "far", rng)
+report("TS user", kin, heuristic)
+report(
+    "JS user",
+    kin,
+    js_reach(kin, interfaces.JointSpaceSynergy(subject, PAPER_ELBOW, 1 / 90), target, "far", rng),
+)
+report(
+    "EP user",
+    kin,
+    ep_reach(kin, interfaces.EMGProportional(subject, PAPER_ELBOW, 1 / 90), target, "far", rng),
+)
+opt = optimal_reach(kin.arm, target, init=heuristic)
+report("TS optimal", kin, resimulate(kin, opt, subject, PAPER_ELBOW))

@@ -1,0 +1,34 @@
+"""Planners: the paper's targets, able-bodied and simulated prosthesis-user reaches, an optimal
+reach, and a simulated experiment producing trials in the VRProEP log layout.
+
+Modules: :mod:`planners.targets` (table of method.md section 5), :mod:`planners.reach`
+(minimum-jerk AB reach by differential IK, the shared ``Kinematics`` and ``Motion``),
+:mod:`planners.users` (TS/JS/EP users driving :mod:`toolkit.interfaces`),
+:mod:`planners.experiment` (protocol, standing -> log frame, ``Trial`` output) and
+:mod:`planners.optimal` (CasADi/ipopt best case under the task-space synergy).
+"""
+
+from planners.experiment import motion_to_trial, run_experiment, sample_subjects, to_log
+from planners.optimal import optimal_reach, resimulate
+from planners.reach import Kinematics, Motion, able_bodied_reach, start_posture
+from planners.targets import arm_length, target_position, targets
+from planners.users import ep_reach, js_reach, ts_reach
+
+__all__ = [
+    "Kinematics",
+    "Motion",
+    "able_bodied_reach",
+    "arm_length",
+    "ep_reach",
+    "js_reach",
+    "motion_to_trial",
+    "optimal_reach",
+    "resimulate",
+    "run_experiment",
+    "sample_subjects",
+    "start_posture",
+    "target_position",
+    "targets",
+    "to_log",
+    "ts_reach",
+]

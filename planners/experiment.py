@@ -1,0 +1,331 @@
+"""The simulated experiment: subjects x modalities x targets x iterations, as VRProEP-like trials.
+
+Results are :class:`toolkit.trial.Trial` objects in the **log world frame** of the recorded
+data, so one reader/metrics pipeline handles both. The VRProEP world is Unity's, which is
+*left-handed*: y up, the subject faces -x, and the subject's right is +z (in S1's logs the right
+acromion tracker is at larger z than C7, and the Close target, +0.12 m to the right in the table,
+at larger z than Far). The map from the standing frame (right-handed: x forward, y up, z right)
+is therefore the reflection of the forward axis, not a rotation::
+
+    p_log = (-x, y, z) + LOG_ORIGIN
+
+(a proper rotation about y, (x, y, z) -> (-x, y, -z), would put a right arm on the subject's
+left). ``LOG_ORIGIN`` is zero: the standing frame's origin (floor below the hip) sits at the log
+origin; metrics only use differences.
+
+Simulated columns, per sample (``dt = 1/90 s``, ``t`` from 0 at the start of the reach, which
+stands for the grasp at Start; the log runs 0.3 s past the release as on the platform):
+
+- ``hand``: model frame ``hand`` (grasp point); ``c7``, ``acromion`` trackers: model frames
+  ``c7``, ``acromion``; ``upper_arm`` tracker: 60 % of the way from the shoulder joint centre to
+  the elbow; ``forearm`` tracker (AB only): half-way from elbow to grasp point.
+- Tracker angles ``a, b, g`` (rad, unwrapped) are *not* Unity Euler angles (the trackers'
+  mounting is unknown); they are chosen so the platform's conventions hold: for each arm
+  segment with direction ``u`` (proximal to distal, standing frame) ``g = atan2(u_y, u_x) - pi/2``
+  (so that ``q_s = gUA + pi/2`` is the upper arm's elevation in the sagittal plane, -pi/2
+  hanging), ``a = atan2(u_z, -u_y)`` (elevation in the frontal plane, 0 hanging) and ``b`` the
+  segment's rotation about its own axis relative to the standing frame, unwrapped. Trunk
+  trackers (C7, acromion) carry the trunk joint angles ``(lateral bend, rotation, -flexion)``.
+- Tracker angular velocity (rad/s, tracker frame): the segment's angular velocity in its own
+  link frame ``omega = (wx, wy, wz)``, logged as ``(-wz, wx, wy)``, so that ``aDotUA`` is minus
+  the rotation rate about the elbow axis: ``aDotUA = -d(gUA)/dt`` for sagittal motion, as the
+  platform's logs show.
+- ``hand_orientation``: roll-pitch-yaw (as ``pinocchio.rpy.matrixToRpy``) of the hand frame in the standing
+  frame, wrapped to [0, 2 pi) (the log's 0..360 deg range); not Unity's Euler angles either.
+- ``qE = -q_e``, ``qDotE = -qd_e`` (log sign: negative = flexion); ``enable`` is the
+  interface's own state delayed by one sample, as the platform logged it; ``emg`` (EP) the
+  simulated processed sEMG, columns A (flexor) and B (extensor).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from planners.reach import DT, HUMAN_ELBOW, Kinematics, Motion, able_bodied_reach, check_reachable
+from planners.targets import parse_targets, target_position
+from planners.users import ep_reach, js_reach, ts_reach
+from toolkit.errors import PlannerError
+from toolkit.model import ArmModel
+from toolkit.prosthesis import PAPER_ELBOW, Prosthesis
+from toolkit.subject import Subject
+from toolkit.trial import MODALITIES, TARGETS, Tracker, Trial
+
+LOG_ORIGIN = np.zeros(3)
+"""Standing-frame origin in the log world (m)."""
+LOG_MIRROR = np.array([-1.0, 1.0, 1.0])
+"""Axis signs of the standing -> log map (module docstring)."""
+HEIGHT_RANGE = (1.55, 1.95)
+"""Heights (m) :func:`sample_subjects` draws from (uniform), sex drawn 50/50."""
+UPPER_ARM_TRACKER = 0.6
+"""Upper-arm tracker position as a fraction of the way shoulder -> elbow."""
+SESSION = 1
+
+
+def to_log(p) -> np.ndarray:
+    """Standing-frame positions (..., 3) m -> VRProEP log world (module docstring)."""
+    return np.asarray(p, dtype=float) * LOG_MIRROR + LOG_ORIGIN
+
+
+def from_log(p) -> np.ndarray:
+    """Inverse of :func:`to_log`."""
+    return (np.asarray(p, dtype=float) - LOG_ORIGIN) * LOG_MIRROR
+
+
+def parse_modalities(spec) -> tuple[str, ...]:
+    """Modalities from ``"ab,ts"``, ``"all"`` or a sequence (case-insensitive), in the given order;
+    ``PlannerError`` on an unknown or empty list."""
+    names = spec.split(",") if isinstance(spec, str) else list(spec)
+    names = [str(n).strip().upper() for n in names if str(n).strip()]
+    if not names:
+        raise PlannerError(
+            f"modality: expected one or more of {', '.join(MODALITIES)} or 'all', got {spec!r}"
+        )
+    if names == ["ALL"]:
+        return ("AB", "TS", "JS", "EP")
+    for n in names:
+        if n not in MODALITIES:
+            raise PlannerError(f"modality: {n.lower()!r} is not one of ab, ts, js, ep (or 'all')")
+    return tuple(dict.fromkeys(names))
+
+
+def sample_subjects(n: int, rng: np.random.Generator, height_range=HEIGHT_RANGE) -> list[Subject]:
+    """``n`` subjects with heights uniform in ``height_range`` (m), sex 50/50, de Leva lengths
+    (:meth:`Subject.from_height`), named ``SIM1..SIMn``."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise PlannerError(f"subjects: expected an integer >= 1, got {n!r}")
+    out = []
+    for i in range(int(n)):
+        h = float(rng.uniform(*height_range))
+        sex = "male" if rng.random() < 0.5 else "female"
+        out.append(Subject.from_height(h, sex=sex, name=f"SIM{i + 1}"))
+    return out
+
+
+# --- Motion -> Trial -------------------------------------------------------------------------
+
+
+def _unwrap(x: np.ndarray) -> np.ndarray:
+    return np.unwrap(x, axis=0)
+
+
+def _segment_angles(u: np.ndarray, rot: np.ndarray, g_offset: float = 0.0) -> np.ndarray:
+    """(N, 3) angles a, b, g of a segment with direction u (N, 3) and link rotations (N, 3, 3).
+
+    ``g_offset`` shifts g: the real AB logs put the forearm tracker's g half a turn from the
+    upper arm's (the elbow angle is ``gE - gUA - pi`` there), so the forearm passes ``pi``.
+    """
+    g = np.arctan2(u[:, 1], u[:, 0]) - math.pi / 2 + g_offset
+    a = np.arctan2(u[:, 2], -u[:, 1])
+    # Rotation about the segment axis: angle of the link's x axis about -y (its long axis).
+    b = np.arctan2(-rot[:, 2, 0], rot[:, 0, 0])
+    return _unwrap(np.stack([a, b, g], axis=1))
+
+
+def _angular_velocity(rot: np.ndarray, dt: float) -> np.ndarray:
+    """(N, 3) angular velocity in the link frame from rotations (N, 3, 3), logged as (-wz, wx, wy)."""
+    w = np.zeros((rot.shape[0], 3))
+    if rot.shape[0] > 1:
+        rel = np.swapaxes(rot[:-1], 1, 2) @ rot[1:]  # R_k^T R_{k+1}: rotation over one step, link frame
+        cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+        theta = np.arccos(cos)
+        vee = np.stack(
+            [rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0], rel[:, 1, 0] - rel[:, 0, 1]], 1
+        )
+        sin = np.sin(theta)
+        scale = np.where(
+            theta > 1e-8, theta / (2.0 * np.where(sin > 1e-12, sin, 1.0)), 0.5
+        )  # log map, steps << pi
+        w[1:] = vee * scale[:, None] / dt
+        w[0] = w[1]
+    return np.stack([-w[:, 2], w[:, 0], w[:, 1]], axis=1)
+
+
+def _log_tracker(position: np.ndarray, angles: np.ndarray, omega: np.ndarray) -> Tracker:
+    return Tracker(position=to_log(position), angles=angles, angular_velocity=omega)
+
+
+def motion_to_trial(
+    kin: Kinematics, motion: Motion, subject: str = "", iteration: int = 0, session: int = SESSION
+) -> Trial:
+    """The :class:`Trial` (log world frame, log conventions; module docstring) of a simulated
+    ``motion`` of ``kin``'s model."""
+    q, dt = motion.q, float(motion.t[1] - motion.t[0]) if motion.t.shape[0] > 1 else DT
+    placed = kin.placements(q, ("shoulder", "elbow", "hand", "c7", "acromion"))
+    frames = {f: p for f, (p, _) in placed.items()}
+    rots = {f: r for f, (_, r) in placed.items()}
+    sh, el, hd = frames["shoulder"], frames["elbow"], frames["hand"]
+    trunk_angles = np.stack([q[:, kin.trunk[1]], q[:, kin.trunk[2]], -q[:, kin.trunk[0]]], axis=1)
+    trunk_omega = _angular_velocity(rots["c7"], dt)
+    ua_dir = el - sh
+    trackers = {
+        "upper_arm": _log_tracker(
+            sh + UPPER_ARM_TRACKER * ua_dir,
+            _segment_angles(ua_dir, rots["elbow"]),
+            _angular_velocity(rots["elbow"], dt),
+        ),
+        "acromion": _log_tracker(frames["acromion"], trunk_angles, trunk_omega),
+        "c7": _log_tracker(frames["c7"], trunk_angles, trunk_omega),
+    }
+    prosthetic = motion.modality != "AB"
+    if not prosthetic:
+        trackers["forearm"] = _log_tracker(
+            0.5 * (el + hd), _segment_angles(hd - el, rots["hand"], math.pi), _angular_velocity(rots["hand"], dt)
+        )
+    rh = rots["hand"]  # roll-pitch-yaw of R = Rz(yaw) Ry(pitch) Rx(roll), as pinocchio.rpy
+    orient = np.stack(
+        [
+            np.arctan2(rh[:, 2, 1], rh[:, 2, 2]),
+            np.arctan2(-rh[:, 2, 0], np.hypot(rh[:, 0, 0], rh[:, 1, 0])),
+            np.arctan2(rh[:, 1, 0], rh[:, 0, 0]),
+        ],
+        axis=1,
+    ) % (2 * math.pi)
+    q_e = q[:, kin.elbow]
+    enable = None
+    if prosthetic:
+        state = np.asarray(motion.enable, dtype=bool)
+        enable = np.concatenate([[state[0]], state[:-1]])  # logged one step late
+    return Trial(
+        modality=motion.modality,
+        target=motion.target_name,
+        t=np.asarray(motion.t, dtype=float).copy(),
+        hand=to_log(hd),
+        hand_orientation=orient,
+        trackers=trackers,
+        elbow_angle=-q_e if prosthetic else None,
+        elbow_velocity=-np.gradient(q_e, dt) if prosthetic else None,
+        emg=None if motion.emg is None else np.asarray(motion.emg, dtype=float),
+        enable=enable,
+        subject=subject,
+        session=session,
+        iteration=iteration,
+    )
+
+
+# --- running ---------------------------------------------------------------------------------
+
+
+@dataclass
+class _SubjectSetup:
+    """Per subject: models (human elbow for AB, the prosthesis otherwise) and interface objects."""
+
+    subject: Subject
+    ab: Kinematics
+    prosthetic: Kinematics
+    interfaces: dict
+
+    @classmethod
+    def build(
+        cls, subject: Subject, prosthesis: Prosthesis, modalities: Sequence[str], dt: float
+    ) -> _SubjectSetup:
+        ifaces = {}
+        if any(m != "AB" for m in modalities):
+            from toolkit import interfaces
+
+            makers = {
+                "TS": interfaces.TaskSpaceSynergy,
+                "JS": interfaces.JointSpaceSynergy,
+                "EP": interfaces.EMGProportional,
+            }
+            ifaces = {m: makers[m](subject, prosthesis, dt) for m in modalities if m != "AB"}
+        return cls(
+            subject,
+            Kinematics(ArmModel.from_subject(subject, HUMAN_ELBOW)),
+            Kinematics(ArmModel.from_subject(subject, prosthesis)),
+            ifaces,
+        )
+
+
+def reach(
+    setup: _SubjectSetup, modality: str, target_name: str, rng: np.random.Generator | None, dt: float = DT
+) -> Motion:
+    """One simulated reach of ``setup.subject`` under ``modality`` to ``target_name``."""
+    target = target_position(setup.subject, target_name)
+    if modality == "AB":
+        return able_bodied_reach(setup.ab, target, target_name, rng, dt=dt)
+    fn = {"TS": ts_reach, "JS": js_reach, "EP": ep_reach}[modality]
+    return fn(setup.prosthetic, setup.interfaces[modality], target, target_name, rng, dt=dt)
+
+
+def _seed_for(seed: int, subject: int, modality: str, target: str, iteration: int) -> np.random.Generator:
+    """Independent generator per reach, identical however the work is split across processes."""
+    return np.random.default_rng(
+        [seed, subject, MODALITIES.index(modality), TARGETS.index(target), iteration]
+    )
+
+
+def _run_subject(args) -> list[Trial]:
+    i, subject, prosthesis, targets, modalities, iterations, seed, dt = args
+    setup = _SubjectSetup.build(subject, prosthesis, modalities, dt)
+    out = []
+    for modality in modalities:
+        kin = setup.ab if modality == "AB" else setup.prosthetic
+        for name in targets:
+            for it in range(1, iterations + 1):
+                motion = reach(setup, modality, name, _seed_for(seed, i, modality, name, it), dt)
+                # Trials of one subject and modality are numbered as the platform did: i_1..i_n
+                # running over targets.
+                number = targets.index(name) * iterations + it
+                out.append(motion_to_trial(kin, motion, subject.name, number))
+    return out
+
+
+def _check_inputs(subjects, targets, modalities, iterations, prosthesis):
+    if isinstance(subjects, Subject):
+        subjects = [subjects]
+    subjects = list(subjects)
+    if not subjects or not all(isinstance(s, Subject) for s in subjects):
+        raise PlannerError("subjects: expected one or more toolkit Subjects")
+    names = [s.name for s in subjects]
+    if len(set(names)) != len(names):
+        raise PlannerError(f"subjects: names must be unique (they name the output folders), got {names}")
+    if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or iterations < 1:
+        raise PlannerError(f"iterations: expected an integer >= 1, got {iterations!r}")
+    if not isinstance(prosthesis, Prosthesis):
+        raise PlannerError(f"prosthesis: expected a toolkit Prosthesis, got {type(prosthesis).__name__}")
+    targets, modalities = parse_targets(targets), parse_modalities(modalities)
+    for s in subjects:  # fail before any work on a target no modality can reach
+        kin = Kinematics(ArmModel.from_subject(s, prosthesis))
+        for name in targets:
+            check_reachable(kin, target_position(s, name), name)
+    return subjects, targets, modalities, int(iterations)
+
+
+def run_experiment(
+    subjects,
+    targets="all",
+    modalities="all",
+    iterations: int = 30,
+    seed: int = 0,
+    prosthesis: Prosthesis = PAPER_ELBOW,
+    processes: int = 1,
+    dt: float = DT,
+) -> list[Trial]:
+    """Simulate the protocol: every subject reaches every target ``iterations`` times under each
+    modality. ``subjects`` is a Subject, a sequence of them, or a count of subjects to sample
+    (:func:`sample_subjects`, seeded from ``seed``). Returns trials in subject, modality, target,
+    iteration order, numbered ``i_1..`` per subject and modality (targets in blocks of
+    ``iterations``). The same ``seed`` gives the same trials for any ``processes`` (work is split
+    by subject)."""
+    if isinstance(subjects, (int, np.integer)) and not isinstance(subjects, bool):
+        subjects = sample_subjects(int(subjects), np.random.default_rng([int(seed), 0xC0FFEE]))
+    subjects, targets, modalities, iterations = _check_inputs(
+        subjects, targets, modalities, iterations, prosthesis
+    )
+    if isinstance(processes, bool) or not isinstance(processes, int) or processes < 1:
+        raise PlannerError(f"processes: expected an integer >= 1, got {processes!r}")
+    jobs = [
+        (i, s, prosthesis, targets, modalities, iterations, int(seed), dt) for i, s in enumerate(subjects)
+    ]
+    if processes == 1 or len(jobs) == 1:
+        results = [_run_subject(j) for j in jobs]
+    else:
+        with ProcessPoolExecutor(max_workers=min(processes, len(jobs), os.cpu_count() or 1)) as pool:
+            results = list(pool.map(_run_subject, jobs))
+    return [t for r in results for t in r]

@@ -1,0 +1,391 @@
+"""Able-bodied reach: a minimum-jerk straight hand path turned into joint motion at 90 Hz.
+
+Everything here is in the standing frame of :mod:`toolkit.urdf` (x forward, y up, z right, m)
+and on an :class:`toolkit.model.ArmModel` (Pinocchio). The joint motion comes from closed-loop
+differential inverse kinematics: at each step ``qd = W J^T (J W J^T + lambda^2 I)^-1 (v_d + K e)``
+with ``J`` the hand's world Jacobian (linear rows), ``v_d`` the path velocity and ``e`` the hand's
+position error; ``W`` weights the joints. Joint limits are respected by an active set: a joint
+that would cross its limit in the step is stopped at it and the step is re-solved without it.
+
+Modelling assumptions (a planner, not a model of human motor control):
+
+- The reach starts at rest from :func:`start_posture` (upper arm hanging, elbow at 90 deg; the
+  table's note for Start), and the hand follows a straight line to the target with the
+  minimum-jerk time law ``s = 10 tau^3 - 15 tau^4 + 6 tau^5`` (Flash & Hogan 1985).
+- The trunk joins only when the arm alone cannot reach: its weight is ``TRUNK_WEIGHT_MIN`` while
+  the desired hand point is within ``TRUNK_ONSET`` of the arm's reach from the current shoulder,
+  and rises smoothly to 1 as that distance reaches the arm's reach.
+- The elbow of an able-bodied subject is a human joint (:data:`HUMAN_ELBOW`, 0..150 deg).
+- Duration grows linearly with distance (``AB_TIME``), scaled per reach by a log-normal timing
+  factor; a per-reach aim error (target perceived a few mm off) and a smooth lateral deviation
+  of the path give the iteration-to-iteration variability, all from the caller's seeded
+  ``numpy.random.Generator``.
+- After the hand stops, the log runs ``HOLD`` s more (the platform logged ~0.3 s past release).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from toolkit.errors import PlannerError
+from toolkit.model import ArmModel
+from toolkit.prosthesis import Prosthesis
+
+DT = 1.0 / 90.0
+"""Sample time of the VR platform's physics step (s)."""
+HUMAN_ELBOW = Prosthesis(
+    elbow_min=0.0, elbow_max=150.0 * math.pi / 180.0, elbow_velocity_limit=10.0, name="human-elbow"
+)
+"""The able-bodied elbow as a joint of the same model: 0..150 deg (AAOS active flexion)."""
+START_ELBOW = math.pi / 2
+"""Elbow flexion at Start (rad)."""
+TRUNK_WEIGHT_MIN = 1e-3
+TRUNK_ONSET = 0.85
+"""Trunk weight ramps from TRUNK_WEIGHT_MIN to 1 between TRUNK_ONSET and 1.0 of the arm's reach."""
+AB_TIME = (0.6, 1.5)
+"""Able-bodied movement time ``a + b * distance`` (s, s/m)."""
+HOLD = 0.3
+"""Logged time after the hand stops (s)."""
+GAIN = 20.0
+"""Position feedback gain of the differential IK (1/s); ``GAIN * DT`` = 0.22."""
+DAMPING = 0.02
+"""Damping ``lambda`` of the least-squares solve (m/s scale)."""
+
+
+def minimum_jerk(tau):
+    """Minimum-jerk time law: ``s(tau)`` and ``ds/dtau`` for ``tau`` in [0, 1] (clipped outside)."""
+    if isinstance(tau, (int, float)):  # scalar fast path for the per-sample loops
+        t = 0.0 if tau < 0.0 else (1.0 if tau > 1.0 else float(tau))
+        return t**3 * (10.0 - 15.0 * t + 6.0 * t * t), 30.0 * t * t * (1.0 - t) ** 2
+    tau = np.clip(np.asarray(tau, dtype=float), 0.0, 1.0)
+    s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+    ds = 30.0 * tau**2 * (1.0 - tau) ** 2
+    return s, ds
+
+
+def smooth_step(x):
+    """0 below 0, 1 above 1, ``3x^2 - 2x^3`` between."""
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+@dataclass
+class Motion:
+    """A simulated reach in the standing frame: what :mod:`planners.experiment` turns into a
+    :class:`toolkit.trial.Trial`.
+
+    ``q`` (N, nq) joint positions (rad) of ``model`` at times ``t`` (N,) s; ``enable`` (N,) the
+    interface's own state (not lagged; None for AB); ``emg`` (N, 2) simulated sEMG A/B (EP only);
+    ``target`` (3,) the standing-frame target; ``switch_on`` the first sample of each enabled
+    stretch (the button was pressed at the sample before); ``info`` figures of the planner (TS:
+    ``line``, the {R}-frame unit direction frozen at switch-on).
+    """
+
+    modality: str
+    target_name: str
+    t: np.ndarray
+    q: np.ndarray
+    target: np.ndarray
+    enable: np.ndarray | None = None
+    emg: np.ndarray | None = None
+    switch_on: list[int] = field(default_factory=list)
+    info: dict = field(default_factory=dict)
+
+
+_AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
+
+
+def joint_axis(joint) -> np.ndarray:
+    """Axis (3,) of a Pinocchio revolute joint model in its own frame; ``PlannerError`` otherwise."""
+    name = joint.shortname()
+    if name in _AXES:
+        return np.array(_AXES[name])
+    if name == "JointModelRevoluteUnaligned":
+        return np.array(joint.extract().axis, dtype=float)
+    raise PlannerError(f"joint type {name}: the planners support revolute joints only")
+
+
+class Kinematics:
+    """Thin, fast access to an ArmModel's Pinocchio model for the planners' inner loops.
+
+    :meth:`update` runs forward kinematics and joint Jacobians once per sample; the accessors
+    then read frame positions (world, m), rotations and linear world Jacobians (3, nv) without
+    recomputation.
+    """
+
+    def __init__(self, model: ArmModel) -> None:
+        if not isinstance(model, ArmModel):
+            raise PlannerError(f"model: expected a toolkit ArmModel, got {type(model).__name__}")
+        self.arm = model
+        self.model, self.data = model.model, model.model.createData()
+        self.ids = {f: model.frame_id(f) for f in ("shoulder", "elbow", "hand")}
+        for f in ("c7", "acromion"):
+            if model.model.existFrame(f):
+                self.ids[f] = model.frame_id(f)
+        self.trunk = model.idx_q("trunk")
+        self.shoulder = model.idx_q("shoulder")
+        self.elbow = int(model.idx_q("prosthesis")[0])
+        pm = model.model
+        # Joint index (Pinocchio) and axis in the joint's own frame, per q index (revolute only).
+        self.joint_of_q = np.zeros(model.nq, dtype=int)
+        self.axis_local = np.zeros((model.nq, 3))
+        for jid in range(1, pm.njoints):
+            self.joint_of_q[pm.joints[jid].idx_q] = jid
+            self.axis_local[pm.joints[jid].idx_q] = joint_axis(pm.joints[jid])
+        self.lower, self.upper = model.lower.copy(), model.upper.copy()
+        self.vmax = model.velocity_limit.copy()
+        q0 = model.neutral()
+        self.update(q0)
+        self.l_u = float(np.linalg.norm(self.pos("elbow") - self.pos("shoulder")))
+        self.l_l = float(np.linalg.norm(self.pos("hand") - self.pos("elbow")))
+        e_min = max(self.lower[self.elbow], 0.0)
+        self.reach = math.sqrt(self.l_u**2 + self.l_l**2 + 2 * self.l_u * self.l_l * math.cos(e_min))
+        self._gaps: dict[tuple, float] = {}
+
+    @classmethod
+    def of(cls, model: ArmModel | Kinematics) -> Kinematics:
+        """``model`` itself if it already is a ``Kinematics``, else a new one."""
+        return model if isinstance(model, Kinematics) else cls(model)
+
+    def update(self, q) -> None:
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+
+    def pos(self, frame: str) -> np.ndarray:
+        return self.data.oMf[self.ids[frame]].translation.copy()
+
+    def rot(self, frame: str) -> np.ndarray:
+        return self.data.oMf[self.ids[frame]].rotation.copy()
+
+    def axis(self, i: int) -> np.ndarray:
+        """World direction of the axis of the joint with q index ``i``."""
+        return self.data.oMi[int(self.joint_of_q[i])].rotation @ self.axis_local[i]
+
+    def jac(self, frame: str) -> np.ndarray:
+        return pin.getFrameJacobian(self.model, self.data, self.ids[frame], pin.LOCAL_WORLD_ALIGNED)[:3]
+
+    def positions(self, q: np.ndarray, frames: tuple[str, ...]) -> dict[str, np.ndarray]:
+        """World positions (N, 3) of ``frames`` along a trajectory ``q`` (N, nq)."""
+        return {f: p for f, (p, _) in self.placements(q, frames).items()}
+
+    def placements(self, q: np.ndarray, frames: tuple[str, ...]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """World positions (N, 3) and rotations (N, 3, 3) of ``frames`` along a trajectory ``q``
+        (N, nq): the model's kinematic tree evaluated for all samples at once (numpy), the same
+        recursion as Pinocchio's ``forwardKinematics`` (tests compare them)."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        pm, n = self.model, q.shape[0]
+        rot = [np.broadcast_to(np.eye(3), (n, 3, 3))]
+        pos = [np.zeros((n, 3))]
+        for jid in range(1, pm.njoints):
+            par = pm.parents[jid]
+            m = pm.jointPlacements[jid]
+            i = pm.joints[jid].idx_q
+            k = pin.skew(self.axis_local[i])
+            c, sn = np.cos(q[:, i])[:, None, None], np.sin(q[:, i])[:, None, None]
+            r_joint = np.eye(3) + sn * k + (1.0 - c) * (k @ k)
+            rot.append(rot[par] @ m.rotation @ r_joint)
+            pos.append(pos[par] + rot[par] @ m.translation)
+        out = {}
+        for f in frames:
+            fr = pm.frames[self.ids[f] if f in self.ids else self.arm.frame_id(f)]
+            j = fr.parentJoint
+            out[f] = (pos[j] + rot[j] @ fr.placement.translation, rot[j] @ fr.placement.rotation)
+        return out
+
+
+def _solve3(a: np.ndarray, b: np.ndarray, lam2: float) -> np.ndarray:
+    """Solve ``(a + lam2 I) x = b`` for a symmetric positive semi-definite 3x3 ``a`` (Cramer's
+    rule on floats: numpy.linalg.solve costs ~15 us per call at this size)."""
+    (a00, a01, a02), (_, a11, a12), (_, _, a22) = a.tolist()
+    a00 += lam2
+    a11 += lam2
+    a22 += lam2
+    b0, b1, b2 = b.tolist()
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    return (
+        np.array(
+            [c00 * b0 + c01 * b1 + c02 * b2, c01 * b0 + c11 * b1 + c12 * b2, c02 * b0 + c12 * b1 + c22 * b2]
+        )
+        / det
+    )
+
+
+def dls_step(
+    kin: Kinematics,
+    q: np.ndarray,
+    jac: np.ndarray,
+    v: np.ndarray,
+    w: np.ndarray,
+    damping: float = DAMPING,
+    dt: float = DT,
+) -> np.ndarray:
+    """Weighted damped least-squares joint velocity for task velocity ``v`` (m), with joints of
+    zero weight fixed and joints that would leave their limits (or exceed their speed) in one
+    step stopped at the limit and removed before re-solving (at most nq passes)."""
+    w = w.copy()
+    qd = np.zeros_like(q)
+    fixed = np.zeros(q.shape[0])  # velocity imposed on joints taken out of the solve
+    lam2 = damping**2
+    for _ in range(q.shape[0]):
+        jw = jac * w
+        a = jw @ jac.T
+        qd = w * (jac.T @ _solve3(a, v - jac @ fixed, lam2)) + fixed
+        qd = np.minimum(np.maximum(qd, -kin.vmax), kin.vmax)
+        nxt = q + qd * dt
+        bad = (w > 0) & ((nxt < kin.lower) | (nxt > kin.upper))
+        if not bad.any():
+            return qd
+        fixed[bad] = (np.minimum(np.maximum(nxt[bad], kin.lower[bad]), kin.upper[bad]) - q[bad]) / dt
+        w[bad] = 0.0
+    return qd
+
+
+def trunk_weight(kin: Kinematics, point: np.ndarray) -> float:
+    """Weight of the trunk joints for a desired hand point: small while the arm reaches it from
+    the current shoulder, rising to 1 at the arm's full reach (module docstring)."""
+    r = np.linalg.norm(point - kin.pos("shoulder")) / kin.reach
+    return TRUNK_WEIGHT_MIN + (1.0 - TRUNK_WEIGHT_MIN) * float(
+        smooth_step((r - TRUNK_ONSET) / (1.0 - TRUNK_ONSET))
+    )
+
+
+def start_posture(model: ArmModel) -> np.ndarray:
+    """Start posture: trunk upright, upper arm hanging, elbow at :data:`START_ELBOW`, and the
+    upper arm turned about its own (vertical) axis, by the first shoulder joint, so that the hand
+    lies on the body's mid-line (z = 0, the table's Start; S1's grasp positions lie 3 cm from it);
+    the rotation stops at the joint's limit if the mid-line cannot be reached. Joint limits kept."""
+    q = model.neutral()
+    e = int(model.idx_q("prosthesis")[0])
+    q[e] = START_ELBOW
+    q = np.clip(q, model.lower, model.upper)
+    i = int(model.idx_q("shoulder")[0])
+    z0 = model.hand_position(q)[2]
+    # Bisection on the rotation towards the mid-line; hand z is monotonic over a quarter turn.
+    best = q[i]
+    for end in (model.upper[i], model.lower[i]):
+        lo, hi = (
+            q[i],
+            float(np.clip(q[i] + math.copysign(math.pi / 2, end - q[i]), model.lower[i], model.upper[i])),
+        )
+        qq = q.copy()
+        qq[i] = hi
+        if np.sign(model.hand_position(qq)[2]) == np.sign(z0) and abs(model.hand_position(qq)[2]) >= abs(z0):
+            continue  # this direction moves the hand away from the mid-line
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            qq[i] = mid
+            if np.sign(model.hand_position(qq)[2]) == np.sign(z0):
+                lo = mid
+            else:
+                hi = mid
+        best = 0.5 * (lo + hi)
+        break
+    q[i] = best
+    return q
+
+
+def max_reach_with_trunk(kin: Kinematics, target: np.ndarray) -> float:
+    """Smallest distance (m) between ``target`` and the shoulder over the trunk's range minus the
+    arm's reach: > 0 means the target cannot be reached at all (a grid of 9 values per trunk
+    joint over its limits; cached per target)."""
+    key = tuple(np.round(target, 9))
+    if key in kin._gaps:
+        return kin._gaps[key]
+    q = kin.arm.neutral()
+    grids = [np.linspace(kin.lower[i], kin.upper[i], 9) for i in kin.trunk]
+    best = np.inf
+    for vals in np.array(np.meshgrid(*grids)).reshape(len(grids), -1).T:
+        q[kin.trunk] = vals
+        pin.framesForwardKinematics(kin.model, kin.data, q)
+        best = min(best, float(np.linalg.norm(target - kin.data.oMf[kin.ids["shoulder"]].translation)))
+    kin._gaps[key] = best - kin.reach
+    return kin._gaps[key]
+
+
+def check_reachable(kin: Kinematics, target: np.ndarray, name: str) -> None:
+    """``PlannerError`` if ``target`` is out of reach even with the trunk at its limits."""
+    gap = max_reach_with_trunk(kin, target)
+    if gap > 0:
+        raise PlannerError(
+            f"target {name!r} at {np.round(target, 3).tolist()} m (standing frame) is {gap:.3f} m beyond the "
+            f"arm's reach ({kin.reach:.3f} m) even with the trunk at its limits"
+        )
+
+
+def track_path(kin: Kinematics, q0: np.ndarray, path, n: int, weights, dt: float = DT) -> np.ndarray:
+    """Follow ``path(k) -> (p_d, v_d)`` for samples ``k = 1..n-1`` from ``q0`` by the CLIK above;
+    ``weights(k, kin) -> (nq,)`` may depend on the current state. Returns q (n, nq)."""
+    q = np.array(q0, dtype=float)
+    out = np.empty((n, q.shape[0]))
+    out[0] = q
+    for k in range(1, n):
+        kin.update(q)
+        p_d, v_d = path(k)
+        v = v_d + GAIN * (p_d - kin.pos("hand"))
+        q = q + dls_step(kin, q, kin.jac("hand"), v, weights(k, kin), dt=dt) * dt
+        out[k] = q
+    return out
+
+
+def able_bodied_reach(
+    model: ArmModel | Kinematics,
+    target,
+    target_name: str = "target",
+    rng: np.random.Generator | None = None,
+    q0=None,
+    dt: float = DT,
+) -> Motion:
+    """Able-bodied reach from ``q0`` (default :func:`start_posture`) to the standing-frame point
+    ``target`` (3,) m: minimum-jerk straight hand path, joint motion by weighted CLIK (module
+    docstring). ``rng=None`` gives the nominal reach (no variability). Pass a :class:`Kinematics`
+    to reuse it across reaches."""
+    kin = Kinematics.of(model)
+    model = kin.arm
+    target = np.asarray(target, dtype=float)
+    if target.shape != (3,) or not np.all(np.isfinite(target)):
+        raise PlannerError(f"target: expected 3 finite coordinates (m), got {target!r}")
+    check_reachable(kin, target, target_name)
+    q0 = start_posture(model) if q0 is None else model.check_q(q0)
+    kin.update(q0)
+    p0 = kin.pos("hand")
+    aim = target.copy()
+    bump = np.zeros(3)
+    timing = 1.0
+    if rng is not None:
+        aim = target + rng.normal(0.0, 0.004, 3)
+        d = aim - p0
+        side = np.cross(d, rng.normal(size=3))
+        bump = side / max(np.linalg.norm(side), 1e-9) * rng.normal(0.0, 0.012)
+        timing = float(np.exp(rng.normal(0.0, 0.1)))
+    dist = float(np.linalg.norm(aim - p0))
+    duration = (AB_TIME[0] + AB_TIME[1] * dist) * timing
+    n_move = max(int(round(duration / dt)), 2)
+    n = n_move + 1 + int(round(HOLD / dt))
+
+    def path(k: int):
+        tau = min(k / n_move, 1.0)
+        s, ds = minimum_jerk(tau)
+        bell, dbell = math.sin(math.pi * s), math.pi * math.cos(math.pi * s) * ds
+        p = p0 + (aim - p0) * s + bump * bell
+        v = ((aim - p0) * ds + bump * dbell) / (n_move * dt) if tau < 1.0 else np.zeros(3)
+        return p, v
+
+    base = np.ones(model.nq)
+
+    def weights(k: int, kin_: Kinematics):
+        w = base.copy()
+        w[kin_.trunk] = trunk_weight(kin_, path(k)[0])
+        return w
+
+    q = track_path(kin, q0, path, n, weights, dt)
+    return Motion("AB", target_name, np.arange(n) * dt, q, target)

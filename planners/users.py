@@ -1,0 +1,623 @@
+"""Simulated prosthesis users (TS, JS, EP) that drive the toolkit's online interfaces.
+
+Each user is a scripted planner on an :class:`toolkit.model.ArmModel` (standing frame: x
+forward, y up, z right, m, rad) at the platform's 90 Hz. The elbow is never planned by the user:
+every sample the user's "measurement" is handed to the interface object of
+:mod:`toolkit.interfaces` (``TaskSpaceSynergy``, ``JointSpaceSynergy(theta=1)``,
+``EMGProportional``; the same objects the replay of recorded logs uses) and the elbow joint is
+set to the reference it returns. None of this claims to model a human; the assumptions are:
+
+Measurement fed to the planar interfaces (what the platform's trackers gave it):
+
+- TS: the plane is the upper arm's plane of elbow motion: normal ``n`` = the elbow axis, fixed
+  in {R} at the button press; in-plane axes ``e1`` (the {R} forward axis projected on the plane;
+  {R}'s up axis if the plane is frontal) and ``e2 = n x e1``. ``q_s`` is the angle of the
+  upper arm (shoulder->elbow, in {R}) from ``e1`` about ``n``; for a sagittal arm plane this is
+  the :class:`~toolkit.interfaces.Measurement` definition (sagittal angle, the platform's
+  ``gUA + pi/2``). For the other targets the arm plane is not sagittal, and the planar synergy
+  is exact only in the arm's own plane, so that is the plane the simulated tracker reports
+  (the platform's sagittal projection would add an error this simulation does not model).
+  ``qd_s`` is the rate of the shoulder joint that turns the arm in that plane (the gyro).
+- JS/EP: ``qd_s`` is the upper arm's angular velocity relative to the trunk about the current
+  elbow axis (the gyro reading, what ``aDotUA`` gave the platform, toolkit sign); ``q_s`` the
+  sagittal angle in {R} (neither interface reads it); ``emg_a, emg_b`` the simulated sEMG.
+- ``q_e`` is the elbow joint.
+- The simulated elbow follows its reference exactly (no hinge lag); the interface integrates
+  its reference explicitly with ``dt``, as the platform did.
+
+Behaviour, one per modality (all durations scale with a per-reach log-normal timing factor,
+all noise from the caller's seeded ``numpy.random.Generator``; ``rng=None`` gives the nominal
+noise-free user):
+
+- **TS**: from Start, aim with the shoulder only (elbow fixed, interface off): the hand moves on
+  the sphere about the shoulder until the shoulder->hand direction points at the target, with
+  an aim error of ``AIM_ERROR`` rad (s.d.). After a reaction time, press the button (rising
+  edge: interface on). Then extend by rotating the upper arm in its plane (``shoulder_flexion``
+  only: the one shoulder motion the planar synergy can keep on the line): each sample the user
+  picks the shoulder and trunk velocities by damped least squares so that the hand follows a
+  minimum-jerk straight world path from the switch-on position to the target, using an
+  internal model of the synergy (the shoulder's hand-Jacobian column plus ``c`` times the
+  elbow's, ``c`` the coupling that keeps the hand on the line). The trunk covers what the arm
+  cannot: its weight is tiny while the desired point is within the arm's reach and rises to 1
+  near it (as in the AB reach); the user stops the shoulder before the elbow comes within
+  ``REACH_MARGIN / 2`` of its extension limit and keeps the synergy's elbow speed below
+  ``SPEED_SHARE`` of its limit (past it the interface saturates and the hand leaves the line).
+  A smooth tremor is added to the shoulder rate the interface measures. The line lives in
+  {R}, so trunk motion carries it along. If line and trunk together cannot close the gap (the
+  error stops shrinking; on Far, flexing the trunk pitches the line down), the user presses the
+  button again (off) and finishes with trunk and shoulder, elbow fixed, as JS/EP users do.
+- **JS**: plan a final posture by inverse kinematics (trunk weighted as in the AB reach), move
+  all shoulder joints (and the planned trunk) towards it in joint space, minimum-jerk; switch the
+  synergy on at the moment the user judges that the remaining shoulder motion will extend the
+  elbow by what it needs (with timing noise), switch it off when the shoulder stops. Then the
+  trunk (and, less, the shoulder) correct the remaining hand error with the elbow fixed.
+- **EP**: sequential. Shoulder joints to the planned posture with the elbow fixed; press the
+  button; contract the extensor (site B) or flexor (site A) at a random level with noise until
+  the elbow is within the distance the user expects the filtered command to still carry it,
+  relax; press the button again; then the trunk (and, less, the shoulder) correct the hand.
+  sEMG is simulated as the platform's processed signal (0..100): a baseline, the contraction
+  with a 0.1 s onset, multiplicative and additive noise.
+- Far is beyond every arm's reach from the standing shoulder, so all three need the trunk there.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from planners.reach import (
+    DT,
+    GAIN,
+    HOLD,
+    Kinematics,
+    Motion,
+    check_reachable,
+    dls_step,
+    minimum_jerk,
+    start_posture,
+    trunk_weight,
+)
+from toolkit.interfaces import Measurement
+
+AIM_ERROR = 0.01
+"""Standard deviation of the TS user's aim direction error (rad)."""
+REACH_MARGIN = 5.0 * math.pi / 180.0
+"""How far from its extension limit the users plan the elbow to stop (rad)."""
+TREMOR = 0.003
+"""Amplitude of the smooth shoulder tremor (rad)."""
+TRUNK_RATE = 0.3
+"""Fraction of the hand error the trunk removes per sample (TS)."""
+TRUNK_W = np.array([1.0, 0.5, 0.7])
+"""Relative weights of trunk flexion, lateral bend and rotation in the users' corrections."""
+CORRECTION_SHOULDER_W = 0.3
+"""Shoulder weight relative to the trunk in the JS/EP final correction."""
+TOLERANCE = 0.01
+"""Hand-target distance (m) at which the users stop correcting (release)."""
+SPEED_SHARE = 0.7
+"""Fraction of the elbow's speed limit the TS user lets the synergy command."""
+STALL = 18
+"""Samples over which a hand error that shrinks by less than 1 mm counts as stalled."""
+MAX_CORRECTION = 1.5
+"""Longest final correction (s)."""
+EMG_BASE = (2.0, 6.0)
+EMG_LEVEL = (45.0, 75.0)
+
+
+@dataclass(frozen=True)
+class _Timing:
+    factor: float
+    reaction: float
+
+
+def _timing(rng: np.random.Generator | None) -> _Timing:
+    if rng is None:
+        return _Timing(1.0, 0.25)
+    return _Timing(float(np.exp(rng.normal(0.0, 0.12))), float(rng.uniform(0.15, 0.35)))
+
+
+def _tremor(rng: np.random.Generator | None, n: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Smooth tremor angle and rate (n,): three sinusoids of 1-4 Hz, random phases."""
+    if rng is None:
+        return np.zeros(n), np.zeros(n)
+    t = np.arange(n) * dt
+    f = rng.uniform(1.0, 4.0, 3)
+    ph = rng.uniform(0.0, 2 * math.pi, 3)
+    a = TREMOR * rng.normal(0.0, 1.0, 3) / math.sqrt(3)
+    x = (a[:, None] * np.sin(2 * math.pi * f[:, None] * t + ph[:, None])).sum(0)
+    v = (a[:, None] * 2 * math.pi * f[:, None] * np.cos(2 * math.pi * f[:, None] * t + ph[:, None])).sum(0)
+    return x, v
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / math.sqrt(float(v @ v))
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """3-vector cross product (numpy.cross costs ~40 us per call)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+class _Recorder:
+    """Samples of one simulated reach (joint positions, interface state, sEMG)."""
+
+    def __init__(self, q0: np.ndarray) -> None:
+        self.q = [q0.copy()]
+        self.enable = [False]
+        self.emg: list[np.ndarray] = [np.zeros(2)]
+        self.switch_on: list[int] = []
+
+    def add(self, q: np.ndarray, enable: bool, emg=None) -> None:
+        if enable and not self.enable[-1]:
+            self.switch_on.append(len(self.q))
+        self.q.append(q.copy())
+        self.enable.append(bool(enable))
+        self.emg.append(np.zeros(2) if emg is None else emg)
+
+    def motion(self, modality: str, name: str, target: np.ndarray, dt: float, **info) -> Motion:
+        q = np.array(self.q)
+        emg = np.array(self.emg) if modality == "EP" else None
+        return Motion(
+            modality,
+            name,
+            np.arange(q.shape[0]) * dt,
+            q,
+            target,
+            np.array(self.enable),
+            emg,
+            list(self.switch_on),
+            info,
+        )
+
+
+class PlaneMeasure:
+    """Planar measurement of the arm for the interfaces (module docstring): the plane of elbow
+    motion frozen in {R} at :meth:`freeze`, and the angles in it."""
+
+    def __init__(self, kin: Kinematics) -> None:
+        self.kin = kin
+        self.e1 = self.e2 = self.n = None
+
+    def elbow_axis(self) -> np.ndarray:
+        """Elbow axis (world), from the elbow joint's frame (revolute axis in its own frame)."""
+        return self.kin.axis(self.kin.elbow)
+
+    def freeze(self) -> None:
+        """Fix the plane in {R} from the current kinematics (``kin.update`` called)."""
+        r_r = self.kin.rot("shoulder")
+        n = r_r.T @ self.elbow_axis()
+        e1 = np.array([1.0, 0.0, 0.0]) - n[0] * n
+        if float(e1 @ e1) < 0.01:
+            e1 = np.array([0.0, 1.0, 0.0]) - n[1] * n
+        self.n, self.e1 = n, _unit(e1)
+        self.e2 = _cross(n, self.e1)
+
+    def angles(self) -> tuple[float, np.ndarray, np.ndarray]:
+        """``q_s`` (rad), the upper-arm direction and the shoulder->hand vector in {R} (m)."""
+        kin = self.kin
+        r_r, p_s = kin.rot("shoulder"), kin.pos("shoulder")
+        a = r_r.T @ (kin.pos("elbow") - p_s)
+        h = r_r.T @ (kin.pos("hand") - p_s)
+        return math.atan2(a @ self.e2, a @ self.e1), a, h
+
+
+class InterfaceDriver:
+    """The user's side of the interface protocol: builds each sample's measurement from the
+    kinematics (``kin.update`` already called), presses the button (one-sample rising edge, the
+    interface toggles), and returns the elbow reference (rad, flexion positive).
+
+    ``fixed_plane``: freeze the measurement plane at each switch-on (TS) instead of taking the
+    current plane of the arm every sample (JS, EP; they only use its angular velocity)."""
+
+    def __init__(self, kin: Kinematics, iface, fixed_plane: bool = False) -> None:
+        self.kin, self.iface, self.fixed_plane = kin, iface, fixed_plane
+        self.meas = PlaneMeasure(kin)
+        self.enabled = False
+        self._press = False
+
+    def press(self) -> None:
+        self._press = True
+
+    def step(self, q: np.ndarray, qd_s: float, emg=None) -> float:
+        button, self._press = self._press, False
+        if button and not self.enabled and self.fixed_plane:
+            self.meas.freeze()
+        if self.fixed_plane:
+            if self.meas.n is None:
+                self.meas.freeze()
+            q_s = self.meas.angles()[0]
+        else:  # JS and EP do not read q_s; give them the sagittal angle in {R}, as the platform did
+            kin = self.kin
+            a = kin.rot("shoulder").T @ (kin.pos("elbow") - kin.pos("shoulder"))
+            q_s = math.atan2(a[1], a[0])
+        ref = _interface_step(self.iface, q_s, qd_s, float(q[self.kin.elbow]), button, emg)
+        self.enabled = bool(self.iface.enabled)
+        return ref
+
+
+def _interface_step(iface, q_s: float, qd_s: float, q_e: float, button: bool, emg=None) -> float:
+    """One call of the interface protocol; returns the elbow reference (rad, flexion positive)."""
+    if emg is None:
+        return iface.step(Measurement(button, q_s, qd_s, q_e))
+    return iface.step(Measurement(button, q_s, qd_s, q_e, float(emg[0]), float(emg[1])))
+
+
+def solve_ik(
+    kin: Kinematics, q0: np.ndarray, target: np.ndarray, weights, iterations: int = 40, tol: float = 1e-4
+) -> np.ndarray:
+    """Static inverse kinematics of the hand to ``target`` by damped least-squares iterations from
+    ``q0`` (joint limits kept); ``weights(kin) -> (nq,)`` evaluated each iteration."""
+    q = q0.copy()
+    for _ in range(iterations):
+        kin.update(q)
+        e = target - kin.pos("hand")
+        if np.linalg.norm(e) < tol:
+            break
+        step = np.clip(e, -0.05, 0.05)
+        q = q + dls_step(kin, q, kin.jac("hand"), step / DT, weights(kin)) * DT
+    return q
+
+
+def _correct(
+    kin: Kinematics,
+    rec: _Recorder,
+    q: np.ndarray,
+    target: np.ndarray,
+    timing: _Timing,
+    enable: bool,
+    dt: float,
+) -> np.ndarray:
+    """Final correction with the elbow fixed: trunk (weight 1) and shoulder (CORRECTION_SHOULDER_W)
+    move the hand along a minimum-jerk straight line to the target, then hold."""
+    kin.update(q)
+    p0 = kin.pos("hand")
+    err = float(np.linalg.norm(target - p0))
+    w = np.zeros(q.shape[0])
+    w[kin.trunk] = TRUNK_W
+    w[kin.shoulder] = CORRECTION_SHOULDER_W
+    if err > TOLERANCE * 0.5:
+        n = max(int(round(min((0.35 + 2.0 * err) * timing.factor, MAX_CORRECTION) / dt)), 2)
+        for k in range(1, n + 1):
+            s, ds = minimum_jerk(k / n)
+            kin.update(q)
+            v = (target - p0) * ds / (n * dt) + GAIN * (p0 + (target - p0) * s - kin.pos("hand"))
+            q = q + dls_step(kin, q, kin.jac("hand"), v, w, dt=dt) * dt
+            rec.add(q, enable)
+    for _ in range(int(round(HOLD / dt))):
+        rec.add(q, enable)
+    return q
+
+
+def _shape(kin: Kinematics, target: np.ndarray) -> tuple[float, float]:
+    """Reach geometry: the arm's planned maximum shoulder->hand distance (elbow REACH_MARGIN short
+    of its extension limit) and the matching elbow angle."""
+    e = kin.lower[kin.elbow] + REACH_MARGIN
+    return math.sqrt(kin.l_u**2 + kin.l_l**2 + 2 * kin.l_u * kin.l_l * math.cos(e)), e
+
+
+def ts_reach(
+    kin: Kinematics,
+    iface,
+    target,
+    target_name: str = "target",
+    rng: np.random.Generator | None = None,
+    dt: float = DT,
+) -> Motion:
+    """Task-space synergy user (module docstring) reaching the standing-frame ``target`` (3,) m;
+    ``iface`` is a ``toolkit.interfaces.TaskSpaceSynergy`` for this subject, reset here."""
+    target = np.asarray(target, dtype=float)
+    check_reachable(kin, target, target_name)
+    timing = _timing(rng)
+    q0 = start_posture(kin.arm)
+    q = q0.copy()
+    iface.reset(q_e0=float(q0[kin.elbow]))
+    rec = _Recorder(q)
+    kin.update(q)
+    p_s, p_h = kin.pos("shoulder"), kin.pos("hand")
+    d = float(np.linalg.norm(p_h - p_s))
+    u0 = (p_h - p_s) / d
+    u_t = _unit(target - p_s)
+    if rng is not None:
+        u_t = _unit(u_t + rng.normal(0.0, AIM_ERROR, 3))
+    ang = math.acos(float(np.clip(u0 @ u_t, -1.0, 1.0)))
+    axis = _cross(u0, u_t)
+    axis = axis / np.linalg.norm(axis) if np.linalg.norm(axis) > 1e-12 else np.array([0.0, 0.0, 1.0])
+
+    # Aim: the hand on the sphere about the (still) shoulder, rotated about `axis` by s * ang.
+    n_aim = max(int(round((0.45 + 0.35 * ang) * timing.factor / dt)), 2)
+    w = np.zeros(kin.arm.nq)
+    w[kin.shoulder] = 1.0
+
+    def on_sphere(s: float) -> np.ndarray:
+        c, sn = math.cos(s * ang), math.sin(s * ang)
+        return p_s + d * (u0 * c + _cross(axis, u0) * sn + axis * (axis @ u0) * (1 - c))
+
+    for k in range(1, n_aim + 1):
+        s, ds = minimum_jerk(k / n_aim)
+        kin.update(q)
+        p_d = on_sphere(s)
+        v = (
+            (on_sphere(min(s + 1e-4, 1.0)) - on_sphere(s)) / 1e-4 * ds / (n_aim * dt)
+            if s < 1
+            else np.zeros(3)
+        )
+        q = q + dls_step(kin, q, kin.jac("hand"), v + GAIN * (p_d - kin.pos("hand")), w, dt=dt) * dt
+        rec.add(q, False)
+    for _ in range(max(int(round(timing.reaction / dt)), 1)):
+        rec.add(q, False)
+
+    # Switch on (the drive freezes the plane); the line is the shoulder->hand direction now.
+    kin.update(q)
+    drive = InterfaceDriver(kin, iface, fixed_plane=True)
+    drive.press()
+    meas = drive.meas
+    meas.freeze()
+    line = _unit(meas.angles()[2])
+    p_on = kin.pos("hand")
+    # Movement time from the perceived distance: the part the arm covers and the rest (trunk).
+    dist = float(np.linalg.norm(target - kin.pos("shoulder")))
+    if rng is not None:
+        dist *= 1.0 + rng.normal(0.0, 0.02)
+    r_max, _ = _shape(kin, target)
+    h_r = meas.angles()[2]
+    r_on = float(np.linalg.norm(h_r))
+    r_goal = min(dist, r_max)
+    isf = int(kin.shoulder[-1])
+    # Rotating shoulder_flexion by +x turns the upper arm by +x or -x about the plane normal.
+    sign = 1.0 if kin.axis(isf) @ (kin.rot("shoulder") @ meas.n) > 0 else -1.0
+    trunk_need = max(dist - r_goal, 0.0)
+    n_ext = max(int(round((0.6 + 1.5 * abs(r_goal - r_on) + 1.5 * trunk_need) * timing.factor / dt)), 2)
+    n_tot = n_ext + int(round(MAX_CORRECTION / dt))
+    _, trem_v = _tremor(rng, n_tot + 1, dt)
+    e_stop = kin.lower[kin.elbow] + 0.5 * REACH_MARGIN
+    eye = np.eye(3)
+    errs: list[float] = []
+    for k in range(n_tot):
+        kin.update(q)
+        s1, ds1 = minimum_jerk((k + 1) / n_ext)
+        p_d = p_on + (target - p_on) * s1
+        v_d = (target - p_on) * ds1 / (n_ext * dt)
+        e = p_d - kin.pos("hand")
+        errs.append(float(np.linalg.norm(e)))
+        stalled = k >= n_ext + STALL and errs[-1 - STALL] - errs[-1] < 1e-3
+        if k >= n_ext and (errs[-1] < TOLERANCE * 0.5 or stalled):
+            break
+        # The user's internal model of the synergy: the elbow moves with the shoulder so that the
+        # hand stays on the line (world direction line_w); the column of shoulder_flexion becomes
+        # J_sf + c J_e with c the least-squares coupling.
+        jac = kin.jac("hand").copy()
+        line_w = kin.rot("shoulder") @ line
+        proj = eye - np.outer(line_w, line_w)
+        pj_s, pj_e = proj @ jac[:, isf], proj @ jac[:, kin.elbow]
+        c = -float(pj_s @ pj_e) / max(float(pj_e @ pj_e), 1e-12)
+        jac[:, isf] += c * jac[:, kin.elbow]
+        w = np.zeros(kin.arm.nq)
+        w[isf] = 1.0
+        w[kin.trunk] = TRUNK_W * trunk_weight(kin, p_d)
+        qd = dls_step(kin, q, jac, v_d + GAIN * e, w, dt=dt)
+        if q[kin.elbow] + c * qd[isf] * dt < e_stop:  # the user stops short of the elbow's limit
+            w[isf] = 0.0
+            w[kin.trunk] = TRUNK_W
+            qd = dls_step(kin, q, jac, v_d + GAIN * e, w, dt=dt)
+        # The user keeps the elbow the synergy drives below SPEED_SHARE of its speed limit.
+        cap = SPEED_SHARE * kin.vmax[kin.elbow] / max(abs(c), 1e-9)
+        qd[isf] = min(max(qd[isf], -cap), cap) + trem_v[k]
+        ref = drive.step(q, sign * qd[isf])
+        q = q + qd * dt
+        q[kin.elbow] = ref
+        rec.add(q, drive.enabled)
+    kin.update(q)
+    if np.linalg.norm(target - kin.pos("hand")) > TOLERANCE:
+        # The line cannot be brought to the target: press the button (off) and finish with the
+        # trunk and the shoulder, elbow fixed, as the JS and EP users do.
+        for _ in range(max(int(round(timing.reaction / dt)), 1)):
+            kin.update(q)
+            q[kin.elbow] = drive.step(q, 0.0)
+            rec.add(q, drive.enabled)
+        drive.press()
+        kin.update(q)
+        drive.step(q, 0.0)
+        rec.add(q, drive.enabled)
+        q = _correct(kin, rec, q, target, timing, False, dt)
+    else:
+        for _ in range(int(round(HOLD / dt))):
+            kin.update(q)
+            q[kin.elbow] = drive.step(q, 0.0)
+            rec.add(q, drive.enabled)
+    return rec.motion(
+        "TS",
+        target_name,
+        target,
+        dt,
+        line=line,
+        plane=(meas.e1, meas.e2, meas.n),
+        r_goal=r_goal,
+        dist=dist,
+        p_on=p_on,
+    )
+
+
+def _plan_posture(kin: Kinematics, q0: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Final posture the JS/EP users aim for: inverse kinematics of the hand to the target with the
+    elbow kept ``REACH_MARGIN`` inside its limits; the arm alone first, then, if the target is
+    still out of reach, the trunk joins (it covers only what the arm cannot)."""
+    lo, hi = kin.lower.copy(), kin.upper.copy()
+    kin.lower[kin.elbow] = lo[kin.elbow] + REACH_MARGIN
+    kin.upper[kin.elbow] = hi[kin.elbow] - REACH_MARGIN
+    w_arm = np.zeros(q0.shape[0])
+    w_arm[kin.shoulder] = 1.0
+    w_arm[kin.elbow] = 1.0
+    w_all = w_arm.copy()
+    w_all[kin.trunk] = TRUNK_W
+    try:
+        q = solve_ik(kin, q0, target, lambda _k: w_arm)
+        kin.update(q)
+        if np.linalg.norm(target - kin.pos("hand")) > 1e-3:
+            q = solve_ik(kin, q, target, lambda _k: w_all)
+        return q
+    finally:
+        kin.lower, kin.upper = lo, hi
+
+
+def _gyro(kin: Kinematics, qd: np.ndarray, n_w: np.ndarray) -> float:
+    """Upper-arm angular velocity relative to the trunk about the elbow axis ``n_w`` (rad/s)."""
+    return float(sum(qd[i] * (kin.axis(i) @ n_w) for i in kin.shoulder))
+
+
+def _min_jerk_inverse(s_target: float) -> float:
+    """``tau`` in [0, 1] with minimum_jerk(tau) = s_target (bisection)."""
+    lo, hi = 0.0, 1.0
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        if minimum_jerk(mid)[0] < s_target:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def js_reach(
+    kin: Kinematics,
+    iface,
+    target,
+    target_name: str = "target",
+    rng: np.random.Generator | None = None,
+    dt: float = DT,
+) -> Motion:
+    """Joint-space synergy user (module docstring) reaching the standing-frame ``target`` (3,) m;
+    ``iface`` is a ``toolkit.interfaces.JointSpaceSynergy`` for this subject, reset here."""
+    target = np.asarray(target, dtype=float)
+    check_reachable(kin, target, target_name)
+    timing = _timing(rng)
+    q0 = start_posture(kin.arm)
+    iface.reset(q_e0=float(q0[kin.elbow]))
+    drive = InterfaceDriver(kin, iface)
+    rec = _Recorder(q0)
+    q_f = _plan_posture(kin, q0, target)
+    kin.update(q0)
+    n_w = kin.axis(kin.elbow)
+    moving = np.concatenate([kin.trunk, kin.shoulder])
+    delta = q_f[moving] - q0[moving]
+    # Elbow change the synergy must produce, and the gyro rotation that produces it.
+    theta = float(getattr(iface, "theta", 1.0))
+    need = -(q_f[kin.elbow] - q0[kin.elbow]) / theta
+    gyro_total = float(sum((q_f[i] - q0[i]) * (kin.axis(i) @ n_w) for i in kin.shoulder))
+    kin.update(q_f)
+    dist = float(np.linalg.norm(kin.pos("hand") - (kin.update(q0) or kin.pos("hand"))))
+    n_mv = max(int(round((0.7 + 1.4 * dist) * timing.factor / dt)), 2)
+    use = need > 0.09 and gyro_total > 0.0  # the synergy only extends the elbow as the arm rises
+    tau_on = 2.0
+    if use:
+        tau_on = _min_jerk_inverse(max(1.0 - need / gyro_total, 0.0)) if need < gyro_total else 0.0
+        if rng is not None:
+            tau_on = float(np.clip(tau_on + rng.normal(0.0, 0.05), 0.0, 0.9))
+    _, trem_v = _tremor(rng, n_mv + 2, dt)
+    q = q0.copy()
+    for k in range(n_mv):
+        if use and not drive.enabled and k / n_mv >= tau_on:
+            drive.press()
+        s, ds = minimum_jerk(k / n_mv)
+        qd = np.zeros_like(q)
+        qd[moving] = delta * ds / (n_mv * dt)
+        qd[kin.shoulder[-1]] += trem_v[k]
+        kin.update(q)
+        ref = drive.step(q, _gyro(kin, qd, kin.axis(kin.elbow)))
+        q = q + qd * dt
+        if drive.enabled:
+            q[kin.elbow] = ref
+        rec.add(q, drive.enabled)
+    if drive.enabled:
+        for _ in range(max(int(round(timing.reaction / dt)), 1)):
+            kin.update(q)
+            drive.step(q, 0.0)
+            rec.add(q, True)
+        drive.press()
+        kin.update(q)
+        drive.step(q, 0.0)
+        rec.add(q, False)
+    _correct(kin, rec, q, target, timing, False, dt)
+    return rec.motion("JS", target_name, target, dt, planned=q_f, tau_on=tau_on if use else None)
+
+
+def ep_reach(
+    kin: Kinematics,
+    iface,
+    target,
+    target_name: str = "target",
+    rng: np.random.Generator | None = None,
+    dt: float = DT,
+) -> Motion:
+    """sEMG proportional user (module docstring) reaching the standing-frame ``target`` (3,) m;
+    ``iface`` is a ``toolkit.interfaces.EMGProportional`` for this subject, reset here."""
+    target = np.asarray(target, dtype=float)
+    check_reachable(kin, target, target_name)
+    timing = _timing(rng)
+    q0 = start_posture(kin.arm)
+    iface.reset(q_e0=float(q0[kin.elbow]))
+    drive = InterfaceDriver(kin, iface)
+    rec = _Recorder(q0)
+    q_f = _plan_posture(kin, q0, target)
+    base = np.array([3.5, 3.5]) if rng is None else rng.uniform(*EMG_BASE, 2)
+    level = float(np.mean(EMG_LEVEL)) if rng is None else float(rng.uniform(*EMG_LEVEL))
+    lead = 0.17 if rng is None else float(rng.uniform(0.1, 0.25))
+
+    def emg(active: float, site: int) -> np.ndarray:
+        x = base.copy()
+        x[site] += active * level
+        if rng is not None:
+            x = x * (1.0 + 0.1 * rng.normal(size=2)) + rng.normal(0.0, 2.0, 2)
+        return np.clip(x, 0.0, 100.0)
+
+    # A: shoulder to the planned posture, elbow fixed, interface off.
+    sh = kin.shoulder
+    delta = q_f[sh] - q0[sh]
+    n_a = max(int(round((0.5 + 0.6 * float(np.abs(delta).sum())) * timing.factor / dt)), 2)
+    q = q0.copy()
+    for k in range(1, n_a + 1):
+        q[sh] = q0[sh] + delta * minimum_jerk(k / n_a)[0]
+        kin.update(q)
+        drive.step(q, 0.0, emg(0.0, 0))
+        rec.add(q, False, rec.emg[-1] * 0 + emg(0.0, 0))
+    # B: button, then contract until the elbow is `lead` seconds from the goal, relax, wait, button.
+    for _ in range(max(int(round(timing.reaction / dt)), 1)):
+        kin.update(q)
+        x = emg(0.0, 0)
+        drive.step(q, 0.0, x)
+        rec.add(q, drive.enabled, x)
+    drive.press()
+    goal = q_f[kin.elbow]
+    site = 1 if goal < q[kin.elbow] else 0  # B extensor extends (q_e decreases)
+    onset = int(round(0.1 / dt))
+    active, k, still, prev = True, 0, 0, q[kin.elbow]
+    while k < int(round(4.0 / dt)):
+        ramp = min(k / onset, 1.0) if active else 0.0
+        x = emg(ramp, site)
+        kin.update(q)
+        ref = drive.step(q, 0.0, x)
+        rate = (ref - prev) / dt
+        prev = ref
+        q[kin.elbow] = ref
+        rec.add(q, drive.enabled, x)
+        k += 1
+        if active and abs(goal - ref) <= abs(rate) * lead and k > onset:
+            active = False
+        if active and k > onset and (goal - ref) * (1 if site == 0 else -1) <= 0:
+            active = False
+        still = still + 1 if (not active and abs(rate) < 0.05) else 0
+        if still >= 5:
+            break
+    drive.press()
+    kin.update(q)
+    x = emg(0.0, 0)
+    drive.step(q, 0.0, x)
+    rec.add(q, drive.enabled, x)
+    # C: trunk and shoulder correct, elbow fixed.
+    n0 = len(rec.q)
+    _correct(kin, rec, q, target, timing, False, dt)
+    for j in range(n0, len(rec.q)):
+        rec.emg[j] = emg(0.0, 0)
+    return rec.motion("EP", target_name, target, dt, planned=q_f)
+
+
+__all__ = ["InterfaceDriver", "PlaneMeasure", "ep_reach", "js_reach", "solve_ik", "ts_reach"]

@@ -1,0 +1,129 @@
+"""Able-bodied reach: minimum-jerk straight paths through differential IK on the ArmModel."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planners.reach import (
+    HUMAN_ELBOW,
+    Kinematics,
+    able_bodied_reach,
+    dls_step,
+    minimum_jerk,
+    start_posture,
+)
+from planners.targets import TARGET_NAMES, target_position
+from toolkit.errors import PlannerError
+from toolkit.model import ArmModel
+from toolkit.subject import DEFAULT_SUBJECT, Subject
+
+
+@pytest.fixture(scope="module")
+def model():
+    return ArmModel.from_subject(DEFAULT_SUBJECT, HUMAN_ELBOW)
+
+
+def test_minimum_jerk_boundary_values_and_derivative_match_finite_differences():
+    tau = np.linspace(0.0, 1.0, 2001)
+    s, ds = minimum_jerk(tau)
+    assert s[0] == 0.0 and s[-1] == pytest.approx(1.0)
+    assert ds[0] == 0.0 and ds[-1] == pytest.approx(0.0)
+    assert np.allclose(np.gradient(s, tau)[1:-1], ds[1:-1], atol=1e-5)
+    assert np.all(np.diff(s) >= 0)
+
+
+def test_start_posture_has_upper_arm_down_elbow_at_right_angle_and_hand_on_the_midline(model):
+    q = start_posture(model)
+    sh, el, hd = (model.frame_position(q, f) for f in ("shoulder", "elbow", "hand"))
+    upper, fore = el - sh, hd - el
+    assert np.allclose(upper / np.linalg.norm(upper), [0, -1, 0], atol=1e-12)
+    assert abs(upper @ fore) < 1e-12
+    assert fore[0] > 0  # forearm forward
+    assert abs(hd[2]) < 1e-9  # hand on the mid-line, as the table's Start
+
+
+@pytest.mark.parametrize("name", TARGET_NAMES)
+def test_ab_reaches_every_target_on_a_near_straight_path_within_limits(model, name):
+    target = target_position(DEFAULT_SUBJECT, name)
+    for rng in (None, np.random.default_rng(3)):
+        m = able_bodied_reach(model, target, name, rng)
+        hand = np.array([model.hand_position(q) for q in m.q])  # Pinocchio, independent of the planner
+        assert np.linalg.norm(hand[-1] - target) < (0.003 if rng is None else 0.02)
+        assert all(model.within_limits(q, tol=1e-9) for q in m.q)
+        d = (hand[-1] - hand[0]) / np.linalg.norm(hand[-1] - hand[0])
+        rel = hand - hand[0]
+        off_line = np.linalg.norm(rel - np.outer(rel @ d, d), axis=1)
+        assert off_line.max() < (0.005 if rng is None else 0.05)
+        assert np.allclose(np.diff(m.t), 1 / 90)
+
+
+def test_trunk_joins_only_when_the_arm_cannot_reach(model):
+    def c7_travel(name):
+        m = able_bodied_reach(model, target_position(DEFAULT_SUBJECT, name), name)
+        return np.linalg.norm(model.frame_position(m.q[-1], "c7") - model.frame_position(m.q[0], "c7"))
+
+    assert c7_travel("close") < 0.005 and c7_travel("high") < 0.02
+    assert c7_travel("far") > 0.1
+
+
+def test_far_is_beyond_the_straight_arm_from_the_standing_shoulder():
+    for s in (DEFAULT_SUBJECT, Subject.from_height(1.55, sex="female"), Subject.from_height(1.95)):
+        m = ArmModel.from_subject(s)
+        q = m.neutral()
+        shoulder = m.frame_position(q, "shoulder")
+        arm = s.l_u + s.l_l  # upper bound of the reach (elbow straight)
+        assert np.linalg.norm(target_position(s, "far") - shoulder) > arm + 0.15
+
+
+def test_unreachable_target_raises_planner_error(model):
+    with pytest.raises(PlannerError, match="beyond the arm's reach"):
+        able_bodied_reach(model, [2.5, 1.0, 0.0], "wall")
+    with pytest.raises(PlannerError, match="3 finite"):
+        able_bodied_reach(model, [np.nan, 1.0, 0.0])
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10_000))
+def test_dls_step_never_leaves_joint_limits(seed):
+    model = ArmModel.from_subject()
+    kin = Kinematics(model)
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(kin.lower, kin.upper)
+    kin.update(q)
+    v = rng.normal(0, 5.0, 3)
+    qd = dls_step(kin, q, kin.jac("hand"), v, np.ones(model.nq))
+    nxt = q + qd / 90
+    assert np.all(nxt >= kin.lower - 1e-12) and np.all(nxt <= kin.upper + 1e-12)
+    assert np.all(np.abs(qd) <= kin.vmax + 1e-12)
+
+
+def test_batched_placements_equal_pinocchio_frame_placements():
+    model = ArmModel.from_subject(Subject.from_height(1.62, sex="female", side="left"))
+    kin = Kinematics(model)
+    q = np.random.default_rng(2).uniform(kin.lower, kin.upper, (25, model.nq))
+    placed = kin.placements(q, ("shoulder", "elbow", "hand", "c7", "acromion"))
+    for f, (pos, rot) in placed.items():
+        for k in range(q.shape[0]):
+            ref = model.frame_placement(q[k], f)
+            assert np.allclose(pos[k], ref.translation, atol=1e-12)
+            assert np.allclose(rot[k], ref.rotation, atol=1e-12)
+
+
+def test_kinematics_jacobian_is_the_arm_models_world_hand_jacobian_and_matches_finite_differences():
+    model = ArmModel.from_subject()
+    kin = Kinematics(model)
+    rng = np.random.default_rng(5)
+    for _ in range(10):
+        q = model.random_q(rng)
+        kin.update(q)
+        jac = kin.jac("hand")
+        assert np.allclose(jac, model.frame_jacobian(q, "hand", "world")[:3], atol=1e-12)
+        fd = np.empty_like(jac)
+        for i in range(model.nq):
+            dq = np.zeros(model.nq)
+            dq[i] = 1e-6
+            fd[:, i] = (model.hand_position(q + dq) - model.hand_position(q - dq)) / 2e-6
+        assert np.allclose(jac, fd, atol=1e-8)
