@@ -1,0 +1,139 @@
+"""The exported preview in a real browser: headless Chromium opens the file, draws the arm, the
+animation moves, and the page requests nothing from the network.
+
+Needs ``/usr/bin/chromium`` (Debian package ``chromium``): skipped with a reason when absent,
+failed instead when the ``CI`` environment variable is set. No server is started: the page is
+opened as ``file://``; every Chromium run is a child process waited for (killed on timeout).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from tests.conftest import DATA
+from toolkit.io.vrproep import read_subject, read_trial
+from toolkit.model import ArmModel
+from toolkit.subject import DEFAULT_SUBJECT
+from toolkit.viz import scene
+
+pytestmark = pytest.mark.browser
+
+S1 = DATA / "vrproep" / "Raw" / "S1"
+SIZE = (800, 600)
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync",
+         "--hide-scrollbars", "--mute-audio"]
+
+
+@pytest.fixture(scope="module")
+def chromium() -> str:
+    path = shutil.which("chromium") or ("/usr/bin/chromium" if Path("/usr/bin/chromium").exists() else None)
+    if path is None:
+        if os.environ.get("CI"):
+            pytest.fail("CI is set but no Chromium is installed (.ci/run installs the Debian package `chromium`)")
+        pytest.skip("no headless browser: install the Debian package `chromium` to run the browser tests")
+    return path
+
+
+def screenshot(chromium: str, page: Path, out: Path, fragment: str = "", net_log: Path | None = None) -> np.ndarray:
+    """RGB screenshot (H, W, 3) of ``page`` opened as file://, after 3 s of virtual time."""
+    args = [chromium, *FLAGS, f"--user-data-dir={out.parent / ('profile_' + out.stem)}",
+            f"--screenshot={out}", f"--window-size={SIZE[0]},{SIZE[1]}", "--virtual-time-budget=3000"]
+    if net_log is not None:
+        args.append(f"--log-net-log={net_log}")
+    subprocess.run([*args, page.resolve().as_uri() + fragment], capture_output=True, timeout=90, check=False)
+    assert out.exists(), f"Chromium wrote no screenshot of {page}"
+    return np.asarray(Image.open(out).convert("RGB"))
+
+
+def hue_mask(img: np.ndarray, color: int, tol_deg: float = 12.0, min_sat: float = 0.45) -> np.ndarray:
+    """Pixels whose hue is within ``tol_deg`` of ``color``'s, saturated and not dark: the colour
+    under any shading of the scene's lights."""
+    hsv = np.asarray(Image.fromarray(img).convert("HSV"), dtype=float)
+    ref = np.asarray(Image.new("RGB", (1, 1), f"#{color:06x}").convert("HSV"), dtype=float)[0, 0]
+    dh = np.abs(hsv[..., 0] - ref[0])
+    dh = np.minimum(dh, 256 - dh) * 360 / 256
+    return (dh < tol_deg) & (hsv[..., 1] > min_sat * 255) & (hsv[..., 2] > 0.25 * 255)
+
+
+def page_requests(net_log: Path) -> list[str]:
+    """URLs of network requests started on behalf of the page (not Chromium's own background
+    requests, whose initiator is "not an origin")."""
+    log = json.loads(net_log.read_text())
+    start = log["constants"]["logEventTypes"]["URL_REQUEST_START_JOB"]
+    urls = []
+    for ev in log["events"]:
+        p = ev.get("params", {})
+        if ev["type"] == start and p.get("initiator") != "not an origin" and "url" in p:
+            if p["url"].split(":", 1)[0] in ("http", "https", "ws", "wss", "ftp"):
+                urls.append(p["url"])
+    return urls
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory):
+    model = ArmModel.from_subject(DEFAULT_SUBJECT)
+    t = np.arange(0, 1.5 + 1e-9, 1 / 90)
+    s = t / t[-1]
+    q = np.tile(model.neutral(), (t.size, 1))
+    j = {name: k for k, name in enumerate(model.joint_names)}
+    q[:, j["shoulder_flexion"]] = np.radians(10 + 75 * s)
+    q[:, j["elbow_flexion"]] = np.radians(90 - 80 * s)
+    q[:, j["trunk_flexion"]] = np.radians(15 * s)
+    out = tmp_path_factory.mktemp("browser")
+    page = scene.export_preview(model, (t, q), out / "preview.html", targets={"far": model.hand_position(q[-1])},
+                                aim_index=20)
+    return out, page
+
+
+def test_arm_is_drawn_and_two_animation_frames_differ(chromium, simulated):
+    out, page = simulated
+    first = screenshot(chromium, page, out / "t0.png", "#t=0&legend=0")
+    last = screenshot(chromium, page, out / "t1.png", "#t=1.5&legend=0")
+    assert first.shape == last.shape == (SIZE[1], SIZE[0], 3)
+    for img in (first, last):
+        prosthesis = hue_mask(img, scene.PROSTHESIS_COLOR)
+        human = hue_mask(img, scene.HUMAN_COLOR)
+        assert prosthesis.sum() > 1500, f"prosthesis pixels: {prosthesis.sum()}"
+        assert human.sum() > 10000, f"human pixels: {human.sum()}"
+    # The prosthetic forearm swings from hanging at 90 deg to reaching forward: its pixels move up.
+    rows = [np.nonzero(hue_mask(img, scene.PROSTHESIS_COLOR))[0].mean() for img in (first, last)]
+    assert rows[0] - rows[1] > 10, rows
+    assert np.abs(first.astype(int) - last.astype(int)).sum(axis=2).astype(bool).sum() > 3000
+    # Before switch-on the aim line is hidden; at the end it is drawn.
+    assert hue_mask(first, scene.AIM_COLOR, tol_deg=6, min_sat=0.6).sum() < 20
+    assert hue_mask(last, scene.AIM_COLOR, tol_deg=6, min_sat=0.6).sum() > 100
+
+
+def test_recorded_trial_shows_trackers_and_prosthesis(chromium, tmp_path):
+    trial = read_trial(S1 / "Data" / "Jac" / "Motion" / "session_3" / "i_1.csv")
+    page = scene.export_preview(read_subject(S1 / "userInfo.json"), trial, tmp_path / "rec.html")
+    img = screenshot(chromium, page, tmp_path / "rec.png", "#t=3&legend=0")
+    assert hue_mask(img, scene.TRACKER_COLOR).sum() > 300
+    assert hue_mask(img, scene.PROSTHESIS_COLOR).sum() > 800
+
+
+def test_exported_page_makes_no_network_request(chromium, simulated, tmp_path):
+    out, page = simulated
+    log = tmp_path / "net.json"
+    screenshot(chromium, page, tmp_path / "net.png", "#t=0.5", net_log=log)
+    assert page_requests(log) == []
+
+
+def test_network_check_catches_a_page_that_fetches(chromium, tmp_path):
+    # Control: the same check must see requests of a page that makes them (loopback discard
+    # port, nothing listens: no traffic leaves the machine).
+    page = tmp_path / "fetches.html"
+    page.write_text('<html><body><img src="http://127.0.0.1:9/x.png">'
+                    '<script>fetch("https://127.0.0.1:9/y").catch(() => 0)</script></body></html>')
+    log = tmp_path / "net.json"
+    screenshot(chromium, page, tmp_path / "fetches.png", net_log=log)
+    assert set(page_requests(log)) == {"http://127.0.0.1:9/x.png", "https://127.0.0.1:9/y"}

@@ -1,0 +1,36 @@
+"""``synergy plot``: paper-style figures (hand paths, joint paths, metric summary) of a recorded
+VRProEP data set for one target."""
+
+from __future__ import annotations
+
+import argparse
+
+from toolkit.trial import TARGETS
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("plot", help="figures of a VRProEP data set for one target", description=__doc__)
+    p.add_argument("dataset", metavar="DATASET_ROOT", help="data set folder holding Raw/<Subject>/...")
+    p.add_argument("--target", choices=TARGETS, default="far", help="target (default: far)")
+    p.add_argument("--last", type=int, default=None,
+                   help="trials per subject x modality, the last ones (default: the analysis's 10)")
+    p.add_argument("-o", "--output", required=True, help="output folder for the PNG files")
+    p.add_argument("--force", action="store_true", help="overwrite existing figures")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from toolkit.errors import SynergyInputError
+    from toolkit.viz import plots  # matplotlib and scipy load only when plotting
+
+    last = plots.LAST_TRIALS if args.last is None else args.last
+    if last < 1:
+        raise SynergyInputError(f"--last: {last} trials; accepted: 1 or more")
+    trials = plots.last_trials(args.dataset, args.target, last=last)
+    counts = {}
+    for tr in trials:
+        counts[tr.modality] = counts.get(tr.modality, 0) + 1
+    print(f"{len(trials)} trials to target {args.target}: " + ", ".join(f"{m} {n}" for m, n in counts.items()))
+    for name, path in plots.plot_trials(trials, args.target, args.output, force=args.force).items():
+        print(f"wrote {path} ({name})")
+    return 0

@@ -1,0 +1,111 @@
+"""``synergy preview``: one self-contained, offline HTML file (meshcat) showing a recorded VRProEP
+trial or a simulated reach of a subject's arm model, animated at its real rate.
+
+``--simulate`` runs the ``planners`` package (imported here, inside ``run``, never by the
+library: the CLI is the top layer)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from toolkit.cli.urdf import add_subject_arguments, subject_from_args
+from toolkit.errors import LogFormatError, SynergyInputError
+from toolkit.model import ArmModel
+from toolkit.prosthesis import PAPER_ELBOW, VRPROEP_ELBOW
+from toolkit.trial import MODALITIES, TARGETS
+from toolkit.viz import scene
+
+PROSTHESES = {"paper": PAPER_ELBOW, "vrproep": VRPROEP_ELBOW}
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("preview", help="offline HTML preview of a trial or a simulated reach", description=__doc__)
+    add_subject_arguments(p)
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--trial", metavar="TRIAL.csv", help="a VRProEP trial log (log frame, trackers)")
+    src.add_argument("--simulate", metavar="TARGET", choices=TARGETS,
+                     help=f"simulate a reach of the subject's model to a target ({', '.join(TARGETS)})")
+    p.add_argument("--modality", type=str.upper, choices=MODALITIES, default=None,
+                   help="simulated user: AB, EP, TS (default) or JS (case-insensitive); with --trial, the "
+                   "modality of a log outside the VRProEP folder layout")
+    p.add_argument("--prosthesis", choices=sorted(PROSTHESES), default="paper",
+                   help="prosthetic elbow of the simulated model (default: paper, 5..140 deg)")
+    p.add_argument("--seed", type=int, default=None, help="seed of the simulated user's variability "
+                   "(default: the nominal, noise-free user)")
+    p.add_argument("-o", "--output", required=True, help="output HTML file")
+    p.add_argument("--force", action="store_true", help="overwrite an existing file")
+    p.set_defaults(run=run)
+
+
+def _subject_given(args: argparse.Namespace) -> bool:
+    return any(getattr(args, k) is not None for k in ("height", "upper_arm", "forearm", "hand", "user", "from_height"))
+
+
+def _trial_subject(args: argparse.Namespace, trial_path: Path):
+    """The subject for a recorded trial: from the options, else the trial's own userInfo.json."""
+    if _subject_given(args):
+        return subject_from_args(args), "options"
+    from toolkit.io.vrproep import find_user_info, read_subject
+
+    # <Subject>/{Data|Jacobian}/<Folder>/Motion/session_k/i_n.csv: the subject folder is 4 up.
+    parents = trial_path.resolve().parents
+    if len(parents) > 4:
+        try:
+            info = find_user_info(parents[4])
+        except LogFormatError:
+            pass
+        else:
+            return read_subject(info), str(info)
+    raise SynergyInputError(f"--trial {trial_path}: no userInfo.json in the trial's subject folder; give the "
+                            "subject (--user userInfo.json, --from-height H, or the four measurements)")
+
+
+def _simulate(subject, target: str, modality: str, prosthesis, seed: int | None):
+    """(model, motion) of a simulated reach; lazy import of the planners package."""
+    from planners import reach as planner_reach
+    from planners.targets import target_position
+
+    rng = np.random.default_rng(seed) if seed is not None else None
+    point = target_position(subject, target)
+    if modality == "AB":
+        model = ArmModel.from_subject(subject, planner_reach.HUMAN_ELBOW)
+        return model, planner_reach.able_bodied_reach(model, point, target, rng=rng)
+    from planners import users
+    from toolkit import interfaces
+
+    model = ArmModel.from_subject(subject, prosthesis)
+    kin = planner_reach.Kinematics.of(model)
+    iface_class, user = {"TS": (interfaces.TaskSpaceSynergy, users.ts_reach),
+                         "JS": (interfaces.JointSpaceSynergy, users.js_reach),
+                         "EP": (interfaces.EMGProportional, users.ep_reach)}[modality]
+    iface = iface_class(subject, prosthesis, planner_reach.DT)
+    return model, user(kin, iface, point, target, rng=rng)
+
+
+def run(args: argparse.Namespace) -> int:
+    out = Path(args.output)
+    start = time.perf_counter()
+    if args.trial is not None:
+        from toolkit.io.vrproep import read_trial
+
+        trial_path = Path(args.trial)
+        trial = read_trial(trial_path, modality=args.modality)
+        subject, source = _trial_subject(args, trial_path)
+        path = scene.export_preview(subject, trial, out, force=args.force)
+        what = (f"trial {trial_path} ({trial.modality}, target {trial.target}, {trial.n} samples, "
+                f"{trial.t[-1] - trial.t[0]:.2f} s); subject {subject.name} from {source}")
+    else:
+        subject = subject_from_args(args)
+        modality = args.modality or "TS"
+        model, motion = _simulate(subject, args.simulate, modality, PROSTHESES[args.prosthesis], args.seed)
+        path = scene.export_preview(model, motion, out, force=args.force)
+        what = (f"simulated {modality} reach to {args.simulate} ({len(motion.t)} samples, "
+                f"{motion.t[-1] - motion.t[0]:.2f} s); subject {subject.name}")
+    size = path.stat().st_size
+    print(f"wrote {path} ({size / 1e6:.2f} MB, {time.perf_counter() - start:.2f} s): {what}")
+    print("open it in a browser (works offline); add #t=SECONDS to the URL to pause at a time")
+    return 0

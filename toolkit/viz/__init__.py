@@ -1,0 +1,23 @@
+"""Previews and figures: meshcat scenes exported as one offline HTML file (:mod:`toolkit.viz.scene`)
+and paper-style matplotlib figures (:mod:`toolkit.viz.plots`).
+
+The names below are imported on first use, so loading one half (e.g. the CLI's ``preview``)
+does not pay for the other's dependencies (matplotlib, scipy).
+"""
+
+from __future__ import annotations
+
+import importlib
+
+_EXPORTS = {
+    "export_preview": "scene", "preview_html": "scene", "model_skeleton": "scene", "trial_skeleton": "scene",
+    "last_trials": "plots", "plot_hand_paths": "plots", "plot_joint_paths": "plots", "plot_summary": "plots",
+    "plot_trials": "plots",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'toolkit.viz' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"toolkit.viz.{_EXPORTS[name]}"), name)
