@@ -253,6 +253,41 @@ def reach(
     return fn(setup.prosthetic, setup.interfaces[modality], target, target_name, rng, dt=dt)
 
 
+def simulate_reach(subject: Subject, modality: str, target_name: str, prosthesis: Prosthesis = PAPER_ELBOW,
+                   seed: int | None = None, dt: float = DT) -> tuple[ArmModel, Motion]:
+    """One simulated reach, and the model it was planned on (the human elbow for AB)."""
+    modalities = parse_modalities(modality)
+    if len(modalities) != 1:
+        raise PlannerError(f"modality: expected exactly one of ab, ts, js, ep, got {modality!r}")
+    (modality,) = modalities
+    setup = _SubjectSetup.build(subject, prosthesis, (modality,), dt)
+    rng = np.random.default_rng(seed) if seed is not None else None
+    motion = reach(setup, modality, target_name, rng, dt=dt)
+    return (setup.ab if modality == "AB" else setup.prosthetic).arm, motion
+
+
+def summary_table(trials: Sequence[Trial], subject: Subject) -> str:
+    """Per modality and target: the median completion time, the mean terminal error against the
+    simulated target and the mean C7 displacement, as a text table."""
+    from toolkit import metrics
+
+    lines = [f"{'modality':<9}{'target':<7}{'n':>4}{'t_f median (s)':>16}{'terminal error (mm)':>21}"
+             f"{'C7 displacement (mm)':>22}"]
+    modalities = list(dict.fromkeys(t.modality for t in trials))
+    targets = list(dict.fromkeys(t.target for t in trials))
+    for modality in modalities:
+        for name in targets:
+            group = [t for t in trials if t.modality == modality and t.target == name]
+            if not group:
+                continue
+            goal = to_log(target_position(subject, name))
+            tf = np.median([metrics.completion_time(t.t) for t in group])
+            err = np.mean([metrics.terminal_error(t.hand[-1], goal) for t in group])
+            c7 = np.mean([metrics.displacement(t.c7) for t in group])
+            lines.append(f"{modality:<9}{name:<7}{len(group):>4}{tf:>16.2f}{err * 1e3:>21.1f}{c7 * 1e3:>22.1f}")
+    return "\n".join(lines)
+
+
 def _seed_for(seed: int, subject: int, modality: str, target: str, iteration: int) -> np.random.Generator:
     """Independent generator per reach, identical however the work is split across processes."""
     return np.random.default_rng(

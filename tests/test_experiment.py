@@ -147,10 +147,12 @@ def test_cli_simulate_writes_the_vrproep_layout_and_refuses_to_overwrite(tmp_pat
     rc = main(
         [
             "simulate",
-            "--height",
+            "--from-height",
             "1.7",
             "--sex",
             "female",
+            "--name",
+            "SIM",
             "--target",
             "close,high",
             "--modality",
@@ -171,7 +173,9 @@ def test_cli_simulate_writes_the_vrproep_layout_and_refuses_to_overwrite(tmp_pat
     files = find_trials(out)
     assert len(files) == 8
     assert {f.path.parent.parent.parent.name for f in files} == {"Able", "Jac"}
-    assert main(["simulate", "--height", "1.7", "--target", "close", "--modality", "ab", "-o", str(out)]) == 2
+    argv = ["simulate", "--from-height", "1.7", "--name", "SIM", "--target", "close", "--modality", "ab",
+            "-o", str(out)]
+    assert main(argv) == 2
     assert "--force" in capsys.readouterr().err
     assert main(["simulate", "--target", "moon", "-o", str(tmp_path / "x")]) == 2
     assert "'moon' is not one of" in capsys.readouterr().err

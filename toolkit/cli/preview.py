@@ -10,11 +10,8 @@ import argparse
 import time
 from pathlib import Path
 
-import numpy as np
-
 from toolkit.cli.urdf import add_subject_arguments, subject_from_args
 from toolkit.errors import LogFormatError, SynergyInputError
-from toolkit.model import ArmModel
 from toolkit.prosthesis import PAPER_ELBOW, VRPROEP_ELBOW
 from toolkit.trial import MODALITIES, TARGETS
 from toolkit.viz import scene
@@ -64,28 +61,6 @@ def _trial_subject(args: argparse.Namespace, trial_path: Path):
                             "subject (--user userInfo.json, --from-height H, or the four measurements)")
 
 
-def _simulate(subject, target: str, modality: str, prosthesis, seed: int | None):
-    """(model, motion) of a simulated reach; lazy import of the planners package."""
-    from planners import reach as planner_reach
-    from planners.targets import target_position
-
-    rng = np.random.default_rng(seed) if seed is not None else None
-    point = target_position(subject, target)
-    if modality == "AB":
-        model = ArmModel.from_subject(subject, planner_reach.HUMAN_ELBOW)
-        return model, planner_reach.able_bodied_reach(model, point, target, rng=rng)
-    from planners import users
-    from toolkit import interfaces
-
-    model = ArmModel.from_subject(subject, prosthesis)
-    kin = planner_reach.Kinematics.of(model)
-    iface_class, user = {"TS": (interfaces.TaskSpaceSynergy, users.ts_reach),
-                         "JS": (interfaces.JointSpaceSynergy, users.js_reach),
-                         "EP": (interfaces.EMGProportional, users.ep_reach)}[modality]
-    iface = iface_class(subject, prosthesis, planner_reach.DT)
-    return model, user(kin, iface, point, target, rng=rng)
-
-
 def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     start = time.perf_counter()
@@ -101,7 +76,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         subject = subject_from_args(args)
         modality = args.modality or "TS"
-        model, motion = _simulate(subject, args.simulate, modality, PROSTHESES[args.prosthesis], args.seed)
+        from planners.experiment import simulate_reach
+
+        model, motion = simulate_reach(subject, modality, args.simulate, PROSTHESES[args.prosthesis], args.seed)
         path = scene.export_preview(model, motion, out, force=args.force)
         what = (f"simulated {modality} reach to {args.simulate} ({len(motion.t)} samples, "
                 f"{motion.t[-1] - motion.t[0]:.2f} s); subject {subject.name}")

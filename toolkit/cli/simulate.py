@@ -1,6 +1,6 @@
 """``synergy simulate``: simulated reaches of the paper's protocol, written in the VRProEP layout.
 
-    synergy simulate [--height H [--sex S] | --user userInfo.json] --target far|close|mid|high|all
+    synergy simulate [subject options as for `synergy urdf`] --target far|close|mid|high|all
                      --modality ab,ts,js,ep|all [--iterations N] [--seed S] [--force] -o DIR
 
 Writes ``DIR/Raw/<subject>/userInfo.json`` and
@@ -12,15 +12,11 @@ The simulation lives in :mod:`planners` (imported here, at the top layer, only).
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
-from toolkit import metrics
-from toolkit.errors import OutputExistsError, SubjectError
+from toolkit.cli.urdf import add_subject_arguments, subject_from_args
+from toolkit.errors import OutputExistsError
 from toolkit.io.vrproep import trial_path, write_subject, write_trial
-from toolkit.subject import DEFAULT_SUBJECT, Subject
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -29,11 +25,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         help="simulate the reaching protocol (AB, TS, JS, EP users)",
         description=__doc__.splitlines()[0],
     )
-    who = p.add_mutually_exclusive_group()
-    who.add_argument("--height", type=float, help="subject height (m); segment lengths from de Leva")
-    who.add_argument("--user", type=Path, help="VRProEP userInfo.json of the subject")
-    p.add_argument("--sex", default="male", help="with --height: male or female (default male)")
-    p.add_argument("--name", default=None, help="subject folder name (default: from --user, else SIM)")
+    add_subject_arguments(p)
     p.add_argument("--target", default="all", help="close, mid, far, high, a comma list or all (default all)")
     p.add_argument("--modality", default="all", help="ab, ts, js, ep, a comma list or all (default all)")
     p.add_argument("--iterations", type=int, default=10, help="reaches per target and modality (default 10)")
@@ -45,24 +37,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def _subject(args) -> Subject:
-    """The subject from --user, --height (de Leva lengths) or the default subject; --name renames."""
-    if args.user is not None:
-        subject = Subject.from_vrproep(args.user)
-    elif args.height is not None:
-        if args.sex not in ("male", "female"):
-            raise SubjectError(f"--sex: {args.sex!r} is not one of 'male', 'female'")
-        subject = Subject.from_height(args.height, sex=args.sex, name="SIM")
-    else:
-        subject = DEFAULT_SUBJECT
-    return subject if args.name is None else replace(subject, name=args.name)
-
-
 def run(args) -> int:
-    from planners.experiment import parse_modalities, run_experiment, to_log
-    from planners.targets import parse_targets, target_position
+    from planners.experiment import parse_modalities, run_experiment, summary_table
+    from planners.targets import parse_targets
 
-    subject = _subject(args)
+    subject = subject_from_args(args)
     targets, modalities = parse_targets(args.target), parse_modalities(args.modality)
     info = args.output / "Raw" / subject.name / "userInfo.json"
     if info.exists() and not args.force:
@@ -79,16 +58,5 @@ def run(args) -> int:
         f"wrote {len(trials)} trials of subject {subject.name} (h = {subject.height:.3f} m) "
         f"to {args.output / 'Raw' / subject.name}"
     )
-    print(
-        f"{'modality':<9}{'target':<7}{'n':>4}{'t_f median (s)':>16}{'terminal error (mm)':>21}"
-        f"{'C7 displacement (mm)':>22}"
-    )
-    for modality in modalities:
-        for name in targets:
-            group = [t for t in trials if t.modality == modality and t.target == name]
-            goal = to_log(target_position(subject, name))
-            tf = np.median([metrics.completion_time(t.t) for t in group])
-            err = np.mean([metrics.terminal_error(t.hand[-1], goal) for t in group])
-            c7 = np.mean([metrics.displacement(t.c7) for t in group])
-            print(f"{modality:<9}{name:<7}{len(group):>4}{tf:>16.2f}{err * 1e3:>21.1f}{c7 * 1e3:>22.1f}")
+    print(summary_table(trials, subject))
     return 0

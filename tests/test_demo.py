@@ -1,0 +1,29 @@
+import re
+
+import matplotlib.image as mpimg
+
+from toolkit.cli import main
+from toolkit.io.vrproep import find_trials, read_trial
+from toolkit.model import ArmModel
+from toolkit.subject import DEFAULT_SUBJECT
+from toolkit.urdf import build_urdf
+
+
+def test_demo_writes_model_trials_preview_and_figures(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["demo", "-o", str(out), "--iterations", "2"]) == 0
+    text = capsys.readouterr().out
+    rows = {m: re.search(rf"^{m}\s+far\s+2\s", text, flags=re.M) for m in ("AB", "TS", "JS", "EP")}
+    assert all(rows.values()), text
+    assert (out / "default_subject.urdf").read_text() == build_urdf(DEFAULT_SUBJECT)
+    files = find_trials(out / "sim")
+    assert sorted({f.modality for f in files}) == ["AB", "EP", "JS", "TS"] and len(files) == 8
+    trial = read_trial(files[0].path)
+    assert trial.target == "far"
+    html = (out / "preview.html").read_text()
+    assert "<script" in html and "https://" not in html.split("<script", 1)[0]
+    for name in ("hand_paths_far.png", "joint_paths_far.png", "summary_far.png"):
+        assert mpimg.imread(out / name).shape[2] in (3, 4)
+    # Rerunning rewrites the demo's own folder instead of refusing.
+    assert main(["demo", "-o", str(out), "--iterations", "2"]) == 0
+    assert ArmModel.from_urdf(out / "default_subject.urdf").nq == 7
