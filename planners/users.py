@@ -296,6 +296,17 @@ def _shape(kin: Kinematics, target: np.ndarray) -> tuple[float, float]:
     return math.sqrt(kin.l_u**2 + kin.l_l**2 + 2 * kin.l_u * kin.l_l * math.cos(e)), e
 
 
+def _start(kin: Kinematics, iface, target, target_name: str, rng: np.random.Generator | None):
+    """Common start of a prosthetic user's reach: the checked target (3,), this reach's timing, the
+    Start posture q0 (the interface reset to its elbow angle) and a recorder holding q0."""
+    target = np.asarray(target, dtype=float)
+    check_reachable(kin, target, target_name)
+    timing = _timing(rng)
+    q0 = start_posture(kin.arm)
+    iface.reset(q_e0=float(q0[kin.elbow]))
+    return target, timing, q0, _Recorder(q0)
+
+
 def ts_reach(
     kin: Kinematics,
     iface,
@@ -306,13 +317,8 @@ def ts_reach(
 ) -> Motion:
     """Task-space synergy user (module docstring) reaching the standing-frame ``target`` (3,) m;
     ``iface`` is a ``toolkit.interfaces.TaskSpaceSynergy`` for this subject, reset here."""
-    target = np.asarray(target, dtype=float)
-    check_reachable(kin, target, target_name)
-    timing = _timing(rng)
-    q0 = start_posture(kin.arm)
+    target, timing, q0, rec = _start(kin, iface, target, target_name, rng)
     q = q0.copy()
-    iface.reset(q_e0=float(q0[kin.elbow]))
-    rec = _Recorder(q)
     kin.update(q)
     p_s, p_h = kin.pos("shoulder"), kin.pos("hand")
     d = float(np.linalg.norm(p_h - p_s))
@@ -487,13 +493,8 @@ def js_reach(
 ) -> Motion:
     """Joint-space synergy user (module docstring) reaching the standing-frame ``target`` (3,) m;
     ``iface`` is a ``toolkit.interfaces.JointSpaceSynergy`` for this subject, reset here."""
-    target = np.asarray(target, dtype=float)
-    check_reachable(kin, target, target_name)
-    timing = _timing(rng)
-    q0 = start_posture(kin.arm)
-    iface.reset(q_e0=float(q0[kin.elbow]))
+    target, timing, q0, rec = _start(kin, iface, target, target_name, rng)
     drive = InterfaceDriver(kin, iface)
-    rec = _Recorder(q0)
     q_f = _plan_posture(kin, q0, target)
     kin.update(q0)
     n_w = kin.axis(kin.elbow)
@@ -550,13 +551,8 @@ def ep_reach(
 ) -> Motion:
     """sEMG proportional user (module docstring) reaching the standing-frame ``target`` (3,) m;
     ``iface`` is a ``toolkit.interfaces.EMGProportional`` for this subject, reset here."""
-    target = np.asarray(target, dtype=float)
-    check_reachable(kin, target, target_name)
-    timing = _timing(rng)
-    q0 = start_posture(kin.arm)
-    iface.reset(q_e0=float(q0[kin.elbow]))
+    target, timing, q0, rec = _start(kin, iface, target, target_name, rng)
     drive = InterfaceDriver(kin, iface)
-    rec = _Recorder(q0)
     q_f = _plan_posture(kin, q0, target)
     base = np.array([3.5, 3.5]) if rng is None else rng.uniform(*EMG_BASE, 2)
     level = float(np.mean(EMG_LEVEL)) if rng is None else float(rng.uniform(*EMG_LEVEL))

@@ -6,12 +6,12 @@ import ctypes
 import shutil
 import subprocess
 import sysconfig
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from tests.benchmarks.timing import best_time
 from toolkit.model import ArmModel
 from toolkit.prosthesis import Prosthesis
 from toolkit.synergy.codegen import generate_c
@@ -23,13 +23,7 @@ HUMAN_URDF = Path(sysconfig.get_paths()["purelib"]) / (
 
 
 def _best_us(fn, number: int, repeat: int = 5) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        start = time.perf_counter()
-        for _ in range(number):
-            fn()
-        best = min(best, (time.perf_counter() - start) / number)
-    return best * 1e6
+    return best_time(fn, number, repeat) * 1e6
 
 
 def _line(label: str, us: float, target_us: float | None = None) -> None:

@@ -2,22 +2,16 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
+from tests.benchmarks.timing import best_time
 from toolkit.io.vrproep import read_trial, write_trial
 
 JAC = Path(__file__).resolve().parents[1] / "data/vrproep/Raw/S1/Data/Jac/Motion/session_3/i_1.csv"
 
 
 def _best_ms(fn, number: int, repeat: int = 5) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        start = time.perf_counter()
-        for _ in range(number):
-            fn()
-        best = min(best, (time.perf_counter() - start) / number)
-    return best * 1e3
+    return best_time(fn, number, repeat) * 1e3
 
 
 def _line(label: str, ms: float, target_ms: float) -> None:

@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
 
+from tests.benchmarks.timing import best_time
 from toolkit.interfaces import EMGProportional, JointSpaceSynergy, Measurement, TaskSpaceSynergy
 from toolkit.io.vrproep import read_subject, read_trial
 from toolkit.prosthesis import VRPROEP_ELBOW
@@ -17,15 +17,6 @@ S1 = Path(__file__).resolve().parents[1] / "data/vrproep/Raw/S1"
 JAC = S1 / "Data/Jac/Motion/session_3/i_1.csv"
 
 
-def _best(fn, number: int, repeat: int = 5) -> float:
-    """Best time per call over ``repeat`` runs of ``number`` calls, seconds."""
-    best = float("inf")
-    for _ in range(repeat):
-        start = time.perf_counter()
-        for _ in range(number):
-            fn()
-        best = min(best, (time.perf_counter() - start) / number)
-    return best
 
 
 def _line(label: str, value: float, unit: str, target: float, higher_is_better: bool = False) -> None:
@@ -41,14 +32,14 @@ def test_scalar_closed_form_per_call():
         for _ in range(1000):
             f(-0.9, 1.4, 0.7, 0.28, 0.3125, 20.0)
 
-    _line("elbow_velocity_scalar, per call", _best(batch, 20) / 1000 * 1e6, "us", 1.0)
+    _line("elbow_velocity_scalar, per call", best_time(batch, 20) / 1000 * 1e6, "us", 1.0)
 
 
 def test_vectorised_closed_form_throughput():
     rng = np.random.default_rng(0)
     n = 1_000_000
     q_s, q_e, qd_s = rng.uniform(-1.5, 1.5, (3, n))
-    t = _best(lambda: elbow_velocity(q_s, q_e, qd_s, 0.28, 0.3125, 20.0), 3)
+    t = best_time(lambda: elbow_velocity(q_s, q_e, qd_s, 0.28, 0.3125, 20.0), 3)
     _line(f"elbow_velocity, vectorised over {n} samples", n / t, "evals/s", 1e7, higher_is_better=True)
 
 
@@ -64,11 +55,11 @@ def test_interface_step_per_call():
             for _ in range(1000):
                 step(m)
 
-        _line(f"{cls.__name__}.step, per call", _best(batch, 20) / 1000 * 1e6, "us", 5.0)
+        _line(f"{cls.__name__}.step, per call", best_time(batch, 20) / 1000 * 1e6, "us", 5.0)
 
 
 def test_replay_one_trial():
     subject = read_subject(S1 / "userInfo.json")
     trial = read_trial(JAC)
-    t = _best(lambda: replay(trial, subject, "ts"), 20)
+    t = best_time(lambda: replay(trial, subject, "ts"), 20)
     _line(f"replay (ts) of one trial ({trial.n} samples), read excluded", t * 1e3, "ms", 5.0)
