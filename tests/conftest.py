@@ -6,6 +6,13 @@ import os
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
+
+# Under CI: no per-example deadline on a loaded 2-core machine, and the same examples every run
+# (a property failure shows up locally first, where examples are random).
+settings.register_profile("ci", deadline=None, derandomize=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"
