@@ -237,3 +237,15 @@ def test_cli_replay_prints_agreement_and_refuses_to_clobber(tmp_path, capsys):
     assert main(["replay", str(src), "-o", str(out), "--force", "--interface", "ts"]) == 0  # userInfo found
     assert "interface ts" in capsys.readouterr().out
     assert main(["replay", str(S1_DATA / "Data" / "Able" / SESSION / "i_19.csv")]) == 2
+
+
+def test_cli_replay_of_a_trial_never_switched_on_says_so(tmp_path, capsys):
+    from toolkit.cli import main
+    from toolkit.io.vrproep import write_trial
+
+    trial = read_trial(S1_DATA / "Data" / "Lin" / SESSION / "i_2.csv")
+    off = dataclasses.replace(trial, enable=np.zeros(trial.n, dtype=bool))
+    path = write_trial(off, tmp_path / "Raw" / "S1" / "Data" / "Lin" / SESSION / "i_2.csv")
+    assert main(["replay", str(path), "--user", str(S1_DATA / "userInfo.json")]) == 0
+    assert "nothing to compare" in capsys.readouterr().out
+    assert np.isnan(replay(path, S1_DATA / "userInfo.json", "js")).all()

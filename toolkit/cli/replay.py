@@ -50,13 +50,17 @@ def run(args: argparse.Namespace) -> int:
     if interface is None:
         raise LogFormatError(f"{path}: modality {trial.modality} has no prosthetic interface to replay")
     ref = replay(trial, subject, interface)
-    a = agreement(ref, trial, max_lag=args.max_lag)
     print(f"{path}: {trial.modality} trial ({trial.target}, {trial.n} samples), interface {interface}, "
           f"subject {subject.name} (l_u {subject.l_u:.4f} m, l_l {subject.l_l:.4f} m)")
-    print(f"  enabled samples replayed: {a.n}")
-    print(f"  sample-aligned: RMS {a.rms_deg:.3f} deg, max {a.max_deg:.3f} deg")
-    print(f"  best lag {a.lag} samples ({a.lag * 1000 / 90:.0f} ms): RMS {a.rms_lag_deg:.3f} deg, "
-          f"max {a.max_lag_deg:.3f} deg")
+    if not np.isfinite(ref).any():
+        # A valid trial: the user never switched the interface on (or only before the log began).
+        print("  the interface is never on in a replayable stretch of this trial: nothing to compare")
+    else:
+        a = agreement(ref, trial, max_lag=args.max_lag)
+        print(f"  enabled samples replayed: {a.n}")
+        print(f"  sample-aligned: RMS {a.rms_deg:.3f} deg, max {a.max_deg:.3f} deg")
+        print(f"  best lag {a.lag} samples ({a.lag * 1000 / 90:.0f} ms): RMS {a.rms_lag_deg:.3f} deg, "
+              f"max {a.max_lag_deg:.3f} deg")
     if args.output:
         on = np.isfinite(ref)
         rows = "".join(f"{t!r},{q!r},{'' if not e else repr(r)},{e}\n"
