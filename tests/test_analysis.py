@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 import shutil
 import statistics
 from pathlib import Path
@@ -14,6 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from tests.conftest import require_shared
 from toolkit.analysis import TRIAL_COLUMNS, analyze, print_progress
 from toolkit.cli import main
 from toolkit.errors import LogFormatError
@@ -21,7 +21,6 @@ from toolkit.report_figures import FIGURES, figure_data, plot_summary
 
 HERE = Path(__file__).resolve().parent
 SMALL = HERE / "data" / "vrproep"
-SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "vrproep"
 STABLE = ("subject", "modality", "target", "session", "iteration", "completion_time_s", "release_time_s",
           "terminal_error_m", "hand_sparc", "c7_displacement_m", "acromion_displacement_m")
 FOLDER = {"Able": "AB", "EMG": "EP", "Jac": "TS", "Lin": "JS"}
@@ -29,11 +28,7 @@ TARGET = ["close", "mid", "far", "high"]
 
 
 def shared_root() -> Path:
-    if not SHARED.is_dir():
-        if os.environ.get("CI"):
-            pytest.fail(f"{SHARED} is missing (CI must provide ../shared)")
-        pytest.skip(f"{SHARED} not found")
-    return SHARED
+    return require_shared("data", "vrproep")
 
 
 def read_rows(path: Path) -> list[dict[str, str]]:

@@ -14,6 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tests.conftest import require_shared
 from toolkit.errors import LogFormatError, OutputExistsError
 from toolkit.io.vrproep import (
     COLUMNS,
@@ -33,8 +34,6 @@ from toolkit.trial import MODALITIES, MODALITY_FOLDERS, TARGETS
 
 DATA = Path(__file__).resolve().parent / "data" / "vrproep"
 S1 = DATA / "Raw" / "S1"
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
-SHARED_VRPROEP = SHARED / "data" / "vrproep"
 
 FILES = {
     "TS": ["Jac/Motion/session_3/i_1.csv", "Jac/Motion/session_3/i_30.csv"],
@@ -59,11 +58,7 @@ def _floats(cells: list[str]) -> np.ndarray:
 
 
 def _shared_root() -> Path:
-    if not SHARED_VRPROEP.is_dir():
-        if os.environ.get("CI"):
-            pytest.fail(f"{SHARED_VRPROEP} missing and CI is set")
-        pytest.skip(f"{SHARED_VRPROEP} not present")
-    return SHARED_VRPROEP
+    return require_shared("data", "vrproep")
 
 
 def _trial_dir(root: Path, folder: str = "Jac", subject: str = "S1", session: int = 1) -> Path:

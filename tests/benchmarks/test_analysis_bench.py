@@ -15,21 +15,16 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
 
+from tests.conftest import require_shared
 from toolkit.analysis import analyze
 from toolkit.stats import glm_tests
 
-SHARED = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "vrproep"
 SUBJECTS, SESSIONS, TRIALS = 16, 3, 40
 
 
 def shared_root() -> Path:
-    if not SHARED.is_dir():
-        if os.environ.get("CI"):
-            pytest.fail(f"{SHARED} is missing (CI must provide ../shared)")
-        pytest.skip(f"{SHARED} not found")
-    return SHARED
+    return require_shared("data", "vrproep")
 
 
 def build_tree(root: Path) -> int:
