@@ -134,6 +134,14 @@ class _Interface:
     def _switch_on(self, m: Measurement) -> None:
         """Called on the step that enables the interface, before its first update."""
 
+    def _capped(self, qd_e: float) -> float:
+        """``qd_e`` within the prosthesis velocity limit; sets ``self.limited`` when it was not."""
+        vmax = self._vmax
+        if qd_e > vmax or qd_e < -vmax:
+            self.limited = True
+            return vmax if qd_e > 0 else -vmax
+        return qd_e
+
     def _velocity(self, m: Measurement) -> float:
         """Elbow velocity command (rad/s), sets ``self.limited``."""
         raise NotImplementedError
@@ -219,12 +227,7 @@ class JointSpaceSynergy(_Interface):
         qd_s = m.qd_s
         if not _isfinite(qd_s):
             raise SynergyInputError(f"qd_s: {qd_s!r} is not finite")
-        qd_e = -self.theta * qd_s
-        vmax = self._vmax
-        if qd_e > vmax or qd_e < -vmax:
-            self.limited = True
-            return vmax if qd_e > 0 else -vmax
-        return qd_e
+        return self._capped(-self.theta * qd_s)
 
 
 class EMGProportional(_Interface):
@@ -281,12 +284,7 @@ class EMGProportional(_Interface):
         self.activation = v
         if -self.deadband <= v <= self.deadband:
             return 0.0
-        qd_e = -self.gain * v
-        vmax = self._vmax
-        if qd_e > vmax or qd_e < -vmax:
-            self.limited = True
-            return vmax if qd_e > 0 else -vmax
-        return qd_e
+        return self._capped(-self.gain * v)
 
     def step(self, m: Measurement) -> float:
         r = _Interface.step(self, m)
