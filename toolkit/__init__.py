@@ -1,30 +1,35 @@
 """synergy-toolkit: task-space synergies for upper-limb prostheses.
 
-The public API is re-exported here; see the README for the data flow.
+The public API (``__all__``) is importable from here, ``from toolkit import ArmModel``; see the
+README for the data flow. Names are imported on first use (PEP 562), so ``import toolkit`` and a
+command that needs a few modules do not load Pinocchio, SciPy's optimisers or CasADi. Submodules
+are reached as attributes too (``toolkit.analysis``), also loaded on first use.
+
+``toolkit.replay`` is the module :mod:`toolkit.replay`, whichever way it is imported; its
+function is ``toolkit.replay.replay`` (``from toolkit.replay import replay``).
 """
 
-from toolkit.counterfactual import Counterfactual, CounterfactualError
-from toolkit.errors import (
-    FrameError,
-    LogFormatError,
-    ModelError,
-    OutputExistsError,
-    PlannerError,
-    ProsthesisError,
-    SubjectError,
-    SynergyError,
-    SynergyInputError,
-)
-from toolkit.frames import direction_frame, planar_angles
-from toolkit.interfaces import ElbowInterface, EMGProportional, JointSpaceSynergy, Measurement, TaskSpaceSynergy
-from toolkit.model import ArmModel
-from toolkit.prosthesis import PAPER_ELBOW, VRPROEP_ELBOW, Prosthesis
-from toolkit.reconstruct import Reconstruction
-from toolkit.replay import Agreement, agreement, replay
-from toolkit.subject import DEFAULT_SUBJECT, Subject
-from toolkit.synergy.general import GeneralSynergy
-from toolkit.trial import Tracker, Trial
-from toolkit.urdf import build_urdf, validate_urdf, write_urdf
+from __future__ import annotations
+
+import importlib
+
+_EXPORTS = {
+    "toolkit.counterfactual": ("Counterfactual", "CounterfactualError"),
+    "toolkit.errors": ("FrameError", "LogFormatError", "ModelError", "OutputExistsError", "PlannerError",
+                       "ProsthesisError", "SubjectError", "SynergyError", "SynergyInputError"),
+    "toolkit.frames": ("direction_frame", "planar_angles"),
+    "toolkit.interfaces": ("ElbowInterface", "EMGProportional", "JointSpaceSynergy", "Measurement",
+                           "TaskSpaceSynergy"),
+    "toolkit.model": ("ArmModel",),
+    "toolkit.prosthesis": ("PAPER_ELBOW", "VRPROEP_ELBOW", "Prosthesis"),
+    "toolkit.reconstruct": ("Reconstruction",),
+    "toolkit.replay": ("Agreement", "agreement"),
+    "toolkit.subject": ("DEFAULT_SUBJECT", "Subject"),
+    "toolkit.synergy.general": ("GeneralSynergy",),
+    "toolkit.trial": ("Tracker", "Trial"),
+    "toolkit.urdf": ("build_urdf", "validate_urdf", "write_urdf"),
+}
+_MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
 
 __all__ = [
     "Agreement", "EMGProportional", "ElbowInterface", "JointSpaceSynergy", "Measurement", "TaskSpaceSynergy",
@@ -35,3 +40,23 @@ __all__ = [
     "validate_urdf", "write_urdf",
     "Counterfactual", "CounterfactualError", "Reconstruction",
 ]
+
+
+def __getattr__(name: str):
+    module = _MODULE_OF.get(name)
+    if module is not None:
+        value = getattr(importlib.import_module(module), name)
+        globals()[name] = value  # later lookups skip this function
+        return value
+    if not name.startswith("_"):
+        try:
+            # Importing a submodule binds it here as an attribute (``toolkit.replay`` included).
+            return importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{__name__}.{name}":
+                raise  # the submodule exists but needs a missing package: say which
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -7,8 +7,6 @@ import argparse
 
 from toolkit.cli import checks
 from toolkit.cli.urdf import PROSTHESES, add_subject_arguments, subject_from_args
-from toolkit.model import ArmModel
-from toolkit.synergy.codegen import generate_c
 
 
 def add_parser(sub) -> None:
@@ -30,6 +28,9 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from toolkit.model import ArmModel
+    from toolkit.synergy.codegen import generate_c
+
     checks.output_folder(args.output)
     subject = subject_from_args(args)
     model = ArmModel.from_subject(subject, PROSTHESES[args.prosthesis])

@@ -12,10 +12,6 @@ import argparse
 import time
 
 from toolkit.cli import checks
-from toolkit.io.vrproep import trial_path, write_subject, write_trial
-from toolkit.model import ArmModel
-from toolkit.subject import DEFAULT_SUBJECT
-from toolkit.urdf import write_urdf
 
 
 def add_parser(sub) -> None:
@@ -27,9 +23,14 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    out, subject = checks.output_folder(args.output), DEFAULT_SUBJECT
     from planners.experiment import run_experiment, simulate_reach, summary_table
+    from toolkit.io.vrproep import trial_path, write_subject, write_trial
+    from toolkit.model import ArmModel
+    from toolkit.subject import DEFAULT_SUBJECT
+    from toolkit.urdf import write_urdf
     from toolkit.viz import export_preview, plot_trials
+
+    out, subject = checks.output_folder(args.output), DEFAULT_SUBJECT
 
     start = time.perf_counter()
     urdf_path = write_urdf(subject, out / "default_subject.urdf", force=True)

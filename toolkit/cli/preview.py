@@ -16,7 +16,6 @@ from toolkit.cli.urdf import add_subject_arguments, subject_from_args
 from toolkit.errors import LogFormatError, SynergyInputError
 from toolkit.prosthesis import PAPER_ELBOW, VRPROEP_ELBOW
 from toolkit.trial import MODALITIES, TARGETS
-from toolkit.viz import scene
 
 PROSTHESES = {"paper": PAPER_ELBOW, "vrproep": VRPROEP_ELBOW}
 
@@ -71,6 +70,8 @@ def _trial_subject(args: argparse.Namespace, trial_path: Path):
 
 
 def run(args: argparse.Namespace) -> int:
+    from toolkit.viz import scene
+
     out = checks.output_file(args.output)
     start = time.perf_counter()
     if args.urdf is not None:

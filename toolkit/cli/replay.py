@@ -12,7 +12,6 @@ from toolkit.cli import checks
 from toolkit.errors import LogFormatError, OutputExistsError, SynergyInputError
 from toolkit.io.atomic import write_atomic
 from toolkit.io.vrproep import read_subject, read_trial
-from toolkit.replay import agreement, replay
 
 _DEFAULT_INTERFACE = {"TS": "ts", "JS": "js", "EP": "ep"}
 
@@ -43,6 +42,8 @@ def _user_path(args: argparse.Namespace, trial_path: Path) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
+    from toolkit.replay import agreement, replay
+
     path = checks.input_file(args.trial, "TRIAL.csv")
     if args.output:
         checks.output_file(args.output)
