@@ -4,10 +4,12 @@ data sets too small to test."""
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import re
 import shutil
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -340,3 +342,19 @@ def test_report_lists_the_files_the_scan_did_not_read(tmp_path):
     md = (tmp_path / "rep" / "report.md").read_text()
     assert f"ignored {stray}" in md
     assert [p for p, _ in report.result.ignored] == [stray]
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+@pytest.mark.parametrize("command", ["report", "analyze"])
+def test_progress_bar_only_on_a_terminal(tmp_path, capsys, monkeypatch, command):
+    root = _tree(tmp_path, {"S1": 2, "S2": 2})
+    assert main([command, str(root), "-o", str(tmp_path / "piped")]) == 0
+    assert "/12 trials" not in capsys.readouterr().err  # stderr is captured: not a terminal
+    terminal = _Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    assert main([command, str(root), "-o", str(tmp_path / "tty")]) == 0
+    assert "] 12/12 trials\n" in terminal.getvalue()

@@ -22,6 +22,14 @@ def add_selection_options(p) -> None:
                         "terminal_error=scripts (default: paper)")
 
 
+def progress_bar():
+    """The progress callback of ``analyze`` and ``report``: the text bar on a terminal's stderr,
+    none when stderr is a file or a pipe (a log should not fill with ``\\r`` redraws)."""
+    from toolkit.analysis import print_progress
+
+    return print_progress if sys.stderr.isatty() else None
+
+
 def selection(args: argparse.Namespace) -> tuple[list[str] | None, list[str] | None]:
     def names(text):
         return None if text is None else [n.strip() for n in text.split(",")]
@@ -42,7 +50,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from toolkit.analysis import analyze, print_progress
+    from toolkit.analysis import analyze
     from toolkit.cli import checks
     from toolkit.definitions import check, describe
     from toolkit.errors import OutputExistsError
@@ -60,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     subjects, exclude = selection(args)
     result = analyze(args.dataset_root, skip_bad=args.skip_bad,
                      cache_dir=None if args.no_cache else out / ".cache",
-                     progress=print_progress if sys.stderr.isatty() else None,
+                     progress=progress_bar(),
                      subjects=subjects, exclude=exclude, pool_case_studies=args.pool_case_studies)
     stats = glm_tests(result.trials, result.summary, definitions=args.definitions)
     tables = (result.trials, result.summary, stats, result.subjects)

@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from toolkit.cli.analyze import add_selection_options, selection
+from toolkit.cli.analyze import add_selection_options, progress_bar, selection
 
 
 def add_parser(sub) -> None:
@@ -24,14 +24,13 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from toolkit.analysis import print_progress
     from toolkit.definitions import describe
     from toolkit.report import VERDICTS, build_report
 
     subjects, exclude = selection(args)
     report = build_report(args.dataset_root, Path(args.output), force=args.force, definitions=args.definitions,
                           subjects=subjects, exclude=exclude, pool_case_studies=args.pool_case_studies,
-                          use_cache=not args.no_cache, skip_bad=args.skip_bad, progress=print_progress,
+                          use_cache=not args.no_cache, skip_bad=args.skip_bad, progress=progress_bar(),
                           claims_file=args.claims)
     r = report.result
     counts = report.claims["verdict"].value_counts()
