@@ -25,16 +25,18 @@ import io
 import re
 import textwrap
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from toolkit import definitions as defs
 from toolkit.errors import SynergyInputError
 from toolkit.io.atomic import write_atomic
 from toolkit.trial import MODALITIES, TARGETS
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 COLUMN_LABELS: dict[str, tuple[str, str, str]] = {
     "completion_time_s": ("completion time", "s", "median of its last 10 trials"),
@@ -117,6 +119,17 @@ def _significant(stats: pd.DataFrame | None, column: str) -> list[tuple[str, str
     return [(r.target, r.group1, r.group2, float(r.p_value)) for r in rows[sig].itertuples()]
 
 
+def _figure(figsize: tuple[float, float]) -> Figure:
+    """A matplotlib figure on an Agg canvas (no pyplot); matplotlib is imported on the first
+    figure, so the module's tables (``FIGURES``...) cost nothing to import."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig
+
+
 def _save(fig: Figure, path: Path, force: bool) -> Path:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
@@ -144,8 +157,7 @@ def plot_metric(summary: pd.DataFrame, column: str, path: str | Path, stats: pd.
     subjects = sorted(set(valid["subject"]), key=_natural)
     n_trials = int(valid["n_trials"].sum()) if "n_trials" in valid else 0
     marks = _significant(stats, column)
-    fig = Figure(figsize=(7.2, 4.6))
-    FigureCanvasAgg(fig)
+    fig = _figure((7.2, 4.6))
     ax = fig.add_axes((0.13, 0.2, 0.85, 0.68))
     width = 0.8 / len(MODALITIES)
     x = np.arange(len(TARGETS))
@@ -231,8 +243,7 @@ def plot_learning(trials: pd.DataFrame, column: str, path: str | Path, force: bo
     pop = _population(trials)
     subjects = sorted(set(pop.dropna(subset=[column])["subject"]), key=_natural)
     several = sorted(s for s, g in pop.groupby("subject") if g["session"].nunique() > 1)
-    fig = Figure(figsize=(9, 6.2))
-    FigureCanvasAgg(fig)
+    fig = _figure((9, 6.2))
     axes = fig.subplots(2, 2, sharex=True).ravel()
     fig.subplots_adjust(bottom=0.16, top=0.9, hspace=0.3)
     quantity, unit, _ = COLUMN_LABELS.get(column, (column, "", ""))
@@ -290,8 +301,7 @@ def plot_case_study(summary: pd.DataFrame, subject: str, columns: list[str], pat
     n = len(columns)
     ncols = 2
     nrows = (n + ncols - 1) // ncols
-    fig = Figure(figsize=(11, 2.9 * nrows + 0.8))
-    FigureCanvasAgg(fig)
+    fig = _figure((11, 2.9 * nrows + 0.8))
     axes = np.atleast_1d(fig.subplots(nrows, ncols)).ravel()
     height = 2.9 * nrows + 0.8
     fig.subplots_adjust(bottom=0.9 / height, top=1 - 0.75 / height, hspace=0.45)

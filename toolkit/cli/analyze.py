@@ -5,6 +5,7 @@ default); case-study subjects keep their own summary rows."""
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 
 OUTPUTS = ("trials.csv", "summary.csv", "stats.csv", "subjects.csv")
@@ -28,6 +29,20 @@ def progress_bar():
     from toolkit.analysis import print_progress
 
     return print_progress if sys.stderr.isatty() else None
+
+
+def importing_meanwhile(modules: list[str], progress):
+    """``progress`` for ``analyze``, which first imports ``modules`` (the statistics and figure
+    libraries, about a second) when the first trials arrive: the worker processes are running
+    then and go on computing, so the import overlaps their work instead of following it."""
+    pending = list(modules)
+
+    def call(done: int, total: int) -> None:
+        while pending:
+            importlib.import_module(pending.pop(0))
+        if progress is not None:
+            progress(done, total)
+    return call
 
 
 def selection(args: argparse.Namespace) -> tuple[list[str] | None, list[str] | None]:
@@ -55,8 +70,7 @@ def run(args: argparse.Namespace) -> int:
     from toolkit.definitions import check, describe
     from toolkit.errors import OutputExistsError
     from toolkit.io.atomic import publish_files, staged_output, write_atomic
-    from toolkit.report_figures import FIGURES, plot_summary
-    from toolkit.stats import glm_tests
+    from toolkit.report_figures import FIGURES
 
     check(args.definitions)
     checks.input_folder(args.dataset_root, "DATASET_ROOT")
@@ -68,8 +82,11 @@ def run(args: argparse.Namespace) -> int:
     subjects, exclude = selection(args)
     result = analyze(args.dataset_root, skip_bad=args.skip_bad,
                      cache_dir=None if args.no_cache else out / ".cache",
-                     progress=progress_bar(),
+                     progress=importing_meanwhile(["toolkit.stats", "matplotlib.figure"], progress_bar()),
                      subjects=subjects, exclude=exclude, pool_case_studies=args.pool_case_studies)
+    from toolkit.report_figures import plot_summary
+    from toolkit.stats import glm_tests
+
     stats = glm_tests(result.trials, result.summary, definitions=args.definitions)
     tables = (result.trials, result.summary, stats, result.subjects)
     with staged_output(out) as stage:  # the outputs appear together, or (error, Ctrl-C) not at all
