@@ -5,6 +5,7 @@ default); case-study subjects keep their own summary rows."""
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import sys
 
@@ -80,6 +81,9 @@ def run(args: argparse.Namespace) -> int:
     if existing and not args.force:  # fail before the work, not after
         raise OutputExistsError(f"{existing[0]}: exists; pass --force to overwrite")
     subjects, exclude = selection(args)
+    # The objects made so far (modules, mostly) live to the end: frozen, no garbage collection
+    # scans them again, in this process or in the forked workers (a tenth of the figures' time).
+    gc.freeze()
     result = analyze(args.dataset_root, skip_bad=args.skip_bad,
                      cache_dir=None if args.no_cache else out / ".cache",
                      progress=importing_meanwhile(["toolkit.stats", "matplotlib.figure"], progress_bar()),
@@ -87,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
     from toolkit.report_figures import plot_summary
     from toolkit.stats import glm_tests
 
+    gc.freeze()  # and the libraries imported meanwhile, and the analysis result
     stats = glm_tests(result.trials, result.summary, definitions=args.definitions)
     tables = (result.trials, result.summary, stats, result.subjects)
     with staged_output(out) as stage:  # the outputs appear together, or (error, Ctrl-C) not at all
