@@ -110,6 +110,7 @@ def parse_trial_path(path: str | Path) -> TrialFile:
     return TrialFile(path, subject, FOLDER_MODALITY[folder], int(session.group(1)), int(iteration.group(1)))
 
 
+@functools.lru_cache(maxsize=4096)  # the same i_<n>.csv names recur in every session folder
 def _natural_key(text: str) -> tuple:
     return tuple(int(tok) if tok.isdigit() else tok for tok in re.split(r"(\d+)", text))
 
@@ -131,6 +132,16 @@ def _entries(folder: Path) -> list[Path]:
         return sorted(folder.iterdir(), key=lambda p: _natural_key(p.name))
     except OSError as exc:
         raise LogFormatError(f"{folder}: cannot list the folder ({exc.strerror})") from None
+
+
+def _scandir(folder: Path) -> list[os.DirEntry]:
+    """``_entries`` as ``os.DirEntry`` objects, whose ``is_dir()`` needs no ``stat`` call."""
+    try:
+        with os.scandir(folder) as it:
+            entries = list(it)
+    except OSError as exc:
+        raise LogFormatError(f"{folder}: cannot list the folder ({exc.strerror})") from None
+    return sorted(entries, key=lambda e: _natural_key(e.name))
 
 
 def find_trials(dataset_root: str | Path) -> TrialFiles:
@@ -198,17 +209,22 @@ def _scan_group(group: Path, ignored: list[tuple[Path, str]]) -> list[TrialFile]
                 ignored.append((motion, f"not read (only {folder.name}/Motion/ holds trial logs)"))
                 continue
             for session in _entries(motion):
-                if not (session.is_dir() and _SESSION_RE.fullmatch(session.name)):
+                number = _SESSION_RE.fullmatch(session.name)
+                if not (session.is_dir() and number):
                     kind = "folder" if session.is_dir() else "file"
                     ignored.append((session, f"{kind} not named session_<k>"))
                     continue
-                for log in _entries(session):
+                # What parse_trial_path would say of each log, from the folders (the subject is
+                # the folder above ``group``); os.scandir: no stat per log.
+                subject, modality, k = group.parent.name, FOLDER_MODALITY[folder.name], int(number.group(1))
+                for log in _scandir(session):
+                    iteration = _ITERATION_RE.fullmatch(log.name)
                     # is_dir() is False for a broken link: it is a log, and reading it says so.
-                    if _ITERATION_RE.fullmatch(log.name) and not log.is_dir():
-                        found.append(parse_trial_path(log))
+                    if iteration and not log.is_dir():
+                        found.append(TrialFile(session / log.name, subject, modality, k, int(iteration.group(1))))
                     else:
                         kind = "folder" if log.is_dir() else "file"
-                        ignored.append((log, f"{kind} not named i_<n>.csv"))
+                        ignored.append((session / log.name, f"{kind} not named i_<n>.csv"))
     return found
 
 
