@@ -226,10 +226,25 @@ def trial_metrics(trial: Trial, n: int = metrics.N_SAMPLES) -> tuple[dict[str, f
     return values, paths
 
 
+def _pack(values: dict[str, float], paths: TrialPaths) -> np.ndarray:
+    """One trial's result as one float64 row (``_SCALARS``, hand, joint, end, release): a worker
+    sends it back at a fifth of the pickling cost of the dict and the dataclass of arrays."""
+    return np.concatenate([[values[c] for c in _SCALARS], paths.hand.ravel(), paths.joint.ravel(), paths.end,
+                           paths.release])
+
+
+def _unpack(row: np.ndarray) -> tuple[dict[str, float], TrialPaths]:
+    """The inverse of ``_pack`` (the paths are views of ``row``); the same Python floats."""
+    k, n = len(_SCALARS), metrics.N_SAMPLES
+    return (dict(zip(_SCALARS, row[:k].tolist(), strict=True)),
+            TrialPaths(row[k:k + 3 * n].reshape(n, 3), row[k + 3 * n:k + 5 * n].reshape(n, 2),
+                       row[k + 5 * n:k + 5 * n + 3], row[k + 5 * n + 3:]))
+
+
 def _measure(path: str) -> tuple[str, object]:
-    """Worker: ("ok", (values, paths)) or ("bad", message) for one file."""
+    """Worker: ("ok", ``_pack``-ed row) or ("bad", message) for one file."""
     try:
-        return "ok", trial_metrics(read_trial(path))
+        return "ok", _pack(*trial_metrics(read_trial(path)))
     except SynergyError as exc:
         return "bad", str(exc)
     except OSError as exc:  # e.g. permission denied, a folder named like a log
@@ -368,7 +383,7 @@ def analyze(dataset_root: str | Path, skip_bad: bool = False, cache_dir: str | P
     def keep(i: int, res: tuple[str, object]) -> None:
         status, value = res
         if status == "ok":
-            results[todo[i][1]] = value  # type: ignore[assignment]
+            results[todo[i][1]] = _unpack(value)  # type: ignore[arg-type]
         else:
             skipped.append((todo[i][0].path, str(value)))
 
