@@ -330,7 +330,7 @@ def _compute(paths: list[str], progress: Callable[[int, int], None] | None, done
         if progress is not None:
             progress(done + n_done, total)
 
-    chunk = max(8, len(paths) // (workers * 16))
+    chunk = max(8, len(paths) // (workers * 64))  # small chunks: the last ones leave little idle time
     return map_tasks(_measure, paths, executor=executor, workers=workers, chunksize=chunk, on_result=arrived,
                      min_parallel=64)
 
