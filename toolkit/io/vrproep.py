@@ -538,8 +538,13 @@ def write_trial(trial: Trial, path: str | Path, force: bool = False) -> Path:
         elif name == "loc":
             text_columns.append([str(int(v)) for v in values.tolist()])
         else:
-            text_columns.append([_format_number(v) for v in values.tolist()])
-    rows = [",".join(row) for row in zip(*text_columns, strict=True)]
+            # _format_number of each value: repr() at C speed, then the ".0" cut where it can
+            # occur (whole numbers: the repr of any other float does not end in ".0").
+            text = list(map(repr, values.tolist()))
+            for k in np.flatnonzero(values == np.trunc(values)).tolist():
+                text[k] = _format_number(float(values[k]))
+            text_columns.append(text)
+    rows = map(",".join, zip(*text_columns, strict=True))
     return write_atomic(path, ",".join(names) + "\n" + "".join(r + "\n" for r in rows), force=force)
 
 
