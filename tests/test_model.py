@@ -161,6 +161,40 @@ def test_one_pass_readers_equal_fresh_pinocchio_calls(arm):
             np.testing.assert_allclose(arm.axis(i), data.oMi[jid].rotation @ arm.axis_local[i], atol=1e-14)
 
 
+@pytest.mark.parametrize(("arm", "frame"), [(MODEL, "elbow"), (human_description_arm(), "hand")],
+                         ids=["toolkit-wrist", "human"])
+def test_jacobian_pass_equals_the_full_pass_for_its_frames(arm, frame):
+    """jacobian_pass(frame, (shoulder,)): the frame's Jacobian, its and {R}'s placements of a full
+    pass; a frame off the chain is left at the last update."""
+    run = arm.jacobian_pass(frame, ("shoulder",))
+    fid = arm.frame_id(frame)
+    data = arm.model.createData()
+    rng = np.random.default_rng(9)
+    chain = arm.model.supports[arm.model.frames[fid].parentJoint]
+    off_chain = next(f.name for f in arm.model.frames if f.parentJoint not in chain)
+    for _ in range(10):
+        q0, q = arm.random_q(rng), arm.random_q(rng)
+        arm.update(q0)
+        kept = arm.position(off_chain).copy()
+        j = run(q)
+        pin.framesForwardKinematics(arm.model, data, q)
+        np.testing.assert_array_equal(j, pin.computeFrameJacobian(arm.model, data, q, fid, pin.LOCAL_WORLD_ALIGNED))
+        np.testing.assert_array_equal(arm.jacobian_pass(frame)(q), j)
+        arm.update(q)
+        np.testing.assert_allclose(j, arm.jacobian(frame), atol=1e-14)
+        run(q)
+        for f in ("shoulder", frame):
+            np.testing.assert_allclose(arm.position(f), data.oMf[arm.frame_id(f)].translation, atol=1e-14)
+            np.testing.assert_allclose(arm.rotation(f), data.oMf[arm.frame_id(f)].rotation, atol=1e-14)
+        arm.update(q0)
+        run(q)
+        np.testing.assert_array_equal(arm.position(off_chain), kept)
+    with pytest.raises(ModelError, match=f"frame {off_chain!r} is not on the kinematic chain of frame"):
+        arm.jacobian_pass(frame, ("shoulder", off_chain))
+    with pytest.raises(ModelError, match="'nose'"):
+        arm.jacobian_pass("nose")
+
+
 def test_readers_are_read_only_views_of_the_last_pass():
     q1, q2 = MODEL.neutral(), MODEL.random_q(np.random.default_rng(2))
     MODEL.update(q1)

@@ -218,6 +218,7 @@ class ArmModel:
     # One forward pass per sample: ``update(q)`` fills ``self.data`` (joint placements, joint
     # Jacobians in the world frame, every frame placement); the readers below read that pass and
     # never recompute. The q-taking methods further down are the same pass plus a reader.
+    # ``jacobian_pass`` is the one partial pass: one frame's chain, for per-sample loops.
     def _init_kinematics(self) -> None:
         model, data = self.model, self.data
         self.axis_local = np.zeros((model.nq, 3))
@@ -315,6 +316,43 @@ class ArmModel:
         rel[3:] = j_f[3:] - j_r[3:]
         rot_t = self._rot[rid].T
         return np.concatenate([rot_t @ rel[:3], rot_t @ rel[3:]])
+
+    def jacobian_pass(self, frame, also: Sequence = ()):
+        """A function ``f(q)`` for per-sample loops that need one frame's Jacobian, cheaper than
+        :meth:`update` + :meth:`jacobian`: it returns the world Jacobian (6, nv) of ``frame`` at
+        ``q`` (a new array, as :meth:`jacobian` gives) from one Pinocchio ``computeFrameJacobian``
+        call, whose forward pass covers only the joints that move ``frame``, then places the
+        frames ``also`` (each must be moved by those joints only, else ``ModelError``).
+
+        Afterwards :meth:`position` and :meth:`rotation` are current for ``frame`` and ``also``
+        only; the other frames, :meth:`axis` and :meth:`jacobian` (joint Jacobians) are those of
+        the last :meth:`update`. ``q`` (nq,) is not validated, as in :meth:`update`."""
+        model, data = self.model, self.data
+        fid = self._fid_of(frame)
+        support = set(model.supports[model.frames[fid].parentJoint])
+        rest = []
+        for f in also:
+            k = self._fid_of(f)
+            if model.frames[k].parentJoint not in support:
+                raise ModelError(f"frame {model.frames[k].name!r} is not on the kinematic chain of frame "
+                                 f"{model.frames[fid].name!r}")
+            rest.append(k)
+        jac, place, lwa = pin.computeFrameJacobian, pin.updateFramePlacement, pin.LOCAL_WORLD_ALIGNED
+        if len(rest) == 1:
+            (k,) = rest
+
+            def one(q) -> np.ndarray:
+                j = jac(model, data, q, fid, lwa)
+                place(model, data, k)
+                return j
+            return one
+
+        def run(q) -> np.ndarray:
+            j = jac(model, data, q, fid, lwa)
+            for k in rest:
+                place(model, data, k)
+            return j
+        return run
 
     def placements(self, q, frames: Sequence[str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """World positions (N, 3) m and rotations (N, 3, 3) of ``frames`` along a trajectory ``q``

@@ -57,6 +57,7 @@ _F64 = np.dtype(np.float64)
 _NO_ERROR = (0.0, 0.0, 0.0)  # the error term's scalars when there is none
 _ZERO3 = np.zeros(3)
 _ZERO3.flags.writeable = False
+_new_step = tuple.__new__  # SynergyStep from a tuple, without the NamedTuple's keyword handling
 
 
 class SynergyStep(NamedTuple):
@@ -69,7 +70,7 @@ class SynergyStep(NamedTuple):
     ``v_perp``: predicted perpendicular hand velocity ``P (J_u qd_u + J_p qd_p)`` in {R}, m/s.
     ``e_perp``: perpendicular hand position error from the line in {R}, m (zero for a target line).
     ``d``: the unit reach direction used, in {R}.
-    ``e_perp`` and ``d`` may be read-only arrays shared between steps (open loop on a fixed line).
+    ``e_perp`` and ``d`` may be read-only arrays shared between steps (a zero error, the engaged line).
     """
 
     qd_p: np.ndarray
@@ -353,9 +354,12 @@ class GeneralSynergy:
         contiguous = len(cols) > 0 and np.all(np.diff(cols) == 1) and np.all(np.diff(live) == 1)
         self._u_slices = ((slice(int(cols[0]), int(cols[-1]) + 1), slice(int(live[0]), int(live[-1]) + 1))
                           if contiguous else None)
-        # constants of the one-joint hot path, read with one attribute lookup
-        self._c1 = (arm_model, self._Mt, self._r_view, self._hid, self._u_slices, (self._nq,), (self._nu,),
-                    self._p0, self._lower1, self._upper1, self._vmax1, self._inv_dt, self._lam)
+        # constants of the one-joint hot path, read with one attribute lookup: its kinematics are
+        # the hand Jacobian and the {R} placement alone (ArmModel.jacobian_pass)
+        mt_u, u_src = (self._Mt[self._u_slices[0], 0], self._u_slices[1]) if self._u_slices else (None, None)
+        self._c1 = (arm_model.jacobian_pass(self._hid, (self._rid,)), self._Mt, mt_u, u_src, self._r_view.T,
+                    (self._nq,), (self._nu,), self._p0, self._lower1, self._upper1, self._vmax1, self._inv_dt,
+                    self._lam)
         self.d: np.ndarray | None = None
         self.p0: np.ndarray | None = None
         self._target: np.ndarray | None = None
@@ -485,7 +489,11 @@ class GeneralSynergy:
 
     def step(self, q, qd_u) -> SynergyStep:
         """Prosthetic velocities for measured configuration ``q`` (nq,) and user joint
-        velocities ``qd_u`` (rad/s, in ``user_joints`` order). See the module docstring."""
+        velocities ``qd_u`` (rad/s, in ``user_joints`` order). See the module docstring.
+
+        Leaves ``arm_model.data`` at ``q``: in full (:meth:`ArmModel.update`) for 2-3 prosthetic
+        joints; for one, only the hand's chain, the hand and {R} (:meth:`ArmModel.jacobian_pass`),
+        so read other frames after an ``update`` of your own."""
         if self._n_p == 1:
             return self._step_one(q, qd_u)
         if self.d is None:
@@ -533,10 +541,11 @@ class GeneralSynergy:
 
     def _step_one(self, q: np.ndarray, qd_u: np.ndarray) -> SynergyStep:
         """``step`` for one prosthetic joint in scalar arithmetic (the hot path): the clip of the
-        unconstrained minimiser is the exact bounded solution in 1-D."""
+        unconstrained minimiser is the exact bounded solution in 1-D. Its kinematics are the hand
+        Jacobian and the {R} placement only (:meth:`ArmModel.jacobian_pass`)."""
         if self.d is None:
             self._require_engaged()
-        arm, Mt, r_r, hid, u_slices, q_shape, u_shape, i_p, lower1, upper1, vmax1, inv_dt, lam = self._c1
+        jac, Mt, mt_u, u_src, rt, q_shape, u_shape, i_p, lower1, upper1, vmax1, inv_dt, lam = self._c1
         if type(q) is not np.ndarray or q.dtype is not _F64 or type(qd_u) is not np.ndarray \
                 or qd_u.dtype is not _F64:
             q, qd_u = self._check(q, qd_u)
@@ -544,28 +553,38 @@ class GeneralSynergy:
         # A NaN or inf anywhere makes the sum non-finite (cheaper than np.isfinite on tiny arrays).
         if q.shape != q_shape or qd_u.shape != u_shape or not math.isfinite(sum(ql) + sum(qd_u.tolist())):
             q, qd_u = self._check(q, qd_u)  # raises, naming the field
-        arm.update(q)
-        if u_slices is not None:  # joint-velocity vector of the user part (trunk columns zero)
-            Mt[u_slices[0], 0] = qd_u[u_slices[1]]
+        qp = ql[i_p]
+        if not lower1 - LIMIT_TOL <= qp <= upper1 + LIMIT_TOL:
+            self._bounds(q[self.p_idx])  # raises, naming the joint
+        jh = jac(q)
+        if mt_u is not None:  # joint-velocity vector of the user part (trunk columns zero)
+            mt_u[...] = qd_u[u_src]
         else:
             Mt[:, 0] = self._S_u.dot(qd_u)
         # columns: hand velocity from qd_u and the prosthetic joint's column, R^T J_hand in {R} axes
-        (vx, ax), (vy, ay), (vz, az) = r_r.T.dot(arm.jacobian(hid)[:3].dot(Mt)).tolist()
-        (dx, dy, dz), (ex, ey, ez) = self._line_and_error(r_r) if self._target is not None or self._K else (
-            self._d3, _NO_ERROR)
+        (vx, ax), (vy, ay), (vz, az) = rt.dot(jh[:3].dot(Mt)).tolist()
+        K = self._K
+        target = self._target
+        if target is not None:
+            (dx, dy, dz), (ex, ey, ez) = self._line_and_error(rt.T)
+        elif K:  # the hand's error from the frozen line, perpendicular to it
+            dx, dy, dz = self._d3
+            px, py, pz = self._p03
+            ex, ey, ez = rt.dot(self._ph_view - self._pr_view).tolist()  # R^T (p_h - p_R)
+            ex, ey, ez = ex - px, ey - py, ez - pz
+            de = dx * ex + dy * ey + dz * ez
+            ex, ey, ez = ex - dx * de, ey - dy * de, ez - dz * de
+        else:
+            dx, dy, dz = self._d3
         dv = dx * vx + dy * vy + dz * vz
         da = dx * ax + dy * ay + dz * az
         pvx, pvy, pvz = vx - dx * dv, vy - dy * dv, vz - dz * dv
         pax, pay, paz = ax - dx * da, ay - dy * da, az - dz * da
-        K = self._K
         if K:
-            bx, by, bz = -pvx - K * ex, -pvy - K * ey, -pvz - K * ez
+            x = -(pax * (pvx + K * ex) + pay * (pvy + K * ey) + paz * (pvz + K * ez)) / (
+                pax * pax + pay * pay + paz * paz + lam)
         else:
-            bx, by, bz = -pvx, -pvy, -pvz
-        x = (pax * bx + pay * by + paz * bz) / (pax * pax + pay * pay + paz * paz + lam)
-        qp = ql[i_p]
-        if not lower1 - LIMIT_TOL <= qp <= upper1 + LIMIT_TOL:
-            self._bounds(q[self.p_idx])  # raises, naming the joint
+            x = -(pax * pvx + pay * pvy + paz * pvz) / (pax * pax + pay * pay + paz * paz + lam)
         lo_pos = (lower1 - qp) * inv_dt
         hi_pos = (upper1 - qp) * inv_dt
         lo = lo_pos if lo_pos > -vmax1 else -vmax1
@@ -579,11 +598,14 @@ class GeneralSynergy:
         elif x < lo:
             x = lo
             active = ((self._pname, "lower" if lo <= lo_pos else "velocity_min"),)
-        if self._target is None and not K:  # e_perp is zero and d the engaged line: shared read-only arrays
-            out = np.array((x, pax * x + pvx, pay * x + pvy, paz * x + pvz))
-            return SynergyStep(out[0:1], bool(active), active, out[1:4], _ZERO3, self._d_out)
-        out = np.array((x, pax * x + pvx, pay * x + pvy, paz * x + pvz, ex, ey, ez, dx, dy, dz))
-        return SynergyStep(out[0:1], bool(active), active, out[1:4], out[4:7], out[7:10])
+        if target is None:  # d is the engaged line: a shared read-only array, as e_perp open loop
+            if not K:
+                out = np.array((x, pax * x + pvx, pay * x + pvy, paz * x + pvz))
+                return _new_step(SynergyStep, (out[0:1], bool(active), active, out[1:4], _ZERO3, self._d_out))
+            out = np.array((x, pax * x + pvx, pay * x + pvy, paz * x + pvz, ex, ey, ez))
+            return _new_step(SynergyStep, (out[0:1], bool(active), active, out[1:4], out[4:7], self._d_out))
+        out = np.array((x, pax * x + pvx, pay * x + pvy, paz * x + pvz, dx, dy, dz))
+        return _new_step(SynergyStep, (out[0:1], bool(active), active, out[1:4], _ZERO3, out[4:7]))
 
     def _step_two(self, q: np.ndarray, qd_u: np.ndarray) -> SynergyStep:
         """``step`` for two prosthetic joints in scalar arithmetic: the same problem,
