@@ -303,6 +303,11 @@ def test_world_target_is_converted_into_the_moving_reference_frame():
     a, b = GeneralSynergy(arm), GeneralSynergy(arm)
     np.testing.assert_allclose(a.engage(q, target=target_w, target_frame="world"),
                                b.engage(q, target=target_r), atol=1e-12)
+    for dq in ([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.1, -0.2, 0.3, 0.2]):  # {R} as at engage
+        qd_u = np.array([0.3, -0.2, 0.1, 0.5, 0.4, -0.6])
+        sa, sb = a.step(q + np.array(dq), qd_u), b.step(q + np.array(dq), qd_u)
+        for x, y in zip(sa, sb, strict=True):
+            np.testing.assert_allclose(x, y, atol=1e-12)
 
 
 def test_trunk_motion_alone_needs_no_prosthetic_motion():

@@ -354,10 +354,12 @@ class GeneralSynergy:
         contiguous = len(cols) > 0 and np.all(np.diff(cols) == 1) and np.all(np.diff(live) == 1)
         self._u_slices = ((slice(int(cols[0]), int(cols[-1]) + 1), slice(int(live[0]), int(live[-1]) + 1))
                           if contiguous else None)
-        # constants of the one-joint hot path, read with one attribute lookup: its kinematics are
-        # the hand Jacobian and the {R} placement alone (ArmModel.jacobian_pass)
+        # Kinematics of the per-sample steps for 1-2 joints: the hand Jacobian and the {R} placement
+        # alone (ArmModel.jacobian_pass); constants of the one-joint hot path, one attribute lookup.
+        self._jac = arm_model.jacobian_pass(self._hid, (self._rid,))
         mt_u, u_src = (self._Mt[self._u_slices[0], 0], self._u_slices[1]) if self._u_slices else (None, None)
-        self._c1 = (arm_model.jacobian_pass(self._hid, (self._rid,)), self._Mt, mt_u, u_src, self._r_view.T,
+        self._rt_view = self._r_view.T
+        self._c1 = (self._jac, self._Mt, mt_u, u_src, self._rt_view,
                     (self._nq,), (self._nu,), self._p0, self._lower1, self._upper1, self._vmax1, self._inv_dt,
                     self._lam)
         self.d: np.ndarray | None = None
@@ -422,6 +424,7 @@ class GeneralSynergy:
         self._target = None
         if target is not None:
             self._target = _vector3(target, "target")
+            self._t3 = tuple(self._target.tolist())
             self._target_frame = target_frame
             d = _unit(self._target_in_reference(rt, p_r) - p_h, "target - hand")
         elif direction is not None:
@@ -491,8 +494,8 @@ class GeneralSynergy:
         """Prosthetic velocities for measured configuration ``q`` (nq,) and user joint
         velocities ``qd_u`` (rad/s, in ``user_joints`` order). See the module docstring.
 
-        Leaves ``arm_model.data`` at ``q``: in full (:meth:`ArmModel.update`) for 2-3 prosthetic
-        joints; for one, only the hand's chain, the hand and {R} (:meth:`ArmModel.jacobian_pass`),
+        Leaves ``arm_model.data`` at ``q``: in full (:meth:`ArmModel.update`) for 3 prosthetic
+        joints; for 1-2, only the hand's chain, the hand and {R} (:meth:`ArmModel.jacobian_pass`),
         so read other frames after an ``update`` of your own."""
         if self._n_p == 1:
             return self._step_one(q, qd_u)
@@ -520,19 +523,23 @@ class GeneralSynergy:
             x = self._secondary(q, x, PA, jh, rt, qd_u, lo, hi)
         return SynergyStep(x, bool(active), active, PA @ x + pv, e, d.copy())
 
-    def _line_and_error(self, r_r: np.ndarray) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    def _line_and_error(self, rt: np.ndarray) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """Unit line direction ``d`` and the hand's error ``e`` perpendicular to it, both in {R} axes
-        (scalars for the per-sample steps): towards the target with no error term for a known
-        target; else the frozen line, with the error from the line through ``p0`` when closed loop."""
-        p_r = self._pr_view
-        hx, hy, hz = (self._ph_view - p_r).dot(r_r).tolist()  # R^T (p_h - p_R)
+        (scalars for the per-sample steps; ``rt``: R^T of {R}): towards the target with no error
+        term for a known target; else the frozen line, with the error from the line through ``p0``
+        when closed loop."""
         if self._target is not None:
-            tx, ty, tz = self._target_in_reference(r_r.T, p_r).tolist()
-            tx, ty, tz = tx - hx, ty - hy, tz - hz
+            if self._target_frame == "world":  # R^T (t - p_h): the target seen from the hand
+                tx, ty, tz = rt.dot(self._target - self._ph_view).tolist()
+            else:
+                hx, hy, hz = rt.dot(self._ph_view - self._pr_view).tolist()  # R^T (p_h - p_R)
+                tx, ty, tz = self._t3
+                tx, ty, tz = tx - hx, ty - hy, tz - hz
             n = math.sqrt(tx * tx + ty * ty + tz * tz)
             if not n > _MIN_NORM:
                 _unit(np.zeros(3), "target - hand")
             return (tx / n, ty / n, tz / n), _NO_ERROR
+        hx, hy, hz = rt.dot(self._ph_view - self._pr_view).tolist()
         dx, dy, dz = self._d3
         px, py, pz = self._p03
         ex, ey, ez = hx - px, hy - py, hz - pz
@@ -565,15 +572,8 @@ class GeneralSynergy:
         (vx, ax), (vy, ay), (vz, az) = rt.dot(jh[:3].dot(Mt)).tolist()
         K = self._K
         target = self._target
-        if target is not None:
-            (dx, dy, dz), (ex, ey, ez) = self._line_and_error(rt.T)
-        elif K:  # the hand's error from the frozen line, perpendicular to it
-            dx, dy, dz = self._d3
-            px, py, pz = self._p03
-            ex, ey, ez = rt.dot(self._ph_view - self._pr_view).tolist()  # R^T (p_h - p_R)
-            ex, ey, ez = ex - px, ey - py, ez - pz
-            de = dx * ex + dy * ey + dz * ez
-            ex, ey, ez = ex - dx * de, ey - dy * de, ez - dz * de
+        if target is not None or K:
+            (dx, dy, dz), (ex, ey, ez) = self._line_and_error(rt)
         else:
             dx, dy, dz = self._d3
         dv = dx * vx + dy * vy + dz * vz
@@ -611,19 +611,17 @@ class GeneralSynergy:
         """``step`` for two prosthetic joints in scalar arithmetic: the same problem,
         :func:`_box2` for the bounded least squares and :func:`_null2` for the null space of
         ``P J_p``, the secondary objective on the null line (as :meth:`_secondary`)."""
-        arm = self._arm
-        arm.update(q)
+        jh = self._jac(q)  # the hand's chain, as _step_one
         Mt = self._Mt2
         if self._u_slices is not None:
             Mt[self._u_slices[0], 0] = qd_u[self._u_slices[1]]
         else:
             Mt[:, 0] = self._S_u.dot(qd_u)
         r_r = self._r_view
-        jh = arm.jacobian(self._hid)
         # columns in {R}: hand velocity from qd_u, prosthetic joint 1, prosthetic joint 2
         (vx, ax, bx_), (vy, ay, by_), (vz, az, bz_) = r_r.T.dot(jh[:3].dot(Mt)).tolist()
-        (dx, dy, dz), (ex, ey, ez) = self._line_and_error(r_r) if self._target is not None or self._K else (
-            self._d3, _NO_ERROR)
+        (dx, dy, dz), (ex, ey, ez) = self._line_and_error(self._rt_view) if self._target is not None or self._K \
+            else (self._d3, _NO_ERROR)
         dv, da, db = dx * vx + dy * vy + dz * vz, dx * ax + dy * ay + dz * az, dx * bx_ + dy * by_ + dz * bz_
         pvx, pvy, pvz = vx - dx * dv, vy - dy * dv, vz - dz * dv
         pax, pay, paz = ax - dx * da, ay - dy * da, az - dz * da
@@ -662,7 +660,7 @@ class GeneralSynergy:
             elif g and self.secondary == "palm":
                 # hand angular velocity in {R}: from qd_u (w) and per prosthetic joint (columns of B)
                 (wx, Bx0, Bx1), (wy, By0, By1), (wz, Bz0, Bz1) = r_r.T.dot(jh[3:].dot(Mt)).tolist()
-                ex_, ey_, ez_ = pin.log3(r_r.T.dot(arm.rotation(self._hid)).dot(self._R0.T)).tolist()
+                ex_, ey_, ez_ = pin.log3(r_r.T.dot(self._arm.rotation(self._hid)).dot(self._R0.T)).tolist()
                 gain = self.secondary_gain
                 g0, g1 = g
                 mx, my, mz = Bx0 * g0 + Bx1 * g1, By0 * g0 + By1 * g1, Bz0 * g0 + Bz1 * g1
