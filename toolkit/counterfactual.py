@@ -378,32 +378,41 @@ def _planar(ctx: _Context, a: int, b: int):
 
 
 def _general(ctx: _Context, a: int, b: int, syn: GeneralSynergy, arm: ArmModel, use_target: bool = False):
-    q = ctx._full(arm, a, b)
+    q = ctx._full(arm, a, b)  # a copy: each row takes the simulated prosthetic angles before its step
     p_idx = arm.idx_q("prosthesis")
     n = b - a
-    q_p = np.empty((n, len(p_idx)))
     lim = np.zeros(n, dtype=bool)
     cur = np.zeros(len(p_idx))
     cur[0] = ctx.start_elbow(a)
     if len(p_idx) > 1:
         cur[1:] = np.minimum(np.maximum(0.0, arm.lower[p_idx[1:]]), arm.upper[p_idx[1:]])
-    qk = q[0].copy()
-    qk[p_idx] = cur
+    q[0, p_idx] = cur
     if use_target:
-        syn.engage(qk, target=ctx.target, target_frame="world")
+        syn.engage(q[0], target=ctx.target, target_frame="world")
     else:
-        syn.engage(qk)
+        syn.engage(q[0])
     u = syn.u_idx
     lo, hi, _ = syn.limits
     qd_u = (q[1:, u] - q[:-1, u]) * (1.0 / DT)  # forward differences: the motion over each step
     step_fn = syn.step
+    if len(p_idx) == 1:  # the elbow alone, in floats (the same arithmetic as the arrays below)
+        i, c, lo0, hi0 = int(p_idx[0]), float(cur[0]), float(lo[0]), float(hi[0])
+        path, flags = [c], []
+        for j in range(n - 1):
+            q[j, i] = c
+            step = step_fn(q[j], qd_u[j])
+            c = min(max(c + step.qd_p.item() * DT, lo0), hi0)
+            path.append(c)
+            flags.append(step.at_limit)
+        lim[: n - 1] = flags
+        return np.array(path)[:, None], lim
+    q_p = np.empty((n, len(p_idx)))
     for j in range(n):
         q_p[j] = cur
         if j == n - 1:
             break
-        qk[:] = q[j]
-        qk[p_idx] = cur
-        step = step_fn(qk, qd_u[j])
+        q[j, p_idx] = cur
+        step = step_fn(q[j], qd_u[j])
         cur = np.minimum(np.maximum(cur + step.qd_p * DT, lo), hi)
         lim[j] = step.at_limit
     return q_p, lim
