@@ -1,4 +1,5 @@
 import re
+import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
@@ -209,3 +210,16 @@ def test_a_long_cycle_beside_a_chain_is_found_in_linear_time():
 def test_urdf_text_of_a_wrong_type_is_a_model_error():
     with pytest.raises(ModelError, match="expected the URDF text"):
         validate_urdf(None)
+
+
+
+@pytest.mark.parametrize("name", ['S"1', "O'Brien & <co>", "Jürgen"])
+def test_subject_names_with_xml_characters_give_a_valid_urdf(name):
+    # userInfo.json ids are free text: quotes, '&' or '<' must not break (or inject into) the XML.
+    subject = Subject.from_height(1.7, name=name)
+    text = build_urdf(subject)
+    validate_urdf(text)
+    assert ET.fromstring(text).get("name") == f"synergy_{name}_right"
+    arm = ArmModel.from_subject(subject)
+    assert arm.model.name == f"synergy_{name}_right"
+    assert arm.nq == ArmModel.from_subject(DEFAULT_SUBJECT).nq
