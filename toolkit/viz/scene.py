@@ -260,18 +260,18 @@ def model_skeleton(arm: ArmModel, t, q, aim_index: int | None = None, prosthetic
         raise SynergyInputError(f"aim_index: {aim_index} is outside 0..{n - 1}")
     fid = {r: arm.frame_id(r) for r in ("shoulder", "elbow", "hand")}
     wrist_id = _frame_of(arm, "prosthetic_hand")
-    trunk_joint = arm.model.frames[fid["shoulder"]].parentJoint
+    # The joint that carries {R}: Pinocchio names each joint's frame after the joint.
+    trunk_frame = arm.model.names[arm.model.frames[fid["shoulder"]].parentJoint]
 
-    # Trunk-fixed points, from the neutral posture (world z = 0 is the body's midline).
-    q0 = arm.neutral()
-    arm.forward(q0)
-    s0 = arm.data.oMf[fid["shoulder"]].translation.copy()
-    e0 = arm.data.oMf[fid["elbow"]].translation.copy()
-    h0 = arm.data.oMf[fid["hand"]].translation.copy()
+    # Trunk-fixed points, from the neutral posture (world z = 0 is the body's midline), kept in
+    # {R} (rigid on the trunk) and carried with it.
+    arm.forward(arm.neutral())
+    s0, e0, h0 = (arm.position(fid[r]).copy() for r in ("shoulder", "elbow", "hand"))
+    r0 = arm.rotation(fid["shoulder"]).copy()
     l_u, l_l = float(np.linalg.norm(e0 - s0)), float(np.linalg.norm(h0 - e0))
     scale = arm.subject.height / 1.75 if arm.subject is not None else l_u / 0.283
-    t0 = arm.data.oMi[trunk_joint]
-    hip_y = t0.translation[1] if t0.translation[1] < s0[1] - 0.2 * scale else s0[1] - 0.5 * scale
+    trunk_y = float(arm.position(trunk_frame)[1])
+    hip_y = trunk_y if trunk_y < s0[1] - 0.2 * scale else s0[1] - 0.5 * scale
     fixed_world = {
         "hip": np.array([s0[0], hip_y, 0.0]),
         "neck": np.array([s0[0], s0[1], 0.0]),
@@ -280,27 +280,25 @@ def model_skeleton(arm: ArmModel, t, q, aim_index: int | None = None, prosthetic
         "sound_elbow": np.array([s0[0], s0[1] - l_u, -s0[2]]),
         "sound_hand": np.array([s0[0], s0[1] - l_u - l_l, -s0[2]]),
     }
-    fixed_local = {k: t0.actInv(v) for k, v in fixed_world.items()}
+    fixed_local = {k: r0.T @ (v - s0) for k, v in fixed_world.items()}
 
     names = ["shoulder", "elbow", "hand", *fixed_local] + (["wrist"] if wrist_id is not None else [])
     pts = {k: np.empty((n, 3)) for k in names}
     rot_r = np.empty((n, 3, 3))
     for k in range(n):
         arm.forward(q[k])
-        d = arm.data
         for role in ("shoulder", "elbow", "hand"):
-            pts[role][k] = d.oMf[fid[role]].translation
+            pts[role][k] = arm.position(fid[role])
         if wrist_id is not None:
-            pts["wrist"][k] = d.oMf[wrist_id].translation
-        tj = d.oMi[trunk_joint]
+            pts["wrist"][k] = arm.position(wrist_id)
+        p_r, rot_r[k] = arm.position(fid["shoulder"]), arm.rotation(fid["shoulder"])
         for key, loc in fixed_local.items():
-            pts[key][k] = tj.act(loc)
-        rot_r[k] = d.oMf[fid["shoulder"]].rotation
+            pts[key][k] = p_r + rot_r[k] @ loc
     hip_local = fixed_local["hip"]
     pts["floor_l"] = np.tile([s0[0], 0.0, -0.09 * scale], (n, 1))
     pts["floor_r"] = np.tile([s0[0], 0.0, 0.09 * scale], (n, 1))
-    pts["hip_l"] = np.tile(t0.act(hip_local) + [0.0, 0.0, -0.09 * scale], (n, 1))
-    pts["hip_r"] = np.tile(t0.act(hip_local) + [0.0, 0.0, 0.09 * scale], (n, 1))
+    pts["hip_l"] = np.tile(s0 + r0 @ hip_local + [0.0, 0.0, -0.09 * scale], (n, 1))
+    pts["hip_r"] = np.tile(s0 + r0 @ hip_local + [0.0, 0.0, 0.09 * scale], (n, 1))
 
     r = 0.01 * scale
     fore = PROSTHESIS_COLOR if prosthetic else HUMAN_COLOR
