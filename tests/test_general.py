@@ -587,3 +587,24 @@ def test_two_joint_known_target_step_equals_scipy_bounded_least_squares():
             np.testing.assert_allclose(step.d, d, atol=1e-12)
             np.testing.assert_allclose(step.qd_p, ref, atol=1e-9)
             np.testing.assert_allclose(step.e_perp, 0.0)
+
+
+@pytest.mark.parametrize("gain", [0.0, 3.0])
+def test_a_pickled_engaged_synergy_steps_like_the_original(gain):
+    import pickle
+
+    arm = ArmModel.from_subject(DEFAULT_SUBJECT)
+    syn = GeneralSynergy(arm, gain=gain)
+    q = arm.neutral()
+    q[arm.idx_q(["shoulder_flexion"])] = 0.4
+    q[arm.idx_q(["elbow_flexion"])] = 0.9
+    syn.engage(q)
+    copy = pickle.loads(pickle.dumps(syn))
+    assert copy.arm_model is not arm
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        q = q + rng.normal(0.0, 0.02, arm.nq)
+        qd_u = rng.normal(0.0, 0.5, len(syn.user_joints))
+        a, b = syn.step(q, qd_u), copy.step(q, qd_u)
+        np.testing.assert_array_equal(b.qd_p, a.qd_p)
+        np.testing.assert_array_equal(b.e_perp, a.e_perp)

@@ -259,3 +259,23 @@ def test_trajectory_placements_about_tilted_axes_equal_pinocchio(tmp_path):
         for f, (p, r) in out.items():
             np.testing.assert_allclose(p[k], arm.position(f), atol=1e-13)
             np.testing.assert_allclose(r[k], arm.rotation(f), atol=1e-13)
+
+
+def test_a_pickled_model_computes_like_the_original():
+    # Process and Dask executors pickle models: the copy's readers must follow its own updates
+    # (pickled views into the Pinocchio data would be frozen copies of the pickled state).
+    import pickle
+
+    arm = ArmModel.from_subject(Subject.from_height(1.68, name="p"))
+    arm.update(arm.neutral() + 0.3)
+    copy = pickle.loads(pickle.dumps(arm))
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        q = np.clip(arm.neutral() + rng.normal(0.0, 0.4, arm.nq), arm.lower, arm.upper)
+        arm.update(q)
+        copy.update(q)
+        for frame in ("shoulder", "elbow", "hand", "c7"):
+            np.testing.assert_array_equal(copy.position(frame), arm.position(frame))
+            np.testing.assert_array_equal(copy.rotation(frame), arm.rotation(frame))
+        np.testing.assert_array_equal(copy.jacobian("hand"), arm.jacobian("hand"))
+        assert copy.min_clearance(q[None])[1].distance == arm.min_clearance(q[None])[1].distance

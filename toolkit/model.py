@@ -254,6 +254,20 @@ class ArmModel:
         self._rid = self.frame_id("shoulder")
         self.update(self.neutral())
 
+    # Pickling (process and Dask executors): the Pinocchio data, the reader views into it and the
+    # geometry built on it are made anew; pickled views would come back as detached copies that no
+    # update() writes, so every reader would return the unpickled state for ever.
+    _DERIVED = ("data", "_pos", "_rot", "_J", "_fid", "_rid", "_tree", "axis_local", "_not_revolute",
+                "_geometry_cache")
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k not in self._DERIVED}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.data = self.model.createData()
+        self._init_kinematics()
+
     def _fid_of(self, frame) -> int:
         try:
             return self._fid[frame]

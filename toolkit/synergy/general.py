@@ -346,27 +346,41 @@ class GeneralSynergy:
         self._Mt2 = np.zeros((arm_model.nv, 3))  # the same with both prosthetic joints (n_p = 2)
         if n_p == 2:
             self._Mt2[self.p_idx, [1, 2]] = 1.0
+        self._bind()
+        self.d: np.ndarray | None = None
+        self.p0: np.ndarray | None = None
+        self._target: np.ndarray | None = None
+        self._target_frame = "shoulder"
+        self._R0: np.ndarray | None = None
+
+    # Views into the model's Pinocchio data and the per-sample pass: made anew after unpickling
+    # (a pickled view would come back as a detached copy that no pass updates).
+    _BOUND = ("_r_view", "_pr_view", "_ph_view", "_u_slices", "_jac", "_rt_view", "_c1")
+
+    def _bind(self) -> None:
         # Read-only views of the model's one pass (overwritten by every arm_model.update).
-        self._r_view = arm_model.rotation(self._rid)
-        self._pr_view = arm_model.position(self._rid)
-        self._ph_view = arm_model.position(self._hid)
+        self._r_view = self._arm.rotation(self._rid)
+        self._pr_view = self._arm.position(self._rid)
+        self._ph_view = self._arm.position(self._hid)
         cols, live = self.u_idx[self._u_live], self._u_live
         contiguous = len(cols) > 0 and np.all(np.diff(cols) == 1) and np.all(np.diff(live) == 1)
         self._u_slices = ((slice(int(cols[0]), int(cols[-1]) + 1), slice(int(live[0]), int(live[-1]) + 1))
                           if contiguous else None)
         # Kinematics of the per-sample steps for 1-2 joints: the hand Jacobian and the {R} placement
         # alone (ArmModel.jacobian_pass); constants of the one-joint hot path, one attribute lookup.
-        self._jac = arm_model.jacobian_pass(self._hid, (self._rid,))
+        self._jac = self._arm.jacobian_pass(self._hid, (self._rid,))
         mt_u, u_src = (self._Mt[self._u_slices[0], 0], self._u_slices[1]) if self._u_slices else (None, None)
         self._rt_view = self._r_view.T
         self._c1 = (self._jac, self._Mt, mt_u, u_src, self._rt_view,
                     (self._nq,), (self._nu,), self._p0, self._lower1, self._upper1, self._vmax1, self._inv_dt,
                     self._lam)
-        self.d: np.ndarray | None = None
-        self.p0: np.ndarray | None = None
-        self._target: np.ndarray | None = None
-        self._target_frame = "shoulder"
-        self._R0: np.ndarray | None = None
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k not in self._BOUND}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._bind()
 
     @property
     def limits(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
