@@ -5,7 +5,6 @@ default); case-study subjects keep their own summary rows."""
 from __future__ import annotations
 
 import argparse
-import gc
 import importlib
 import sys
 
@@ -67,7 +66,7 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from toolkit.analysis import analyze
-    from toolkit.cli import checks
+    from toolkit.cli import checks, freeze_heap
     from toolkit.definitions import check, describe
     from toolkit.errors import OutputExistsError
     from toolkit.io.atomic import publish_files, staged_output, write_atomic
@@ -81,9 +80,7 @@ def run(args: argparse.Namespace) -> int:
     if existing and not args.force:  # fail before the work, not after
         raise OutputExistsError(f"{existing[0]}: exists; pass --force to overwrite")
     subjects, exclude = selection(args)
-    # The objects made so far (modules, mostly) live to the end: frozen, no garbage collection
-    # scans them again, in this process or in the forked workers (a tenth of the figures' time).
-    gc.freeze()
+    freeze_heap()
     result = analyze(args.dataset_root, skip_bad=args.skip_bad,
                      cache_dir=None if args.no_cache else out / ".cache",
                      progress=importing_meanwhile(["toolkit.stats", "matplotlib.figure"], progress_bar()),
@@ -91,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
     from toolkit.report_figures import plot_summary
     from toolkit.stats import glm_tests
 
-    gc.freeze()  # and the libraries imported meanwhile, and the analysis result
+    freeze_heap()  # and the libraries imported meanwhile, and the analysis result
     stats = glm_tests(result.trials, result.summary, definitions=args.definitions)
     tables = (result.trials, result.summary, stats, result.subjects)
     with staged_output(out) as stage:  # the outputs appear together, or (error, Ctrl-C) not at all

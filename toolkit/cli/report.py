@@ -5,7 +5,6 @@ report.html, written as one set."""
 from __future__ import annotations
 
 import argparse
-import gc
 from pathlib import Path
 
 from toolkit.cli.analyze import add_selection_options, progress_bar, selection
@@ -25,10 +24,11 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from toolkit.cli import freeze_heap
     from toolkit.definitions import describe
     from toolkit.report import VERDICTS, build_report
 
-    gc.freeze()  # the libraries loaded so far: no garbage collection scans them again (see analyze)
+    freeze_heap()
     subjects, exclude = selection(args)
     report = build_report(args.dataset_root, Path(args.output), force=args.force, definitions=args.definitions,
                           subjects=subjects, exclude=exclude, pool_case_studies=args.pool_case_studies,
