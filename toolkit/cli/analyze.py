@@ -9,6 +9,8 @@ import importlib
 import sys
 
 OUTPUTS = ("trials.csv", "summary.csv", "stats.csv", "subjects.csv")
+_LATER = ("toolkit.stats", "matplotlib.figure", "matplotlib.backends.backend_agg")
+"""What the statistics and figures import (about a second), imported while the workers compute."""
 
 
 def add_selection_options(p) -> None:
@@ -83,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
     freeze_heap()
     result = analyze(args.dataset_root, skip_bad=args.skip_bad,
                      cache_dir=None if args.no_cache else out / ".cache",
-                     progress=importing_meanwhile(["toolkit.stats", "matplotlib.figure"], progress_bar()),
+                     progress=importing_meanwhile(_LATER, progress_bar()),
                      subjects=subjects, exclude=exclude, pool_case_studies=args.pool_case_studies)
     from toolkit.report_figures import plot_summary
     from toolkit.stats import glm_tests
