@@ -16,6 +16,8 @@ frame they are expressed:
 from __future__ import annotations
 
 import bisect
+import heapq
+import math
 import re
 import sysconfig
 import warnings
@@ -37,6 +39,10 @@ ROLES = ("shoulder", "elbow", "hand")
 REFERENCES = ("world", "local", "shoulder")
 GJK_TOLERANCE = 1e-9
 """Convergence tolerance (m) of coal's GJK in :meth:`ArmModel.clearance` (coal's default: 1e-6)."""
+CLEARANCE_MARGIN = 1e-5
+"""Distance (m) within which :meth:`ArmModel.min_clearance` treats a pair as the closest (well
+above the computed distances' errors, ~1e-7 m for penetrating pairs), so that a pair is skipped
+only where it is certain to be farther."""
 
 
 _AXES = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
@@ -498,89 +504,79 @@ class ArmModel:
                                    if geom.geometryObjects[p.first].parentFrame == f]
         return cache["hand_pairs"]
 
-    def _hand_data(self) -> pin.GeometryData | None:
-        """A second ``GeometryData`` with only the hand's pairs (:meth:`_hand_pairs`) active, so
-        one ``computeDistances`` gives the hand distance by its index (None: no hand pairs)."""
-        cache = self._geometry_cache
-        if "hand_data" not in cache:
-            geom, hand = self.collision_model, set(self._hand_pairs())
-            data = None
-            if hand:
-                data = _distance_data(geom)
-                for k in range(len(geom.collisionPairs)):
-                    if k not in hand:
-                        data.deactivateCollisionPair(k)
-            cache["hand_data"] = data
-        return cache["hand_data"]
-
-    def _reach_weights(self) -> np.ndarray:
-        """(nv,) m/rad: for each joint, an upper bound on how fast a prosthetic point and a body
-        point can move apart or together per rad of that joint (each side: the longest chain from
-        the joint to an object it moves, plus the object's bounding radius)."""
+    def _pair_weights(self) -> np.ndarray:
+        """(n_pairs, nv) m/rad: for each collision pair and joint, an upper bound on how fast the
+        pair's distance changes per rad of that joint: the farthest point of the object the joint
+        moves from its axis (the chain from the joint to the object plus the object's bounding
+        radius), zero when the joint moves both objects or neither (a common rigid motion keeps
+        the distance)."""
         geom = self.collision_model
         cache = self._geometry_cache
-        if "reach_weights" not in cache:
+        if "pair_weights" not in cache:
             m = self.model
             offset = [float(np.linalg.norm(p.translation)) for p in m.jointPlacements]
-            w = np.zeros(self.nv)
-            for side in self.clearance_bodies(geom):
-                longest = np.zeros(m.njoints)
-                for k in side:
-                    obj = geom.geometryObjects[k]
-                    obj.geometry.computeLocalAABB()
-                    reach = (float(np.linalg.norm(obj.placement.translation))
-                             + float(np.linalg.norm(obj.geometry.aabb_center)) + obj.geometry.aabb_radius)
-                    j = obj.parentJoint
-                    while j > 0:  # joint j moves the object at distance <= reach
-                        longest[j] = max(longest[j], reach)
-                        reach += offset[j]
-                        j = m.parents[j]
-                for j in range(1, m.njoints):
-                    w[m.joints[j].idx_v] += longest[j]
-            cache["reach_weights"] = w
-        return cache["reach_weights"]
+            reach = {}  # geometry id -> {joint id: farthest point of the object from that joint}
+            for k in set(p.first for p in geom.collisionPairs) | set(p.second for p in geom.collisionPairs):
+                obj = geom.geometryObjects[k]
+                obj.geometry.computeLocalAABB()
+                r = (float(np.linalg.norm(obj.placement.translation))
+                     + float(np.linalg.norm(obj.geometry.aabb_center)) + obj.geometry.aabb_radius)
+                reach[k], j = {}, obj.parentJoint
+                while j > 0:  # joint j moves the object at distance <= r
+                    reach[k][j] = r
+                    r += offset[j]
+                    j = m.parents[j]
+            w = np.zeros((len(geom.collisionPairs), self.nv))
+            for row, pair in zip(w, geom.collisionPairs, strict=True):
+                a, b = reach[pair.first], reach[pair.second]
+                for j in a.keys() ^ b.keys():
+                    row[m.joints[j].idx_v] = a.get(j, 0.0) + b.get(j, 0.0)
+            cache["pair_weights"] = w
+        return cache["pair_weights"]
 
     def min_clearance(self, q) -> tuple[int, Clearance]:
         """Sample index and :class:`Clearance` of the smallest clearance along a trajectory ``q``
         (N, nq) rad; its ``hand_distance`` is the smallest over the trajectory.
 
-        Exact at the samples, without computing every one: from sample i to j a distance drops by
-        at most ``sum_k |q_k+1 - q_k| . w`` (:meth:`_reach_weights`), so samples that cannot hold
-        a smaller distance (or hand distance) than found so far are skipped.
+        Exact at the samples, without computing every pair at every sample: from sample i to j a
+        pair's distance changes by at most ``sum_k |q_k+1 - q_k| . w`` (:meth:`_pair_weights`),
+        so a pair is computed again only at the first sample where it could come within
+        :data:`CLEARANCE_MARGIN` of the smallest distance found so far (of the smallest hand
+        distance, for the hand's pairs), and at every sample where ``q`` changes while it is
+        within that margin.
         """
         q = np.asarray(q, dtype=float)
         if q.ndim != 2 or q.shape[0] < 1 or q.shape[1] != self.nq or not np.all(np.isfinite(q)):
             raise SynergyInputError(f"q: expected finite joint positions of shape (N, {self.nq}), got {q.shape}")
-        bound = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(q, axis=0)) @ self._reach_weights())]).tolist()
+        step = np.abs(np.diff(q, axis=0))
+        bounds = np.concatenate([np.zeros((1, len(self._pair_weights()))),
+                                 np.cumsum(step @ self._pair_weights().T, axis=0)]).T.tolist()
+        moves = np.concatenate([[0], np.cumsum(np.count_nonzero(step, axis=1))]).tolist()
         geom = self.collision_model
         cache = self._geometry_cache
         gdata, pdata = cache["collision_data"], cache["collision_pin_data"]
-        results, hand_data = gdata.distanceResults, self._hand_data()
-        hand_results = hand_data.distanceResults if hand_data is not None else None
-        model, compute, place = self.model, pin.computeDistances, pin.updateGeometryPlacements
+        model, place, distance = self.model, pin.updateGeometryPlacements, pin.computeDistance
+        after = bisect.bisect_right
+        hand = set(self._hand_pairs())
+        queue = [(0, k, k in hand) for k in range(len(bounds))]  # (next sample to compute, pair, hand)
         n = q.shape[0]
-        best, best_i, best_hand, i = np.inf, 0, np.inf, 0
-        while i < n:  # the lean loop: distances only; the pair and points at the best sample below
-            d = results[compute(model, pdata, geom, gdata, q[i])].min_distance
-            hand = np.inf
-            if hand_results is not None:  # the hand's pairs alone, on the placements just computed
-                place(model, pdata, geom, hand_data)
-                hand = hand_results[compute(geom, hand_data)].min_distance
-            if d < best:
-                best, best_i = d, i
-            if hand < best_hand:
-                best_hand = hand
-            # bound is non-decreasing: the next sample that could hold a smaller distance (or hand
-            # distance) is the first whose bound exceeds this one's by the margin (less ulps: a
-            # sample too many is harmless, one too few is not)
-            gap = d - best
-            if hand < np.inf:
-                gap = min(gap, hand - best_hand)
-            if gap < np.inf:
-                t = bound[i] + gap
-                i = max(i + 1, bisect.bisect_right(bound, t - 1e-12 * (1.0 + abs(t)), i + 1))
-            else:
-                i = n
+        best, best_i, best_hand, i = math.inf, 0, math.inf, 0
+        while i < n:
+            place(model, pdata, geom, gdata, q[i])
+            now = []
+            while queue and queue[0][0] == i:
+                _, k, on_hand = heapq.heappop(queue)
+                x = distance(geom, gdata, k).min_distance
+                now.append((k, on_hand, x))
+                if x < best:
+                    best, best_i = x, i
+                if on_hand and x < best_hand:
+                    best_hand = x
+            for k, on_hand, x in now:  # bounds are non-decreasing
+                gap = x - (best_hand if on_hand else best) - CLEARANCE_MARGIN
+                heapq.heappush(queue, (after(bounds[k], bounds[k][i] + gap, i + 1) if gap > 0.0
+                                       else after(moves, moves[i], i + 1), k, on_hand))
+            i = queue[0][0]
         c = self.clearance(q[best_i])
         return best_i, Clearance(c.distance, c.prosthetic, c.body, c.point_prosthetic, c.point_body,
                                  best_hand if np.isfinite(best_hand) else float("nan"))
