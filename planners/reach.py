@@ -210,6 +210,13 @@ def dls_step(
     upper = arm.upper if upper is None else upper
     vmax, vmin = arm.velocity_limit, geometry(arm).v_min
     lam2 = damping**2
+    moving = [i for i, x in enumerate(w.tolist()) if x != 0.0]
+    if len(moving) == 1 and w[moving[0]] > 0:
+        k = moving[0]
+        out = np.zeros(q.shape[0])
+        out[k] = dls_joint(jac[:, k].tolist(), v.tolist(), float(w[k]), lam2, dt, float(q[k]), float(lower[k]),
+                           float(upper[k]), float(vmin[k]), float(vmax[k]))
+        return out
     # First pass without fixed joints (the common case: no limit reached), in as few numpy calls
     # as possible (ndarray.dot: half the call cost of @ at this size); the loop below handles the rest.
     jw = jac * w
@@ -234,6 +241,38 @@ def dls_step(
         bad = (w > 0) & ((nxt < lower) | (nxt > upper))
         if not np.count_nonzero(bad):
             return qd
+    return qd
+
+
+def dls_joint(col, b, wk: float, lam2: float, dt: float, qk: float, lo: float, hi: float, vlo: float,
+              vhi: float) -> float:
+    """:func:`dls_step` when one joint alone has a (positive) weight ``wk``: its velocity, from its
+    Jacobian column ``col`` (3 floats), the task velocity ``b`` (3 floats), its position ``qk``,
+    limits ``lo``/``hi`` and speed limits ``vlo``/``vhi``. Float arithmetic with the same
+    operations and rounding as the array path (the products with zero weights vanish exactly),
+    at a third of its cost."""
+    j0, j1, j2 = col
+    c0, c1, c2 = j0 * wk, j1 * wk, j2 * wk  # the one column of jac * w
+    a00, a01, a02, a11, a12, a22 = c0 * j0 + lam2, c0 * j1, c0 * j2, c1 * j1 + lam2, c1 * j2, c2 * j2 + lam2
+    b0, b1, b2 = b
+    m00 = a11 * a22 - a12 * a12  # _solve3's cofactors, in its order
+    m01 = a02 * a12 - a01 * a22
+    m02 = a01 * a12 - a02 * a11
+    inv = 1.0 / (a00 * m00 + a01 * m01 + a02 * m02)
+    m11 = a00 * a22 - a02 * a02
+    m12 = a01 * a02 - a00 * a12
+    m22 = a00 * a11 - a01 * a01
+    x0 = (m00 * b0 + m01 * b1 + m02 * b2) * inv
+    x1 = (m01 * b0 + m11 * b1 + m12 * b2) * inv
+    x2 = (m02 * b0 + m12 * b1 + m22 * b2) * inv
+    qd = x0 * c0 + x1 * c1 + x2 * c2
+    qd = vlo if qd < vlo else qd
+    qd = vhi if qd > vhi else qd
+    nxt = qk + qd * dt
+    if nxt < lo or nxt > hi:  # stopped at the limit: the re-solve without it leaves only that
+        qd = ((hi if nxt > hi else lo) - qk) / dt
+        qd = vlo if qd < vlo else qd
+        qd = vhi if qd > vhi else qd
     return qd
 
 

@@ -103,12 +103,14 @@ import numpy as np
 
 from planners.reach import (
     CALIBRATED_TRUNK_ONSET,
+    DAMPING,
     DT,
     GAIN,
     HOLD,
     TRUNK_ONSET,
     Motion,
     check_reachable,
+    dls_joint,
     dls_step,
     geometry,
     minimum_jerk,
@@ -520,17 +522,20 @@ def ts_reach(
     if plan is not None and plan.elbow_speed:  # below the peak elbow speed the recorded users drove
         vmax_share = min(plan.elbow_speed, float(arm.velocity_limit[g.elbow]))
     gyro = 0.0
-    ff = np.zeros(arm.nq)
     ff_rate = theta * minimum_jerk(np.arange(1, n_tot + 1) / n_ext)[1] / (n_ext * dt)
     q_e = float(q[g.elbow])
     s_ext, ds_ext = minimum_jerk(np.arange(1, n_tot + 1) / n_ext)
     p_ext = p_on + span * s_ext[:, None]
     v_ext = span * (ds_ext / (n_ext * dt))[:, None]
+    p_ext_l, v_ext_l, ff_l = p_ext.tolist(), v_ext.tolist(), ff_rate.tolist()
+    lam2 = DAMPING**2
+    sf_limits = (float(arm.lower[isf]), float(arm.upper[isf]), float(g.v_min[isf]), float(arm.velocity_limit[isf]))
+    qd_cal = np.zeros(arm.nq)  # the calibrated user's joint velocity: shoulder flexion and the planned trunk
     for k in range(n_tot):
         arm.update(q)
-        p_d, v_d = p_ext[k], v_ext[k]
-        e = p_d - arm.position(hand)
-        ex, ey, ez = e.tolist()
+        px, py, pz = p_ext_l[k]
+        hx, hy, hz = arm.position(hand).tolist()
+        ex, ey, ez = px - hx, py - hy, pz - hz
         errs.append(math.sqrt(ex * ex + ey * ey + ez * ez))
         stalled = k >= n_ext + STALL and errs[-1 - STALL] - errs[-1] < 1e-3
         if k >= n_ext and (errs[-1] < TOLERANCE * 0.5 or stalled):
@@ -547,32 +552,44 @@ def ts_reach(
         ls, le = lx * sx + ly * sy + lz * sz, lx * ux + ly * uy + lz * uz
         ee = ux * ux + uy * uy + uz * uz - le * le
         c = -(sx * ux + sy * uy + sz * uz - ls * le) / max(ee, 1e-12)
-        jac[:, isf] += c * jac[:, i_e]
-        w = w_base.copy()
-        # (Calibrated: the trunk moves only as planned while the synergy is on, module docstring.)
-        w[g.trunk] = TRUNK_W * trunk_weight(arm, p_d, onset) if plan is None else 0.0
-        v = v_d + GAIN * e
-        if theta and k < n_ext:  # the planned trunk flexion, in time with the hand
-            ff[i_flex] = ff_rate[k]
-            v = v - jac @ ff
-        else:
-            ff[i_flex] = 0.0
-        qd = dls_step(arm, q, jac, v, w, dt=dt)
-        if q_e + c * float(qd[isf]) * dt < e_stop:  # the user stops short of the elbow's limit
-            w[isf] = 0.0
-            w[g.trunk] = TRUNK_W if plan is None else 0.0
-            qd = dls_step(arm, q, jac, v, w, dt=dt)
-        qd = qd + ff
         # The user keeps the elbow the synergy drives below SPEED_SHARE of its speed limit.
         cap = vmax_share / max(abs(c), 1e-9)
-        qd_sf = min(max(float(qd[isf]), -cap), cap) + trem[k]
-        qd[isf] = qd_sf
-        # The platform's gyro reading at this sample is the motion up to it (the last step's).
-        ref = drive.step(q, sign * qd_sf if plan is None else gyro)
-        if plan is not None:
+        vx, vy, vz = v_ext_l[k]
+        vx, vy, vz = vx + GAIN * ex, vy + GAIN * ey, vz + GAIN * ez
+        if plan is None:
+            jac[:, isf] += c * jac[:, i_e]
+            w = w_base.copy()
+            w[g.trunk] = TRUNK_W * trunk_weight(arm, p_ext[k], onset)
+            v = np.array((vx, vy, vz))
+            qd = dls_step(arm, q, jac, v, w, dt=dt)
+            if q_e + c * float(qd[isf]) * dt < e_stop:  # the user stops short of the elbow's limit
+                w[isf] = 0.0
+                w[g.trunk] = TRUNK_W
+                qd = dls_step(arm, q, jac, v, w, dt=dt)
+            qd_sf = min(max(float(qd[isf]), -cap), cap) + trem[k]
+            qd[isf] = qd_sf
+            ref = drive.step(q, sign * qd_sf)
+        else:
+            # Calibrated: shoulder flexion alone (weight 1) solves for the hand velocity the
+            # planned trunk flexion leaves; the trunk moves only as planned while the synergy is
+            # on (module docstring).
+            f = 0.0
+            if theta and k < n_ext:  # the planned trunk flexion, in time with the hand
+                f = ff_l[k]
+                fx, fy, fz = jac[:, i_flex].tolist()
+                vx, vy, vz = vx - fx * f, vy - fy * f, vz - fz * f
+            qd_sf = dls_joint((sx + c * ux, sy + c * uy, sz + c * uz), (vx, vy, vz), 1.0, lam2, dt, float(q[isf]),
+                              *sf_limits)
+            if q_e + c * qd_sf * dt < e_stop:  # the user stops short of the elbow's limit
+                qd_sf = 0.0
+            qd_sf = min(max(qd_sf, -cap), cap) + trem[k]
+            qd = qd_cal
+            qd[isf], qd[i_flex] = qd_sf, f
+            # The platform's gyro reading at this sample is the motion up to it (the last step's).
+            ref = drive.step(q, gyro)
             gyro = tracker_gyro(arm, qd)
         q = q + qd * dt
-        q[g.elbow] = q_e = elbow.follow(ref)
+        q[i_e] = q_e = elbow.follow(ref)
         rec.add(q, drive.enabled)
     arm.update(q)
     if plan is not None or np.linalg.norm(target - arm.position("hand")) > TOLERANCE:
