@@ -170,8 +170,7 @@ def _tremor(rng: np.random.Generator | None, n: int, dt: float) -> tuple[np.ndar
     return x, v
 
 
-_NO_EMG = np.zeros(2)
-_NO_EMG.flags.writeable = False
+_NO_EMG = (0.0, 0.0)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -189,15 +188,16 @@ class _Recorder:
     def __init__(self, q0: np.ndarray) -> None:
         self.q = [q0.copy()]
         self.enable = [False]
-        self.emg: list[np.ndarray] = [np.zeros(2)]
+        self.emg: list[tuple[float, float]] = [_NO_EMG]
         self.switch_on: list[int] = []
 
     def add(self, q: np.ndarray, enable: bool, emg=None) -> None:
+        """One sample: ``q`` (copied), the interface state, sEMG A/B (2 floats, EP)."""
         if enable and not self.enable[-1]:
             self.switch_on.append(len(self.q))
         self.q.append(q.copy())
         self.enable.append(bool(enable))
-        self.emg.append(_NO_EMG if emg is None else emg)  # motion() copies the rows
+        self.emg.append(_NO_EMG if emg is None else emg)
 
     def motion(self, modality: str, name: str, target: np.ndarray, dt: float, **info) -> Motion:
         q = np.array(self.q)
@@ -272,27 +272,28 @@ class InterfaceDriver:
         button, self._press = self._press, False
         if button and not self.enabled and self.fixed_plane:
             self.meas.freeze()
+        arm, (i_s, i_e, _) = self.arm, self.meas._ids
         if self.sagittal:
-            a = self.arm.position("elbow") - self.arm.position("shoulder")
-            q_s = math.atan2(a[1], a[0])
+            ex, ey, _ = arm.position(i_e).tolist()
+            sx, sy, _ = arm.position(i_s).tolist()
+            q_s = math.atan2(ey - sy, ex - sx)
         elif self.fixed_plane:
             if self.meas.n is None:
                 self.meas.freeze()
             q_s = self.meas.angles()[0]
         else:  # JS and EP do not read q_s; give them the sagittal angle in {R}, as the platform did
-            arm, (i_s, i_e, _) = self.arm, self.meas._ids
-            a0, a1, _ = (arm.position(i_e) - arm.position(i_s)).dot(arm.rotation(i_s)).tolist()
-            q_s = math.atan2(a1, a0)
-        ref = _interface_step(self.iface, q_s, qd_s, float(q[self.g.elbow]), button, emg)
-        self.enabled = bool(self.iface.enabled)
+            ex, ey, ez = arm.position(i_e).tolist()
+            sx, sy, sz = arm.position(i_s).tolist()
+            (r00, r01, _), (r10, r11, _), (r20, r21, _) = arm.rotation(i_s).tolist()
+            dx, dy, dz = ex - sx, ey - sy, ez - sz  # R^T (p_e - p_s), its x and y
+            q_s = math.atan2(dx * r01 + dy * r11 + dz * r21, dx * r00 + dy * r10 + dz * r20)
+        iface = self.iface
+        if emg is None:
+            ref = iface.step(Measurement(button, q_s, qd_s, float(q[self.g.elbow])))
+        else:
+            ref = iface.step(Measurement(button, q_s, qd_s, float(q[self.g.elbow]), float(emg[0]), float(emg[1])))
+        self.enabled = bool(iface.enabled)
         return ref
-
-
-def _interface_step(iface, q_s: float, qd_s: float, q_e: float, button: bool, emg=None) -> float:
-    """One call of the interface protocol; returns the elbow reference (rad, flexion positive)."""
-    if emg is None:
-        return iface.step(Measurement(button, q_s, qd_s, q_e))
-    return iface.step(Measurement(button, q_s, qd_s, q_e, float(emg[0]), float(emg[1])))
 
 
 def tracker_gyro(arm: ArmModel, qd: np.ndarray) -> float:
@@ -707,13 +708,15 @@ def js_reach(
     _, trem_v = _tremor(rng, n_mv + 2, dt)
     q = q0.copy()
     gyro = 0.0
+    # The joint velocities of the whole movement at once (the scalar time law, sample by sample).
+    ds = np.array([minimum_jerk(k / n_mv)[1] for k in range(n_mv)])
+    qd_mv = np.zeros((n_mv, q.shape[0]))
+    qd_mv[:, moving] = delta * ds[:, None] / (n_mv * dt)
+    qd_mv[:, g.shoulder[-1]] += trem_v[:n_mv]
     for k in range(n_mv):
         if use and not drive.enabled and k / n_mv >= tau_on:
             drive.press()
-        s, ds = minimum_jerk(k / n_mv)
-        qd = np.zeros_like(q)
-        qd[moving] = delta * ds / (n_mv * dt)
-        qd[g.shoulder[-1]] += trem_v[k]
+        qd = qd_mv[k].copy()
         arm.update(q)
         ref = drive.step(q, _gyro(arm, qd, arm.axis(g.elbow)) if plan is None else gyro)
         q = q + qd * dt
@@ -770,14 +773,14 @@ def ep_reach(
 
     b0, b1 = base.tolist()
 
-    def emg(active: float, site: int) -> np.ndarray:
+    def emg(active: float, site: int) -> tuple[float, float]:
         # base + contraction at ``site``, times (1 + 0.1 N(0, 1)) plus N(0, 2), clipped to 0..100
         x0, x1 = (b0 + active * level, b1) if site == 0 else (b0, b1 + active * level)
         if rng is not None:
             # four standard normals in one call: the same draws as normal(size=2), normal(0, 2, 2)
             z0, z1, z2, z3 = rng.standard_normal(4).tolist()
             x0, x1 = x0 * (1.0 + 0.1 * z0) + 2.0 * z2, x1 * (1.0 + 0.1 * z1) + 2.0 * z3
-        return np.array((min(max(x0, 0.0), 100.0), min(max(x1, 0.0), 100.0)))
+        return min(max(x0, 0.0), 100.0), min(max(x1, 0.0), 100.0)
 
     # A: shoulder (and the planned trunk) to the planned posture, elbow fixed, interface off.
     sh = g.shoulder if plan is None else np.concatenate([g.trunk, g.shoulder])
@@ -796,8 +799,10 @@ def ep_reach(
         n_b = abs(q_f[g.elbow] - q0[g.elbow]) / speed + 0.3
         n_a = max(int(round((plan.total - plan.reaction - n_b - plan.correction - HOLD) / dt)),
                   int(round(0.3 / dt)))
+    # The shoulder path of the whole phase at once (the scalar time law, sample by sample).
+    q_a = q0[sh] + delta * np.array([minimum_jerk(k / n_a)[0] for k in range(1, n_a + 1)])[:, None]
     for k in range(1, n_a + 1):
-        q[sh] = q0[sh] + delta * minimum_jerk(k / n_a)[0]
+        q[sh] = q_a[k - 1]
         arm.update(q)
         if plan is None:
             drive.step(q, 0.0, emg(0.0, 0))
