@@ -191,6 +191,12 @@ def _solve3(a: np.ndarray, b: np.ndarray, lam2: float) -> np.ndarray:
     )
 
 
+def clik_velocity(v_d, p_d, p) -> np.ndarray:
+    """The CLIK's task velocity ``v_d + GAIN * (p_d - p)`` (3,) from 3 floats each: desired
+    velocity and position, current position (float arithmetic, the same rounding as arrays)."""
+    return np.array((v_d[0] + GAIN * (p_d[0] - p[0]), v_d[1] + GAIN * (p_d[1] - p[1]), v_d[2] + GAIN * (p_d[2] - p[2])))
+
+
 def dls_step(
     arm: ArmModel,
     q: np.ndarray,
@@ -210,9 +216,7 @@ def dls_step(
     upper = arm.upper if upper is None else upper
     vmax, vmin = arm.velocity_limit, geometry(arm).v_min
     lam2 = damping**2
-    moving = [i for i, x in enumerate(w.tolist()) if x != 0.0]
-    if len(moving) == 1 and w[moving[0]] > 0:
-        k = moving[0]
+    if np.count_nonzero(w) == 1 and w[k := int(w.argmax())] > 0:
         out = np.zeros(q.shape[0])
         out[k] = dls_joint(jac[:, k].tolist(), v.tolist(), float(w[k]), lam2, dt, float(q[k]), float(lower[k]),
                            float(upper[k]), float(vmin[k]), float(vmax[k]))
@@ -276,11 +280,12 @@ def dls_joint(col, b, wk: float, lam2: float, dt: float, qk: float, lo: float, h
     return qd
 
 
-def trunk_weight(arm: ArmModel, point: np.ndarray, onset: float = TRUNK_ONSET) -> float:
-    """Weight of the trunk joints for a desired hand point: small while the arm reaches it from
-    the current shoulder (last ``arm.update``), rising to 1 at the arm's full reach from ``onset``
-    of it (module docstring)."""
-    dx, dy, dz = (point - arm.position("shoulder")).tolist()
+def trunk_weight(arm: ArmModel, point, onset: float = TRUNK_ONSET) -> float:
+    """Weight of the trunk joints for a desired hand point (3 floats): small while the arm
+    reaches it from the current shoulder (last ``arm.update``), rising to 1 at the arm's full
+    reach from ``onset`` of it (module docstring)."""
+    sx, sy, sz = arm.position("shoulder").tolist()
+    dx, dy, dz = point[0] - sx, point[1] - sy, point[2] - sz
     r = math.sqrt(dx * dx + dy * dy + dz * dz) / geometry(arm).reach
     return TRUNK_WEIGHT_MIN + (1.0 - TRUNK_WEIGHT_MIN) * smooth_step((r - onset) / (1.0 - onset))
 
@@ -368,25 +373,33 @@ def check_reachable(arm: ArmModel, target: np.ndarray, name: str) -> None:
         )
 
 
-def track_path(arm: ArmModel, q0: np.ndarray, path, n: int, weights, dt: float = DT, feed=None) -> np.ndarray:
-    """Follow ``path(k) -> (p_d, v_d)`` for samples ``k = 1..n-1`` from ``q0`` by the CLIK above;
-    ``weights(arm, p_d) -> (nq,)`` may read the current pass (``arm.update(q)`` done). ``feed(k)
-    -> (nq,)`` (optional) is a joint velocity imposed on top (the planned trunk motion): the CLIK
-    solves for what it leaves of the hand velocity. Returns q (n, nq)."""
+def track_path(arm: ArmModel, q0: np.ndarray, p_path: np.ndarray, v_path: np.ndarray, weights, dt: float = DT,
+               feed: tuple[int, np.ndarray] | None = None) -> np.ndarray:
+    """Follow the hand path ``p_path``, ``v_path`` (n, 3) (desired positions and velocities, rows
+    k = 1..n-1 tracked) from ``q0`` by the CLIK above; ``weights(arm, p_d) -> (nq,)`` (``p_d`` 3
+    floats) may read the current pass (``arm.update(q)`` done). ``feed = (i, rate)`` (optional):
+    joint ``i`` moves at ``rate[k]`` rad/s on top (the planned trunk motion), the CLIK solving for
+    what it leaves of the hand velocity. Returns q (n, nq)."""
     q = np.array(q0, dtype=float)
+    n = p_path.shape[0]
     out = np.empty((n, q.shape[0]))
     out[0] = q
     hand = arm.frame_id("hand")
-    for k in range(1, n):
+    i_ff, rate = feed if feed is not None else (0, np.zeros(n))
+    rows = zip(p_path.tolist(), v_path.tolist(), rate.tolist(), strict=True)
+    next(rows)
+    for k, (p_d, v_d, f) in enumerate(rows, start=1):
         arm.update(q)
-        p_d, v_d = path(k)
-        v = v_d + GAIN * (p_d - arm.position(hand))
+        hx, hy, hz = arm.position(hand).tolist()
+        vx, vy, vz = v_d[0] + GAIN * (p_d[0] - hx), v_d[1] + GAIN * (p_d[1] - hy), v_d[2] + GAIN * (p_d[2] - hz)
         jac = arm.jacobian(hand)[:3]
-        if feed is None:
-            q = q + dls_step(arm, q, jac, v, weights(arm, p_d), dt=dt) * dt
+        if f:  # the fed joint's share of the hand velocity: its Jacobian column times its rate
+            jx, jy, jz = jac[:, i_ff].tolist()
+            qd = dls_step(arm, q, jac, np.array((vx - jx * f, vy - jy * f, vz - jz * f)), weights(arm, p_d), dt=dt)
+            qd[i_ff] += f
         else:
-            ff = feed(k)
-            q = q + (dls_step(arm, q, jac, v - jac @ ff, weights(arm, p_d), dt=dt) + ff) * dt
+            qd = dls_step(arm, q, jac, np.array((vx, vy, vz)), weights(arm, p_d), dt=dt)
+        q = q + qd * dt
         out[k] = q
     return out
 
@@ -474,27 +487,19 @@ def able_bodied_reach(
     p_path = p0 + span * s[:, None] + bump * bell[:, None]
     v_path = (span * (ds * rate)[:, None] + bump * (dbell * rate)[:, None]) * (tau < 1.0)[:, None]
 
-    def path(k: int):
-        return p_path[k], v_path[k]
-
     w = np.ones(model.nq)
     trunk = geometry(model).trunk
 
-    def weights(arm: ArmModel, p_d: np.ndarray):
+    def weights(arm: ArmModel, p_d):
         w[trunk] = trunk_weight(arm, p_d, onset)  # dls_step does not modify w
         return w
 
     feed = None
     if theta:
-        i_flex = int(trunk[0])
-        ff = np.zeros(model.nq)
         ff_rate = theta * minimum_jerk(np.minimum(np.arange(n) / n_move, 1.0))[1] / (n_move * dt)
+        feed = (int(trunk[0]), ff_rate)
 
-        def feed(k: int) -> np.ndarray:
-            ff[i_flex] = ff_rate[k] if k <= n_move else 0.0
-            return ff
-
-    q = track_path(model, q0, path, n, weights, dt, feed)
+    q = track_path(model, q0, p_path, v_path, weights, dt, feed)
     if n_rest:
         q = np.concatenate([np.repeat(q[:1], n_rest, axis=0), q])
     return Motion("AB", target_name, np.arange(q.shape[0]) * dt, q, target)

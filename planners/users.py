@@ -110,6 +110,7 @@ from planners.reach import (
     TRUNK_ONSET,
     Motion,
     check_reachable,
+    clik_velocity,
     dls_joint,
     dls_step,
     geometry,
@@ -392,9 +393,9 @@ def _correct(
         span = target - p0
         s, ds = minimum_jerk(np.arange(1, n + 1) / n)
         p_path, v_path = p0 + span * s[:, None], span * (ds / (n * dt))[:, None]
-        for k in range(n):
+        for p_d, v_d in zip(p_path.tolist(), v_path.tolist(), strict=True):
             arm.update(q)
-            v = v_path[k] + GAIN * (p_path[k] - arm.position(hand))
+            v = clik_velocity(v_d, p_d, arm.position(hand).tolist())
             q = q + dls_step(arm, q, arm.jacobian(hand)[:3], v, w, dt=dt) * dt
             rec.add(q, enable)
     elif duration is not None:  # already there: the calibrated user still takes its time
@@ -474,10 +475,9 @@ def ts_reach(
     p_aim = on_sphere(s_aim)
     v_aim = (on_sphere(np.minimum(s_aim + 1e-4, 1.0)) - p_aim) / 1e-4 * (ds_aim / (n_aim * dt))[:, None]
     v_aim[s_aim >= 1] = 0.0
-    for k in range(n_aim):
+    for p_d, v_d in zip(p_aim.tolist(), v_aim.tolist(), strict=True):
         arm.update(q)
-        p_d = p_aim[k]
-        v = v_aim[k] + GAIN * (p_d - arm.position(hand))
+        v = clik_velocity(v_d, p_d, arm.position(hand).tolist())
         q = q + dls_step(arm, q, arm.jacobian(hand)[:3], v, w, dt=dt) * dt
         rec.add(q, False)
     for _ in range(max(int(round(timing.reaction / dt)), 1) if plan is None else 0):
@@ -560,7 +560,7 @@ def ts_reach(
         if plan is None:
             jac[:, isf] += c * jac[:, i_e]
             w = w_base.copy()
-            w[g.trunk] = TRUNK_W * trunk_weight(arm, p_ext[k], onset)
+            w[g.trunk] = TRUNK_W * trunk_weight(arm, p_ext_l[k], onset)
             v = np.array((vx, vy, vz))
             qd = dls_step(arm, q, jac, v, w, dt=dt)
             if q_e + c * float(qd[isf]) * dt < e_stop:  # the user stops short of the elbow's limit
