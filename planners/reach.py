@@ -140,6 +140,8 @@ class ArmGeometry:
     """:func:`start_posture`, once computed."""
     v_min: np.ndarray | None = None
     """Minus the joint speed limits (rad/s)."""
+    limits: tuple = ()
+    """The joint limits and speed limits as lists of floats: lower, upper (rad), -max, max (rad/s)."""
 
 
 # id(arm) -> (weak reference to arm, its geometry); the entry goes with the model. Cheaper per
@@ -162,6 +164,7 @@ def geometry(arm: ArmModel) -> ArmGeometry:
     reach = math.sqrt(l_u**2 + l_l**2 + 2 * l_u * l_l * math.cos(e_min))
     g = ArmGeometry(arm.idx_q("trunk"), arm.idx_q("shoulder"), elbow, l_u, l_l, reach,
                     v_min=-arm.velocity_limit)
+    g.limits = (arm.lower.tolist(), arm.upper.tolist(), g.v_min.tolist(), arm.velocity_limit.tolist())
     key = id(arm)
     _GEOMETRY[key] = (weakref.ref(arm, lambda _ref, key=key: _GEOMETRY.pop(key, None)), g)
     return g
@@ -212,19 +215,35 @@ def dls_step(
     zero weight fixed and joints that would leave their limits (``lower``/``upper``, default the
     model's) or exceed their speed in one step stopped at the limit and removed before
     re-solving (at most nq passes)."""
-    lower = arm.lower if lower is None else lower
-    upper = arm.upper if upper is None else upper
-    vmax, vmin = arm.velocity_limit, geometry(arm).v_min
+    g = geometry(arm)
+    vmax, vmin = arm.velocity_limit, g.v_min
+    if lower is None and upper is None:
+        lower, upper, limits = arm.lower, arm.upper, g.limits
+    else:
+        lower = arm.lower if lower is None else lower
+        upper = arm.upper if upper is None else upper
+        limits = (lower.tolist(), upper.tolist(), g.limits[2], g.limits[3])
     lam2 = damping**2
     if np.count_nonzero(w) == 1 and w[k := int(w.argmax())] > 0:
         out = np.zeros(q.shape[0])
-        out[k] = dls_joint(jac[:, k].tolist(), v.tolist(), float(w[k]), lam2, dt, float(q[k]), float(lower[k]),
-                           float(upper[k]), float(vmin[k]), float(vmax[k]))
+        out[k] = dls_joint(jac[:, k].tolist(), v.tolist(), float(w[k]), lam2, dt, float(q[k]), limits[0][k],
+                           limits[1][k], limits[2][k], limits[3][k])
         return out
     # First pass without fixed joints (the common case: no limit reached), in as few numpy calls
-    # as possible (ndarray.dot: half the call cost of @ at this size); the loop below handles the rest.
+    # as possible (ndarray.dot: half the call cost of @ at this size), speeds clipped and limits
+    # checked in floats (the same comparisons); the loop below handles the rest.
     jw = jac * w
     qd = _solve3(jw.dot(jac.T), v, lam2).dot(jw)
+    out = []
+    for x, lo, hi, vlo, vhi, qk in zip(qd.tolist(), *limits, q.tolist(), strict=True):
+        x = vlo if x < vlo else x
+        x = vhi if x > vhi else x
+        nxt = qk + x * dt
+        if nxt < lo or nxt > hi:
+            break
+        out.append(x)
+    else:
+        return np.array(out)
     np.minimum(np.maximum(qd, vmin, out=qd), vmax, out=qd)
     nxt = q + qd * dt
     bad = (nxt < lower) | (nxt > upper)
