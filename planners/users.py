@@ -545,11 +545,12 @@ def ts_reach(
         # hand stays on the line (world direction line_w); the column of shoulder_flexion becomes
         # J_sf + c J_e with c the least-squares coupling.
         jac = arm.jacobian(hand)[:3]  # a new array: the coupling is added in place
+        rows = jac.tolist()
         # c = -(P j_s . P j_e) / |P j_e|^2 with P = I - l l^T (l the line in world axes):
         # P j . P j' = j . j' - (l . j)(l . j')
         lx, ly, lz = arm.rotation(i_s).dot(line).tolist()
-        sx, sy, sz = jac[:, isf].tolist()
-        ux, uy, uz = jac[:, i_e].tolist()
+        sx, sy, sz = rows[0][isf], rows[1][isf], rows[2][isf]
+        ux, uy, uz = rows[0][i_e], rows[1][i_e], rows[2][i_e]
         ls, le = lx * sx + ly * sy + lz * sz, lx * ux + ly * uy + lz * uz
         ee = ux * ux + uy * uy + uz * uz - le * le
         c = -(sx * ux + sy * uy + sz * uz - ls * le) / max(ee, 1e-12)
@@ -577,8 +578,7 @@ def ts_reach(
             f = 0.0
             if theta and k < n_ext:  # the planned trunk flexion, in time with the hand
                 f = ff_l[k]
-                fx, fy, fz = jac[:, i_flex].tolist()
-                vx, vy, vz = vx - fx * f, vy - fy * f, vz - fz * f
+                vx, vy, vz = vx - rows[0][i_flex] * f, vy - rows[1][i_flex] * f, vz - rows[2][i_flex] * f
             qd_sf = dls_joint((sx + c * ux, sy + c * uy, sz + c * uz), (vx, vy, vz), 1.0, lam2, dt, float(q[isf]),
                               *sf_limits)
             if q_e + c * qd_sf * dt < e_stop:  # the user stops short of the elbow's limit
