@@ -183,6 +183,38 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
+class _Normals:
+    """``rng.standard_normal(4)`` call after call, drawn in blocks: the same numbers (a block of
+    n normals is the n draws in sequence) and, after :meth:`sync`, the same generator state.
+    No other draw from ``rng`` may come between the first :meth:`four` and :meth:`sync`."""
+
+    BLOCK = 512
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        self._buf: list[float] = []
+        self._i = 0
+        self._used = 0  # normals handed out since _state
+        self._state = None
+
+    def four(self) -> list[float]:
+        if self._state is None:
+            self._state = self.rng.bit_generator.state
+        i = self._i
+        if i + 4 > len(self._buf):
+            self._buf, i = self.rng.standard_normal(self.BLOCK).tolist(), 0
+        self._i = i + 4
+        self._used += 4
+        return self._buf[i:i + 4]
+
+    def sync(self) -> None:
+        """Leave ``rng`` where the draws handed out so far would have left it."""
+        if self._state is not None:
+            self.rng.bit_generator.state = self._state
+            self.rng.standard_normal(self._used)
+        self._buf, self._i, self._used, self._state = [], 0, 0, None
+
+
 class _Recorder:
     """Samples of one simulated reach (joint positions, interface state, sEMG)."""
 
@@ -772,13 +804,14 @@ def ep_reach(
     lead = 0.17 if rng is None else float(rng.uniform(0.1, 0.25))
 
     b0, b1 = base.tolist()
+    normals = _Normals(rng) if rng is not None else None
 
     def emg(active: float, site: int) -> tuple[float, float]:
         # base + contraction at ``site``, times (1 + 0.1 N(0, 1)) plus N(0, 2), clipped to 0..100
         x0, x1 = (b0 + active * level, b1) if site == 0 else (b0, b1 + active * level)
-        if rng is not None:
-            # four standard normals in one call: the same draws as normal(size=2), normal(0, 2, 2)
-            z0, z1, z2, z3 = rng.standard_normal(4).tolist()
+        if normals is not None:
+            # four standard normals: the same draws as normal(size=2), normal(0, 2, 2)
+            z0, z1, z2, z3 = normals.four()
             x0, x1 = x0 * (1.0 + 0.1 * z0) + 2.0 * z2, x1 * (1.0 + 0.1 * z1) + 2.0 * z3
         return min(max(x0, 0.0), 100.0), min(max(x1, 0.0), 100.0)
 
@@ -848,9 +881,13 @@ def ep_reach(
     rec.add(q, drive.enabled, x)
     # C: trunk and shoulder correct, elbow fixed.
     n0 = len(rec.q)
+    if normals is not None:
+        normals.sync()  # before the next draw of another kind
     _correct(arm, rec, q, *_finish(plan, target, rng), timing, always_on, dt)
     for j in range(n0, len(rec.q)):
         rec.emg[j] = emg(0.0, 0)
+    if normals is not None:
+        normals.sync()
     return rec.motion("EP", target_name, target, dt, planned=q_f)
 
 
