@@ -388,13 +388,16 @@ def solve_ik(
     evaluated each iteration (after ``arm.update``)."""
     q = q0.copy()
     hand = arm.frame_id("hand")
+    tx, ty, tz = np.asarray(target, dtype=float).tolist()
     for _ in range(iterations):
         arm.update(q)
-        e = target - arm.position(hand)
-        if np.linalg.norm(e) < tol:
+        hx, hy, hz = arm.position(hand).tolist()
+        ex, ey, ez = tx - hx, ty - hy, tz - hz
+        if math.sqrt(ex * ex + ey * ey + ez * ez) < tol:  # (numpy.linalg.norm's float arithmetic)
             break
-        step = np.clip(e, -0.05, 0.05)
-        q = q + dls_step(arm, q, arm.jacobian(hand)[:3], step / DT, weights(arm), lower=lower, upper=upper) * DT
+        # the error clipped to 5 cm per axis, as a velocity over one step
+        v = np.array((min(max(ex, -0.05), 0.05) / DT, min(max(ey, -0.05), 0.05) / DT, min(max(ez, -0.05), 0.05) / DT))
+        q = q + dls_step(arm, q, arm.jacobian(hand)[:3], v, weights(arm), lower=lower, upper=upper) * DT
     return q
 
 
