@@ -224,6 +224,7 @@ class ArmModel:
     # One forward pass per sample: ``update(q)`` fills ``self.data`` (joint placements, joint
     # Jacobians in the world frame, every frame placement); the readers below read that pass and
     # never recompute. The q-taking methods further down are the same pass plus a reader.
+    # ``jacobian_pass`` is the one partial pass: one frame's chain, for per-sample loops.
     def _init_kinematics(self) -> None:
         model, data = self.model, self.data
         self.axis_local = np.zeros((model.nq, 3))
@@ -258,6 +259,20 @@ class ArmModel:
             self._fid[role] = self._fid[name]
         self._rid = self.frame_id("shoulder")
         self.update(self.neutral())
+
+    # Pickling (process and Dask executors): the Pinocchio data, the reader views into it and the
+    # geometry built on it are made anew; pickled views would come back as detached copies that no
+    # update() writes, so every reader would return the unpickled state for ever.
+    _DERIVED = ("data", "_pos", "_rot", "_J", "_fid", "_rid", "_tree", "axis_local", "_not_revolute",
+                "_geometry_cache")
+
+    def __getstate__(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k not in self._DERIVED}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.data = self.model.createData()
+        self._init_kinematics()
 
     def _fid_of(self, frame) -> int:
         try:
@@ -321,6 +336,43 @@ class ArmModel:
         rel[3:] = j_f[3:] - j_r[3:]
         rot_t = self._rot[rid].T
         return np.concatenate([rot_t @ rel[:3], rot_t @ rel[3:]])
+
+    def jacobian_pass(self, frame, also: Sequence = ()):
+        """A function ``f(q)`` for per-sample loops that need one frame's Jacobian, cheaper than
+        :meth:`update` + :meth:`jacobian`: it returns the world Jacobian (6, nv) of ``frame`` at
+        ``q`` (a new array, as :meth:`jacobian` gives) from one Pinocchio ``computeFrameJacobian``
+        call, whose forward pass covers only the joints that move ``frame``, then places the
+        frames ``also`` (each must be moved by those joints only, else ``ModelError``).
+
+        Afterwards :meth:`position` and :meth:`rotation` are current for ``frame`` and ``also``
+        only; the other frames, :meth:`axis` and :meth:`jacobian` (joint Jacobians) are those of
+        the last :meth:`update`. ``q`` (nq,) is not validated, as in :meth:`update`."""
+        model, data = self.model, self.data
+        fid = self._fid_of(frame)
+        support = set(model.supports[model.frames[fid].parentJoint])
+        rest = []
+        for f in also:
+            k = self._fid_of(f)
+            if model.frames[k].parentJoint not in support:
+                raise ModelError(f"frame {model.frames[k].name!r} is not on the kinematic chain of frame "
+                                 f"{model.frames[fid].name!r}")
+            rest.append(k)
+        jac, place, lwa = pin.computeFrameJacobian, pin.updateFramePlacement, pin.LOCAL_WORLD_ALIGNED
+        if len(rest) == 1:
+            (k,) = rest
+
+            def one(q) -> np.ndarray:
+                j = jac(model, data, q, fid, lwa)
+                place(model, data, k)
+                return j
+            return one
+
+        def run(q) -> np.ndarray:
+            j = jac(model, data, q, fid, lwa)
+            for k in rest:
+                place(model, data, k)
+            return j
+        return run
 
     def placements(self, q, frames: Sequence[str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """World positions (N, 3) m and rotations (N, 3, 3) of ``frames`` along a trajectory ``q``
