@@ -215,6 +215,26 @@ def dls_step(
     zero weight fixed and joints that would leave their limits (``lower``/``upper``, default the
     model's) or exceed their speed in one step stopped at the limit and removed before
     re-solving (at most nq passes)."""
+    return _dls(arm, q, jac, v, w, damping, dt, lower, upper, False)
+
+
+def dls_advance(
+    arm: ArmModel,
+    q: np.ndarray,
+    jac: np.ndarray,
+    v: np.ndarray,
+    w: np.ndarray,
+    damping: float = DAMPING,
+    dt: float = DT,
+    lower: np.ndarray | None = None,
+    upper: np.ndarray | None = None,
+) -> np.ndarray:
+    """``q + dls_step(...) * dt``, the next joint positions (the same floats, without the array
+    arithmetic when no limit is reached)."""
+    return _dls(arm, q, jac, v, w, damping, dt, lower, upper, True)
+
+
+def _dls(arm, q, jac, v, w, damping, dt, lower, upper, advance: bool) -> np.ndarray:
     g = geometry(arm)
     vmax, vmin = arm.velocity_limit, g.v_min
     if lower is None and upper is None:
@@ -228,13 +248,13 @@ def dls_step(
         out = np.zeros(q.shape[0])
         out[k] = dls_joint(jac[:, k].tolist(), v.tolist(), float(w[k]), lam2, dt, float(q[k]), limits[0][k],
                            limits[1][k], limits[2][k], limits[3][k])
-        return out
+        return q + out * dt if advance else out
     # First pass without fixed joints (the common case: no limit reached), in as few numpy calls
     # as possible (ndarray.dot: half the call cost of @ at this size), speeds clipped and limits
     # checked in floats (the same comparisons); the loop below handles the rest.
     jw = jac * w
     qd = _solve3(jw.dot(jac.T), v, lam2).dot(jw)
-    out = []
+    out, ahead = [], []
     for x, lo, hi, vlo, vhi, qk in zip(qd.tolist(), *limits, q.tolist(), strict=True):
         x = vlo if x < vlo else x
         x = vhi if x > vhi else x
@@ -242,16 +262,17 @@ def dls_step(
         if nxt < lo or nxt > hi:
             break
         out.append(x)
+        ahead.append(nxt)
     else:
-        return np.array(out)
+        return np.array(ahead if advance else out)
     np.minimum(np.maximum(qd, vmin, out=qd), vmax, out=qd)
     nxt = q + qd * dt
     bad = (nxt < lower) | (nxt > upper)
     if not np.count_nonzero(bad):  # (a C call; ndarray.any goes through Python)
-        return qd
+        return nxt if advance else qd
     bad &= w > 0
     if not np.count_nonzero(bad):
-        return qd
+        return nxt if advance else qd
     w = w.copy()
     fixed = np.zeros(q.shape[0])  # velocity imposed on joints taken out of the solve
     for _ in range(q.shape[0] - 1):
@@ -263,8 +284,8 @@ def dls_step(
         nxt = q + qd * dt
         bad = (w > 0) & ((nxt < lower) | (nxt > upper))
         if not np.count_nonzero(bad):
-            return qd
-    return qd
+            return nxt if advance else qd
+    return q + qd * dt if advance else qd
 
 
 def dls_joint(col, b, wk: float, lam2: float, dt: float, qk: float, lo: float, hi: float, vlo: float,

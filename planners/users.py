@@ -111,6 +111,7 @@ from planners.reach import (
     Motion,
     check_reachable,
     clik_velocity,
+    dls_advance,
     dls_joint,
     dls_step,
     geometry,
@@ -397,7 +398,7 @@ def solve_ik(
             break
         # the error clipped to 5 cm per axis, as a velocity over one step
         v = np.array((min(max(ex, -0.05), 0.05) / DT, min(max(ey, -0.05), 0.05) / DT, min(max(ez, -0.05), 0.05) / DT))
-        q = q + dls_step(arm, q, arm.jacobian(hand)[:3], v, weights(arm), lower=lower, upper=upper) * DT
+        q = dls_advance(arm, q, arm.jacobian(hand)[:3], v, weights(arm), dt=DT, lower=lower, upper=upper)
     return q
 
 
@@ -431,7 +432,7 @@ def _correct(
         for p_d, v_d in zip(p_path.tolist(), v_path.tolist(), strict=True):
             arm.update(q)
             v = clik_velocity(v_d, p_d, arm.position(hand).tolist())
-            q = q + dls_step(arm, q, arm.jacobian(hand)[:3], v, w, dt=dt) * dt
+            q = dls_advance(arm, q, arm.jacobian(hand)[:3], v, w, dt=dt)
             rec.add(q, enable)
     elif duration is not None:  # already there: the calibrated user still takes its time
         for _ in range(int(round(duration / dt))):
@@ -513,7 +514,7 @@ def ts_reach(
     for p_d, v_d in zip(p_aim.tolist(), v_aim.tolist(), strict=True):
         arm.update(q)
         v = clik_velocity(v_d, p_d, arm.position(hand).tolist())
-        q = q + dls_step(arm, q, arm.jacobian(hand)[:3], v, w, dt=dt) * dt
+        q = dls_advance(arm, q, arm.jacobian(hand)[:3], v, w, dt=dt)
         rec.add(q, False)
     for _ in range(max(int(round(timing.reaction / dt)), 1) if plan is None else 0):
         rec.add(q, False)
