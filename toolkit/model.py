@@ -16,7 +16,6 @@ frame they are expressed:
 from __future__ import annotations
 
 import bisect
-import heapq
 import math
 import re
 import sysconfig
@@ -601,37 +600,43 @@ class ArmModel:
         if q.ndim != 2 or q.shape[0] < 1 or q.shape[1] != self.nq or not np.all(np.isfinite(q)):
             raise SynergyInputError(f"q: expected finite joint positions of shape (N, {self.nq}), got {q.shape}")
         step = np.abs(np.diff(q, axis=0))
-        bounds = np.concatenate([np.zeros((1, len(self._pair_weights()))),
-                                 np.cumsum(step @ self._pair_weights().T, axis=0)]).T.tolist()
-        moves = np.concatenate([[0], np.cumsum(np.count_nonzero(step, axis=1))]).tolist()
         geom = self.collision_model
         cache = self._geometry_cache
+        if "pair_weight_rows" not in cache:  # pairs share a few weight rows
+            rows, row_of = np.unique(self._pair_weights(), axis=0, return_inverse=True)
+            cache["pair_weight_rows"] = rows, row_of.ravel().tolist()
+        rows, row_of = cache["pair_weight_rows"]
+        cumulative = np.zeros((rows.shape[0], q.shape[0]))
+        np.cumsum(rows.dot(step.T), axis=1, out=cumulative[:, 1:])
+        cumulative = cumulative.tolist()
+        bounds = [cumulative[r] for r in row_of]
+        moves = np.concatenate([[0], np.cumsum(np.count_nonzero(step, axis=1))]).tolist()
         gdata, pdata = cache["collision_data"], cache["collision_pin_data"]
         model, place, distance = self.model, pin.updateGeometryPlacements, pin.computeDistance
         after = bisect.bisect_right
         hand = set(self._hand_pairs())
-        queue = [(0, k, k in hand) for k in range(len(bounds))]  # (next sample to compute, pair, hand)
+        pairs = [(k, k in hand, bounds[k]) for k in range(len(bounds))]
+        due = [0] * len(pairs)  # the next sample at which each pair must be computed
         n = q.shape[0]
-        best, best_i, best_hand, i = math.inf, 0, math.inf, 0
+        best, best_i, best_k, best_hand, i = math.inf, 0, 0, math.inf, 0
         while i < n:
             place(model, pdata, geom, gdata, q[i])
-            now = []
-            while queue and queue[0][0] == i:
-                _, k, on_hand = heapq.heappop(queue)
-                x = distance(geom, gdata, k).min_distance
-                now.append((k, on_hand, x))
+            now = [(k, on_hand, bk, distance(geom, gdata, k).min_distance) for k, on_hand, bk in pairs if due[k] == i]
+            for k, on_hand, _, x in now:
                 if x < best:
-                    best, best_i = x, i
+                    best, best_i, best_k = x, i, k
                 if on_hand and x < best_hand:
                     best_hand = x
-            for k, on_hand, x in now:  # bounds are non-decreasing
+            for k, on_hand, bk, x in now:  # bounds are non-decreasing
                 gap = x - (best_hand if on_hand else best) - CLEARANCE_MARGIN
-                heapq.heappush(queue, (after(bounds[k], bounds[k][i] + gap, i + 1) if gap > 0.0
-                                       else after(moves, moves[i], i + 1), k, on_hand))
-            i = queue[0][0]
-        c = self.clearance(q[best_i])
-        return best_i, Clearance(c.distance, c.prosthetic, c.body, c.point_prosthetic, c.point_body,
-                                 best_hand if np.isfinite(best_hand) else float("nan"))
+                due[k] = after(bk, bk[i] + gap, i + 1) if gap > 0.0 else after(moves, moves[i], i + 1)
+            i = min(due)
+        # The pair and its nearest points where the smallest distance was found (computed again there).
+        place(model, pdata, geom, gdata, q[best_i])
+        res, pair = distance(geom, gdata, best_k), geom.collisionPairs[best_k]
+        return best_i, Clearance(float(res.min_distance), geom.geometryObjects[pair.first].name,
+                                 geom.geometryObjects[pair.second].name, np.array(res.getNearestPoint1()),
+                                 np.array(res.getNearestPoint2()), best_hand if best_hand < math.inf else float("nan"))
 
 
 def _distance_data(geom: pin.GeometryModel) -> pin.GeometryData:
