@@ -228,13 +228,15 @@ def dls_advance(
     dt: float = DT,
     lower: np.ndarray | None = None,
     upper: np.ndarray | None = None,
+    feed: tuple[int, float] | None = None,
 ) -> np.ndarray:
     """``q + dls_step(...) * dt``, the next joint positions (the same floats, without the array
-    arithmetic when no limit is reached)."""
-    return _dls(arm, q, jac, v, w, damping, dt, lower, upper, True)
+    arithmetic when no limit is reached); ``feed = (i, f)``: joint ``i`` also moves at ``f``
+    rad/s, on top of the solution (``q + (dls_step(...) + f e_i) * dt``)."""
+    return _dls(arm, q, jac, v, w, damping, dt, lower, upper, True, feed)
 
 
-def _dls(arm, q, jac, v, w, damping, dt, lower, upper, advance: bool) -> np.ndarray:
+def _dls(arm, q, jac, v, w, damping, dt, lower, upper, advance: bool, feed=None) -> np.ndarray:
     g = geometry(arm)
     vmax, vmin = arm.velocity_limit, g.v_min
     if lower is None and upper is None:
@@ -248,14 +250,18 @@ def _dls(arm, q, jac, v, w, damping, dt, lower, upper, advance: bool) -> np.ndar
         out = np.zeros(q.shape[0])
         out[k] = dls_joint(jac[:, k].tolist(), v.tolist(), float(w[k]), lam2, dt, float(q[k]), limits[0][k],
                            limits[1][k], limits[2][k], limits[3][k])
-        return q + out * dt if advance else out
+        if not advance:
+            return out
+        if feed is not None:
+            out[feed[0]] += feed[1]
+        return q + out * dt
     # First pass without fixed joints (the common case: no limit reached), in as few numpy calls
     # as possible (ndarray.dot: half the call cost of @ at this size), speeds clipped and limits
     # checked in floats (the same comparisons); the loop below handles the rest.
     jw = jac * w
     qd = _solve3(jw.dot(jac.T), v, lam2).dot(jw)
-    out, ahead = [], []
-    for x, lo, hi, vlo, vhi, qk in zip(qd.tolist(), *limits, q.tolist(), strict=True):
+    out, ahead, ql = [], [], q.tolist()
+    for x, lo, hi, vlo, vhi, qk in zip(qd.tolist(), *limits, ql, strict=True):
         x = vlo if x < vlo else x
         x = vhi if x > vhi else x
         nxt = qk + x * dt
@@ -264,15 +270,20 @@ def _dls(arm, q, jac, v, w, damping, dt, lower, upper, advance: bool) -> np.ndar
         out.append(x)
         ahead.append(nxt)
     else:
-        return np.array(ahead if advance else out)
+        if not advance:
+            return np.array(out)
+        if feed is not None:
+            i, f = feed
+            ahead[i] = ql[i] + (out[i] + f) * dt
+        return np.array(ahead)
     np.minimum(np.maximum(qd, vmin, out=qd), vmax, out=qd)
     nxt = q + qd * dt
     bad = (nxt < lower) | (nxt > upper)
     if not np.count_nonzero(bad):  # (a C call; ndarray.any goes through Python)
-        return nxt if advance else qd
+        return _advanced(q, qd, dt, feed) if advance else qd
     bad &= w > 0
     if not np.count_nonzero(bad):
-        return nxt if advance else qd
+        return _advanced(q, qd, dt, feed) if advance else qd
     w = w.copy()
     fixed = np.zeros(q.shape[0])  # velocity imposed on joints taken out of the solve
     for _ in range(q.shape[0] - 1):
@@ -284,8 +295,14 @@ def _dls(arm, q, jac, v, w, damping, dt, lower, upper, advance: bool) -> np.ndar
         nxt = q + qd * dt
         bad = (w > 0) & ((nxt < lower) | (nxt > upper))
         if not np.count_nonzero(bad):
-            return nxt if advance else qd
-    return q + qd * dt if advance else qd
+            return _advanced(q, qd, dt, feed) if advance else qd
+    return _advanced(q, qd, dt, feed) if advance else qd
+
+
+def _advanced(q: np.ndarray, qd: np.ndarray, dt: float, feed) -> np.ndarray:
+    if feed is not None:
+        qd[feed[0]] += feed[1]
+    return q + qd * dt
 
 
 def dls_joint(col, b, wk: float, lam2: float, dt: float, qk: float, lo: float, hi: float, vlo: float,
@@ -435,11 +452,10 @@ def track_path(arm: ArmModel, q0: np.ndarray, p_path: np.ndarray, v_path: np.nda
         jac = arm.jacobian(hand)[:3]
         if f:  # the fed joint's share of the hand velocity: its Jacobian column times its rate
             jx, jy, jz = jac[:, i_ff].tolist()
-            qd = dls_step(arm, q, jac, np.array((vx - jx * f, vy - jy * f, vz - jz * f)), weights(arm, p_d), dt=dt)
-            qd[i_ff] += f
+            q = dls_advance(arm, q, jac, np.array((vx - jx * f, vy - jy * f, vz - jz * f)), weights(arm, p_d),
+                            dt=dt, feed=(i_ff, f))
         else:
-            qd = dls_step(arm, q, jac, np.array((vx, vy, vz)), weights(arm, p_d), dt=dt)
-        q = q + qd * dt
+            q = dls_advance(arm, q, jac, np.array((vx, vy, vz)), weights(arm, p_d), dt=dt)
         out[k] = q
     return out
 
