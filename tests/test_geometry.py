@@ -261,6 +261,22 @@ def test_min_clearance_over_a_trajectory_equals_the_smallest_sample(arm):
     assert c.hand_distance == pytest.approx(min(x.hand_distance for x in every), abs=1e-9)
 
 
+@pytest.mark.parametrize("modality", ["TS", "JS", "EP"])
+def test_min_clearance_of_a_simulated_reach_is_the_smallest_of_every_sample(modality):
+    """Most pairs are skipped at most samples (a trunk motion leaves a forearm-trunk distance
+    unchanged, and counts for nothing in that pair's bound): the index, pair and distances must
+    still be those of the sample-by-sample minimum."""
+    from planners.experiment import simulate_reach
+
+    model, motion = simulate_reach(DEFAULT_SUBJECT, modality, "far", seed=3)
+    every = [model.clearance(qk) for qk in motion.q]
+    k = int(np.argmin([c.distance for c in every]))
+    i, c = model.min_clearance(motion.q)
+    assert i == k and c.pair == every[k].pair and c.distance == every[k].distance
+    assert np.array_equal(c.point_prosthetic, every[k].point_prosthetic)
+    assert c.hand_distance == min(x.hand_distance for x in every)
+
+
 def test_simulated_trials_report_min_clearance_and_whether_the_hand_entered_the_body():
     from planners.experiment import CLEARANCE_COLUMNS, motion_to_trial, simulate_reach
 

@@ -557,10 +557,9 @@ class ArmModel:
 
     def _pair_weights(self) -> np.ndarray:
         """(n_pairs, nv) m/rad: for each collision pair and joint, an upper bound on how fast the
-        pair's distance changes per rad of that joint: the farthest point of the object the joint
-        moves from its axis (the chain from the joint to the object plus the object's bounding
-        radius), zero when the joint moves both objects or neither (a common rigid motion keeps
-        the distance)."""
+        pair's distance changes per rad of that joint: how far from the joint the object it moves
+        reaches (the chain from the joint to the object plus the object's bounding radius), zero
+        when the joint moves both objects or neither (a common rigid motion keeps the distance)."""
         geom = self.collision_model
         cache = self._geometry_cache
         if "pair_weights" not in cache:
