@@ -103,12 +103,16 @@ import numpy as np
 
 from planners.reach import (
     CALIBRATED_TRUNK_ONSET,
+    DAMPING,
     DT,
     GAIN,
     HOLD,
     TRUNK_ONSET,
     Motion,
     check_reachable,
+    clik_velocity,
+    dls_advance,
+    dls_joint,
     dls_step,
     geometry,
     minimum_jerk,
@@ -168,8 +172,7 @@ def _tremor(rng: np.random.Generator | None, n: int, dt: float) -> tuple[np.ndar
     return x, v
 
 
-_NO_EMG = np.zeros(2)
-_NO_EMG.flags.writeable = False
+_NO_EMG = (0.0, 0.0)
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -181,21 +184,54 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
+class _Normals:
+    """``rng.standard_normal(4)`` call after call, drawn in blocks: the same numbers (a block of
+    n normals is the n draws in sequence) and, after :meth:`sync`, the same generator state.
+    No other draw from ``rng`` may come between the first :meth:`four` and :meth:`sync`."""
+
+    BLOCK = 512
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self.rng = rng
+        self._buf: list[float] = []
+        self._i = 0
+        self._used = 0  # normals handed out since _state
+        self._state = None
+
+    def four(self) -> list[float]:
+        if self._state is None:
+            self._state = self.rng.bit_generator.state
+        i = self._i
+        if i + 4 > len(self._buf):
+            self._buf, i = self.rng.standard_normal(self.BLOCK).tolist(), 0
+        self._i = i + 4
+        self._used += 4
+        return self._buf[i:i + 4]
+
+    def sync(self) -> None:
+        """Leave ``rng`` where the draws handed out so far would have left it."""
+        if self._state is not None:
+            self.rng.bit_generator.state = self._state
+            self.rng.standard_normal(self._used)
+        self._buf, self._i, self._used, self._state = [], 0, 0, None
+
+
 class _Recorder:
     """Samples of one simulated reach (joint positions, interface state, sEMG)."""
 
     def __init__(self, q0: np.ndarray) -> None:
         self.q = [q0.copy()]
         self.enable = [False]
-        self.emg: list[np.ndarray] = [np.zeros(2)]
+        self.emg: list[tuple[float, float]] = [_NO_EMG]
         self.switch_on: list[int] = []
 
     def add(self, q: np.ndarray, enable: bool, emg=None) -> None:
+        """One sample: ``q`` (copied), the interface state, sEMG A/B (2 floats, EP)."""
         if enable and not self.enable[-1]:
             self.switch_on.append(len(self.q))
         self.q.append(q.copy())
         self.enable.append(bool(enable))
-        self.emg.append(_NO_EMG if emg is None else emg)  # motion() copies the rows
+        self.emg.append(_NO_EMG if emg is None else emg)
 
     def motion(self, modality: str, name: str, target: np.ndarray, dt: float, **info) -> Motion:
         q = np.array(self.q)
@@ -270,27 +306,28 @@ class InterfaceDriver:
         button, self._press = self._press, False
         if button and not self.enabled and self.fixed_plane:
             self.meas.freeze()
+        arm, (i_s, i_e, _) = self.arm, self.meas._ids
         if self.sagittal:
-            a = self.arm.position("elbow") - self.arm.position("shoulder")
-            q_s = math.atan2(a[1], a[0])
+            ex, ey, _ = arm.position(i_e).tolist()
+            sx, sy, _ = arm.position(i_s).tolist()
+            q_s = math.atan2(ey - sy, ex - sx)
         elif self.fixed_plane:
             if self.meas.n is None:
                 self.meas.freeze()
             q_s = self.meas.angles()[0]
         else:  # JS and EP do not read q_s; give them the sagittal angle in {R}, as the platform did
-            arm, (i_s, i_e, _) = self.arm, self.meas._ids
-            a0, a1, _ = (arm.position(i_e) - arm.position(i_s)).dot(arm.rotation(i_s)).tolist()
-            q_s = math.atan2(a1, a0)
-        ref = _interface_step(self.iface, q_s, qd_s, float(q[self.g.elbow]), button, emg)
-        self.enabled = bool(self.iface.enabled)
+            ex, ey, ez = arm.position(i_e).tolist()
+            sx, sy, sz = arm.position(i_s).tolist()
+            (r00, r01, _), (r10, r11, _), (r20, r21, _) = arm.rotation(i_s).tolist()
+            dx, dy, dz = ex - sx, ey - sy, ez - sz  # R^T (p_e - p_s), its x and y
+            q_s = math.atan2(dx * r01 + dy * r11 + dz * r21, dx * r00 + dy * r10 + dz * r20)
+        iface = self.iface
+        if emg is None:
+            ref = iface.step(Measurement(button, q_s, qd_s, float(q[self.g.elbow])))
+        else:
+            ref = iface.step(Measurement(button, q_s, qd_s, float(q[self.g.elbow]), float(emg[0]), float(emg[1])))
+        self.enabled = bool(iface.enabled)
         return ref
-
-
-def _interface_step(iface, q_s: float, qd_s: float, q_e: float, button: bool, emg=None) -> float:
-    """One call of the interface protocol; returns the elbow reference (rad, flexion positive)."""
-    if emg is None:
-        return iface.step(Measurement(button, q_s, qd_s, q_e))
-    return iface.step(Measurement(button, q_s, qd_s, q_e, float(emg[0]), float(emg[1])))
 
 
 def tracker_gyro(arm: ArmModel, qd: np.ndarray) -> float:
@@ -298,10 +335,10 @@ def tracker_gyro(arm: ArmModel, qd: np.ndarray) -> float:
     world angular velocity (trunk and shoulder joints) about the upper-arm link's z axis (the
     elbow axis), ``-aDotUA`` of the simulated log (:func:`planners.experiment.motion_to_trial`),
     at the last ``arm.update``."""
-    omega = arm.jacobian("elbow")[3:] @ qd
+    omega = arm.jacobian("elbow")[3:].dot(qd)  # (ndarray.dot: the same product as @, at half its cost)
     # About the elbow joint's axis (the upper-arm link's z on a right arm, its mirror on a left
     # one: the platform mirrored a left arm's shoulder inputs).
-    return float(omega @ arm.axis(geometry(arm).elbow))
+    return float(omega.dot(arm.axis(geometry(arm).elbow)))
 
 
 class _Elbow:
@@ -352,13 +389,16 @@ def solve_ik(
     evaluated each iteration (after ``arm.update``)."""
     q = q0.copy()
     hand = arm.frame_id("hand")
+    tx, ty, tz = np.asarray(target, dtype=float).tolist()
     for _ in range(iterations):
         arm.update(q)
-        e = target - arm.position(hand)
-        if np.linalg.norm(e) < tol:
+        hx, hy, hz = arm.position(hand).tolist()
+        ex, ey, ez = tx - hx, ty - hy, tz - hz
+        if math.sqrt(ex * ex + ey * ey + ez * ez) < tol:  # (numpy.linalg.norm's float arithmetic)
             break
-        step = np.clip(e, -0.05, 0.05)
-        q = q + dls_step(arm, q, arm.jacobian(hand)[:3], step / DT, weights(arm), lower=lower, upper=upper) * DT
+        # the error clipped to 5 cm per axis, as a velocity over one step
+        v = np.array((min(max(ex, -0.05), 0.05) / DT, min(max(ey, -0.05), 0.05) / DT, min(max(ez, -0.05), 0.05) / DT))
+        q = dls_advance(arm, q, arm.jacobian(hand)[:3], v, weights(arm), dt=DT, lower=lower, upper=upper)
     return q
 
 
@@ -389,10 +429,10 @@ def _correct(
         span = target - p0
         s, ds = minimum_jerk(np.arange(1, n + 1) / n)
         p_path, v_path = p0 + span * s[:, None], span * (ds / (n * dt))[:, None]
-        for k in range(n):
+        for p_d, v_d in zip(p_path.tolist(), v_path.tolist(), strict=True):
             arm.update(q)
-            v = v_path[k] + GAIN * (p_path[k] - arm.position(hand))
-            q = q + dls_step(arm, q, arm.jacobian(hand)[:3], v, w, dt=dt) * dt
+            v = clik_velocity(v_d, p_d, arm.position(hand).tolist())
+            q = dls_advance(arm, q, arm.jacobian(hand)[:3], v, w, dt=dt)
             rec.add(q, enable)
     elif duration is not None:  # already there: the calibrated user still takes its time
         for _ in range(int(round(duration / dt))):
@@ -471,11 +511,10 @@ def ts_reach(
     p_aim = on_sphere(s_aim)
     v_aim = (on_sphere(np.minimum(s_aim + 1e-4, 1.0)) - p_aim) / 1e-4 * (ds_aim / (n_aim * dt))[:, None]
     v_aim[s_aim >= 1] = 0.0
-    for k in range(n_aim):
+    for p_d, v_d in zip(p_aim.tolist(), v_aim.tolist(), strict=True):
         arm.update(q)
-        p_d = p_aim[k]
-        v = v_aim[k] + GAIN * (p_d - arm.position(hand))
-        q = q + dls_step(arm, q, arm.jacobian(hand)[:3], v, w, dt=dt) * dt
+        v = clik_velocity(v_d, p_d, arm.position(hand).tolist())
+        q = dls_advance(arm, q, arm.jacobian(hand)[:3], v, w, dt=dt)
         rec.add(q, False)
     for _ in range(max(int(round(timing.reaction / dt)), 1) if plan is None else 0):
         rec.add(q, False)
@@ -520,17 +559,20 @@ def ts_reach(
     if plan is not None and plan.elbow_speed:  # below the peak elbow speed the recorded users drove
         vmax_share = min(plan.elbow_speed, float(arm.velocity_limit[g.elbow]))
     gyro = 0.0
-    ff = np.zeros(arm.nq)
     ff_rate = theta * minimum_jerk(np.arange(1, n_tot + 1) / n_ext)[1] / (n_ext * dt)
     q_e = float(q[g.elbow])
     s_ext, ds_ext = minimum_jerk(np.arange(1, n_tot + 1) / n_ext)
     p_ext = p_on + span * s_ext[:, None]
     v_ext = span * (ds_ext / (n_ext * dt))[:, None]
+    p_ext_l, v_ext_l, ff_l = p_ext.tolist(), v_ext.tolist(), ff_rate.tolist()
+    lam2 = DAMPING**2
+    sf_limits = (float(arm.lower[isf]), float(arm.upper[isf]), float(g.v_min[isf]), float(arm.velocity_limit[isf]))
+    qd_cal = np.zeros(arm.nq)  # the calibrated user's joint velocity: shoulder flexion and the planned trunk
     for k in range(n_tot):
         arm.update(q)
-        p_d, v_d = p_ext[k], v_ext[k]
-        e = p_d - arm.position(hand)
-        ex, ey, ez = e.tolist()
+        px, py, pz = p_ext_l[k]
+        hx, hy, hz = arm.position(hand).tolist()
+        ex, ey, ez = px - hx, py - hy, pz - hz
         errs.append(math.sqrt(ex * ex + ey * ey + ez * ez))
         stalled = k >= n_ext + STALL and errs[-1 - STALL] - errs[-1] < 1e-3
         if k >= n_ext and (errs[-1] < TOLERANCE * 0.5 or stalled):
@@ -539,40 +581,52 @@ def ts_reach(
         # hand stays on the line (world direction line_w); the column of shoulder_flexion becomes
         # J_sf + c J_e with c the least-squares coupling.
         jac = arm.jacobian(hand)[:3]  # a new array: the coupling is added in place
+        rows = jac.tolist()
         # c = -(P j_s . P j_e) / |P j_e|^2 with P = I - l l^T (l the line in world axes):
         # P j . P j' = j . j' - (l . j)(l . j')
         lx, ly, lz = arm.rotation(i_s).dot(line).tolist()
-        sx, sy, sz = jac[:, isf].tolist()
-        ux, uy, uz = jac[:, i_e].tolist()
+        sx, sy, sz = rows[0][isf], rows[1][isf], rows[2][isf]
+        ux, uy, uz = rows[0][i_e], rows[1][i_e], rows[2][i_e]
         ls, le = lx * sx + ly * sy + lz * sz, lx * ux + ly * uy + lz * uz
         ee = ux * ux + uy * uy + uz * uz - le * le
         c = -(sx * ux + sy * uy + sz * uz - ls * le) / max(ee, 1e-12)
-        jac[:, isf] += c * jac[:, i_e]
-        w = w_base.copy()
-        # (Calibrated: the trunk moves only as planned while the synergy is on, module docstring.)
-        w[g.trunk] = TRUNK_W * trunk_weight(arm, p_d, onset) if plan is None else 0.0
-        v = v_d + GAIN * e
-        if theta and k < n_ext:  # the planned trunk flexion, in time with the hand
-            ff[i_flex] = ff_rate[k]
-            v = v - jac @ ff
-        else:
-            ff[i_flex] = 0.0
-        qd = dls_step(arm, q, jac, v, w, dt=dt)
-        if q_e + c * float(qd[isf]) * dt < e_stop:  # the user stops short of the elbow's limit
-            w[isf] = 0.0
-            w[g.trunk] = TRUNK_W if plan is None else 0.0
-            qd = dls_step(arm, q, jac, v, w, dt=dt)
-        qd = qd + ff
         # The user keeps the elbow the synergy drives below SPEED_SHARE of its speed limit.
         cap = vmax_share / max(abs(c), 1e-9)
-        qd_sf = min(max(float(qd[isf]), -cap), cap) + trem[k]
-        qd[isf] = qd_sf
-        # The platform's gyro reading at this sample is the motion up to it (the last step's).
-        ref = drive.step(q, sign * qd_sf if plan is None else gyro)
-        if plan is not None:
+        vx, vy, vz = v_ext_l[k]
+        vx, vy, vz = vx + GAIN * ex, vy + GAIN * ey, vz + GAIN * ez
+        if plan is None:
+            jac[:, isf] += c * jac[:, i_e]
+            w = w_base.copy()
+            w[g.trunk] = TRUNK_W * trunk_weight(arm, p_ext_l[k], onset)
+            v = np.array((vx, vy, vz))
+            qd = dls_step(arm, q, jac, v, w, dt=dt)
+            if q_e + c * float(qd[isf]) * dt < e_stop:  # the user stops short of the elbow's limit
+                w[isf] = 0.0
+                w[g.trunk] = TRUNK_W
+                qd = dls_step(arm, q, jac, v, w, dt=dt)
+            qd_sf = min(max(float(qd[isf]), -cap), cap) + trem[k]
+            qd[isf] = qd_sf
+            ref = drive.step(q, sign * qd_sf)
+        else:
+            # Calibrated: shoulder flexion alone (weight 1) solves for the hand velocity the
+            # planned trunk flexion leaves; the trunk moves only as planned while the synergy is
+            # on (module docstring).
+            f = 0.0
+            if theta and k < n_ext:  # the planned trunk flexion, in time with the hand
+                f = ff_l[k]
+                vx, vy, vz = vx - rows[0][i_flex] * f, vy - rows[1][i_flex] * f, vz - rows[2][i_flex] * f
+            qd_sf = dls_joint((sx + c * ux, sy + c * uy, sz + c * uz), (vx, vy, vz), 1.0, lam2, dt, float(q[isf]),
+                              *sf_limits)
+            if q_e + c * qd_sf * dt < e_stop:  # the user stops short of the elbow's limit
+                qd_sf = 0.0
+            qd_sf = min(max(qd_sf, -cap), cap) + trem[k]
+            qd = qd_cal
+            qd[isf], qd[i_flex] = qd_sf, f
+            # The platform's gyro reading at this sample is the motion up to it (the last step's).
+            ref = drive.step(q, gyro)
             gyro = tracker_gyro(arm, qd)
         q = q + qd * dt
-        q[g.elbow] = q_e = elbow.follow(ref)
+        q[i_e] = q_e = elbow.follow(ref)
         rec.add(q, drive.enabled)
     arm.update(q)
     if plan is not None or np.linalg.norm(target - arm.position("hand")) > TOLERANCE:
@@ -690,13 +744,15 @@ def js_reach(
     _, trem_v = _tremor(rng, n_mv + 2, dt)
     q = q0.copy()
     gyro = 0.0
+    # The joint velocities of the whole movement at once (the scalar time law, sample by sample).
+    ds = np.array([minimum_jerk(k / n_mv)[1] for k in range(n_mv)])
+    qd_mv = np.zeros((n_mv, q.shape[0]))
+    qd_mv[:, moving] = delta * ds[:, None] / (n_mv * dt)
+    qd_mv[:, g.shoulder[-1]] += trem_v[:n_mv]
     for k in range(n_mv):
         if use and not drive.enabled and k / n_mv >= tau_on:
             drive.press()
-        s, ds = minimum_jerk(k / n_mv)
-        qd = np.zeros_like(q)
-        qd[moving] = delta * ds / (n_mv * dt)
-        qd[g.shoulder[-1]] += trem_v[k]
+        qd = qd_mv[k].copy()
         arm.update(q)
         ref = drive.step(q, _gyro(arm, qd, arm.axis(g.elbow)) if plan is None else gyro)
         q = q + qd * dt
@@ -752,15 +808,16 @@ def ep_reach(
     lead = 0.17 if rng is None else float(rng.uniform(0.1, 0.25))
 
     b0, b1 = base.tolist()
+    normals = _Normals(rng) if rng is not None else None
 
-    def emg(active: float, site: int) -> np.ndarray:
+    def emg(active: float, site: int) -> tuple[float, float]:
         # base + contraction at ``site``, times (1 + 0.1 N(0, 1)) plus N(0, 2), clipped to 0..100
         x0, x1 = (b0 + active * level, b1) if site == 0 else (b0, b1 + active * level)
-        if rng is not None:
-            # four standard normals in one call: the same draws as normal(size=2), normal(0, 2, 2)
-            z0, z1, z2, z3 = rng.standard_normal(4).tolist()
+        if normals is not None:
+            # four standard normals: the same draws as normal(size=2), normal(0, 2, 2)
+            z0, z1, z2, z3 = normals.four()
             x0, x1 = x0 * (1.0 + 0.1 * z0) + 2.0 * z2, x1 * (1.0 + 0.1 * z1) + 2.0 * z3
-        return np.array((min(max(x0, 0.0), 100.0), min(max(x1, 0.0), 100.0)))
+        return min(max(x0, 0.0), 100.0), min(max(x1, 0.0), 100.0)
 
     # A: shoulder (and the planned trunk) to the planned posture, elbow fixed, interface off.
     sh = g.shoulder if plan is None else np.concatenate([g.trunk, g.shoulder])
@@ -779,8 +836,10 @@ def ep_reach(
         n_b = abs(q_f[g.elbow] - q0[g.elbow]) / speed + 0.3
         n_a = max(int(round((plan.total - plan.reaction - n_b - plan.correction - HOLD) / dt)),
                   int(round(0.3 / dt)))
+    # The shoulder path of the whole phase at once (the scalar time law, sample by sample).
+    q_a = q0[sh] + delta * np.array([minimum_jerk(k / n_a)[0] for k in range(1, n_a + 1)])[:, None]
     for k in range(1, n_a + 1):
-        q[sh] = q0[sh] + delta * minimum_jerk(k / n_a)[0]
+        q[sh] = q_a[k - 1]
         arm.update(q)
         if plan is None:
             drive.step(q, 0.0, emg(0.0, 0))
@@ -826,9 +885,13 @@ def ep_reach(
     rec.add(q, drive.enabled, x)
     # C: trunk and shoulder correct, elbow fixed.
     n0 = len(rec.q)
+    if normals is not None:
+        normals.sync()  # before the next draw of another kind
     _correct(arm, rec, q, *_finish(plan, target, rng), timing, always_on, dt)
     for j in range(n0, len(rec.q)):
         rec.emg[j] = emg(0.0, 0)
+    if normals is not None:
+        normals.sync()
     return rec.motion("EP", target_name, target, dt, planned=q_f)
 
 
