@@ -140,6 +140,8 @@ class ArmGeometry:
     """:func:`start_posture`, once computed."""
     v_min: np.ndarray | None = None
     """Minus the joint speed limits (rad/s)."""
+    limits: tuple = ()
+    """The joint limits and speed limits as lists of floats: lower, upper (rad), -max, max (rad/s)."""
 
 
 # id(arm) -> (weak reference to arm, its geometry); the entry goes with the model. Cheaper per
@@ -162,6 +164,7 @@ def geometry(arm: ArmModel) -> ArmGeometry:
     reach = math.sqrt(l_u**2 + l_l**2 + 2 * l_u * l_l * math.cos(e_min))
     g = ArmGeometry(arm.idx_q("trunk"), arm.idx_q("shoulder"), elbow, l_u, l_l, reach,
                     v_min=-arm.velocity_limit)
+    g.limits = (arm.lower.tolist(), arm.upper.tolist(), g.v_min.tolist(), arm.velocity_limit.tolist())
     key = id(arm)
     _GEOMETRY[key] = (weakref.ref(arm, lambda _ref, key=key: _GEOMETRY.pop(key, None)), g)
     return g
@@ -191,6 +194,12 @@ def _solve3(a: np.ndarray, b: np.ndarray, lam2: float) -> np.ndarray:
     )
 
 
+def clik_velocity(v_d, p_d, p) -> np.ndarray:
+    """The CLIK's task velocity ``v_d + GAIN * (p_d - p)`` (3,) from 3 floats each: desired
+    velocity and position, current position (float arithmetic, the same rounding as arrays)."""
+    return np.array((v_d[0] + GAIN * (p_d[0] - p[0]), v_d[1] + GAIN * (p_d[1] - p[1]), v_d[2] + GAIN * (p_d[2] - p[2])))
+
+
 def dls_step(
     arm: ArmModel,
     q: np.ndarray,
@@ -206,22 +215,75 @@ def dls_step(
     zero weight fixed and joints that would leave their limits (``lower``/``upper``, default the
     model's) or exceed their speed in one step stopped at the limit and removed before
     re-solving (at most nq passes)."""
-    lower = arm.lower if lower is None else lower
-    upper = arm.upper if upper is None else upper
-    vmax, vmin = arm.velocity_limit, geometry(arm).v_min
+    return _dls(arm, q, jac, v, w, damping, dt, lower, upper, False)
+
+
+def dls_advance(
+    arm: ArmModel,
+    q: np.ndarray,
+    jac: np.ndarray,
+    v: np.ndarray,
+    w: np.ndarray,
+    damping: float = DAMPING,
+    dt: float = DT,
+    lower: np.ndarray | None = None,
+    upper: np.ndarray | None = None,
+    feed: tuple[int, float] | None = None,
+) -> np.ndarray:
+    """``q + dls_step(...) * dt``, the next joint positions (the same floats, without the array
+    arithmetic when no limit is reached); ``feed = (i, f)``: joint ``i`` also moves at ``f``
+    rad/s, on top of the solution (``q + (dls_step(...) + f e_i) * dt``)."""
+    return _dls(arm, q, jac, v, w, damping, dt, lower, upper, True, feed)
+
+
+def _dls(arm, q, jac, v, w, damping, dt, lower, upper, advance: bool, feed=None) -> np.ndarray:
+    g = geometry(arm)
+    vmax, vmin = arm.velocity_limit, g.v_min
+    if lower is None and upper is None:
+        lower, upper, limits = arm.lower, arm.upper, g.limits
+    else:
+        lower = arm.lower if lower is None else lower
+        upper = arm.upper if upper is None else upper
+        limits = (lower.tolist(), upper.tolist(), g.limits[2], g.limits[3])
     lam2 = damping**2
+    if np.count_nonzero(w) == 1 and w[k := int(w.argmax())] > 0:
+        out = np.zeros(q.shape[0])
+        out[k] = dls_joint(jac[:, k].tolist(), v.tolist(), float(w[k]), lam2, dt, float(q[k]), limits[0][k],
+                           limits[1][k], limits[2][k], limits[3][k])
+        if not advance:
+            return out
+        if feed is not None:
+            out[feed[0]] += feed[1]
+        return q + out * dt
     # First pass without fixed joints (the common case: no limit reached), in as few numpy calls
-    # as possible (ndarray.dot: half the call cost of @ at this size); the loop below handles the rest.
+    # as possible (ndarray.dot: half the call cost of @ at this size), speeds clipped and limits
+    # checked in floats (the same comparisons); the loop below handles the rest.
     jw = jac * w
     qd = _solve3(jw.dot(jac.T), v, lam2).dot(jw)
+    out, ahead, ql = [], [], q.tolist()
+    for x, lo, hi, vlo, vhi, qk in zip(qd.tolist(), *limits, ql, strict=True):
+        x = vlo if x < vlo else x
+        x = vhi if x > vhi else x
+        nxt = qk + x * dt
+        if nxt < lo or nxt > hi:
+            break
+        out.append(x)
+        ahead.append(nxt)
+    else:
+        if not advance:
+            return np.array(out)
+        if feed is not None:
+            i, f = feed
+            ahead[i] = ql[i] + (out[i] + f) * dt
+        return np.array(ahead)
     np.minimum(np.maximum(qd, vmin, out=qd), vmax, out=qd)
     nxt = q + qd * dt
     bad = (nxt < lower) | (nxt > upper)
     if not np.count_nonzero(bad):  # (a C call; ndarray.any goes through Python)
-        return qd
+        return _advanced(q, qd, dt, feed) if advance else qd
     bad &= w > 0
     if not np.count_nonzero(bad):
-        return qd
+        return _advanced(q, qd, dt, feed) if advance else qd
     w = w.copy()
     fixed = np.zeros(q.shape[0])  # velocity imposed on joints taken out of the solve
     for _ in range(q.shape[0] - 1):
@@ -233,15 +295,54 @@ def dls_step(
         nxt = q + qd * dt
         bad = (w > 0) & ((nxt < lower) | (nxt > upper))
         if not np.count_nonzero(bad):
-            return qd
+            return _advanced(q, qd, dt, feed) if advance else qd
+    return _advanced(q, qd, dt, feed) if advance else qd
+
+
+def _advanced(q: np.ndarray, qd: np.ndarray, dt: float, feed) -> np.ndarray:
+    if feed is not None:
+        qd[feed[0]] += feed[1]
+    return q + qd * dt
+
+
+def dls_joint(col, b, wk: float, lam2: float, dt: float, qk: float, lo: float, hi: float, vlo: float,
+              vhi: float) -> float:
+    """:func:`dls_step` when one joint alone has a (positive) weight ``wk``: its velocity, from its
+    Jacobian column ``col`` (3 floats), the task velocity ``b`` (3 floats), its position ``qk``,
+    limits ``lo``/``hi`` and speed limits ``vlo``/``vhi``. Float arithmetic with the same
+    operations and rounding as the array path (the products with zero weights vanish exactly),
+    at a third of its cost."""
+    j0, j1, j2 = col
+    c0, c1, c2 = j0 * wk, j1 * wk, j2 * wk  # the one column of jac * w
+    a00, a01, a02, a11, a12, a22 = c0 * j0 + lam2, c0 * j1, c0 * j2, c1 * j1 + lam2, c1 * j2, c2 * j2 + lam2
+    b0, b1, b2 = b
+    m00 = a11 * a22 - a12 * a12  # _solve3's cofactors, in its order
+    m01 = a02 * a12 - a01 * a22
+    m02 = a01 * a12 - a02 * a11
+    inv = 1.0 / (a00 * m00 + a01 * m01 + a02 * m02)
+    m11 = a00 * a22 - a02 * a02
+    m12 = a01 * a02 - a00 * a12
+    m22 = a00 * a11 - a01 * a01
+    x0 = (m00 * b0 + m01 * b1 + m02 * b2) * inv
+    x1 = (m01 * b0 + m11 * b1 + m12 * b2) * inv
+    x2 = (m02 * b0 + m12 * b1 + m22 * b2) * inv
+    qd = x0 * c0 + x1 * c1 + x2 * c2
+    qd = vlo if qd < vlo else qd
+    qd = vhi if qd > vhi else qd
+    nxt = qk + qd * dt
+    if nxt < lo or nxt > hi:  # stopped at the limit: the re-solve without it leaves only that
+        qd = ((hi if nxt > hi else lo) - qk) / dt
+        qd = vlo if qd < vlo else qd
+        qd = vhi if qd > vhi else qd
     return qd
 
 
-def trunk_weight(arm: ArmModel, point: np.ndarray, onset: float = TRUNK_ONSET) -> float:
-    """Weight of the trunk joints for a desired hand point: small while the arm reaches it from
-    the current shoulder (last ``arm.update``), rising to 1 at the arm's full reach from ``onset``
-    of it (module docstring)."""
-    dx, dy, dz = (point - arm.position("shoulder")).tolist()
+def trunk_weight(arm: ArmModel, point, onset: float = TRUNK_ONSET) -> float:
+    """Weight of the trunk joints for a desired hand point (3 floats): small while the arm
+    reaches it from the current shoulder (last ``arm.update``), rising to 1 at the arm's full
+    reach from ``onset`` of it (module docstring)."""
+    sx, sy, sz = arm.position("shoulder").tolist()
+    dx, dy, dz = point[0] - sx, point[1] - sy, point[2] - sz
     r = math.sqrt(dx * dx + dy * dy + dz * dz) / geometry(arm).reach
     return TRUNK_WEIGHT_MIN + (1.0 - TRUNK_WEIGHT_MIN) * smooth_step((r - onset) / (1.0 - onset))
 
@@ -329,25 +430,32 @@ def check_reachable(arm: ArmModel, target: np.ndarray, name: str) -> None:
         )
 
 
-def track_path(arm: ArmModel, q0: np.ndarray, path, n: int, weights, dt: float = DT, feed=None) -> np.ndarray:
-    """Follow ``path(k) -> (p_d, v_d)`` for samples ``k = 1..n-1`` from ``q0`` by the CLIK above;
-    ``weights(arm, p_d) -> (nq,)`` may read the current pass (``arm.update(q)`` done). ``feed(k)
-    -> (nq,)`` (optional) is a joint velocity imposed on top (the planned trunk motion): the CLIK
-    solves for what it leaves of the hand velocity. Returns q (n, nq)."""
+def track_path(arm: ArmModel, q0: np.ndarray, p_path: np.ndarray, v_path: np.ndarray, weights, dt: float = DT,
+               feed: tuple[int, np.ndarray] | None = None) -> np.ndarray:
+    """Follow the hand path ``p_path``, ``v_path`` (n, 3) (desired positions and velocities, rows
+    k = 1..n-1 tracked) from ``q0`` by the CLIK above; ``weights(arm, p_d) -> (nq,)`` (``p_d`` 3
+    floats) may read the current pass (``arm.update(q)`` done). ``feed = (i, rate)`` (optional):
+    joint ``i`` moves at ``rate[k]`` rad/s on top (the planned trunk motion), the CLIK solving for
+    what it leaves of the hand velocity. Returns q (n, nq)."""
     q = np.array(q0, dtype=float)
+    n = p_path.shape[0]
     out = np.empty((n, q.shape[0]))
     out[0] = q
     hand = arm.frame_id("hand")
-    for k in range(1, n):
+    i_ff, rate = feed if feed is not None else (0, np.zeros(n))
+    rows = zip(p_path.tolist(), v_path.tolist(), rate.tolist(), strict=True)
+    next(rows)
+    for k, (p_d, v_d, f) in enumerate(rows, start=1):
         arm.update(q)
-        p_d, v_d = path(k)
-        v = v_d + GAIN * (p_d - arm.position(hand))
+        hx, hy, hz = arm.position(hand).tolist()
+        vx, vy, vz = v_d[0] + GAIN * (p_d[0] - hx), v_d[1] + GAIN * (p_d[1] - hy), v_d[2] + GAIN * (p_d[2] - hz)
         jac = arm.jacobian(hand)[:3]
-        if feed is None:
-            q = q + dls_step(arm, q, jac, v, weights(arm, p_d), dt=dt) * dt
+        if f:  # the fed joint's share of the hand velocity: its Jacobian column times its rate
+            jx, jy, jz = jac[:, i_ff].tolist()
+            q = dls_advance(arm, q, jac, np.array((vx - jx * f, vy - jy * f, vz - jz * f)), weights(arm, p_d),
+                            dt=dt, feed=(i_ff, f))
         else:
-            ff = feed(k)
-            q = q + (dls_step(arm, q, jac, v - jac @ ff, weights(arm, p_d), dt=dt) + ff) * dt
+            q = dls_advance(arm, q, jac, np.array((vx, vy, vz)), weights(arm, p_d), dt=dt)
         out[k] = q
     return out
 
@@ -435,27 +543,19 @@ def able_bodied_reach(
     p_path = p0 + span * s[:, None] + bump * bell[:, None]
     v_path = (span * (ds * rate)[:, None] + bump * (dbell * rate)[:, None]) * (tau < 1.0)[:, None]
 
-    def path(k: int):
-        return p_path[k], v_path[k]
-
     w = np.ones(model.nq)
     trunk = geometry(model).trunk
 
-    def weights(arm: ArmModel, p_d: np.ndarray):
+    def weights(arm: ArmModel, p_d):
         w[trunk] = trunk_weight(arm, p_d, onset)  # dls_step does not modify w
         return w
 
     feed = None
     if theta:
-        i_flex = int(trunk[0])
-        ff = np.zeros(model.nq)
         ff_rate = theta * minimum_jerk(np.minimum(np.arange(n) / n_move, 1.0))[1] / (n_move * dt)
+        feed = (int(trunk[0]), ff_rate)
 
-        def feed(k: int) -> np.ndarray:
-            ff[i_flex] = ff_rate[k] if k <= n_move else 0.0
-            return ff
-
-    q = track_path(model, q0, path, n, weights, dt, feed)
+    q = track_path(model, q0, p_path, v_path, weights, dt, feed)
     if n_rest:
         q = np.concatenate([np.repeat(q[:1], n_rest, axis=0), q])
     return Motion("AB", target_name, np.arange(q.shape[0]) * dt, q, target)
