@@ -5,9 +5,12 @@ default); case-study subjects keep their own summary rows."""
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 
 OUTPUTS = ("trials.csv", "summary.csv", "stats.csv", "subjects.csv")
+_LATER = ("toolkit.stats", "matplotlib.figure", "matplotlib.backends.backend_agg")
+"""What the statistics and figures import (about a second), imported while the workers compute."""
 
 
 def add_selection_options(p) -> None:
@@ -20,6 +23,28 @@ def add_selection_options(p) -> None:
                    help="the paper's text or the authors' scripts for shoulder_displacement, path_variability, "
                         "path_difference and terminal_error: all at once (paper, scripts) or per metric, e.g. "
                         "terminal_error=scripts (default: paper)")
+
+
+def progress_bar():
+    """The progress callback of ``analyze`` and ``report``: the text bar on a terminal's stderr,
+    none when stderr is a file or a pipe (a log should not fill with ``\\r`` redraws)."""
+    from toolkit.analysis import print_progress
+
+    return print_progress if sys.stderr.isatty() else None
+
+
+def importing_meanwhile(modules: list[str], progress):
+    """``progress`` for ``analyze``, which first imports ``modules`` (the statistics and figure
+    libraries, about a second) when the first trials arrive: the worker processes are running
+    then and go on computing, so the import overlaps their work instead of following it."""
+    pending = list(modules)
+
+    def call(done: int, total: int) -> None:
+        while pending:
+            importlib.import_module(pending.pop(0))
+        if progress is not None:
+            progress(done, total)
+    return call
 
 
 def selection(args: argparse.Namespace) -> tuple[list[str] | None, list[str] | None]:
@@ -42,13 +67,12 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from toolkit.analysis import analyze, print_progress
-    from toolkit.cli import checks
+    from toolkit.analysis import analyze
+    from toolkit.cli import checks, freeze_heap
     from toolkit.definitions import check, describe
     from toolkit.errors import OutputExistsError
     from toolkit.io.atomic import publish_files, staged_output, write_atomic
-    from toolkit.report_figures import FIGURES, plot_summary
-    from toolkit.stats import glm_tests
+    from toolkit.report_figures import FIGURES
 
     check(args.definitions)
     checks.input_folder(args.dataset_root, "DATASET_ROOT")
@@ -58,10 +82,15 @@ def run(args: argparse.Namespace) -> int:
     if existing and not args.force:  # fail before the work, not after
         raise OutputExistsError(f"{existing[0]}: exists; pass --force to overwrite")
     subjects, exclude = selection(args)
+    freeze_heap()
     result = analyze(args.dataset_root, skip_bad=args.skip_bad,
                      cache_dir=None if args.no_cache else out / ".cache",
-                     progress=print_progress if sys.stderr.isatty() else None,
+                     progress=importing_meanwhile(_LATER, progress_bar()),
                      subjects=subjects, exclude=exclude, pool_case_studies=args.pool_case_studies)
+    from toolkit.report_figures import plot_summary
+    from toolkit.stats import glm_tests
+
+    freeze_heap()  # and the libraries imported meanwhile, and the analysis result
     stats = glm_tests(result.trials, result.summary, definitions=args.definitions)
     tables = (result.trials, result.summary, stats, result.subjects)
     with staged_output(out) as stage:  # the outputs appear together, or (error, Ctrl-C) not at all
