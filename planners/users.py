@@ -53,8 +53,9 @@ Measurement fed to the planar interfaces (what the platform's trackers gave it):
   (the platform's sagittal projection would add an error this simulation does not model).
   ``qd_s`` is the rate of the shoulder joint that turns the arm in that plane (the gyro).
 - JS/EP: ``qd_s`` is the upper arm's angular velocity relative to the trunk about the current
-  elbow axis (the gyro reading, what ``aDotUA`` gave the platform, toolkit sign); ``q_s`` the
-  sagittal angle in {R} (neither interface reads it); ``emg_a, emg_b`` the simulated sEMG.
+  elbow axis (the gyro reading, what ``aDotUA`` gave the platform, toolkit sign); ``q_s`` is 0
+  (neither interface reads it, so their users do not compute the kinematics for it);
+  ``emg_a, emg_b`` the simulated sEMG.
 - ``q_e`` is the elbow joint.
 - The simulated elbow follows its reference exactly (no hinge lag); the interface integrates
   its reference explicitly with ``dt``, as the platform did.
@@ -120,7 +121,7 @@ from planners.reach import (
     start_posture,
     trunk_weight,
 )
-from toolkit.interfaces import Measurement
+from toolkit.interfaces import EMGProportional, JointSpaceSynergy, Measurement
 from toolkit.model import ArmModel
 
 AIM_ERROR = 0.01
@@ -283,7 +284,8 @@ class PlaneMeasure:
 
 class InterfaceDriver:
     """The user's side of the interface protocol: builds each sample's measurement from the
-    kinematics (``arm.update`` already called), presses the button (one-sample rising edge, the
+    kinematics (``arm.update`` already called; the joint-space and sEMG interfaces read no angle
+    of the arm, their ``q_s`` is 0 and the arm is not read), presses the button (one-sample rising edge, the
     interface toggles), and returns the elbow reference (rad, flexion positive).
 
     ``fixed_plane``: freeze the measurement plane at each switch-on (TS) instead of taking the
@@ -298,6 +300,7 @@ class InterfaceDriver:
         self.meas = PlaneMeasure(arm)
         self.enabled = False
         self._press = False
+        self._reads_arm = sagittal or fixed_plane or not isinstance(iface, (JointSpaceSynergy, EMGProportional))
 
     def press(self) -> None:
         self._press = True
@@ -315,7 +318,9 @@ class InterfaceDriver:
             if self.meas.n is None:
                 self.meas.freeze()
             q_s = self.meas.angles()[0]
-        else:  # JS and EP do not read q_s; give them the sagittal angle in {R}, as the platform did
+        elif not self._reads_arm:  # JS and EP do not read q_s
+            q_s = 0.0
+        else:  # another interface: the sagittal angle in {R}, as the platform measured it
             ex, ey, ez = arm.position(i_e).tolist()
             sx, sy, sz = arm.position(i_s).tolist()
             (r00, r01, _), (r10, r11, _), (r20, r21, _) = arm.rotation(i_s).tolist()
@@ -717,8 +722,7 @@ def js_reach(
     q_plan = q0
     if plan is not None:
         for _ in range(int(round(plan.reaction / dt))):
-            arm.update(q0)
-            drive.step(q0, 0.0)
+            drive.step(q0, 0.0)  # (the JS interface reads no kinematics: no arm.update)
             rec.add(q0, False)
         q_plan = q0.copy()
         q_plan[g.trunk[0]] += planned_trunk(arm, q0, plan.trunk_c7)
@@ -764,11 +768,9 @@ def js_reach(
         rec.add(q, drive.enabled)
     if drive.enabled:
         for _ in range(max(int(round(timing.reaction / dt)), 1) if plan is None else 0):
-            arm.update(q)
             drive.step(q, 0.0)
             rec.add(q, True)
         drive.press()
-        arm.update(q)
         drive.step(q, 0.0)
         rec.add(q, False)
     _correct(arm, rec, q, *_finish(plan, target, rng), timing, False, dt)
@@ -826,9 +828,8 @@ def ep_reach(
     q = q0.copy()
     if plan is not None:
         for _ in range(int(round(plan.reaction / dt))):
-            arm.update(q)
             x = emg(0.0, 0)
-            drive.step(q, 0.0, x)
+            drive.step(q, 0.0, x)  # (the sEMG interface reads no kinematics: no arm.update)
             rec.add(q, drive.enabled, x)
         # What the completion-time law leaves after the contraction phase (its expected length at
         # the mean contraction level, plus onset and the filters' settling) and the correction.
@@ -840,7 +841,6 @@ def ep_reach(
     q_a = q0[sh] + delta * np.array([minimum_jerk(k / n_a)[0] for k in range(1, n_a + 1)])[:, None]
     for k in range(1, n_a + 1):
         q[sh] = q_a[k - 1]
-        arm.update(q)
         if plan is None:
             drive.step(q, 0.0, emg(0.0, 0))
             rec.add(q, False, emg(0.0, 0))
@@ -850,7 +850,6 @@ def ep_reach(
             rec.add(q, drive.enabled, x)
     # B: button, then contract until the elbow is `lead` seconds from the goal, relax, wait, button.
     for _ in range(max(int(round(timing.reaction / dt)), 1) if plan is None else 0):
-        arm.update(q)
         x = emg(0.0, 0)
         drive.step(q, 0.0, x)
         rec.add(q, drive.enabled, x)
@@ -863,7 +862,6 @@ def ep_reach(
     while k < int(round(4.0 / dt)):
         ramp = min(k / onset, 1.0) if active else 0.0
         x = emg(ramp, site)
-        arm.update(q)
         ref = drive.step(q, 0.0, x)
         rate = (ref - prev) / dt
         prev = ref
@@ -879,7 +877,6 @@ def ep_reach(
             break
     if not always_on:
         drive.press()
-    arm.update(q)
     x = emg(0.0, 0)
     drive.step(q, 0.0, x)
     rec.add(q, drive.enabled, x)
