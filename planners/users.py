@@ -54,7 +54,7 @@ Measurement fed to the planar interfaces (what the platform's trackers gave it):
   ``qd_s`` is the rate of the shoulder joint that turns the arm in that plane (the gyro).
 - JS/EP: ``qd_s`` is the upper arm's angular velocity relative to the trunk about the current
   elbow axis (the gyro reading, what ``aDotUA`` gave the platform, toolkit sign); ``q_s`` is 0
-  (neither interface reads it, so their users do not compute the kinematics for it);
+  (neither interface reads it, so their users skip the kinematics for it);
   ``emg_a, emg_b`` the simulated sEMG.
 - ``q_e`` is the elbow joint.
 - The simulated elbow follows its reference exactly (no hinge lag); the interface integrates
@@ -284,9 +284,11 @@ class PlaneMeasure:
 
 class InterfaceDriver:
     """The user's side of the interface protocol: builds each sample's measurement from the
-    kinematics (``arm.update`` already called; the joint-space and sEMG interfaces read no angle
-    of the arm, their ``q_s`` is 0 and the arm is not read), presses the button (one-sample rising edge, the
-    interface toggles), and returns the elbow reference (rad, flexion positive).
+    kinematics (``arm.update`` already called; for a ``JointSpaceSynergy`` or ``EMGProportional``,
+    which read no angle of the arm, ``q_s`` is 0 and the arm is not read), presses the button
+    (one-sample rising edge, the interface toggles), and returns the elbow reference (rad,
+    flexion positive). ``reads_arm``: whether :meth:`step` reads the kinematics (the users skip
+    ``arm.update`` for samples that only feed a driver that does not).
 
     ``fixed_plane``: freeze the measurement plane at each switch-on (TS) instead of taking the
     current plane of the arm every sample (JS, EP; they only use its angular velocity).
@@ -300,7 +302,8 @@ class InterfaceDriver:
         self.meas = PlaneMeasure(arm)
         self.enabled = False
         self._press = False
-        self._reads_arm = sagittal or fixed_plane or not isinstance(iface, (JointSpaceSynergy, EMGProportional))
+        # (the exact classes: a subclass may read more of the measurement)
+        self.reads_arm = sagittal or fixed_plane or type(iface) not in (JointSpaceSynergy, EMGProportional)
 
     def press(self) -> None:
         self._press = True
@@ -318,7 +321,7 @@ class InterfaceDriver:
             if self.meas.n is None:
                 self.meas.freeze()
             q_s = self.meas.angles()[0]
-        elif not self._reads_arm:  # JS and EP do not read q_s
+        elif not self.reads_arm:  # JS and EP do not read q_s
             q_s = 0.0
         else:  # another interface: the sagittal angle in {R}, as the platform measured it
             ex, ey, ez = arm.position(i_e).tolist()
@@ -722,7 +725,9 @@ def js_reach(
     q_plan = q0
     if plan is not None:
         for _ in range(int(round(plan.reaction / dt))):
-            drive.step(q0, 0.0)  # (the JS interface reads no kinematics: no arm.update)
+            if drive.reads_arm:
+                arm.update(q0)
+            drive.step(q0, 0.0)
             rec.add(q0, False)
         q_plan = q0.copy()
         q_plan[g.trunk[0]] += planned_trunk(arm, q0, plan.trunk_c7)
@@ -768,9 +773,13 @@ def js_reach(
         rec.add(q, drive.enabled)
     if drive.enabled:
         for _ in range(max(int(round(timing.reaction / dt)), 1) if plan is None else 0):
+            if drive.reads_arm:
+                arm.update(q)
             drive.step(q, 0.0)
             rec.add(q, True)
         drive.press()
+        if drive.reads_arm:
+            arm.update(q)
         drive.step(q, 0.0)
         rec.add(q, False)
     _correct(arm, rec, q, *_finish(plan, target, rng), timing, False, dt)
@@ -828,8 +837,10 @@ def ep_reach(
     q = q0.copy()
     if plan is not None:
         for _ in range(int(round(plan.reaction / dt))):
+            if drive.reads_arm:
+                arm.update(q)
             x = emg(0.0, 0)
-            drive.step(q, 0.0, x)  # (the sEMG interface reads no kinematics: no arm.update)
+            drive.step(q, 0.0, x)
             rec.add(q, drive.enabled, x)
         # What the completion-time law leaves after the contraction phase (its expected length at
         # the mean contraction level, plus onset and the filters' settling) and the correction.
@@ -841,6 +852,8 @@ def ep_reach(
     q_a = q0[sh] + delta * np.array([minimum_jerk(k / n_a)[0] for k in range(1, n_a + 1)])[:, None]
     for k in range(1, n_a + 1):
         q[sh] = q_a[k - 1]
+        if drive.reads_arm:
+            arm.update(q)
         if plan is None:
             drive.step(q, 0.0, emg(0.0, 0))
             rec.add(q, False, emg(0.0, 0))
@@ -850,6 +863,8 @@ def ep_reach(
             rec.add(q, drive.enabled, x)
     # B: button, then contract until the elbow is `lead` seconds from the goal, relax, wait, button.
     for _ in range(max(int(round(timing.reaction / dt)), 1) if plan is None else 0):
+        if drive.reads_arm:
+            arm.update(q)
         x = emg(0.0, 0)
         drive.step(q, 0.0, x)
         rec.add(q, drive.enabled, x)
@@ -862,6 +877,8 @@ def ep_reach(
     while k < int(round(4.0 / dt)):
         ramp = min(k / onset, 1.0) if active else 0.0
         x = emg(ramp, site)
+        if drive.reads_arm:
+            arm.update(q)
         ref = drive.step(q, 0.0, x)
         rate = (ref - prev) / dt
         prev = ref
@@ -877,6 +894,8 @@ def ep_reach(
             break
     if not always_on:
         drive.press()
+    if drive.reads_arm:
+        arm.update(q)
     x = emg(0.0, 0)
     drive.step(q, 0.0, x)
     rec.add(q, drive.enabled, x)

@@ -7,7 +7,7 @@ import pytest
 
 from planners.reach import geometry
 from planners.targets import TARGET_NAMES, target_position
-from planners.users import ep_reach, js_reach, ts_reach
+from planners.users import InterfaceDriver, ep_reach, js_reach, ts_reach
 from toolkit import interfaces
 from toolkit.errors import PlannerError
 from toolkit.model import ArmModel
@@ -41,6 +41,7 @@ class CountingInterface:
     def step(self, m):
         r = self.inner.step(m)
         self.refs.append(r)
+        self.last = m
         return r
 
 
@@ -167,3 +168,24 @@ def test_ts_user_works_for_a_small_female_subject():
         m, _ = _run(arm, "TS", name, np.random.default_rng(1), subject=s)
         assert np.linalg.norm(arm.hand_position(m.q[-1]) - target_position(s, name)) < 0.02
         assert _line_deviation(arm, m) < 0.005
+
+
+@pytest.mark.parametrize("modality", ["JS", "EP"])
+def test_js_and_ep_drivers_read_the_arm_only_for_other_interfaces(model, modality):
+    # The toolkit's JS and EP interfaces read no angle of the arm: their driver gives q_s = 0 and
+    # the users skip arm.update for those samples; any other interface (here a wrapper) gets the
+    # sagittal angle in {R} of a current pass. The reach is the same either way.
+    fn, cls = USERS[modality]
+    target = target_position(DEFAULT_SUBJECT, "far")
+    bare = fn(model, cls(DEFAULT_SUBJECT, PAPER_ELBOW, DT), target, "far", np.random.default_rng(3))
+    wrapped, _ = _run(model, modality, "far", np.random.default_rng(3))
+    assert np.array_equal(bare.q, wrapped.q) and np.array_equal(bare.enable, wrapped.enable)
+    q = model.neutral()
+    model.update(q)
+    assert not InterfaceDriver(model, cls(DEFAULT_SUBJECT, PAPER_ELBOW, DT)).reads_arm
+    iface = CountingInterface(cls(DEFAULT_SUBJECT, PAPER_ELBOW, DT))
+    drive = InterfaceDriver(model, iface)
+    assert drive.reads_arm
+    drive.step(q, 0.0, (0.0, 0.0))
+    u = model.reference_position("elbow") - model.reference_position("shoulder")
+    assert iface.last.q_s == pytest.approx(np.arctan2(u[1], u[0]), abs=1e-12)
