@@ -349,3 +349,22 @@ def test_a_hand_that_never_moves_is_reported_as_a_bad_file(small_tree):
     with pytest.raises(LogFormatError) as err:
         analyze(small_tree)
     assert str(path) in str(err.value)
+
+
+def test_cli_processes_option_gives_the_same_tables(tmp_path):
+    # 72 logs (above the 64 from which a local pool is used): each small-tree log under 12 iteration numbers.
+    root = tmp_path / "many"
+    for log in SMALL.glob("Raw/*/Data/*/Motion/session_*/i_*.csv"):
+        rel = log.relative_to(SMALL)
+        for k in range(12):
+            dest = root / rel.parent / f"i_{int(log.stem[2:]) + 100 * k}.csv"
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy(log, dest)
+    shutil.copy(SMALL / "Raw/S1/userInfo.json", root / "Raw/S1/userInfo.json")
+    outs = {}
+    for p in ("1", "3"):
+        out = tmp_path / f"out{p}"
+        assert main(["analyze", str(root), "-o", str(out), "--no-cache", "--processes", p]) == 0
+        outs[p] = {name: (out / name).read_bytes() for name in ("trials.csv", "summary.csv", "stats.csv")}
+    assert outs["1"] == outs["3"]
+    assert outs["1"]["trials.csv"].count(b"\n") == 72 + 1

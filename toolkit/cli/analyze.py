@@ -8,6 +8,8 @@ import argparse
 import importlib
 import sys
 
+from toolkit.cli import checks
+
 OUTPUTS = ("trials.csv", "summary.csv", "stats.csv", "subjects.csv")
 _LATER = ("toolkit.stats", "matplotlib.figure", "matplotlib.backends.backend_agg")
 """What the statistics and figures import (about a second), imported while the workers compute."""
@@ -63,12 +65,13 @@ def add_parser(sub) -> None:
     p.add_argument("--no-cache", action="store_true",
                    help="do not read or write the per-trial cache (DIR/.cache)")
     add_selection_options(p)
+    checks.add_processes_option(p)
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from toolkit.analysis import analyze
-    from toolkit.cli import checks, freeze_heap
+    from toolkit.cli import freeze_heap
     from toolkit.definitions import check, describe
     from toolkit.errors import OutputExistsError
     from toolkit.io.atomic import publish_files, staged_output, write_atomic
@@ -86,7 +89,8 @@ def run(args: argparse.Namespace) -> int:
     result = analyze(args.dataset_root, skip_bad=args.skip_bad,
                      cache_dir=None if args.no_cache else out / ".cache",
                      progress=importing_meanwhile(_LATER, progress_bar()),
-                     subjects=subjects, exclude=exclude, pool_case_studies=args.pool_case_studies)
+                     subjects=subjects, exclude=exclude, pool_case_studies=args.pool_case_studies,
+                     workers=args.processes)
     from toolkit.report_figures import plot_summary
     from toolkit.stats import glm_tests
 

@@ -42,6 +42,14 @@ def count(text: str) -> int:
     return value
 
 
+def add_processes_option(p) -> None:
+    """``--processes P`` of the data-set commands (``analyze``, ``report``, ``counterfactual``): the
+    local worker processes, default :func:`toolkit.executor.default_workers` (2, or fewer CPUs).
+    The results do not depend on it."""
+    p.add_argument("--processes", type=count, default=None, metavar="P",
+                   help="local worker processes (default 2, or the number of CPUs if fewer); same results")
+
+
 def samples(text: str) -> int:
     """A number of samples (a lag): an integer >= 0."""
     value = _int(text)

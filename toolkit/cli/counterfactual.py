@@ -9,6 +9,8 @@ import io
 import sys
 from pathlib import Path
 
+from toolkit.cli import checks
+
 OUTPUTS = ("stretches.csv", "summary.csv")
 
 
@@ -26,6 +28,7 @@ def add_parser(sub) -> None:
     p.add_argument("--skip-bad", action="store_true", help="leave out trials that fail (listed)")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.add_argument("--no-cache", action="store_true", help="do not use the per-trial cache (DIR/.cache)")
+    checks.add_processes_option(p)
     p.set_defaults(run=run)
 
 
@@ -62,8 +65,6 @@ def run(args: argparse.Namespace) -> int:
     for s in synergies:
         if s not in SYNERGIES:
             raise CounterfactualError(f"--synergy: {s!r} is not one of {', '.join(SYNERGIES)}")
-    from toolkit.cli import checks
-
     out = checks.output_folder(args.output)
     planned = [out / n for n in OUTPUTS] + [out / f"paths_{t}.png" for t in TARGETS]
     existing = [p for p in planned if p.exists()]
@@ -101,7 +102,8 @@ def run(args: argparse.Namespace) -> int:
     by_subject = {parse_trial_path(p).subject: tables[u] for p, u in files}
     rows, paths, bad = run_dataset(files, synergies, by_subject,
                                    cache_dir=None if args.no_cache else out / ".cache",
-                                   progress=print_progress if len(files) > 1 and sys.stderr.isatty() else None)
+                                   progress=print_progress if len(files) > 1 and sys.stderr.isatty() else None,
+                                   workers=args.processes)
     if bad and not args.skip_bad:
         more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""
         raise CounterfactualError(bad[0][1] + more)

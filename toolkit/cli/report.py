@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from toolkit.cli import checks
 from toolkit.cli.analyze import add_selection_options, progress_bar, selection
 
 
@@ -20,6 +21,7 @@ def add_parser(sub) -> None:
     p.add_argument("--no-cache", action="store_true", help="do not read or write the per-trial cache (DIR/.cache)")
     p.add_argument("--claims", metavar="JSON", help="claims file (default: the paper's, shipped with the toolkit)")
     add_selection_options(p)
+    checks.add_processes_option(p)
     p.set_defaults(run=run)
 
 
@@ -33,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
     report = build_report(args.dataset_root, Path(args.output), force=args.force, definitions=args.definitions,
                           subjects=subjects, exclude=exclude, pool_case_studies=args.pool_case_studies,
                           use_cache=not args.no_cache, skip_bad=args.skip_bad, progress=progress_bar(),
-                          claims_file=args.claims)
+                          claims_file=args.claims, workers=args.processes)
     r = report.result
     counts = report.claims["verdict"].value_counts()
     print(f"{len(r.trials)} trials ({r.cache_hits} from cache); population {' '.join(r.population) or 'none'}; "
