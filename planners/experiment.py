@@ -32,6 +32,9 @@ stands for the grasp at Start; the log runs 0.3 s past the release as on the pla
   platform's logs show.
 - ``hand_orientation``: roll-pitch-yaw (as ``pinocchio.rpy.matrixToRpy``) of the hand frame in the standing
   frame, wrapped to [0, 2 pi) (the log's 0..360 deg range); not Unity's Euler angles either.
+- Extra columns: ``simulated`` (1.0, :data:`toolkit.trial.SIMULATED`, on every simulated log: the
+  reconstruction refuses it, as the angles above are not Unity Euler angles) and, on prosthetic
+  trials, the clearance figures (:data:`CLEARANCE_COLUMNS`).
 - ``qE = -q_e``, ``qDotE = -qd_e`` (log sign: negative = flexion); ``enable`` is the
   interface's own state delayed by one sample, as the platform logged it; ``emg`` (EP) the
   simulated processed sEMG, columns A (flexor) and B (extensor).
@@ -62,7 +65,7 @@ from toolkit.executor import map_tasks
 from toolkit.model import ArmModel
 from toolkit.prosthesis import PAPER_ELBOW, VRPROEP_ELBOW, Prosthesis
 from toolkit.subject import Subject
-from toolkit.trial import MODALITIES, TARGETS, Tracker, Trial
+from toolkit.trial import MODALITIES, SIMULATED, TARGETS, Tracker, Trial
 
 LOG_ORIGIN = np.zeros(3)
 """Standing-frame origin in the log world (m)."""
@@ -211,6 +214,7 @@ def motion_to_trial(
         enable = np.concatenate([[state[0]], state[:-1]])  # logged one step late
     # Per-trial clearance figures (with_clearance), as constant columns so they survive the log.
     extra = {k: np.full(q.shape[0], float(motion.info[k])) for k in CLEARANCE_COLUMNS if k in motion.info}
+    extra[SIMULATED] = np.ones(q.shape[0])  # the marker that keeps it from the reconstruction
     trial = Trial(
         extra=extra,
         modality=motion.modality,

@@ -16,7 +16,7 @@ from toolkit.io.vrproep import find_trials, read_subject, read_trial
 from toolkit.prosthesis import PAPER_ELBOW
 from toolkit.reconstruct import PELVIS_JOINTS, TRACKER_FRAMES, reconstruct, tracker_angles, tracker_rotation
 from toolkit.subject import DEFAULT_SUBJECT, Subject
-from toolkit.trial import Tracker
+from toolkit.trial import SIMULATED, Tracker
 
 MOUNT = {"c7": (0.3, -0.2, 0.1), "acromion": (-0.4, 0.1, 0.2), "upper_arm": (0.5, 1.2, -0.3),
          "forearm": (-0.2, 0.4, 2.0)}
@@ -36,7 +36,9 @@ def simulated_trial(subject: Subject, modality: str, target: str, seed: int = 3)
             pin.framesForwardKinematics(model.model, model.data, motion.q[k])
             R[k] = model.data.oMf[fid].rotation @ pin.exp3(np.array(MOUNT[name]))
         trackers[name] = Tracker(tr.position, tracker_angles(R), tr.angular_velocity)
-    return dataclasses.replace(trial, trackers=trackers), motion.q, model
+    # Unity Euler angles of tracker poses now: no longer the planners' channels, nor marked as theirs.
+    extra = {k: v for k, v in trial.extra.items() if k != SIMULATED}
+    return dataclasses.replace(trial, trackers=trackers, extra=extra), motion.q, model
 
 
 def joint_angles_of(rec, model):
@@ -100,3 +102,19 @@ def test_recorded_prosthetic_trials_reconstruct_the_logged_hand_within_a_centime
         # The aim is 1 cm; S1-S3 give 1-4 mm (the platform's hand is rigid with the upper-arm tracker).
         assert np.median(rec.hand_residual) <= 0.01, rec.summary()
         assert rec.worst_tracker()[0] in rec.position_residual
+
+
+def test_a_simulated_log_is_refused_not_reconstructed(tmp_path):
+    # The planners' tracker angles are segment elevations: a reconstruction of them would be
+    # silently meaningless (metres off), so the marker column stops it, also after a round trip
+    # through the log file.
+    from toolkit.io.vrproep import write_trial
+
+    model, motion = simulate_reach(DEFAULT_SUBJECT, "TS", "far", seed=3)
+    trial = motion_to_trial(model, motion, DEFAULT_SUBJECT.name, 1)
+    np.testing.assert_array_equal(trial.extra[SIMULATED], np.ones(trial.n))
+    path = tmp_path / "i_1.csv"
+    write_trial(trial, path)
+    for t in (trial, read_trial(path, modality="TS")):
+        with pytest.raises(LogFormatError, match="a simulated log .column 'simulated'.: its tracker angles"):
+            reconstruct(t, DEFAULT_SUBJECT, prosthesis=PAPER_ELBOW)

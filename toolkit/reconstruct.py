@@ -19,8 +19,9 @@ the body rates about the tracker's z, y, x axes of that rotation (correlation >=
 logged prosthetic hand, in the upper-arm tracker's frame, is a circle about the elbow axis
 parametrised by ``qE`` to 1.0 mm RMS (with the tracker pose :data:`HAND_LAG` samples earlier).
 The planners' simulated logs (``planners.experiment.to_log``) write *other* angles (segment
-elevations); reconstruct those with their orientation channels replaced by
-:func:`tracker_angles` of a tracker pose, as the tests do.
+elevations) and carry the column ``simulated`` (:data:`toolkit.trial.SIMULATED`), which makes
+the reconstruction refuse them; the tests reconstruct simulated motion with the orientation
+channels replaced by :func:`tracker_angles` of tracker poses and that column dropped.
 
 Calibration from the trial itself (tracker-to-segment offsets are constant per trial):
 
@@ -68,7 +69,7 @@ from toolkit.errors import LogFormatError, SynergyInputError
 from toolkit.model import ArmModel
 from toolkit.prosthesis import VRPROEP_ELBOW, Prosthesis
 from toolkit.subject import Subject
-from toolkit.trial import Trial
+from toolkit.trial import SIMULATED, Trial
 
 MIRROR = np.array([-1.0, 1.0, 1.0])
 """Axis signs of the log world -> right-handed ``L`` map (module docstring)."""
@@ -234,6 +235,10 @@ def _check_trial(trial: Trial) -> None:
     n = trial.n
     if n < 1:
         raise LogFormatError(f"{where}: no samples; a reconstruction needs at least one")
+    if SIMULATED in trial.extra:
+        raise LogFormatError(f"{where}: a simulated log (column {SIMULATED!r}): its tracker angles are segment "
+                             f"elevations, not the Unity Euler angles a reconstruction reads; replay it "
+                             f"(synergy replay) or simulate each interface instead")
     suffix = {"c7": "UB", "acromion": "SH", "upper_arm": "UA", "forearm": "E"}
     for name in _trackers_needed(trial):
         tr = trial.trackers.get(name)
