@@ -608,3 +608,26 @@ def test_a_pickled_engaged_synergy_steps_like_the_original(gain):
         a, b = syn.step(q, qd_u), copy.step(q, qd_u)
         np.testing.assert_array_equal(b.qd_p, a.qd_p)
         np.testing.assert_array_equal(b.e_perp, a.e_perp)
+
+
+def test_after_a_step_the_model_refuses_what_the_step_did_not_compute():
+    # A one-joint step runs only the hand's chain: the other frames and the joint Jacobians keep
+    # the previous pass, so reading them must fail loudly until the next update, not return stale values.
+    arm = ArmModel.from_subject(DEFAULT_SUBJECT)
+    syn = GeneralSynergy(arm)
+    q = arm.neutral()
+    q[arm.idx_q(["shoulder_flexion"])] = 0.4
+    q[arm.idx_q(["elbow_flexion"])] = 0.9
+    syn.engage(q)
+    q2 = q.copy()
+    q2[arm.idx_q(["trunk_flexion"])] = 0.2
+    syn.step(q2, np.full(len(syn.user_joints), 0.3))
+    np.testing.assert_allclose(arm.position("hand"), arm.frame_position(q2, "hand"), atol=1e-15)
+    syn.step(q2, np.full(len(syn.user_joints), 0.3))
+    with pytest.raises(ModelError, match="frame 'c7': not computed by the last pass .* call update"):
+        arm.position("c7")
+    for read in (lambda: arm.rotation("elbow"), lambda: arm.axis(0), lambda: arm.jacobian("hand")):
+        with pytest.raises(ModelError, match="call update"):
+            read()
+    arm.update(q2)
+    np.testing.assert_allclose(arm.position("c7"), arm.frame_position(q2, "c7"), atol=0)

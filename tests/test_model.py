@@ -165,7 +165,7 @@ def test_one_pass_readers_equal_fresh_pinocchio_calls(arm):
                          ids=["toolkit-wrist", "human"])
 def test_jacobian_pass_equals_the_full_pass_for_its_frames(arm, frame):
     """jacobian_pass(frame, (shoulder,)): the frame's Jacobian, its and {R}'s placements of a full
-    pass; a frame off the chain is left at the last update."""
+    pass; a frame off the chain is left at the last update, and the readers refuse it until the next."""
     run = arm.jacobian_pass(frame, ("shoulder",))
     fid = arm.frame_id(frame)
     data = arm.model.createData()
@@ -188,7 +188,9 @@ def test_jacobian_pass_equals_the_full_pass_for_its_frames(arm, frame):
             np.testing.assert_allclose(arm.rotation(f), data.oMf[arm.frame_id(f)].rotation, atol=1e-14)
         arm.update(q0)
         run(q)
-        np.testing.assert_array_equal(arm.position(off_chain), kept)
+        np.testing.assert_array_equal(arm.data.oMf[arm.frame_id(off_chain)].translation, kept)
+        with pytest.raises(ModelError, match=f"frame {off_chain!r}: not computed by the last pass"):
+            arm.position(off_chain)
     with pytest.raises(ModelError, match=f"frame {off_chain!r} is not on the kinematic chain of frame"):
         arm.jacobian_pass(frame, ("shoulder", off_chain))
     with pytest.raises(ModelError, match="'nose'"):

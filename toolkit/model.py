@@ -286,40 +286,56 @@ class ArmModel:
         :meth:`jacobian`, :meth:`axis` and :meth:`reference_position` then read this pass."""
         pin.computeJointJacobians(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
+        self._partial = None
+
+    def _stale(self, what: str) -> None:
+        placed = ", ".join(sorted(self.model.frames[k].name for k in self._partial))
+        raise ModelError(f"{what}: not computed by the last pass (a jacobian_pass, e.g. a general synergy step, "
+                         f"places only {placed}); call update(q) first")
 
     def position(self, frame) -> np.ndarray:
         """World position (3,) m of ``frame`` (name, role or Pinocchio id) at the last
         :meth:`update`: a read-only view into ``data``, overwritten by the next update
-        (``.copy()`` to keep it)."""
+        (``.copy()`` to keep it). After a :meth:`jacobian_pass`, only its frames (``ModelError``
+        for the others, which it left as they were)."""
         try:
-            return self._pos[self._fid[frame]]
+            fid = self._fid[frame]
         except (KeyError, TypeError):
-            return self._pos[self.frame_id(frame)]  # raises ModelError naming the frame
+            fid = self.frame_id(frame)  # raises ModelError naming the frame
+        if self._partial is not None and fid not in self._partial:
+            self._stale(f"frame {self.model.frames[fid].name!r}")
+        return self._pos[fid]
 
     def rotation(self, frame) -> np.ndarray:
         """World rotation (3, 3) of ``frame`` at the last :meth:`update` (frame axes in world
         coordinates): a read-only view, as :meth:`position`."""
         try:
-            return self._rot[self._fid[frame]]
+            fid = self._fid[frame]
         except (KeyError, TypeError):
-            return self._rot[self.frame_id(frame)]
+            fid = self.frame_id(frame)
+        if self._partial is not None and fid not in self._partial:
+            self._stale(f"frame {self.model.frames[fid].name!r}")
+        return self._rot[fid]
 
     def axis(self, i) -> np.ndarray:
         """World direction (3,) of the axis of the joint at q index ``i`` at the last
         :meth:`update` (the angular part of its world Jacobian column): a read-only view. For an
         index array, the axes as columns (3, len(i)), a new array."""
+        if self._partial is not None:
+            self._stale("the joint axes")
         return self._J[3:, i]
 
     def reference_position(self, frame) -> np.ndarray:
         """Position (3,) m of ``frame`` relative to {R} (the ``shoulder`` frame), in {R} axes, at
         the last :meth:`update` (a new array)."""
-        rid = self._rid
-        return self._rot[rid].T @ (self._pos[self._fid_of(frame)] - self._pos[rid])
+        return self.rotation(self._rid).T @ (self.position(frame) - self.position(self._rid))
 
     def jacobian(self, frame, reference: str = "world") -> np.ndarray:
         """Jacobian (6, nv) of ``frame`` at the last :meth:`update`, expressed as ``reference``
         says (module docstring); a new array."""
         fid = self._fid_of(frame)
+        if self._partial is not None:
+            self._stale("the joint Jacobians")
         if reference == "world":
             return pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
         if reference == "local":
@@ -344,8 +360,9 @@ class ArmModel:
         frames ``also`` (each must be moved by those joints only, else ``ModelError``).
 
         Afterwards :meth:`position` and :meth:`rotation` are current for ``frame`` and ``also``
-        only; the other frames, :meth:`axis` and :meth:`jacobian` (joint Jacobians) are those of
-        the last :meth:`update`. ``q`` (nq,) is not validated, as in :meth:`update`."""
+        only: until the next :meth:`update` they raise ``ModelError`` for the other frames, as do
+        :meth:`axis` and :meth:`jacobian` (the joint Jacobians are not computed), rather than
+        return the earlier pass's values. ``q`` (nq,) is not validated, as in :meth:`update`."""
         model, data = self.model, self.data
         fid = self._fid_of(frame)
         support = set(model.supports[model.frames[fid].parentJoint])
@@ -357,12 +374,14 @@ class ArmModel:
                                  f"{model.frames[fid].name!r}")
             rest.append(k)
         jac, place, lwa = pin.computeFrameJacobian, pin.updateFramePlacement, pin.LOCAL_WORLD_ALIGNED
+        valid, arm = frozenset([fid, *rest]), self
         if len(rest) == 1:
             (k,) = rest
 
             def one(q) -> np.ndarray:
                 j = jac(model, data, q, fid, lwa)
                 place(model, data, k)
+                arm._partial = valid
                 return j
             return one
 
@@ -370,6 +389,7 @@ class ArmModel:
             j = jac(model, data, q, fid, lwa)
             for k in rest:
                 place(model, data, k)
+            arm._partial = valid
             return j
         return run
 

@@ -509,8 +509,8 @@ class GeneralSynergy:
         velocities ``qd_u`` (rad/s, in ``user_joints`` order). See the module docstring.
 
         Leaves ``arm_model.data`` at ``q``: in full (:meth:`ArmModel.update`) for 3 prosthetic
-        joints; for 1-2, only the hand's chain, the hand and {R} (:meth:`ArmModel.jacobian_pass`),
-        so read other frames after an ``update`` of your own."""
+        joints; for 1-2, only the hand's chain, the hand and {R} (:meth:`ArmModel.jacobian_pass`):
+        the model's readers refuse the rest until an ``update`` of your own."""
         if self._n_p == 1:
             return self._step_one(q, qd_u)
         if self.d is None:
