@@ -128,14 +128,13 @@ _SUBJECT_FILES = re.compile(r"userInfo\.json|avatarInfo(_[^/]+)?\.json")
 
 
 def _entries(folder: Path) -> list[Path]:
-    try:
-        return sorted(folder.iterdir(), key=lambda p: _natural_key(p.name))
-    except OSError as exc:
-        raise LogFormatError(f"{folder}: cannot list the folder ({exc.strerror})") from None
+    """The paths in ``folder``, in natural order of their names (:func:`_scandir`)."""
+    return [folder / e.name for e in _scandir(folder)]
 
 
 def _scandir(folder: Path) -> list[os.DirEntry]:
-    """``_entries`` as ``os.DirEntry`` objects, whose ``is_dir()`` needs no ``stat`` call."""
+    """The entries of ``folder`` in natural order of their names, as ``os.DirEntry`` objects, whose
+    ``is_dir()`` needs no ``stat`` call."""
     try:
         with os.scandir(folder) as it:
             entries = list(it)
