@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     import pandas as pd
 
     from planners.targets import target_position
-    from toolkit.analysis import print_progress
+    from toolkit.cli.analyze import progress_bar
     from toolkit.counterfactual import (
         SYNERGIES,
         CounterfactualError,
@@ -102,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
     by_subject = {parse_trial_path(p).subject: tables[u] for p, u in files}
     rows, paths, bad = run_dataset(files, synergies, by_subject,
                                    cache_dir=None if args.no_cache else out / ".cache",
-                                   progress=print_progress if len(files) > 1 and sys.stderr.isatty() else None,
+                                   progress=progress_bar() if len(files) > 1 else None,
                                    workers=args.processes)
     if bad and not args.skip_bad:
         more = f" (and {len(bad) - 1} more)" if len(bad) > 1 else ""
