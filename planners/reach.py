@@ -250,11 +250,7 @@ def _dls(arm, q, jac, v, w, damping, dt, lower, upper, advance: bool, feed=None)
         out = np.zeros(q.shape[0])
         out[k] = dls_joint(jac[:, k].tolist(), v.tolist(), float(w[k]), lam2, dt, float(q[k]), limits[0][k],
                            limits[1][k], limits[2][k], limits[3][k])
-        if not advance:
-            return out
-        if feed is not None:
-            out[feed[0]] += feed[1]
-        return q + out * dt
+        return _advanced(q, out, dt, feed) if advance else out
     # First pass without fixed joints (the common case: no limit reached), in as few numpy calls
     # as possible (ndarray.dot: half the call cost of @ at this size), speeds clipped and limits
     # checked in floats (the same comparisons); the loop below handles the rest.
@@ -447,15 +443,12 @@ def track_path(arm: ArmModel, q0: np.ndarray, p_path: np.ndarray, v_path: np.nda
     next(rows)
     for k, (p_d, v_d, f) in enumerate(rows, start=1):
         arm.update(q)
-        hx, hy, hz = arm.position(hand).tolist()
-        vx, vy, vz = v_d[0] + GAIN * (p_d[0] - hx), v_d[1] + GAIN * (p_d[1] - hy), v_d[2] + GAIN * (p_d[2] - hz)
+        v = clik_velocity(v_d, p_d, arm.position(hand).tolist())
         jac = arm.jacobian(hand)[:3]
         if f:  # the fed joint's share of the hand velocity: its Jacobian column times its rate
-            jx, jy, jz = jac[:, i_ff].tolist()
-            q = dls_advance(arm, q, jac, np.array((vx - jx * f, vy - jy * f, vz - jz * f)), weights(arm, p_d),
-                            dt=dt, feed=(i_ff, f))
+            q = dls_advance(arm, q, jac, v - jac[:, i_ff] * f, weights(arm, p_d), dt=dt, feed=(i_ff, f))
         else:
-            q = dls_advance(arm, q, jac, np.array((vx, vy, vz)), weights(arm, p_d), dt=dt)
+            q = dls_advance(arm, q, jac, v, weights(arm, p_d), dt=dt)
         out[k] = q
     return out
 
