@@ -287,8 +287,8 @@ class InterfaceDriver:
     kinematics (``arm.update`` already called; for a ``JointSpaceSynergy`` or ``EMGProportional``,
     which read no angle of the arm, ``q_s`` is 0 and the arm is not read), presses the button
     (one-sample rising edge, the interface toggles), and returns the elbow reference (rad,
-    flexion positive). ``reads_arm``: whether :meth:`step` reads the kinematics (the users skip
-    ``arm.update`` for samples that only feed a driver that does not).
+    flexion positive). ``reads_arm``: whether :meth:`step` reads the kinematics; samples that only
+    feed the driver take its :meth:`update`, which skips the pass when it does not.
 
     ``fixed_plane``: freeze the measurement plane at each switch-on (TS) instead of taking the
     current plane of the arm every sample (JS, EP; they only use its angular velocity).
@@ -304,6 +304,11 @@ class InterfaceDriver:
         self._press = False
         # (the exact classes: a subclass may read more of the measurement)
         self.reads_arm = sagittal or fixed_plane or type(iface) not in (JointSpaceSynergy, EMGProportional)
+
+    def update(self, q: np.ndarray) -> None:
+        """The forward pass at ``q`` that :meth:`step` reads, if it reads the arm (else none)."""
+        if self.reads_arm:
+            self.arm.update(q)
 
     def press(self) -> None:
         self._press = True
@@ -725,8 +730,7 @@ def js_reach(
     q_plan = q0
     if plan is not None:
         for _ in range(int(round(plan.reaction / dt))):
-            if drive.reads_arm:
-                arm.update(q0)
+            drive.update(q0)
             drive.step(q0, 0.0)
             rec.add(q0, False)
         q_plan = q0.copy()
@@ -773,13 +777,11 @@ def js_reach(
         rec.add(q, drive.enabled)
     if drive.enabled:
         for _ in range(max(int(round(timing.reaction / dt)), 1) if plan is None else 0):
-            if drive.reads_arm:
-                arm.update(q)
+            drive.update(q)
             drive.step(q, 0.0)
             rec.add(q, True)
         drive.press()
-        if drive.reads_arm:
-            arm.update(q)
+        drive.update(q)
         drive.step(q, 0.0)
         rec.add(q, False)
     _correct(arm, rec, q, *_finish(plan, target, rng), timing, False, dt)
@@ -837,8 +839,7 @@ def ep_reach(
     q = q0.copy()
     if plan is not None:
         for _ in range(int(round(plan.reaction / dt))):
-            if drive.reads_arm:
-                arm.update(q)
+            drive.update(q)
             x = emg(0.0, 0)
             drive.step(q, 0.0, x)
             rec.add(q, drive.enabled, x)
@@ -852,8 +853,7 @@ def ep_reach(
     q_a = q0[sh] + delta * np.array([minimum_jerk(k / n_a)[0] for k in range(1, n_a + 1)])[:, None]
     for k in range(1, n_a + 1):
         q[sh] = q_a[k - 1]
-        if drive.reads_arm:
-            arm.update(q)
+        drive.update(q)
         if plan is None:
             drive.step(q, 0.0, emg(0.0, 0))
             rec.add(q, False, emg(0.0, 0))
@@ -863,8 +863,7 @@ def ep_reach(
             rec.add(q, drive.enabled, x)
     # B: button, then contract until the elbow is `lead` seconds from the goal, relax, wait, button.
     for _ in range(max(int(round(timing.reaction / dt)), 1) if plan is None else 0):
-        if drive.reads_arm:
-            arm.update(q)
+        drive.update(q)
         x = emg(0.0, 0)
         drive.step(q, 0.0, x)
         rec.add(q, drive.enabled, x)
@@ -877,8 +876,7 @@ def ep_reach(
     while k < int(round(4.0 / dt)):
         ramp = min(k / onset, 1.0) if active else 0.0
         x = emg(ramp, site)
-        if drive.reads_arm:
-            arm.update(q)
+        drive.update(q)
         ref = drive.step(q, 0.0, x)
         rate = (ref - prev) / dt
         prev = ref
@@ -894,8 +892,7 @@ def ep_reach(
             break
     if not always_on:
         drive.press()
-    if drive.reads_arm:
-        arm.update(q)
+    drive.update(q)
     x = emg(0.0, 0)
     drive.step(q, 0.0, x)
     rec.add(q, drive.enabled, x)
