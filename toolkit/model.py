@@ -554,11 +554,7 @@ class ArmModel:
         k = int(pin.computeDistances(self.model, pdata, geom, gdata, q))
         results = gdata.distanceResults  # a live reference; indexing is cheap, iterating copies
         hand = [results[i].min_distance for i in self._hand_pairs()]
-        pair, res = geom.collisionPairs[k], results[k]
-        return Clearance(float(res.min_distance), geom.geometryObjects[pair.first].name,
-                         geom.geometryObjects[pair.second].name,
-                         np.array(res.getNearestPoint1()), np.array(res.getNearestPoint2()),
-                         float(min(hand)) if hand else float("nan"))
+        return _clearance_of(geom, k, results[k], min(hand) if hand else math.inf)
 
     def _hand_pairs(self) -> list[int]:
         """Indices of the collision pairs whose prosthetic object hangs on the hand: the nearest
@@ -652,10 +648,16 @@ class ArmModel:
             i = min(due)
         # The pair and its nearest points where the smallest distance was found (computed again there).
         place(model, pdata, geom, gdata, q[best_i])
-        res, pair = distance(geom, gdata, best_k), geom.collisionPairs[best_k]
-        return best_i, Clearance(float(res.min_distance), geom.geometryObjects[pair.first].name,
-                                 geom.geometryObjects[pair.second].name, np.array(res.getNearestPoint1()),
-                                 np.array(res.getNearestPoint2()), best_hand if best_hand < math.inf else float("nan"))
+        return best_i, _clearance_of(geom, best_k, distance(geom, gdata, best_k), best_hand)
+
+
+def _clearance_of(geom: pin.GeometryModel, k: int, res, hand: float) -> Clearance:
+    """The :class:`Clearance` of collision pair ``k`` from its distance result ``res``, with the
+    hand distance ``hand`` (inf: no hand pairs, reported as NaN)."""
+    pair = geom.collisionPairs[k]
+    return Clearance(float(res.min_distance), geom.geometryObjects[pair.first].name,
+                     geom.geometryObjects[pair.second].name, np.array(res.getNearestPoint1()),
+                     np.array(res.getNearestPoint2()), float(hand) if hand < math.inf else float("nan"))
 
 
 def _distance_data(geom: pin.GeometryModel) -> pin.GeometryData:
