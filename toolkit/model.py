@@ -15,7 +15,6 @@ frame they are expressed:
 
 from __future__ import annotations
 
-import bisect
 import math
 import re
 import sysconfig
@@ -605,11 +604,13 @@ class ArmModel:
         (N, nq) rad; its ``hand_distance`` is the smallest over the trajectory.
 
         Exact at the samples, without computing every pair at every sample: from sample i to j a
-        pair's distance changes by at most ``sum_k |q_k+1 - q_k| . w`` (:meth:`_pair_weights`),
-        so a pair is computed again only at the first sample where it could come within
-        :data:`CLEARANCE_MARGIN` of the smallest distance found so far (of the smallest hand
-        distance, for the hand's pairs), and at every sample where ``q`` changes while it is
-        within that margin.
+        pair's distance changes by at most ``b_j - b_i``, ``b`` the running sum of
+        ``|q_k+1 - q_k| . w`` (:meth:`_pair_weights`), so between two samples where it is known
+        it is at least the mean of the two minus half that change. Every pair is computed at the
+        first and last samples; a stretch is then halved, computing the pairs at its middle sample,
+        as long as one of its pairs could come within :data:`CLEARANCE_MARGIN` of the smallest
+        distance found so far (of the smallest hand distance, for the hand's pairs) and ``q``
+        changes in it. Ties go to the first sample, then the first pair.
         """
         q = np.asarray(q, dtype=float)
         if q.ndim != 2 or q.shape[0] < 1 or q.shape[1] != self.nq or not np.all(np.isfinite(q)):
@@ -628,24 +629,45 @@ class ArmModel:
         moves = np.concatenate([[0], np.cumsum(np.count_nonzero(step, axis=1))]).tolist()
         gdata, pdata = cache["collision_data"], cache["collision_pin_data"]
         model, place, distance = self.model, pin.updateGeometryPlacements, pin.computeDistance
-        after = bisect.bisect_right
         hand = set(self._hand_pairs())
-        pairs = [(k, k in hand, bounds[k]) for k in range(len(bounds))]
-        due = [0] * len(pairs)  # the next sample at which each pair must be computed
-        n = q.shape[0]
-        best, best_i, best_k, best_hand, i = math.inf, 0, 0, math.inf, 0
-        while i < n:
+        n, n_pairs = q.shape[0], len(bounds)
+        on_hand = [k in hand for k in range(n_pairs)]
+        known: dict[int, dict[int, float]] = {}  # sample -> {pair: distance} where computed
+        # The smallest distance so far, its sample and pair (the first sample, then the first
+        # pair, on a tie), and the smallest hand distance so far.
+        found = [math.inf, 0, 0, math.inf]
+
+        def compute(i: int, pairs: list[int]) -> None:
             place(model, pdata, geom, gdata, q[i])
-            now = [(k, on_hand, bk, distance(geom, gdata, k).min_distance) for k, on_hand, bk in pairs if due[k] == i]
-            for k, on_hand, _, x in now:
-                if x < best:
-                    best, best_i, best_k = x, i, k
-                if on_hand and x < best_hand:
-                    best_hand = x
-            for k, on_hand, bk, x in now:  # bounds are non-decreasing
-                gap = x - (best_hand if on_hand else best) - CLEARANCE_MARGIN
-                due[k] = after(bk, bk[i] + gap, i + 1) if gap > 0.0 else after(moves, moves[i], i + 1)
-            i = min(due)
+            row = known.setdefault(i, {})
+            for k in pairs:
+                row[k] = x = distance(geom, gdata, k).min_distance
+                if x < found[0] or x == found[0] and (i, k) < (found[1], found[2]):
+                    found[:3] = x, i, k
+                if on_hand[k] and x < found[3]:
+                    found[3] = x
+
+        everything = list(range(n_pairs))
+        compute(0, everything)
+        stretches = []
+        if n > 1:
+            compute(n - 1, everything)
+            stretches.append((0, n - 1, everything))
+        margin = CLEARANCE_MARGIN
+        while stretches:
+            halves = []
+            for i, j, pairs in stretches:
+                if j - i < 2 or moves[j] == moves[i]:  # no sample inside, or q constant over it
+                    continue
+                di, dj, best, best_hand = known[i], known[j], found[0] + margin, found[3] + margin
+                keep = [k for k in pairs if 0.5 * (di[k] + dj[k] - (bounds[k][j] - bounds[k][i]))
+                        <= (best_hand if on_hand[k] else best)]
+                if keep:
+                    m = (i + j) // 2
+                    compute(m, keep)
+                    halves += [(i, m, keep), (m, j, keep)]
+            stretches = halves
+        _, best_i, best_k, best_hand = found
         # The pair and its nearest points where the smallest distance was found (computed again there).
         place(model, pdata, geom, gdata, q[best_i])
         return best_i, _clearance_of(geom, best_k, distance(geom, gdata, best_k), best_hand)
