@@ -245,6 +245,12 @@ class ArmModel:
             how = (k, float(axis[k])) if k >= 0 else (-1, pin.skew(axis))
             rot = None if np.array_equal(m.rotation, np.eye(3)) else m.rotation.copy()
             self._tree.append((model.parents[jid], rot, m.translation.copy(), i, how))
+        # Per frame: its parent joint and fixed placement (rotation None when the identity).
+        self._frame_tree = []
+        for fr in model.frames:
+            m = fr.placement
+            self._frame_tree.append((fr.parentJoint, m.translation.copy(),
+                                     None if np.array_equal(m.rotation, np.eye(3)) else m.rotation.copy()))
         # Read-only views into self.data, created once: reading them costs no Pinocchio call.
         self._pos = [_readonly(data.oMf[i].translation) for i in range(len(model.frames))]
         self._rot = [_readonly(data.oMf[i].rotation) for i in range(len(model.frames))]
@@ -261,7 +267,7 @@ class ArmModel:
     # Pickling (process and Dask executors): the Pinocchio data, the reader views into it and the
     # geometry built on it are made anew; pickled views would come back as detached copies that no
     # update() writes, so every reader would return the unpickled state for ever.
-    _DERIVED = ("data", "_pos", "_rot", "_J", "_fid", "_rid", "_tree", "axis_local", "_not_revolute",
+    _DERIVED = ("data", "_pos", "_rot", "_J", "_fid", "_rid", "_tree", "_frame_tree", "axis_local", "_not_revolute",
                 "_geometry_cache")
 
     def __getstate__(self) -> dict:
@@ -402,34 +408,34 @@ class ArmModel:
         q = np.atleast_2d(np.asarray(q, dtype=float))
         if q.ndim != 2 or q.shape[1] != self.nq:
             raise SynergyInputError(f"q: expected shape (N, {self.nq}), got {q.shape}")
-        pm, n = self.model, q.shape[0]
-        rot: list = [np.tile(np.eye(3), (n, 1, 1))]  # C-contiguous (n, 3, 3): @ as one 2-D product
-        pos: list = [np.zeros((n, 3))]
-
-        def times(a: np.ndarray, b: np.ndarray) -> np.ndarray:  # a (n, 3, 3) @ b (3, 3) or (3,)
-            return (a.reshape(3 * n, 3) @ b).reshape((n, 3, 3) if b.ndim == 2 else (n, 3))
-
+        n, qt = q.shape[0], np.ascontiguousarray(q.T)
+        cos, sin = np.cos(qt), np.sin(qt)
+        # Rotations as columns, rot[j][c] the (3, n) column c, and positions (3, n): every numpy
+        # operation below runs on contiguous rows of n samples.
+        rot: list = [np.repeat(np.eye(3)[:, :, None], n, axis=2)]
+        pos: list = [np.zeros((3, n))]
         for par, m_rot, m_trans, i, (k, how) in self._tree:
-            base = rot[par] if m_rot is None else times(rot[par], m_rot)
-            c, sn = np.cos(q[:, i])[:, None], np.sin(q[:, i])[:, None]
+            base = rot[par] if m_rot is None else _turned(rot[par], m_rot)
+            c, sn = cos[i], sin[i]
+            r = np.empty((3, 3, n))
             if k >= 0:  # about a frame axis (sign s): two columns turn, base @ R_k(s q)
                 if how < 0:
                     sn = -sn
                 a, b = (k + 1) % 3, (k + 2) % 3
-                r = np.empty((n, 3, 3))
-                r[:, :, k] = base[:, :, k]
-                r[:, :, a] = base[:, :, a] * c + base[:, :, b] * sn
-                r[:, :, b] = base[:, :, b] * c - base[:, :, a] * sn
-            else:  # Rodrigues about the unit axis
-                turn = np.eye(3) + sn[:, :, None] * how + (1.0 - c[:, :, None]) * (how @ how)
-                r = np.ascontiguousarray(base @ turn)
+                r[k] = base[k]
+                r[a] = base[a] * c + base[b] * sn
+                r[b] = base[b] * c - base[a] * sn
+            else:  # Rodrigues about the unit axis: base @ (I + sin K + (1 - cos) K^2)
+                turn = np.eye(3)[:, :, None] + how[:, :, None] * sn + (how @ how)[:, :, None] * (1.0 - c)
+                for col in range(3):
+                    r[col] = base[0] * turn[0, col] + base[1] * turn[1, col] + base[2] * turn[2, col]
             rot.append(r)
-            pos.append(pos[par] + times(rot[par], m_trans))
+            pos.append(pos[par] + _along(rot[par], m_trans))
         out = {}
         for f in frames:
-            fr = pm.frames[self._fid_of(f)]
-            j = fr.parentJoint
-            out[f] = (pos[j] + times(rot[j], fr.placement.translation), times(rot[j], fr.placement.rotation))
+            j, trans, turn = self._frame_tree[self._fid_of(f)]
+            r = rot[j] if turn is None else _turned(rot[j], turn)
+            out[f] = ((pos[j] + _along(rot[j], trans)).T.copy(), r.transpose(2, 1, 0).copy())
         return out
 
     def forward(self, q) -> None:
@@ -671,6 +677,21 @@ class ArmModel:
         # The pair and its nearest points where the smallest distance was found (computed again there).
         place(model, pdata, geom, gdata, q[best_i])
         return best_i, _clearance_of(geom, best_k, distance(geom, gdata, best_k), best_hand)
+
+
+def _along(cols: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``R v`` (3, n) for rotations given as columns ``cols`` (3, 3, n) and a fixed ``v`` (3,)
+    (the zero components skipped)."""
+    out = None
+    for c in range(3):
+        if v[c] != 0.0:
+            out = cols[c] * v[c] if out is None else out + cols[c] * v[c]
+    return np.zeros(cols.shape[1:]) if out is None else out
+
+
+def _turned(cols: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """``R m`` as columns (3, 3, n) for rotations given as columns ``cols`` and a fixed ``m`` (3, 3)."""
+    return np.stack([_along(cols, m[:, c]) for c in range(3)])
 
 
 def _clearance_of(geom: pin.GeometryModel, k: int, res, hand: float) -> Clearance:
