@@ -122,6 +122,9 @@ def sample_subjects(n: int, rng: np.random.Generator, height_range=HEIGHT_RANGE)
 
 
 def _unwrap(x: np.ndarray) -> np.ndarray:
+    """``numpy.unwrap(x, axis=0)``, without its work when no step reaches pi (no turn to undo)."""
+    if np.all(np.abs(np.diff(x, axis=0)) < math.pi):
+        return x
     return np.unwrap(x, axis=0)
 
 
@@ -143,7 +146,7 @@ def _angular_velocity(rot: np.ndarray, dt: float) -> np.ndarray:
     w = np.zeros((rot.shape[0], 3))
     if rot.shape[0] > 1:
         rel = np.swapaxes(rot[:-1], 1, 2) @ rot[1:]  # R_k^T R_{k+1}: rotation over one step, link frame
-        cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+        cos = np.clip((rel[:, 0, 0] + rel[:, 1, 1] + rel[:, 2, 2] - 1.0) / 2.0, -1.0, 1.0)
         theta = np.arccos(cos)
         vee = np.stack(
             [rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0], rel[:, 1, 0] - rel[:, 0, 1]], 1
