@@ -223,6 +223,20 @@ def test_trajectory_placements_equal_one_pass_per_sample():
         MODEL.placements(np.zeros((3, MODEL.nq + 1)), ("hand",))
 
 
+def test_trajectory_joint_axes_equal_one_pass_per_sample():
+    rng = np.random.default_rng(6)
+    for arm in (MODEL, human_description_arm()):
+        q = np.array([arm.random_q(rng) for _ in range(6)])
+        idx = np.arange(arm.nq)[::2]
+        axes = arm.joint_axes(q, idx)
+        assert axes.shape == (6, 3, idx.size)
+        for k in range(q.shape[0]):
+            arm.update(q[k])
+            np.testing.assert_allclose(axes[k], arm.axis(idx), atol=1e-13)
+    with pytest.raises(SynergyInputError, match="q: expected shape"):
+        MODEL.joint_axes(np.zeros((3, MODEL.nq + 1)), [0])
+
+
 def test_unknown_frame_in_a_reader_is_a_model_error():
     with pytest.raises(ModelError, match="'nose'"):
         MODEL.position("nose")

@@ -402,16 +402,35 @@ class ArmModel:
         """World positions (N, 3) m and rotations (N, 3, 3) of ``frames`` along a trajectory ``q``
         (N, nq): the kinematic tree evaluated for all samples at once (numpy), the same
         recursion as Pinocchio's ``forwardKinematics`` (tests compare them). Revolute joints."""
+        rot, pos = self._tree_columns(q, "placements")
+        out = {}
+        for f in frames:
+            j, trans, turn = self._frame_tree[self._fid_of(f)]
+            r = rot[j] if turn is None else _turned(rot[j], turn)
+            out[f] = ((pos[j] + _along(rot[j], trans)).T.copy(), r.transpose(2, 1, 0).copy())
+        return out
+
+    def joint_axes(self, q, idx) -> np.ndarray:
+        """World directions (N, 3, len(idx)) of the axes of the joints at q indices ``idx`` along a
+        trajectory ``q`` (N, nq), at once: what :meth:`axis` gives after an :meth:`update` at each
+        sample (to round-off). Revolute joints."""
+        rot, _ = self._tree_columns(q, "axes")
+        joint = {i: jid for jid, (_, _, _, i, _) in enumerate(self._tree, start=1)}
+        axes = np.stack([_along(rot[joint[int(i)]], self.axis_local[int(i)]) for i in idx])  # (len, 3, N)
+        return np.ascontiguousarray(axes.transpose(2, 1, 0))
+
+    def _tree_columns(self, q, what: str) -> tuple[list, list]:
+        """World rotations and positions of every joint (by joint id) along ``q`` (N, nq), as
+        columns: ``rot[j][c]`` the (3, N) column c, ``pos[j]`` (3, N), so that every numpy
+        operation runs on contiguous rows of N samples. ``what`` names the caller in errors."""
         if self._not_revolute:
-            raise ModelError(f"joints {', '.join(self._not_revolute)}: trajectory placements support revolute "
+            raise ModelError(f"joints {', '.join(self._not_revolute)}: trajectory {what} support revolute "
                              f"joints only")
         q = np.atleast_2d(np.asarray(q, dtype=float))
         if q.ndim != 2 or q.shape[1] != self.nq:
             raise SynergyInputError(f"q: expected shape (N, {self.nq}), got {q.shape}")
         n, qt = q.shape[0], np.ascontiguousarray(q.T)
         cos, sin = np.cos(qt), np.sin(qt)
-        # Rotations as columns, rot[j][c] the (3, n) column c, and positions (3, n): every numpy
-        # operation below runs on contiguous rows of n samples.
         rot: list = [np.repeat(np.eye(3)[:, :, None], n, axis=2)]
         pos: list = [np.zeros((3, n))]
         for par, m_rot, m_trans, i, (k, how) in self._tree:
@@ -431,12 +450,7 @@ class ArmModel:
                     r[col] = base[0] * turn[0, col] + base[1] * turn[1, col] + base[2] * turn[2, col]
             rot.append(r)
             pos.append(pos[par] + _along(rot[par], m_trans))
-        out = {}
-        for f in frames:
-            j, trans, turn = self._frame_tree[self._fid_of(f)]
-            r = rot[j] if turn is None else _turned(rot[j], turn)
-            out[f] = ((pos[j] + _along(rot[j], trans)).T.copy(), r.transpose(2, 1, 0).copy())
-        return out
+        return rot, pos
 
     def forward(self, q) -> None:
         """Validate ``q`` and run :meth:`update` (the one forward pass) into ``self.data``."""
