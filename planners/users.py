@@ -692,10 +692,14 @@ def _plan_posture(arm: ArmModel, q0: np.ndarray, target: np.ndarray) -> np.ndarr
     return q
 
 
-def _gyro(arm: ArmModel, qd: np.ndarray, n_w: np.ndarray) -> float:
-    """Upper-arm angular velocity relative to the trunk about the elbow axis ``n_w`` (rad/s)."""
-    sh = geometry(arm).shoulder
-    return float(qd[sh].dot(n_w.dot(arm.axis(sh))))  # axis(sh): the shoulder joints' axes as columns
+def _gyro_path(arm: ArmModel, q: np.ndarray, qd: np.ndarray, joints) -> np.ndarray:
+    """Angular velocity (N,) rad/s about the elbow axis that the joints ``joints`` give, moving at
+    ``qd`` (N, nq) at the postures ``q`` (N, nq), every sample at once: the shoulder joints give
+    the upper arm's rate relative to the trunk (the idealised users' gyro), the joints that move
+    the upper arm (trunk and shoulder) the :func:`tracker_gyro` reading."""
+    axes = arm.joint_axes(q, [*joints, geometry(arm).elbow])  # (N, 3, len(joints) + 1)
+    along = (axes[:, :, :-1] * axes[:, :, -1:]).sum(axis=1)  # each joint's axis . the elbow axis
+    return (along * qd[:, joints]).sum(axis=1)
 
 
 def _min_jerk_inverse(s_target: float) -> float:
@@ -755,26 +759,32 @@ def js_reach(
         if rng is not None:
             tau_on = float(np.clip(tau_on + rng.normal(0.0, 0.05), 0.0, 0.9))
     _, trem_v = _tremor(rng, n_mv + 2, dt)
-    q = q0.copy()
-    gyro = 0.0
     # The joint velocities of the whole movement at once (the scalar time law, sample by sample).
     ds = np.array([minimum_jerk(k / n_mv)[1] for k in range(n_mv)])
-    qd_mv = np.zeros((n_mv, q.shape[0]))
+    qd_mv = np.zeros((n_mv, q0.shape[0]))
     qd_mv[:, moving] = delta * ds[:, None] / (n_mv * dt)
     qd_mv[:, g.shoulder[-1]] += trem_v[:n_mv]
+    # The postures too (q + qd dt step by step, as a cumulative sum adds), the elbow's column set in
+    # the loop from the interface; the gyro does not depend on the elbow, so it comes at once.
+    path = np.cumsum(np.vstack([q0, qd_mv * dt]), axis=0)
+    if plan is None:
+        qd_s = _gyro_path(arm, path[:-1], qd_mv, g.shoulder).tolist()
+    else:  # the tracker's reading of the last step, read at the next sample as the platform's gyro
+        qd_s = [0.0, *_gyro_path(arm, path[:-2], qd_mv[:-1], arm.supporting_joints("elbow")).tolist()]
+    i_e, q = g.elbow, path[0]
     for k in range(n_mv):
         if use and not drive.enabled and k / n_mv >= tau_on:
             drive.press()
-        qd = qd_mv[k].copy()
-        arm.update(q)
-        ref = drive.step(q, _gyro(arm, qd, arm.axis(g.elbow)) if plan is None else gyro)
-        q = q + qd * dt
+        drive.update(q)
+        ref = drive.step(q, qd_s[k])
+        nxt = path[k + 1]
         if plan is not None:
-            gyro = tracker_gyro(arm, qd)  # read at the next sample, as the platform's gyro
-            q[g.elbow] = elbow.follow(ref)
-        elif drive.enabled:
-            q[g.elbow] = ref
+            nxt[i_e] = elbow.follow(ref)
+        else:
+            nxt[i_e] = ref if drive.enabled else q[i_e]
+        q = nxt
         rec.add(q, drive.enabled)
+    q = q.copy()
     if drive.enabled:
         for _ in range(max(int(round(timing.reaction / dt)), 1) if plan is None else 0):
             drive.update(q)
