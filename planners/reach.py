@@ -430,7 +430,8 @@ def track_path(arm: ArmModel, q0: np.ndarray, p_path: np.ndarray, v_path: np.nda
                feed: tuple[int, np.ndarray] | None = None) -> np.ndarray:
     """Follow the hand path ``p_path``, ``v_path`` (n, 3) (desired positions and velocities, rows
     k = 1..n-1 tracked) from ``q0`` by the CLIK above; ``weights(arm, p_d) -> (nq,)`` (``p_d`` 3
-    floats) may read the current pass (``arm.update(q)`` done). ``feed = (i, rate)`` (optional):
+    floats) may read the current positions of the hand and shoulder frames (the pass is the hand's
+    :meth:`~toolkit.model.ArmModel.jacobian_pass`, so the other readers raise). ``feed = (i, rate)`` (optional):
     joint ``i`` moves at ``rate[k]`` rad/s on top (the planned trunk motion), the CLIK solving for
     what it leaves of the hand velocity. Returns q (n, nq)."""
     q = np.array(q0, dtype=float)
@@ -438,13 +439,13 @@ def track_path(arm: ArmModel, q0: np.ndarray, p_path: np.ndarray, v_path: np.nda
     out = np.empty((n, q.shape[0]))
     out[0] = q
     hand = arm.frame_id("hand")
+    kinematics = arm.jacobian_pass(hand, ("shoulder",))
     i_ff, rate = feed if feed is not None else (0, np.zeros(n))
     rows = zip(p_path.tolist(), v_path.tolist(), rate.tolist(), strict=True)
     next(rows)
     for k, (p_d, v_d, f) in enumerate(rows, start=1):
-        arm.update(q)
+        jac = kinematics(q)[:3]
         v = clik_velocity(v_d, p_d, arm.position(hand).tolist())
-        jac = arm.jacobian(hand)[:3]
         if f:  # the fed joint's share of the hand velocity: its Jacobian column times its rate
             q = dls_advance(arm, q, jac, v - jac[:, i_ff] * f, weights(arm, p_d), dt=dt, feed=(i_ff, f))
         else:

@@ -442,10 +442,11 @@ def _correct(
         span = target - p0
         s, ds = minimum_jerk(np.arange(1, n + 1) / n)
         p_path, v_path = p0 + span * s[:, None], span * (ds / (n * dt))[:, None]
+        kinematics = arm.jacobian_pass(hand)
         for p_d, v_d in zip(p_path.tolist(), v_path.tolist(), strict=True):
-            arm.update(q)
+            jac = kinematics(q)[:3]
             v = clik_velocity(v_d, p_d, arm.position(hand).tolist())
-            q = dls_advance(arm, q, arm.jacobian(hand)[:3], v, w, dt=dt)
+            q = dls_advance(arm, q, jac, v, w, dt=dt)
             rec.add(q, enable)
     elif duration is not None:  # already there: the calibrated user still takes its time
         for _ in range(int(round(duration / dt))):
@@ -524,10 +525,11 @@ def ts_reach(
     p_aim = on_sphere(s_aim)
     v_aim = (on_sphere(np.minimum(s_aim + 1e-4, 1.0)) - p_aim) / 1e-4 * (ds_aim / (n_aim * dt))[:, None]
     v_aim[s_aim >= 1] = 0.0
+    kinematics = arm.jacobian_pass(hand)
     for p_d, v_d in zip(p_aim.tolist(), v_aim.tolist(), strict=True):
-        arm.update(q)
+        jac = kinematics(q)[:3]
         v = clik_velocity(v_d, p_d, arm.position(hand).tolist())
-        q = dls_advance(arm, q, arm.jacobian(hand)[:3], v, w, dt=dt)
+        q = dls_advance(arm, q, jac, v, w, dt=dt)
         rec.add(q, False)
     for _ in range(max(int(round(timing.reaction / dt)), 1) if plan is None else 0):
         rec.add(q, False)
