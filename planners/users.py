@@ -637,9 +637,13 @@ def ts_reach(
             qd_sf = min(max(qd_sf, -cap), cap) + trem[k]
             qd = qd_cal
             qd[isf], qd[i_flex] = qd_sf, f
-            # The platform's gyro reading at this sample is the motion up to it (the last step's).
+            # The platform's gyro reading at this sample is the motion up to it (the last step's):
+            # tracker_gyro(arm, qd), in floats from the two joints that move.
             ref = drive.step(q, gyro)
-            gyro = tracker_gyro(arm, qd)
+            nx, ny, nz = arm.axis(i_e).tolist()
+            ax, ay, az = arm.axis(isf).tolist()
+            bx, by, bz = arm.axis(i_flex).tolist()
+            gyro = qd_sf * (ax * nx + ay * ny + az * nz) + f * (bx * nx + by * ny + bz * nz)
         q = q + qd * dt
         q[i_e] = q_e = elbow.follow(ref)
         rec.add(q, drive.enabled)

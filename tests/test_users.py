@@ -189,3 +189,19 @@ def test_js_and_ep_drivers_read_the_arm_only_for_other_interfaces(model, modalit
     drive.step(q, 0.0, (0.0, 0.0))
     u = model.reference_position("elbow") - model.reference_position("shoulder")
     assert iface.last.q_s == pytest.approx(np.arctan2(u[1], u[0]), abs=1e-12)
+
+
+def test_gyro_of_a_known_path_equals_the_tracker_reading_sample_by_sample():
+    """The JS user's gyro comes for the whole movement at once (_gyro_path); it must be the
+    reading tracker_gyro gives after a forward pass at each sample."""
+    from planners.users import _gyro_path, tracker_gyro
+
+    arm = ArmModel.from_subject(DEFAULT_SUBJECT, PAPER_ELBOW)
+    rng = np.random.default_rng(2)
+    q = np.array([arm.random_q(rng) for _ in range(5)])
+    qd = rng.normal(0.0, 1.0, q.shape)
+    qd[:, geometry(arm).elbow] = 0.0
+    path = _gyro_path(arm, q, qd, arm.supporting_joints("elbow"))
+    for k in range(q.shape[0]):
+        arm.update(q[k])
+        assert path[k] == pytest.approx(tracker_gyro(arm, qd[k]), abs=1e-13)
