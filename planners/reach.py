@@ -142,6 +142,8 @@ class ArmGeometry:
     """Minus the joint speed limits (rad/s)."""
     limits: tuple = ()
     """The joint limits and speed limits as lists of floats: lower, upper (rad), -max, max (rad/s)."""
+    per_joint: list = field(default_factory=list)
+    """The same per joint: (lower, upper, -max, max) tuples in q order."""
 
 
 # id(arm) -> (weak reference to arm, its geometry); the entry goes with the model. Cheaper per
@@ -165,6 +167,7 @@ def geometry(arm: ArmModel) -> ArmGeometry:
     g = ArmGeometry(arm.idx_q("trunk"), arm.idx_q("shoulder"), elbow, l_u, l_l, reach,
                     v_min=-arm.velocity_limit)
     g.limits = (arm.lower.tolist(), arm.upper.tolist(), g.v_min.tolist(), arm.velocity_limit.tolist())
+    g.per_joint = list(zip(*g.limits, strict=True))
     key = id(arm)
     _GEOMETRY[key] = (weakref.ref(arm, lambda _ref, key=key: _GEOMETRY.pop(key, None)), g)
     return g
@@ -240,11 +243,12 @@ def _dls(arm, q, jac, v, w, damping, dt, lower, upper, advance: bool, feed=None)
     g = geometry(arm)
     vmax, vmin = arm.velocity_limit, g.v_min
     if lower is None and upper is None:
-        lower, upper, limits = arm.lower, arm.upper, g.limits
+        lower, upper, limits, per_joint = arm.lower, arm.upper, g.limits, g.per_joint
     else:
         lower = arm.lower if lower is None else lower
         upper = arm.upper if upper is None else upper
         limits = (lower.tolist(), upper.tolist(), g.limits[2], g.limits[3])
+        per_joint = list(zip(*limits, strict=True))
     lam2 = damping**2
     if np.count_nonzero(w) == 1 and w[k := int(w.argmax())] > 0:
         out = np.zeros(q.shape[0])
@@ -257,14 +261,15 @@ def _dls(arm, q, jac, v, w, damping, dt, lower, upper, advance: bool, feed=None)
     jw = jac * w
     qd = _solve3(jw.dot(jac.T), v, lam2).dot(jw)
     out, ahead, ql = [], [], q.tolist()
-    for x, lo, hi, vlo, vhi, qk in zip(qd.tolist(), *limits, ql, strict=True):
+    keep, keep_ahead = out.append, ahead.append
+    for x, (lo, hi, vlo, vhi), qk in zip(qd.tolist(), per_joint, ql, strict=True):
         x = vlo if x < vlo else x
         x = vhi if x > vhi else x
         nxt = qk + x * dt
         if nxt < lo or nxt > hi:
             break
-        out.append(x)
-        ahead.append(nxt)
+        keep(x)
+        keep_ahead(nxt)
     else:
         if not advance:
             return np.array(out)
