@@ -583,6 +583,7 @@ def ts_reach(
     lam2 = DAMPING**2
     sf_limits = (float(arm.lower[isf]), float(arm.upper[isf]), float(g.v_min[isf]), float(arm.velocity_limit[isf]))
     qd_cal = np.zeros(arm.nq)  # the calibrated user's joint velocity: shoulder flexion and the planned trunk
+    gyro_axes = np.array([i_e, isf, i_flex])  # the elbow axis, and those of the joints that move
     for k in range(n_tot):
         arm.update(q)
         px, py, pz = p_ext_l[k]
@@ -640,9 +641,7 @@ def ts_reach(
             # The platform's gyro reading at this sample is the motion up to it (the last step's):
             # tracker_gyro(arm, qd), in floats from the two joints that move.
             ref = drive.step(q, gyro)
-            nx, ny, nz = arm.axis(i_e).tolist()
-            ax, ay, az = arm.axis(isf).tolist()
-            bx, by, bz = arm.axis(i_flex).tolist()
+            (nx, ax, bx), (ny, ay, by), (nz, az, bz) = arm.axis(gyro_axes).tolist()
             gyro = qd_sf * (ax * nx + ay * ny + az * nz) + f * (bx * nx + by * ny + bz * nz)
         q = q + qd * dt
         q[i_e] = q_e = elbow.follow(ref)
