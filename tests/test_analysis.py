@@ -220,6 +220,19 @@ def test_figures_plot_exactly_the_summary_values(small_tree, tmp_path):
         np.testing.assert_array_equal(mean, info["mean"])
 
 
+def test_figures_drawn_in_worker_processes_are_the_same_files(small_tree, tmp_path):
+    result = analyze(small_tree)
+    serial = plot_summary(result.summary, tmp_path / "one")
+    parallel = plot_summary(result.summary, tmp_path / "two", workers=2)
+    assert list(parallel) == list(serial) == list(FIGURES)
+    for name, info in parallel.items():
+        assert "figure" not in info and "figure" in serial[name]
+        assert info["path"] == tmp_path / "two" / f"{name}.png"
+        assert info["path"].read_bytes() == serial[name]["path"].read_bytes()
+        np.testing.assert_array_equal(info["mean"], serial[name]["mean"])
+        assert info["marks"] == serial[name]["marks"]
+
+
 def test_cli_refuses_to_overwrite_without_force(small_tree, tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["analyze", str(small_tree), "-o", str(out), "--no-cache"]) == 0
@@ -365,6 +378,8 @@ def test_cli_processes_option_gives_the_same_tables(tmp_path):
     for p in ("1", "3"):
         out = tmp_path / f"out{p}"
         assert main(["analyze", str(root), "-o", str(out), "--no-cache", "--processes", p]) == 0
-        outs[p] = {name: (out / name).read_bytes() for name in ("trials.csv", "summary.csv", "stats.csv")}
+        outs[p] = {path.name: path.read_bytes() for path in sorted(out.iterdir()) if path.is_file()}
+    # tables, and figures drawn in worker processes with P = 3: the same bytes
+    assert {*outs["1"]} == {"trials.csv", "summary.csv", "stats.csv", "subjects.csv", *(f"{f}.png" for f in FIGURES)}
     assert outs["1"] == outs["3"]
     assert outs["1"]["trials.csv"].count(b"\n") == 72 + 1

@@ -50,6 +50,19 @@ def two_way_f(y: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[float, float
     return f, sps.f.sf(f, df_a, df_res), df_res
 
 
+def test_tests_in_worker_processes_give_the_same_table():
+    trials, summary = make_tables(n_subjects=4)
+    # the same data under every target, shifted per target so that the rows differ
+    parts = [(t.assign(target=target, completion_time_s=t["completion_time_s"] * (1 + k)), s.assign(target=target))
+             for k, target in enumerate(("close", "mid", "far", "high")) for t, s in [(trials, summary)]]
+    trials, summary = pd.concat([p[0] for p in parts]), pd.concat([p[1] for p in parts])
+    serial = glm_tests(trials, summary, metrics=METRICS)
+    assert serial["target"].nunique() == 4
+    pd.testing.assert_frame_equal(glm_tests(trials, summary, metrics=METRICS, workers=2), serial)
+    with pytest.raises(SynergyInputError, match="workers: expected an integer >= 1, got 0"):
+        glm_tests(trials, summary, metrics=METRICS, workers=0)
+
+
 def test_two_way_anova_matches_closed_form_sums_of_squares_on_log_data():
     trials, summary = make_tables(n_subjects=5)
     out = glm_tests(trials, summary, metrics=METRICS)

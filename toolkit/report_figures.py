@@ -32,6 +32,7 @@ import pandas as pd
 
 from toolkit import definitions as defs
 from toolkit.errors import SynergyInputError
+from toolkit.executor import check_workers, map_tasks
 from toolkit.io.atomic import write_atomic
 from toolkit.trial import MODALITIES, TARGETS
 
@@ -208,12 +209,26 @@ def figure_files(definitions: str = "paper") -> dict[str, str]:
 
 
 def plot_summary(summary: pd.DataFrame, out_dir: str | Path, force: bool = False,
-                 stats: pd.DataFrame | None = None, definitions: str = "paper") -> dict[str, dict]:
+                 stats: pd.DataFrame | None = None, definitions: str = "paper", workers: int = 1) -> dict[str, dict]:
     """Every figure of ``FIGURES`` as ``out_dir/<name>.png`` (atomic each; ``OutputExistsError`` on an
-    existing file unless ``force``). Returns, per figure, what :func:`plot_metric` drew."""
+    existing file unless ``force``). Returns, per figure, what :func:`plot_metric` drew.
+    ``workers`` > 1: drawn in that many local processes, the same files; the records then carry no
+    ``"figure"`` (a Matplotlib figure stays in the process that drew it)."""
     out_dir = Path(out_dir)
-    return {name: plot_metric(summary, column, out_dir / f"{name}.png", stats=stats, force=force)
-            for name, column in figure_files(definitions).items()}
+    names = figure_files(definitions)
+    if check_workers(workers) == 1:
+        return {name: plot_metric(summary, column, out_dir / f"{name}.png", stats=stats, force=force)
+                for name, column in names.items()}
+    tasks = [(summary, column, out_dir / f"{name}.png", stats, force) for name, column in names.items()]
+    return dict(zip(names, map_tasks(_drawn_elsewhere, tasks, workers=workers, chunksize=1), strict=True))
+
+
+def _drawn_elsewhere(task: tuple) -> dict:
+    """:func:`plot_metric` in a worker process: its record without the figure."""
+    summary, column, path, stats, force = task
+    info = plot_metric(summary, column, path, stats=stats, force=force)
+    del info["figure"]
+    return info
 
 
 def _natural(text: str) -> tuple:

@@ -43,6 +43,7 @@ from threadpoolctl import threadpool_limits
 
 from toolkit import definitions as defs
 from toolkit.errors import SynergyInputError
+from toolkit.executor import check_workers, map_tasks
 from toolkit.trial import MODALITIES, TARGETS
 
 STAT_METRICS: dict[str, tuple[str, bool]] = {
@@ -204,12 +205,15 @@ def population_rows(table: pd.DataFrame) -> pd.DataFrame:
 
 
 def glm_tests(trials: pd.DataFrame, summary: pd.DataFrame, alpha: float = 0.05,
-              metrics: dict[str, tuple[str, bool]] | None = None, definitions: str = "paper") -> pd.DataFrame:
+              metrics: dict[str, tuple[str, bool]] | None = None, definitions: str = "paper",
+              workers: int = 1) -> pd.DataFrame:
     """The paper's tests for every target and metric (``stat_metrics(definitions)`` by default) on
     the population rows of the tables of ``analysis.analyze``; returns a table with
-    ``STATS_COLUMNS`` (see the module notes)."""
+    ``STATS_COLUMNS`` (see the module notes). ``workers`` > 1: the targets are tested in that many
+    local processes (the same table, row for row)."""
     if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) or not (0 < alpha < 1):
         raise SynergyInputError(f"alpha: expected a significance level in (0, 1), got {alpha!r}")
+    workers = check_workers(workers)
     metrics = stat_metrics(definitions) if metrics is None else metrics
     trials, summary = population_rows(trials), population_rows(summary)
     tables = {"trials": trials[trials["in_last_10"]] if "in_last_10" in trials else trials,
@@ -217,15 +221,26 @@ def glm_tests(trials: pd.DataFrame, summary: pd.DataFrame, alpha: float = 0.05,
     for source, metric in ((s, m) for m, (s, _) in metrics.items()):
         if metric not in tables[source]:
             raise SynergyInputError(f"metric: {metric!r} is not a column of the {source} table")
+    # One task per target, each with only its rows and columns (cheap to send to a process).
+    tasks = []
+    for target in TARGETS:
+        cases = []
+        for metric, (source, log) in metrics.items():
+            table = tables[source]
+            data = table.loc[table["target"] == target, ["subject", "modality", metric]]
+            if not data.empty:
+                cases.append((data, metric, log))
+        tasks.append((target, cases, alpha))
+    rows = [row for part in map_tasks(_tests_of_target, tasks, workers=workers, chunksize=1) for row in part]
+    return pd.DataFrame(rows, columns=list(STATS_COLUMNS))
+
+
+def _tests_of_target(task: tuple) -> list[dict]:
+    target, cases, alpha = task
     rows = []
     # One BLAS thread: the fits are small, and BLAS threads contending for 2 cores made the
     # statistics of the published set 6 times slower.
     with threadpool_limits(limits=1, user_api="blas"):
-        for target in TARGETS:
-            for metric, (source, log) in metrics.items():
-                table = tables[source]
-                data = table[table["target"] == target]
-                if data.empty:
-                    continue
-                rows += _test_one(data, metric, log, target, alpha)
-    return pd.DataFrame(rows, columns=list(STATS_COLUMNS))
+        for data, metric, log in cases:
+            rows += _test_one(data, metric, log, target, alpha)
+    return rows

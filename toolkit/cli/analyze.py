@@ -91,16 +91,21 @@ def run(args: argparse.Namespace) -> int:
                      progress=importing_meanwhile(_LATER, progress_bar()),
                      subjects=subjects, exclude=exclude, pool_case_studies=args.pool_case_studies,
                      workers=args.processes)
+    from toolkit.executor import default_workers
     from toolkit.report_figures import plot_summary
     from toolkit.stats import glm_tests
 
     freeze_heap()  # and the libraries imported meanwhile, and the analysis result
-    stats = glm_tests(result.trials, result.summary, definitions=args.definitions)
+    # The statistics per target and the figures in the worker processes too, forked now with the
+    # libraries already imported: they would otherwise leave all but one core idle.
+    workers = default_workers() if args.processes is None else args.processes
+    stats = glm_tests(result.trials, result.summary, definitions=args.definitions, workers=workers)
     tables = (result.trials, result.summary, stats, result.subjects)
     with staged_output(out) as stage:  # the outputs appear together, or (error, Ctrl-C) not at all
         for name, table in zip(OUTPUTS, tables, strict=True):
             write_atomic(stage / name, table.to_csv(index=False, float_format="%.10g"))
-        figures = plot_summary(result.summary, stage, stats=stats, definitions=args.definitions)
+        figures = plot_summary(result.summary, stage, stats=stats, definitions=args.definitions,
+                               workers=workers)
         publish_files(stage, out, force=args.force)
     for path, reason in result.ignored:
         print(f"ignored {path}: {reason}", file=sys.stderr)
