@@ -764,8 +764,8 @@ def js_reach(
         if rng is not None:
             tau_on = float(np.clip(tau_on + rng.normal(0.0, 0.05), 0.0, 0.9))
     _, trem_v = _tremor(rng, n_mv + 2, dt)
-    # The joint velocities of the whole movement at once (the scalar time law, sample by sample).
-    ds = np.array([minimum_jerk(k / n_mv)[1] for k in range(n_mv)])
+    # The joint velocities of the whole movement at once.
+    ds = minimum_jerk(np.arange(n_mv) / n_mv)[1]
     qd_mv = np.zeros((n_mv, q0.shape[0]))
     qd_mv[:, moving] = delta * ds[:, None] / (n_mv * dt)
     qd_mv[:, g.shoulder[-1]] += trem_v[:n_mv]
@@ -864,8 +864,8 @@ def ep_reach(
         n_b = abs(q_f[g.elbow] - q0[g.elbow]) / speed + 0.3
         n_a = max(int(round((plan.total - plan.reaction - n_b - plan.correction - HOLD) / dt)),
                   int(round(0.3 / dt)))
-    # The shoulder path of the whole phase at once (the scalar time law, sample by sample).
-    q_a = q0[sh] + delta * np.array([minimum_jerk(k / n_a)[0] for k in range(1, n_a + 1)])[:, None]
+    # The shoulder path of the whole phase at once.
+    q_a = q0[sh] + delta * minimum_jerk(np.arange(1, n_a + 1) / n_a)[0][:, None]
     for k in range(1, n_a + 1):
         q[sh] = q_a[k - 1]
         drive.update(q)
