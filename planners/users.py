@@ -234,6 +234,17 @@ class _Recorder:
         self.enable.append(bool(enable))
         self.emg.append(_NO_EMG if emg is None else emg)
 
+    def hold(self, q: np.ndarray, enable: bool, n: int) -> None:
+        """``n`` samples (none if ``n <= 0``) of the still posture ``q``, as ``n`` calls of :meth:`add`
+        without sEMG (the rows share one copy of ``q``)."""
+        if n <= 0:
+            return
+        if enable and not self.enable[-1]:
+            self.switch_on.append(len(self.q))
+        self.q += [q.copy()] * n
+        self.enable += [bool(enable)] * n
+        self.emg += [_NO_EMG] * n
+
     def motion(self, modality: str, name: str, target: np.ndarray, dt: float, **info) -> Motion:
         q = np.array(self.q)
         emg = np.array(self.emg) if modality == "EP" else None
@@ -449,10 +460,8 @@ def _correct(
             q = dls_advance(arm, q, jac, v, w, dt=dt)
             rec.add(q, enable)
     elif duration is not None:  # already there: the calibrated user still takes its time
-        for _ in range(int(round(duration / dt))):
-            rec.add(q, enable)
-    for _ in range(int(round(HOLD / dt))):
-        rec.add(q, enable)
+        rec.hold(q, enable, int(round(duration / dt)))
+    rec.hold(q, enable, int(round(HOLD / dt)))
     return q
 
 
@@ -493,8 +502,7 @@ def ts_reach(
     plan = _plan(arm, user, "TS", q0, target, rng)
     elbow = _Elbow(user, float(q0[g.elbow]), dt)
     if plan is not None:
-        for _ in range(int(round(plan.reaction / dt))):
-            rec.add(q0, False)
+        rec.hold(q0, False, int(round(plan.reaction / dt)))
     q = q0.copy()
     arm.update(q)
     p_s, p_h = arm.position("shoulder").copy(), arm.position("hand").copy()
@@ -531,8 +539,7 @@ def ts_reach(
         v = clik_velocity(v_d, p_d, arm.position(hand).tolist())
         q = dls_advance(arm, q, jac, v, w, dt=dt)
         rec.add(q, False)
-    for _ in range(max(int(round(timing.reaction / dt)), 1) if plan is None else 0):
-        rec.add(q, False)
+    rec.hold(q, False, max(int(round(timing.reaction / dt)), 1) if plan is None else 0)
 
     # Switch on (the drive freezes the plane); the line is the shoulder->hand direction now.
     arm.update(q)
