@@ -629,13 +629,17 @@ class ArmModel:
         it is at least the mean of the two minus half that change. Every pair is computed at the
         first and last samples; a stretch is then halved, computing the pairs at its middle sample,
         as long as one of its pairs could come within :data:`CLEARANCE_MARGIN` of the smallest
-        distance found so far (of the smallest hand distance, for the hand's pairs) and ``q``
-        changes in it. Ties go to the first sample, then the first pair.
+        distance found so far (of the smallest hand distance, for the hand's pairs). A run of
+        equal samples counts as its first (it has its distances): ties go to the first sample,
+        then the first pair.
         """
         q = np.asarray(q, dtype=float)
         if q.ndim != 2 or q.shape[0] < 1 or q.shape[1] != self.nq or not np.all(np.isfinite(q)):
             raise SynergyInputError(f"q: expected finite joint positions of shape (N, {self.nq}), got {q.shape}")
         step = np.abs(np.diff(q, axis=0))
+        moved = np.count_nonzero(step, axis=1) > 0
+        first = np.concatenate([[0], np.flatnonzero(moved) + 1])  # of each run of equal samples
+        q, step = q[first], step[moved]  # (the steps between runs: those between their first samples)
         geom = self.collision_model
         cache = self._geometry_cache
         if "pair_weight_rows" not in cache:  # pairs share a few weight rows
@@ -646,7 +650,6 @@ class ArmModel:
         np.cumsum(rows.dot(step.T), axis=1, out=cumulative[:, 1:])
         cumulative = cumulative.tolist()
         bounds = [cumulative[r] for r in row_of]
-        moves = np.concatenate([[0], np.cumsum(np.count_nonzero(step, axis=1))]).tolist()
         gdata, pdata = cache["collision_data"], cache["collision_pin_data"]
         model, place, distance = self.model, pin.updateGeometryPlacements, pin.computeDistance
         hand = set(self._hand_pairs())
@@ -677,7 +680,7 @@ class ArmModel:
         while stretches:
             halves = []
             for i, j, pairs in stretches:
-                if j - i < 2 or moves[j] == moves[i]:  # no sample inside, or q constant over it
+                if j - i < 2:  # no sample inside
                     continue
                 di, dj, best, best_hand = known[i], known[j], found[0] + margin, found[3] + margin
                 keep = [k for k in pairs if 0.5 * (di[k] + dj[k] - (bounds[k][j] - bounds[k][i]))
@@ -690,7 +693,7 @@ class ArmModel:
         _, best_i, best_k, best_hand = found
         # The pair and its nearest points where the smallest distance was found (computed again there).
         place(model, pdata, geom, gdata, q[best_i])
-        return best_i, _clearance_of(geom, best_k, distance(geom, gdata, best_k), best_hand)
+        return int(first[best_i]), _clearance_of(geom, best_k, distance(geom, gdata, best_k), best_hand)
 
 
 def _along(cols: np.ndarray, v: np.ndarray) -> np.ndarray:
