@@ -590,9 +590,16 @@ def ts_reach(
     lam2 = DAMPING**2
     sf_limits = (float(arm.lower[isf]), float(arm.upper[isf]), float(g.v_min[isf]), float(arm.velocity_limit[isf]))
     qd_cal = np.zeros(arm.nq)  # the calibrated user's joint velocity: shoulder flexion and the planned trunk
-    gyro_axes = np.array([i_e, isf, i_flex])  # the elbow axis, and those of the joints that move
+    # The hand's chain alone: it moves every frame the loop reads, and its Jacobian's angular rows
+    # are the joint axes; but the first step re-freezes the plane (the switch-on press), which
+    # reads the elbow axis of a full pass.
+    kinematics = arm.jacobian_pass(hand, ("shoulder", "elbow"))
     for k in range(n_tot):
-        arm.update(q)
+        if k:
+            jac6 = kinematics(q)
+        else:
+            arm.update(q)
+            jac6 = arm.jacobian(hand)
         px, py, pz = p_ext_l[k]
         hx, hy, hz = arm.position(hand).tolist()
         ex, ey, ez = px - hx, py - hy, pz - hz
@@ -603,8 +610,8 @@ def ts_reach(
         # The user's internal model of the synergy: the elbow moves with the shoulder so that the
         # hand stays on the line (world direction line_w); the column of shoulder_flexion becomes
         # J_sf + c J_e with c the least-squares coupling.
-        jac = arm.jacobian(hand)[:3]  # a new array: the coupling is added in place
-        rows = jac.tolist()
+        jac = jac6[:3]  # (of a new array: the coupling is added in place)
+        rows = jac6.tolist()
         # c = -(P j_s . P j_e) / |P j_e|^2 with P = I - l l^T (l the line in world axes):
         # P j . P j' = j . j' - (l . j)(l . j')
         lx, ly, lz = arm.rotation(i_s).dot(line).tolist()
@@ -646,10 +653,11 @@ def ts_reach(
             qd = qd_cal
             qd[isf], qd[i_flex] = qd_sf, f
             # The platform's gyro reading at this sample is the motion up to it (the last step's):
-            # tracker_gyro(arm, qd), in floats from the two joints that move.
+            # tracker_gyro(arm, qd), in floats from the axes of the two joints that move.
             ref = drive.step(q, gyro)
-            (nx, ax, bx), (ny, ay, by), (nz, az, bz) = arm.axis(gyro_axes).tolist()
-            gyro = qd_sf * (ax * nx + ay * ny + az * nz) + f * (bx * nx + by * ny + bz * nz)
+            nx, ny, nz = rows[3][i_e], rows[4][i_e], rows[5][i_e]
+            gyro = (qd_sf * (rows[3][isf] * nx + rows[4][isf] * ny + rows[5][isf] * nz)
+                    + f * (rows[3][i_flex] * nx + rows[4][i_flex] * ny + rows[5][i_flex] * nz))
         q = q + qd * dt
         q[i_e] = q_e = elbow.follow(ref)
         rec.add(q, drive.enabled)
