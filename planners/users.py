@@ -295,8 +295,10 @@ class PlaneMeasure:
 
 class InterfaceDriver:
     """The user's side of the interface protocol: builds each sample's measurement from the
-    kinematics (``arm.update`` already called; for a ``JointSpaceSynergy`` or ``EMGProportional``,
-    which read no angle of the arm, ``q_s`` is 0 and the arm is not read), presses the button
+    kinematics (``arm.update`` already called, or a ``jacobian_pass`` that placed the shoulder,
+    elbow and hand frames, except on a step that freezes the plane, which reads the elbow axis;
+    for a ``JointSpaceSynergy`` or ``EMGProportional``, which read no angle of the arm, ``q_s`` is
+    0 and the arm is not read), presses the button
     (one-sample rising edge, the interface toggles), and returns the elbow reference (rad,
     flexion positive). ``reads_arm``: whether :meth:`step` reads the kinematics; samples that only
     feed the driver take its :meth:`update`, which skips the pass when it does not.
