@@ -142,6 +142,8 @@ class ArmGeometry:
     """Minus the joint speed limits (rad/s)."""
     limits: tuple = ()
     """The joint limits and speed limits as lists of floats: lower, upper (rad), -max, max (rad/s)."""
+    per_joint: list = field(default_factory=list)
+    """The same per joint: (lower, upper, -max, max) tuples in q order."""
 
 
 # id(arm) -> (weak reference to arm, its geometry); the entry goes with the model. Cheaper per
@@ -165,6 +167,7 @@ def geometry(arm: ArmModel) -> ArmGeometry:
     g = ArmGeometry(arm.idx_q("trunk"), arm.idx_q("shoulder"), elbow, l_u, l_l, reach,
                     v_min=-arm.velocity_limit)
     g.limits = (arm.lower.tolist(), arm.upper.tolist(), g.v_min.tolist(), arm.velocity_limit.tolist())
+    g.per_joint = list(zip(*g.limits, strict=True))
     key = id(arm)
     _GEOMETRY[key] = (weakref.ref(arm, lambda _ref, key=key: _GEOMETRY.pop(key, None)), g)
     return g
@@ -240,11 +243,12 @@ def _dls(arm, q, jac, v, w, damping, dt, lower, upper, advance: bool, feed=None)
     g = geometry(arm)
     vmax, vmin = arm.velocity_limit, g.v_min
     if lower is None and upper is None:
-        lower, upper, limits = arm.lower, arm.upper, g.limits
+        lower, upper, limits, per_joint = arm.lower, arm.upper, g.limits, g.per_joint
     else:
         lower = arm.lower if lower is None else lower
         upper = arm.upper if upper is None else upper
         limits = (lower.tolist(), upper.tolist(), g.limits[2], g.limits[3])
+        per_joint = list(zip(*limits, strict=True))
     lam2 = damping**2
     if np.count_nonzero(w) == 1 and w[k := int(w.argmax())] > 0:
         out = np.zeros(q.shape[0])
@@ -257,14 +261,15 @@ def _dls(arm, q, jac, v, w, damping, dt, lower, upper, advance: bool, feed=None)
     jw = jac * w
     qd = _solve3(jw.dot(jac.T), v, lam2).dot(jw)
     out, ahead, ql = [], [], q.tolist()
-    for x, lo, hi, vlo, vhi, qk in zip(qd.tolist(), *limits, ql, strict=True):
+    keep, keep_ahead = out.append, ahead.append
+    for x, (lo, hi, vlo, vhi), qk in zip(qd.tolist(), per_joint, ql, strict=True):
         x = vlo if x < vlo else x
         x = vhi if x > vhi else x
         nxt = qk + x * dt
         if nxt < lo or nxt > hi:
             break
-        out.append(x)
-        ahead.append(nxt)
+        keep(x)
+        keep_ahead(nxt)
     else:
         if not advance:
             return np.array(out)
@@ -430,7 +435,8 @@ def track_path(arm: ArmModel, q0: np.ndarray, p_path: np.ndarray, v_path: np.nda
                feed: tuple[int, np.ndarray] | None = None) -> np.ndarray:
     """Follow the hand path ``p_path``, ``v_path`` (n, 3) (desired positions and velocities, rows
     k = 1..n-1 tracked) from ``q0`` by the CLIK above; ``weights(arm, p_d) -> (nq,)`` (``p_d`` 3
-    floats) may read the current pass (``arm.update(q)`` done). ``feed = (i, rate)`` (optional):
+    floats) may read the current positions of the hand and shoulder frames (the pass is the hand's
+    :meth:`~toolkit.model.ArmModel.jacobian_pass`, so the other readers raise). ``feed = (i, rate)`` (optional):
     joint ``i`` moves at ``rate[k]`` rad/s on top (the planned trunk motion), the CLIK solving for
     what it leaves of the hand velocity. Returns q (n, nq)."""
     q = np.array(q0, dtype=float)
@@ -438,13 +444,13 @@ def track_path(arm: ArmModel, q0: np.ndarray, p_path: np.ndarray, v_path: np.nda
     out = np.empty((n, q.shape[0]))
     out[0] = q
     hand = arm.frame_id("hand")
+    kinematics = arm.jacobian_pass(hand, ("shoulder",))
     i_ff, rate = feed if feed is not None else (0, np.zeros(n))
     rows = zip(p_path.tolist(), v_path.tolist(), rate.tolist(), strict=True)
     next(rows)
     for k, (p_d, v_d, f) in enumerate(rows, start=1):
-        arm.update(q)
+        jac = kinematics(q)[:3]
         v = clik_velocity(v_d, p_d, arm.position(hand).tolist())
-        jac = arm.jacobian(hand)[:3]
         if f:  # the fed joint's share of the hand velocity: its Jacobian column times its rate
             q = dls_advance(arm, q, jac, v - jac[:, i_ff] * f, weights(arm, p_d), dt=dt, feed=(i_ff, f))
         else:

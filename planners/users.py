@@ -234,6 +234,17 @@ class _Recorder:
         self.enable.append(bool(enable))
         self.emg.append(_NO_EMG if emg is None else emg)
 
+    def hold(self, q: np.ndarray, enable: bool, n: int) -> None:
+        """``n`` samples (none if ``n <= 0``) of the still posture ``q``, as ``n`` calls of :meth:`add`
+        without sEMG (the rows share one copy of ``q``)."""
+        if n <= 0:
+            return
+        if enable and not self.enable[-1]:
+            self.switch_on.append(len(self.q))
+        self.q += [q.copy()] * n
+        self.enable += [bool(enable)] * n
+        self.emg += [_NO_EMG] * n
+
     def motion(self, modality: str, name: str, target: np.ndarray, dt: float, **info) -> Motion:
         q = np.array(self.q)
         emg = np.array(self.emg) if modality == "EP" else None
@@ -284,8 +295,10 @@ class PlaneMeasure:
 
 class InterfaceDriver:
     """The user's side of the interface protocol: builds each sample's measurement from the
-    kinematics (``arm.update`` already called; for a ``JointSpaceSynergy`` or ``EMGProportional``,
-    which read no angle of the arm, ``q_s`` is 0 and the arm is not read), presses the button
+    kinematics (``arm.update`` already called, or a ``jacobian_pass`` that placed the shoulder,
+    elbow and hand frames, except on a step that freezes the plane, which reads the elbow axis;
+    for a ``JointSpaceSynergy`` or ``EMGProportional``, which read no angle of the arm, ``q_s`` is
+    0 and the arm is not read), presses the button
     (one-sample rising edge, the interface toggles), and returns the elbow reference (rad,
     flexion positive). ``reads_arm``: whether :meth:`step` reads the kinematics; samples that only
     feed the driver take its :meth:`update`, which skips the pass when it does not.
@@ -442,16 +455,15 @@ def _correct(
         span = target - p0
         s, ds = minimum_jerk(np.arange(1, n + 1) / n)
         p_path, v_path = p0 + span * s[:, None], span * (ds / (n * dt))[:, None]
+        kinematics = arm.jacobian_pass(hand)
         for p_d, v_d in zip(p_path.tolist(), v_path.tolist(), strict=True):
-            arm.update(q)
+            jac = kinematics(q)[:3]
             v = clik_velocity(v_d, p_d, arm.position(hand).tolist())
-            q = dls_advance(arm, q, arm.jacobian(hand)[:3], v, w, dt=dt)
+            q = dls_advance(arm, q, jac, v, w, dt=dt)
             rec.add(q, enable)
     elif duration is not None:  # already there: the calibrated user still takes its time
-        for _ in range(int(round(duration / dt))):
-            rec.add(q, enable)
-    for _ in range(int(round(HOLD / dt))):
-        rec.add(q, enable)
+        rec.hold(q, enable, int(round(duration / dt)))
+    rec.hold(q, enable, int(round(HOLD / dt)))
     return q
 
 
@@ -492,8 +504,7 @@ def ts_reach(
     plan = _plan(arm, user, "TS", q0, target, rng)
     elbow = _Elbow(user, float(q0[g.elbow]), dt)
     if plan is not None:
-        for _ in range(int(round(plan.reaction / dt))):
-            rec.add(q0, False)
+        rec.hold(q0, False, int(round(plan.reaction / dt)))
     q = q0.copy()
     arm.update(q)
     p_s, p_h = arm.position("shoulder").copy(), arm.position("hand").copy()
@@ -524,13 +535,13 @@ def ts_reach(
     p_aim = on_sphere(s_aim)
     v_aim = (on_sphere(np.minimum(s_aim + 1e-4, 1.0)) - p_aim) / 1e-4 * (ds_aim / (n_aim * dt))[:, None]
     v_aim[s_aim >= 1] = 0.0
+    kinematics = arm.jacobian_pass(hand)
     for p_d, v_d in zip(p_aim.tolist(), v_aim.tolist(), strict=True):
-        arm.update(q)
+        jac = kinematics(q)[:3]
         v = clik_velocity(v_d, p_d, arm.position(hand).tolist())
-        q = dls_advance(arm, q, arm.jacobian(hand)[:3], v, w, dt=dt)
+        q = dls_advance(arm, q, jac, v, w, dt=dt)
         rec.add(q, False)
-    for _ in range(max(int(round(timing.reaction / dt)), 1) if plan is None else 0):
-        rec.add(q, False)
+    rec.hold(q, False, max(int(round(timing.reaction / dt)), 1) if plan is None else 0)
 
     # Switch on (the drive freezes the plane); the line is the shoulder->hand direction now.
     arm.update(q)
@@ -581,8 +592,16 @@ def ts_reach(
     lam2 = DAMPING**2
     sf_limits = (float(arm.lower[isf]), float(arm.upper[isf]), float(g.v_min[isf]), float(arm.velocity_limit[isf]))
     qd_cal = np.zeros(arm.nq)  # the calibrated user's joint velocity: shoulder flexion and the planned trunk
+    # The hand's chain alone: it moves every frame the loop reads, and its Jacobian's angular rows
+    # are the joint axes; but the first step re-freezes the plane (the switch-on press), which
+    # reads the elbow axis of a full pass.
+    kinematics = arm.jacobian_pass(hand, ("shoulder", "elbow"))
     for k in range(n_tot):
-        arm.update(q)
+        if k:
+            jac6 = kinematics(q)
+        else:
+            arm.update(q)
+            jac6 = arm.jacobian(hand)
         px, py, pz = p_ext_l[k]
         hx, hy, hz = arm.position(hand).tolist()
         ex, ey, ez = px - hx, py - hy, pz - hz
@@ -593,8 +612,8 @@ def ts_reach(
         # The user's internal model of the synergy: the elbow moves with the shoulder so that the
         # hand stays on the line (world direction line_w); the column of shoulder_flexion becomes
         # J_sf + c J_e with c the least-squares coupling.
-        jac = arm.jacobian(hand)[:3]  # a new array: the coupling is added in place
-        rows = jac.tolist()
+        jac = jac6[:3]  # (of a new array: the coupling is added in place)
+        rows = jac6.tolist()
         # c = -(P j_s . P j_e) / |P j_e|^2 with P = I - l l^T (l the line in world axes):
         # P j . P j' = j . j' - (l . j)(l . j')
         lx, ly, lz = arm.rotation(i_s).dot(line).tolist()
@@ -635,9 +654,12 @@ def ts_reach(
             qd_sf = min(max(qd_sf, -cap), cap) + trem[k]
             qd = qd_cal
             qd[isf], qd[i_flex] = qd_sf, f
-            # The platform's gyro reading at this sample is the motion up to it (the last step's).
+            # The platform's gyro reading at this sample is the motion up to it (the last step's):
+            # tracker_gyro(arm, qd), in floats from the axes of the two joints that move.
             ref = drive.step(q, gyro)
-            gyro = tracker_gyro(arm, qd)
+            nx, ny, nz = rows[3][i_e], rows[4][i_e], rows[5][i_e]
+            gyro = (qd_sf * (rows[3][isf] * nx + rows[4][isf] * ny + rows[5][isf] * nz)
+                    + f * (rows[3][i_flex] * nx + rows[4][i_flex] * ny + rows[5][i_flex] * nz))
         q = q + qd * dt
         q[i_e] = q_e = elbow.follow(ref)
         rec.add(q, drive.enabled)
@@ -692,10 +714,14 @@ def _plan_posture(arm: ArmModel, q0: np.ndarray, target: np.ndarray) -> np.ndarr
     return q
 
 
-def _gyro(arm: ArmModel, qd: np.ndarray, n_w: np.ndarray) -> float:
-    """Upper-arm angular velocity relative to the trunk about the elbow axis ``n_w`` (rad/s)."""
-    sh = geometry(arm).shoulder
-    return float(qd[sh].dot(n_w.dot(arm.axis(sh))))  # axis(sh): the shoulder joints' axes as columns
+def _gyro_path(arm: ArmModel, q: np.ndarray, qd: np.ndarray, joints) -> np.ndarray:
+    """Angular velocity (N,) rad/s about the elbow axis that the joints ``joints`` give, moving at
+    ``qd`` (N, nq) at the postures ``q`` (N, nq), every sample at once: the shoulder joints give
+    the upper arm's rate relative to the trunk (the idealised users' gyro), the joints that move
+    the upper arm (trunk and shoulder) the :func:`tracker_gyro` reading."""
+    axes = arm.joint_axes(q, [*joints, geometry(arm).elbow])  # (N, 3, len(joints) + 1)
+    along = (axes[:, :, :-1] * axes[:, :, -1:]).sum(axis=1)  # each joint's axis . the elbow axis
+    return (along * qd[:, joints]).sum(axis=1)
 
 
 def _min_jerk_inverse(s_target: float) -> float:
@@ -755,26 +781,32 @@ def js_reach(
         if rng is not None:
             tau_on = float(np.clip(tau_on + rng.normal(0.0, 0.05), 0.0, 0.9))
     _, trem_v = _tremor(rng, n_mv + 2, dt)
-    q = q0.copy()
-    gyro = 0.0
-    # The joint velocities of the whole movement at once (the scalar time law, sample by sample).
-    ds = np.array([minimum_jerk(k / n_mv)[1] for k in range(n_mv)])
-    qd_mv = np.zeros((n_mv, q.shape[0]))
+    # The joint velocities of the whole movement at once.
+    ds = minimum_jerk(np.arange(n_mv) / n_mv)[1]
+    qd_mv = np.zeros((n_mv, q0.shape[0]))
     qd_mv[:, moving] = delta * ds[:, None] / (n_mv * dt)
     qd_mv[:, g.shoulder[-1]] += trem_v[:n_mv]
+    # The postures too (q + qd dt step by step, as a cumulative sum adds), the elbow's column set in
+    # the loop from the interface; the gyro does not depend on the elbow, so it comes at once.
+    path = np.cumsum(np.vstack([q0, qd_mv * dt]), axis=0)
+    if plan is None:
+        qd_s = _gyro_path(arm, path[:-1], qd_mv, g.shoulder).tolist()
+    else:  # the tracker's reading of the last step, read at the next sample as the platform's gyro
+        qd_s = [0.0, *_gyro_path(arm, path[:-2], qd_mv[:-1], arm.supporting_joints("elbow")).tolist()]
+    i_e, q = g.elbow, path[0]
     for k in range(n_mv):
         if use and not drive.enabled and k / n_mv >= tau_on:
             drive.press()
-        qd = qd_mv[k].copy()
-        arm.update(q)
-        ref = drive.step(q, _gyro(arm, qd, arm.axis(g.elbow)) if plan is None else gyro)
-        q = q + qd * dt
+        drive.update(q)
+        ref = drive.step(q, qd_s[k])
+        nxt = path[k + 1]
         if plan is not None:
-            gyro = tracker_gyro(arm, qd)  # read at the next sample, as the platform's gyro
-            q[g.elbow] = elbow.follow(ref)
-        elif drive.enabled:
-            q[g.elbow] = ref
+            nxt[i_e] = elbow.follow(ref)
+        else:
+            nxt[i_e] = ref if drive.enabled else q[i_e]
+        q = nxt
         rec.add(q, drive.enabled)
+    q = q.copy()
     if drive.enabled:
         for _ in range(max(int(round(timing.reaction / dt)), 1) if plan is None else 0):
             drive.update(q)
@@ -849,8 +881,8 @@ def ep_reach(
         n_b = abs(q_f[g.elbow] - q0[g.elbow]) / speed + 0.3
         n_a = max(int(round((plan.total - plan.reaction - n_b - plan.correction - HOLD) / dt)),
                   int(round(0.3 / dt)))
-    # The shoulder path of the whole phase at once (the scalar time law, sample by sample).
-    q_a = q0[sh] + delta * np.array([minimum_jerk(k / n_a)[0] for k in range(1, n_a + 1)])[:, None]
+    # The shoulder path of the whole phase at once.
+    q_a = q0[sh] + delta * minimum_jerk(np.arange(1, n_a + 1) / n_a)[0][:, None]
     for k in range(1, n_a + 1):
         q[sh] = q_a[k - 1]
         drive.update(q)

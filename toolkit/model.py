@@ -15,7 +15,6 @@ frame they are expressed:
 
 from __future__ import annotations
 
-import bisect
 import math
 import re
 import sysconfig
@@ -246,6 +245,12 @@ class ArmModel:
             how = (k, float(axis[k])) if k >= 0 else (-1, pin.skew(axis))
             rot = None if np.array_equal(m.rotation, np.eye(3)) else m.rotation.copy()
             self._tree.append((model.parents[jid], rot, m.translation.copy(), i, how))
+        # Per frame: its parent joint and fixed placement (rotation None when the identity).
+        self._frame_tree = []
+        for fr in model.frames:
+            m = fr.placement
+            self._frame_tree.append((fr.parentJoint, m.translation.copy(),
+                                     None if np.array_equal(m.rotation, np.eye(3)) else m.rotation.copy()))
         # Read-only views into self.data, created once: reading them costs no Pinocchio call.
         self._pos = [_readonly(data.oMf[i].translation) for i in range(len(model.frames))]
         self._rot = [_readonly(data.oMf[i].rotation) for i in range(len(model.frames))]
@@ -262,7 +267,7 @@ class ArmModel:
     # Pickling (process and Dask executors): the Pinocchio data, the reader views into it and the
     # geometry built on it are made anew; pickled views would come back as detached copies that no
     # update() writes, so every reader would return the unpickled state for ever.
-    _DERIVED = ("data", "_pos", "_rot", "_J", "_fid", "_rid", "_tree", "axis_local", "_not_revolute",
+    _DERIVED = ("data", "_pos", "_rot", "_J", "_fid", "_rid", "_tree", "_frame_tree", "axis_local", "_not_revolute",
                 "_geometry_cache")
 
     def __getstate__(self) -> dict:
@@ -397,41 +402,55 @@ class ArmModel:
         """World positions (N, 3) m and rotations (N, 3, 3) of ``frames`` along a trajectory ``q``
         (N, nq): the kinematic tree evaluated for all samples at once (numpy), the same
         recursion as Pinocchio's ``forwardKinematics`` (tests compare them). Revolute joints."""
+        rot, pos = self._tree_columns(q, "placements")
+        out = {}
+        for f in frames:
+            j, trans, turn = self._frame_tree[self._fid_of(f)]
+            r = rot[j] if turn is None else _turned(rot[j], turn)
+            out[f] = ((pos[j] + _along(rot[j], trans)).T.copy(), r.transpose(2, 1, 0).copy())
+        return out
+
+    def joint_axes(self, q, idx) -> np.ndarray:
+        """World directions (N, 3, len(idx)) of the axes of the joints at q indices ``idx`` along a
+        trajectory ``q`` (N, nq), at once: what :meth:`axis` gives after an :meth:`update` at each
+        sample (to round-off). Revolute joints."""
+        rot, _ = self._tree_columns(q, "axes")
+        joint = {i: jid for jid, (_, _, _, i, _) in enumerate(self._tree, start=1)}
+        axes = np.stack([_along(rot[joint[int(i)]], self.axis_local[int(i)]) for i in idx])  # (len, 3, N)
+        return np.ascontiguousarray(axes.transpose(2, 1, 0))
+
+    def _tree_columns(self, q, what: str) -> tuple[list, list]:
+        """World rotations and positions of every joint (by joint id) along ``q`` (N, nq), as
+        columns: ``rot[j][c]`` the (3, N) column c, ``pos[j]`` (3, N), so that every numpy
+        operation runs on contiguous rows of N samples. ``what`` names the caller in errors."""
         if self._not_revolute:
-            raise ModelError(f"joints {', '.join(self._not_revolute)}: trajectory placements support revolute "
+            raise ModelError(f"joints {', '.join(self._not_revolute)}: trajectory {what} support revolute "
                              f"joints only")
         q = np.atleast_2d(np.asarray(q, dtype=float))
         if q.ndim != 2 or q.shape[1] != self.nq:
             raise SynergyInputError(f"q: expected shape (N, {self.nq}), got {q.shape}")
-        pm, n = self.model, q.shape[0]
-        rot: list = [np.tile(np.eye(3), (n, 1, 1))]  # C-contiguous (n, 3, 3): @ as one 2-D product
-        pos: list = [np.zeros((n, 3))]
-
-        def times(a: np.ndarray, b: np.ndarray) -> np.ndarray:  # a (n, 3, 3) @ b (3, 3) or (3,)
-            return (a.reshape(3 * n, 3) @ b).reshape((n, 3, 3) if b.ndim == 2 else (n, 3))
-
+        n, qt = q.shape[0], np.ascontiguousarray(q.T)
+        cos, sin = np.cos(qt), np.sin(qt)
+        rot: list = [np.repeat(np.eye(3)[:, :, None], n, axis=2)]
+        pos: list = [np.zeros((3, n))]
         for par, m_rot, m_trans, i, (k, how) in self._tree:
-            base = rot[par] if m_rot is None else times(rot[par], m_rot)
-            c, sn = np.cos(q[:, i])[:, None], np.sin(q[:, i])[:, None]
+            base = rot[par] if m_rot is None else _turned(rot[par], m_rot)
+            c, sn = cos[i], sin[i]
+            r = np.empty((3, 3, n))
             if k >= 0:  # about a frame axis (sign s): two columns turn, base @ R_k(s q)
                 if how < 0:
                     sn = -sn
                 a, b = (k + 1) % 3, (k + 2) % 3
-                r = np.empty((n, 3, 3))
-                r[:, :, k] = base[:, :, k]
-                r[:, :, a] = base[:, :, a] * c + base[:, :, b] * sn
-                r[:, :, b] = base[:, :, b] * c - base[:, :, a] * sn
-            else:  # Rodrigues about the unit axis
-                turn = np.eye(3) + sn[:, :, None] * how + (1.0 - c[:, :, None]) * (how @ how)
-                r = np.ascontiguousarray(base @ turn)
+                r[k] = base[k]
+                r[a] = base[a] * c + base[b] * sn
+                r[b] = base[b] * c - base[a] * sn
+            else:  # Rodrigues about the unit axis: base @ (I + sin K + (1 - cos) K^2)
+                turn = np.eye(3)[:, :, None] + how[:, :, None] * sn + (how @ how)[:, :, None] * (1.0 - c)
+                for col in range(3):
+                    r[col] = base[0] * turn[0, col] + base[1] * turn[1, col] + base[2] * turn[2, col]
             rot.append(r)
-            pos.append(pos[par] + times(rot[par], m_trans))
-        out = {}
-        for f in frames:
-            fr = pm.frames[self._fid_of(f)]
-            j = fr.parentJoint
-            out[f] = (pos[j] + times(rot[j], fr.placement.translation), times(rot[j], fr.placement.rotation))
-        return out
+            pos.append(pos[par] + _along(rot[par], m_trans))
+        return rot, pos
 
     def forward(self, q) -> None:
         """Validate ``q`` and run :meth:`update` (the one forward pass) into ``self.data``."""
@@ -605,16 +624,22 @@ class ArmModel:
         (N, nq) rad; its ``hand_distance`` is the smallest over the trajectory.
 
         Exact at the samples, without computing every pair at every sample: from sample i to j a
-        pair's distance changes by at most ``sum_k |q_k+1 - q_k| . w`` (:meth:`_pair_weights`),
-        so a pair is computed again only at the first sample where it could come within
-        :data:`CLEARANCE_MARGIN` of the smallest distance found so far (of the smallest hand
-        distance, for the hand's pairs), and at every sample where ``q`` changes while it is
-        within that margin.
+        pair's distance changes by at most ``b_j - b_i``, ``b`` the running sum of
+        ``|q_k+1 - q_k| . w`` (:meth:`_pair_weights`), so between two samples where it is known
+        it is at least the mean of the two minus half that change. Every pair is computed at the
+        first and last samples; a stretch is then halved, computing the pairs at its middle sample,
+        as long as one of its pairs could come within :data:`CLEARANCE_MARGIN` of the smallest
+        distance found so far (of the smallest hand distance, for the hand's pairs). A run of
+        equal samples counts as its first (it has its distances): ties go to the first sample,
+        then the first pair.
         """
         q = np.asarray(q, dtype=float)
         if q.ndim != 2 or q.shape[0] < 1 or q.shape[1] != self.nq or not np.all(np.isfinite(q)):
             raise SynergyInputError(f"q: expected finite joint positions of shape (N, {self.nq}), got {q.shape}")
         step = np.abs(np.diff(q, axis=0))
+        moved = np.count_nonzero(step, axis=1) > 0
+        first = np.concatenate([[0], np.flatnonzero(moved) + 1])  # of each run of equal samples
+        q, step = q[first], step[moved]  # (the steps between runs: those between their first samples)
         geom = self.collision_model
         cache = self._geometry_cache
         if "pair_weight_rows" not in cache:  # pairs share a few weight rows
@@ -625,30 +650,65 @@ class ArmModel:
         np.cumsum(rows.dot(step.T), axis=1, out=cumulative[:, 1:])
         cumulative = cumulative.tolist()
         bounds = [cumulative[r] for r in row_of]
-        moves = np.concatenate([[0], np.cumsum(np.count_nonzero(step, axis=1))]).tolist()
         gdata, pdata = cache["collision_data"], cache["collision_pin_data"]
         model, place, distance = self.model, pin.updateGeometryPlacements, pin.computeDistance
-        after = bisect.bisect_right
         hand = set(self._hand_pairs())
-        pairs = [(k, k in hand, bounds[k]) for k in range(len(bounds))]
-        due = [0] * len(pairs)  # the next sample at which each pair must be computed
-        n = q.shape[0]
-        best, best_i, best_k, best_hand, i = math.inf, 0, 0, math.inf, 0
-        while i < n:
+        n, n_pairs = q.shape[0], len(bounds)
+        on_hand = [k in hand for k in range(n_pairs)]
+        known: dict[int, dict[int, float]] = {}  # sample -> {pair: distance} where computed
+        # The smallest distance so far, its sample and pair (the first sample, then the first
+        # pair, on a tie), and the smallest hand distance so far.
+        found = [math.inf, 0, 0, math.inf]
+
+        def compute(i: int, pairs: list[int]) -> None:
             place(model, pdata, geom, gdata, q[i])
-            now = [(k, on_hand, bk, distance(geom, gdata, k).min_distance) for k, on_hand, bk in pairs if due[k] == i]
-            for k, on_hand, _, x in now:
-                if x < best:
-                    best, best_i, best_k = x, i, k
-                if on_hand and x < best_hand:
-                    best_hand = x
-            for k, on_hand, bk, x in now:  # bounds are non-decreasing
-                gap = x - (best_hand if on_hand else best) - CLEARANCE_MARGIN
-                due[k] = after(bk, bk[i] + gap, i + 1) if gap > 0.0 else after(moves, moves[i], i + 1)
-            i = min(due)
+            row = known.setdefault(i, {})
+            for k in pairs:
+                row[k] = x = distance(geom, gdata, k).min_distance
+                if x < found[0] or x == found[0] and (i, k) < (found[1], found[2]):
+                    found[:3] = x, i, k
+                if on_hand[k] and x < found[3]:
+                    found[3] = x
+
+        everything = list(range(n_pairs))
+        compute(0, everything)
+        stretches = []
+        if n > 1:
+            compute(n - 1, everything)
+            stretches.append((0, n - 1, everything))
+        margin = CLEARANCE_MARGIN
+        while stretches:
+            halves = []
+            for i, j, pairs in stretches:
+                if j - i < 2:  # no sample inside
+                    continue
+                di, dj, best, best_hand = known[i], known[j], found[0] + margin, found[3] + margin
+                keep = [k for k in pairs if 0.5 * (di[k] + dj[k] - (bounds[k][j] - bounds[k][i]))
+                        <= (best_hand if on_hand[k] else best)]
+                if keep:
+                    m = (i + j) // 2
+                    compute(m, keep)
+                    halves += [(i, m, keep), (m, j, keep)]
+            stretches = halves
+        _, best_i, best_k, best_hand = found
         # The pair and its nearest points where the smallest distance was found (computed again there).
         place(model, pdata, geom, gdata, q[best_i])
-        return best_i, _clearance_of(geom, best_k, distance(geom, gdata, best_k), best_hand)
+        return int(first[best_i]), _clearance_of(geom, best_k, distance(geom, gdata, best_k), best_hand)
+
+
+def _along(cols: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``R v`` (3, n) for rotations given as columns ``cols`` (3, 3, n) and a fixed ``v`` (3,)
+    (the zero components skipped)."""
+    out = None
+    for c in range(3):
+        if v[c] != 0.0:
+            out = cols[c] * v[c] if out is None else out + cols[c] * v[c]
+    return np.zeros(cols.shape[1:]) if out is None else out
+
+
+def _turned(cols: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """``R m`` as columns (3, 3, n) for rotations given as columns ``cols`` and a fixed ``m`` (3, 3)."""
+    return np.stack([_along(cols, m[:, c]) for c in range(3)])
 
 
 def _clearance_of(geom: pin.GeometryModel, k: int, res, hand: float) -> Clearance:
