@@ -4,6 +4,7 @@ pool ends its workers when interrupted."""
 
 from __future__ import annotations
 
+import multiprocessing
 import os
 import signal
 import threading
@@ -17,7 +18,7 @@ from planners.experiment import run_experiment
 from tests.conftest import DATA
 from toolkit.analysis import analyze
 from toolkit.errors import PlannerError, SynergyInputError
-from toolkit.executor import local_pool, map_tasks
+from toolkit.executor import forked_workers, local_pool, map_tasks
 from toolkit.subject import Subject
 from toolkit.trial import Trial
 
@@ -121,3 +122,10 @@ def test_interrupted_local_pool_ends_its_workers_at_once(monkeypatch):
         timer.cancel()
     assert time.perf_counter() - start < 3.0  # not the 12 s the queued sleeps take
     assert len(workers) == 2 and not any(p.is_alive() for p in workers)
+
+
+@pytest.mark.parametrize("method, expected", [("fork", 3), ("spawn", 1), ("forkserver", 1)])
+def test_work_for_forked_processes_stays_here_when_processes_are_not_forked(monkeypatch, method, expected):
+    # statistics and figures in a spawned process would first import their libraries again
+    monkeypatch.setattr(multiprocessing, "get_start_method", lambda *a, **k: method)
+    assert forked_workers(3) == expected

@@ -13,6 +13,7 @@ handed to ``on_result``, so a caller can keep them (the analysis cache does).
 from __future__ import annotations
 
 import functools
+import multiprocessing
 import os
 import signal
 from collections.abc import Callable, Iterable, Sequence
@@ -24,6 +25,13 @@ from toolkit.errors import SynergyInputError
 def default_workers() -> int:
     """Worker processes of the default local pool: 2, or the number of CPUs if fewer."""
     return min(2, os.cpu_count() or 1)
+
+
+def forked_workers(workers: int) -> int:
+    """``workers`` if the local pool forks its processes (Linux up to Python 3.13), else 1: for
+    work that is only worth sending to processes that start with this one's modules imported
+    (statistics, figures); a spawned process would import them again first (seconds)."""
+    return workers if multiprocessing.get_start_method() == "fork" else 1
 
 
 def check_workers(workers, field: str = "workers") -> int:
