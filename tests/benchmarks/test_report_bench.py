@@ -51,6 +51,21 @@ def reference() -> float:
     return time.perf_counter() - start
 
 
+def python_reference() -> float:
+    """Wall time of a fixed single-threaded pure-Python workload (float arithmetic, list and dict
+    traffic, about 1 s on an idle core). The numpy reference runs compiled loops; this one runs the
+    interpreter, as the per-log work does, and a shared host can slow one much more than the other."""
+    start = time.perf_counter()
+    table: dict[int, float] = {}
+    total = 0.0
+    for i in range(5_000_000):
+        x = (i % 97) * 0.5 + 1.0
+        table[i & 1023] = x
+        total += x / (1.0 + table.get((i * 7) & 1023, 0.0))
+    assert total > 0
+    return time.perf_counter() - start
+
+
 def run(*args: str) -> tuple[float, float]:
     """(wall, CPU seconds of the process and its workers) of ``python -m toolkit.cli ARGS``."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -89,10 +104,12 @@ def test_analyze_speed(dataset, tmp_path):
     and averaged, as the load of a shared machine changes within a minute. The reference takes
     about 1 s on an idle core, so ``x reference`` is about the idle wall time in seconds."""
     n = len(list(dataset.glob("Raw/*/*/*/Motion/session_*/i_*.csv")))
-    before = reference()
+    before, py_before = reference(), python_reference()
     wall, cpu = run("analyze", str(dataset), "-o", str(tmp_path / "analyze"), "--no-cache")
-    ref = (before + reference()) / 2
+    ref, py_ref = (before + reference()) / 2, (py_before + python_reference()) / 2
     print()
-    print(f"{n} logs; reference workload {before:.2f} s before, {ref:.2f} s mean")
+    print(f"{n} logs; reference workload {before:.2f} s before, {ref:.2f} s mean; pure-Python reference "
+          f"{py_ref:.2f} s mean")
     print(line("synergy analyze, cold", wall, cpu, ref, 8))
+    print(f"{'':<34} {wall / py_ref:.1f} x the pure-Python reference")
     print(f"{'':<34} CPU per log {1e3 * cpu / n:.2f} ms ({cpu / ref:.1f} x reference)")
