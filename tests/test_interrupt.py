@@ -6,6 +6,7 @@ its output tree."""
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import re
 import signal
@@ -100,6 +101,24 @@ def test_interrupted_analyze_exits_130_keeps_finished_trials_and_the_rerun_compl
     hits = int(re.search(r"400 trials \((\d+) from cache\)", rerun.stdout).group(1))
     assert hits > 0  # all 400 when the Ctrl-C came after the trials, during the statistics
     assert {"trials.csv", "summary.csv", "stats.csv"} <= {p.name for p in out.iterdir()}
+
+
+@pytest.mark.skipif(multiprocessing.get_start_method() != "fork",
+                    reason="statistics and figures run in worker processes only where the pool forks")
+def test_analyze_interrupted_in_its_statistics_or_figures_leaves_the_previous_outputs(big_tree, tmp_path):
+    # Every trial from the cache: the only worker processes are those of the statistics and figures.
+    out = tmp_path / "out"
+    assert main(["analyze", str(big_tree), "-o", str(out)]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    proc = _start(["analyze", str(big_tree), "-o", str(out), "--force"])
+    elapsed, workers = _interrupt(proc, 2, 1, settle=0.0)
+    err = proc.stderr.read()
+    assert proc.returncode == 130, err
+    assert elapsed < 2.0
+    assert "Traceback" not in err and err.strip().splitlines() == ["synergy analyze: interrupted"]
+    assert all(_ended(pid) for pid in workers)
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before  # nothing half-replaced
+    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == [".cache"]  # no staging folder
 
 
 def test_interrupted_counterfactual_exits_130_keeps_finished_trials_and_the_rerun_completes(tmp_path):
