@@ -51,7 +51,7 @@ import dataclasses
 import math
 import os
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
 
@@ -420,8 +420,9 @@ def _worker_setup(subject: Subject, prosthesis: Prosthesis, modality: str, dt: f
 
 
 def _run_block(args) -> list[Trial]:
-    """One task: the ``iterations`` reaches of one subject, modality and target."""
-    i, subject, prosthesis, targets, modality, name, iterations, seed, dt, user = args
+    """One task: the ``iterations`` reaches of one subject, modality and target (their trials, or
+    ``measure`` of each)."""
+    i, subject, prosthesis, targets, modality, name, iterations, seed, dt, user, measure = args
     setup = _worker_setup(subject, prosthesis, modality, dt, user)
     arm = setup.ab if modality == "AB" else setup.prosthetic
     out = []
@@ -430,7 +431,8 @@ def _run_block(args) -> list[Trial]:
         # Trials of one subject and modality are numbered as the platform did: i_1..i_n
         # running over targets.
         number = targets.index(name) * iterations + it
-        out.append(motion_to_trial(arm, motion, subject.name, number))
+        trial = motion_to_trial(arm, motion, subject.name, number)
+        out.append(trial if measure is None else measure(trial))
     return out
 
 
@@ -469,7 +471,8 @@ def run_experiment(
     model="default",
     users=None,
     executor: Executor | None = None,
-) -> list[Trial]:
+    measure: Callable[[Trial], object] | None = None,
+) -> list:
     """Simulate the protocol: every subject reaches every target ``iterations`` times under each
     modality. ``subjects`` is a Subject, a sequence of them, or a count of subjects to sample
     (seeded from ``seed``: from the population ``model``, anthropometrics and behaviour, or
@@ -490,7 +493,12 @@ def run_experiment(
     ``concurrent.futures.Executor``: a Dask ``distributed`` client's ``get_executor()`` for a
     cluster, a Ray pool...) or, by default, a local pool of ``processes`` processes (1: in this
     process). The trials are identical, to the last bit, whatever runs them. On Ctrl-C the local
-    pool's workers are terminated and the waiting tasks cancelled."""
+    pool's workers are terminated and the waiting tasks cancelled.
+
+    ``measure``: a picklable function of one :class:`Trial`, called where its reach ran (a worker
+    process, a cluster node); its results come back, in the same order, instead of the trials.
+    For sweeps of 10^5-10^6 reaches, whose trials (60-80 KB each, pickled) would not fit in the
+    caller's memory, e.g. ``toolkit.analysis.trial_metrics``."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise PlannerError(f"seed: expected an integer >= 0, got {seed!r}")
     population = resolve_model(model)
@@ -514,7 +522,9 @@ def run_experiment(
         raise PlannerError(f"executor: expected a concurrent.futures.Executor, got {type(executor).__name__}")
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 0 < dt <= 0.1):
         raise PlannerError(f"dt: {dt!r} s is outside the accepted range (0, 0.1] s")
-    jobs = [(i, s, prosthesis, targets, m, name, iterations, int(seed), float(dt), u)
+    if measure is not None and not callable(measure):
+        raise PlannerError(f"measure: expected a function of one Trial, got {type(measure).__name__}")
+    jobs = [(i, s, prosthesis, targets, m, name, iterations, int(seed), float(dt), u, measure)
             for i, (s, u) in enumerate(zip(subjects, users, strict=True)) for m in modalities for name in targets]
     results = map_tasks(_run_block, jobs, executor=executor, chunksize=1,
                         workers=min(processes, os.cpu_count() or 1) if executor is None else None)

@@ -16,7 +16,7 @@ import pytest
 
 from planners.experiment import run_experiment
 from tests.conftest import DATA
-from toolkit.analysis import analyze
+from toolkit.analysis import analyze, trial_metrics
 from toolkit.errors import PlannerError, SynergyInputError
 from toolkit.executor import forked_workers, local_pool, map_tasks
 from toolkit.subject import Subject
@@ -67,6 +67,18 @@ def test_experiment_is_bit_identical_on_a_local_pool_and_on_threads(serial_trial
     with ThreadPoolExecutor(2) as ex:
         assert_same_trials(serial_trials,
                            run_experiment(SUBJECTS, "far", "ab,ts,ep", 1, seed=11, executor=ex))
+
+
+def test_a_measure_of_each_trial_comes_back_instead_of_the_trial(serial_trials):
+    # what a large sweep keeps: the per-trial metrics, computed where each reach ran
+    expected = [trial_metrics(t) for t in serial_trials]
+    measured = run_experiment(SUBJECTS, "far", "ab,ts,ep", 1, seed=11, processes=2, measure=trial_metrics)
+    assert len(measured) == len(expected)
+    for (values, paths), (want, want_paths) in zip(measured, expected, strict=True):
+        assert values == want
+        assert np.array_equal(paths.hand, want_paths.hand) and np.array_equal(paths.joint, want_paths.joint)
+    with pytest.raises(PlannerError, match="measure: expected a function of one Trial, got str"):
+        run_experiment(SUBJECTS, "far", "ab", 1, measure="completion_time_s")
 
 
 def test_experiment_is_bit_identical_on_a_dask_local_cluster(serial_trials):
