@@ -11,7 +11,7 @@ import time
 import numpy as np
 
 from planners.experiment import run_experiment, sample_subjects
-from tests.benchmarks.timing import jacobian_call_us
+from tests.benchmarks.timing import jacobian_call_us, python_reference
 
 
 def _children_cpu() -> float:
@@ -35,6 +35,9 @@ def test_full_protocol_time():
     print(f"CPU time of the 2 workers: {cpu:.1f} s, i.e. {cpu / 2:.1f} s on 2 free cores   (target <= 20 s) "
           f"{'ok' if cpu / 2 <= 20 else 'MISSED'}; {cpu / n * 1e6 / ref:.0f} computeFrameJacobian calls "
           f"({ref:.2f} us) of CPU per reach")
+    py_ref = python_reference()
+    print(f"  {elapsed / py_ref:.1f} x and {cpu / py_ref:.1f} x (CPU) a pure-Python reference workload of "
+          f"{py_ref:.2f} s (the reaches are mostly interpreted Python)")
 
 
 def test_single_reach_time():

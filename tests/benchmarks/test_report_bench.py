@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 
 from tests.benchmarks.synthetic_dataset import write_dataset
+from tests.benchmarks.timing import python_reference
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -48,21 +49,6 @@ def reference() -> float:
         np.fft.rfft(data)
         np.sort(data)
         np.cumsum(data)
-    return time.perf_counter() - start
-
-
-def python_reference() -> float:
-    """Wall time of a fixed single-threaded pure-Python workload (float arithmetic, list and dict
-    traffic, about 1 s on an idle core). The numpy reference runs compiled loops; this one runs the
-    interpreter, as the per-log work does, and a shared host can slow one much more than the other."""
-    start = time.perf_counter()
-    table: dict[int, float] = {}
-    total = 0.0
-    for i in range(5_000_000):
-        x = (i % 97) * 0.5 + 1.0
-        table[i & 1023] = x
-        total += x / (1.0 + table.get((i * 7) & 1023, 0.0))
-    assert total > 0
     return time.perf_counter() - start
 
 

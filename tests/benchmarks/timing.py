@@ -60,3 +60,19 @@ def line(label: str, us: float, target_us: float | None = None, ref_us: float | 
         text = f"{label}: {us:.2f} us (target <= {target_us:g} us{ratio}) {'ok' if us <= target_us else 'MISSED'}"
     print(text)
     return text
+
+
+def python_reference() -> float:
+    """Wall time (s) of a fixed single-threaded pure-Python workload (float arithmetic and dict
+    traffic, about 1 s on an idle core) for the figures of interpreted code (the analysis per log,
+    the simulated reaches): a shared host can slow the interpreter much more than compiled loops
+    (the analysis' numpy reference) or a Pinocchio call, and the other way round."""
+    start = time.perf_counter()
+    table: dict[int, float] = {}
+    total = 0.0
+    for i in range(5_000_000):
+        x = (i % 97) * 0.5 + 1.0
+        table[i & 1023] = x
+        total += x / (1.0 + table.get((i * 7) & 1023, 0.0))
+    assert total > 0
+    return time.perf_counter() - start
