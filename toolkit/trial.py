@@ -29,12 +29,12 @@ TRACKERS = ("upper_arm", "forearm", "acromion", "c7")
 """Tracker names; log suffixes ``UA``, ``E``, ``SH``, ``UB``. ``forearm`` only in AB trials."""
 TRACKER_SUFFIX = {"upper_arm": "UA", "forearm": "E", "acromion": "SH", "c7": "UB"}
 SIDES = ("right", "left")
+"""The arm a trial used."""
 SIMULATED = "simulated"
 """``Trial.extra`` column (1.0 at every sample) of a trial simulated by :mod:`planners`, written to
 its log: its tracker angle channels are segment elevations, not the Unity Euler angles the
 platform logged (``planners.experiment``), so :mod:`toolkit.reconstruct` refuses it. The
 platform never wrote this column."""
-"""The arm a trial used."""
 
 
 @dataclass(frozen=True)
