@@ -18,7 +18,7 @@ from planners.experiment import run_experiment
 from tests.conftest import DATA
 from toolkit.analysis import analyze, trial_metrics
 from toolkit.errors import PlannerError, SynergyInputError
-from toolkit.executor import forked_workers, local_pool, map_tasks
+from toolkit.executor import default_workers, forked_workers, local_pool, map_tasks
 from toolkit.subject import Subject
 from toolkit.trial import Trial
 
@@ -141,3 +141,4 @@ def test_work_for_forked_processes_stays_here_when_processes_are_not_forked(monk
     # statistics and figures in a spawned process would first import their libraries again
     monkeypatch.setattr(multiprocessing, "get_start_method", lambda *a, **k: method)
     assert forked_workers(3) == expected
+    assert forked_workers() == (default_workers() if method == "fork" else 1)

@@ -27,11 +27,14 @@ def default_workers() -> int:
     return min(2, os.cpu_count() or 1)
 
 
-def forked_workers(workers: int) -> int:
-    """``workers`` if the local pool forks its processes (Linux up to Python 3.13), else 1: for
-    work that is only worth sending to processes that start with this one's modules imported
-    (statistics, figures); a spawned process would import them again first (seconds)."""
-    return workers if multiprocessing.get_start_method() == "fork" else 1
+def forked_workers(workers: int | None = None) -> int:
+    """``workers`` (None: :func:`default_workers`) if the local pool forks its processes (Linux up
+    to Python 3.13), else 1: for work that is only worth sending to processes that start with this
+    one's modules imported (statistics, figures); a spawned process would import them again first
+    (seconds)."""
+    if multiprocessing.get_start_method() != "fork":
+        return 1
+    return default_workers() if workers is None else workers
 
 
 def check_workers(workers, field: str = "workers") -> int:

@@ -52,7 +52,7 @@ from toolkit import definitions as defs
 from toolkit import report_figures as rf
 from toolkit.analysis import AnalysisResult, analyze
 from toolkit.errors import OutputExistsError, SynergyInputError
-from toolkit.executor import default_workers, forked_workers
+from toolkit.executor import forked_workers
 from toolkit.stats import glm_tests, population_rows
 from toolkit.trial import MODALITIES, TARGETS
 from toolkit.viz.plots import draw_hand_paths, draw_joint_paths
@@ -593,7 +593,7 @@ def build_report(dataset_root: str | Path, out_dir: str | Path, *, force: bool =
         result = analyze(dataset_root, skip_bad=skip_bad, cache_dir=cache, progress=progress, workers=workers,
                          subjects=subjects, exclude=exclude, pool_case_studies=pool_case_studies)
         stats = glm_tests(result.trials, result.summary, alpha=alpha, definitions=definitions,
-                          workers=forked_workers(default_workers() if workers is None else workers))
+                          workers=forked_workers(workers))
         claims = evaluate_claims(claims_data, result, stats, definitions, alpha)
         report = Report(out_dir, result, stats, claims, definitions=definitions)
         figure_cache = _FigureCache(None if cache is None else cache / "figures")

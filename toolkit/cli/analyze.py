@@ -91,14 +91,14 @@ def run(args: argparse.Namespace) -> int:
                      progress=importing_meanwhile(_LATER, progress_bar()),
                      subjects=subjects, exclude=exclude, pool_case_studies=args.pool_case_studies,
                      workers=args.processes)
-    from toolkit.executor import default_workers, forked_workers
+    from toolkit.executor import forked_workers
     from toolkit.report_figures import plot_summary
     from toolkit.stats import glm_tests
 
     freeze_heap()  # and the libraries imported meanwhile, and the analysis result
     # The statistics per target and the figures in worker processes too, forked now with the
     # libraries already imported: they would otherwise leave all but one core idle.
-    workers = forked_workers(default_workers() if args.processes is None else args.processes)
+    workers = forked_workers(args.processes)
     stats = glm_tests(result.trials, result.summary, definitions=args.definitions, workers=workers)
     tables = (result.trials, result.summary, stats, result.subjects)
     with staged_output(out) as stage:  # the outputs appear together, or (error, Ctrl-C) not at all
