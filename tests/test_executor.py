@@ -142,3 +142,31 @@ def test_work_for_forked_processes_stays_here_when_processes_are_not_forked(monk
     monkeypatch.setattr(multiprocessing, "get_start_method", lambda *a, **k: method)
     assert forked_workers(3) == expected
     assert forked_workers() == (default_workers() if method == "fork" else 1)
+
+
+_CTRL_C_AT_FORK: list[bool] = []  # armed by the test below; the fork hook cannot be unregistered
+os.register_at_fork(after_in_parent=lambda: _CTRL_C_AT_FORK and signal.raise_signal(signal.SIGINT))
+
+
+@pytest.mark.skipif(multiprocessing.get_start_method() != "fork", reason="a Ctrl-C during a fork needs a fork")
+def test_ctrl_c_while_the_local_pool_forks_is_not_lost():
+    # Handled during the fork, the KeyboardInterrupt would be raised inside Python's at-fork
+    # callbacks, which print "Exception ignored" and go on: the work would run to its end.
+    processes: list[dict] = []  # the pool's own table of its workers (the pool drops it on shutdown)
+    import toolkit.executor as executor_module
+
+    original = executor_module.local_pool
+
+    def pool(n):
+        made = original(n)
+        processes.append(made._processes)
+        return made
+    executor_module.local_pool = pool
+    _CTRL_C_AT_FORK.append(True)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            map_tasks(_sleep_then, [0.5] * 8, workers=2, chunksize=1)
+    finally:
+        _CTRL_C_AT_FORK.clear()
+        executor_module.local_pool = original
+    assert len(processes[0]) == 2 and not any(p.is_alive() for p in processes[0].values())

@@ -12,10 +12,12 @@ handed to ``on_result``, so a caller can keep them (the analysis cache does).
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import multiprocessing
 import os
 import signal
+import threading
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
 
@@ -56,6 +58,24 @@ def _ignore_sigint() -> None:
     # Ctrl-C reaches the whole foreground process group; the parent alone handles it (and
     # terminates the workers), so no worker prints a KeyboardInterrupt traceback of its own.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):  # forked from inside _sigint_held: not blocked here
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+@contextlib.contextmanager
+def _sigint_held():
+    """SIGINT held pending in the main thread while a local pool forks its workers (on its first
+    submit): a Ctrl-C handled during a fork runs its KeyboardInterrupt inside Python's at-fork
+    callbacks (logging's lock release), which swallow it, and the command would run on to the
+    end. Held, it arrives when the block ends, in ordinary code that cleans up."""
+    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def local_pool(workers: int) -> ProcessPoolExecutor:
@@ -127,8 +147,9 @@ def map_tasks(fn: Callable, items: Iterable, executor: Executor | None = None, w
     futures = {}
     try:
         task = functools.partial(_apply, fn)
-        for s in starts:
-            futures[pool.submit(task, items[s:s + chunksize])] = s
+        with _sigint_held() if own else contextlib.nullcontext():
+            for s in starts:
+                futures[pool.submit(task, items[s:s + chunksize])] = s
         pending = set(futures)
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
