@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from toolkit.errors import FrameError, ModelError, SynergyInputError
 from toolkit.human_description import human_description_arm
 from toolkit.model import ArmModel
-from toolkit.prosthesis import Prosthesis
+from toolkit.prosthesis import PAPER_ELBOW, Prosthesis
 from toolkit.subject import DEFAULT_SUBJECT
 from toolkit.synergy.general import GeneralSynergy, box_least_squares
 from toolkit.synergy.planar import elbow_velocity_scalar
@@ -610,24 +610,63 @@ def test_a_pickled_engaged_synergy_steps_like_the_original(gain):
         np.testing.assert_array_equal(b.e_perp, a.e_perp)
 
 
-def test_after_a_step_the_model_refuses_what_the_step_did_not_compute():
-    # A one-joint step runs only the hand's chain: the other frames and the joint Jacobians keep
-    # the previous pass, so reading them must fail loudly until the next update, not return stale values.
-    arm = ArmModel.from_subject(DEFAULT_SUBJECT)
-    syn = GeneralSynergy(arm)
+@pytest.mark.parametrize("prosthesis", [PAPER_ELBOW, Prosthesis(wrist=True)], ids=["elbow", "elbow+wrist"])
+def test_a_step_leaves_the_models_own_pass_as_it_was(prosthesis):
+    # 1-2 joint steps work on the hand's chain relative to {R} (ArmModel.relative_pass, its own
+    # data): whatever the caller last computed with arm.update stays readable and unchanged.
+    arm = ArmModel.from_subject(DEFAULT_SUBJECT, prosthesis=prosthesis)
+    syn = GeneralSynergy(arm, gain=10.0)
     q = arm.neutral()
     q[arm.idx_q(["shoulder_flexion"])] = 0.4
     q[arm.idx_q(["elbow_flexion"])] = 0.9
     syn.engage(q)
     q2 = q.copy()
-    q2[arm.idx_q(["trunk_flexion"])] = 0.2
-    syn.step(q2, np.full(len(syn.user_joints), 0.3))
-    np.testing.assert_allclose(arm.position("hand"), arm.frame_position(q2, "hand"), atol=1e-15)
-    syn.step(q2, np.full(len(syn.user_joints), 0.3))
-    with pytest.raises(ModelError, match="frame 'c7': not computed by the last pass .* call update"):
-        arm.position("c7")
-    for read in (lambda: arm.rotation("elbow"), lambda: arm.axis(0), lambda: arm.jacobian("hand")):
-        with pytest.raises(ModelError, match="call update"):
-            read()
-    arm.update(q2)
-    np.testing.assert_allclose(arm.position("c7"), arm.frame_position(q2, "c7"), atol=0)
+    q2[arm.idx_q(["trunk_flexion", "shoulder_abduction"])] = [0.2, 0.3]
+    arm.update(q)
+    before = {f: (arm.position(f).copy(), arm.rotation(f).copy()) for f in ("c7", "hand", "shoulder")}
+    jac = arm.jacobian("hand")
+    step = syn.step(q2, np.full(len(syn.user_joints), 0.3))
+    for f, (p, r) in before.items():
+        np.testing.assert_array_equal(arm.position(f), p)
+        np.testing.assert_array_equal(arm.rotation(f), r)
+    np.testing.assert_array_equal(arm.jacobian("hand"), jac)
+    # and the step is that of q2, not of the model's pass at q
+    np.testing.assert_allclose(step.e_perp, syn.perpendicular_error(q2), atol=1e-15)
+
+
+@pytest.mark.parametrize("gain", [0.0, 15.0])
+@pytest.mark.parametrize("users", [None, ["trunk_rotation", "shoulder_abduction", "shoulder_flexion"],
+                                   ["shoulder_flexion", "shoulder_rotation"]],
+                         ids=["trunk+shoulder", "trunk+two", "two-apart"])
+def test_one_joint_step_equals_the_bounded_least_squares_of_the_full_models_jacobians(users, gain):
+    """Whichever way the one-joint step forms the hand velocity (three user joints in a row: in
+    scalars from the Jacobian's rows; other choices: through the selector product), it is the clip
+    of the damped least squares built from the full model's relative Jacobians (GeneralSynergy.jacobians,
+    ArmModel.update), with the error from perpendicular_error."""
+    rng = np.random.default_rng(41)
+    syn = GeneralSynergy(ARM, user_joints=users, gain=gain, damping=1e-4)
+    lower, upper, vmax = syn.limits
+    limited = 0
+    for _ in range(80):
+        q = ARM.random_q(rng)
+        q[syn.p_idx[0]] = rng.choice([lower[0], upper[0], rng.uniform(lower[0], upper[0])])
+        syn.engage(q)
+        q[syn.u_idx] += rng.normal(0, 0.05, len(syn.u_idx))
+        q = np.clip(q, ARM.lower, ARM.upper)
+        qd_u = rng.normal(0, 1.5, len(syn.u_idx))
+        j_u, j_p = syn.jacobians(q)
+        d = syn.d
+        P = np.eye(3) - np.outer(d, d)
+        e = syn.perpendicular_error(q)
+        a, b = P @ j_p[:, 0], -P @ (j_u @ qd_u) - gain * e
+        q_p = q[syn.p_idx[0]]
+        lo = max(-vmax[0], (lower[0] - q_p) * 90)
+        hi = max(min(vmax[0], (upper[0] - q_p) * 90), lo)
+        want = float(np.clip(a @ b / (a @ a + 1e-4), lo, hi))
+        step = syn.step(q, qd_u)
+        assert step.qd_p[0] == pytest.approx(want, rel=1e-10, abs=1e-10)
+        np.testing.assert_allclose(step.v_perp, a * step.qd_p[0] - b - gain * e, atol=1e-10)
+        np.testing.assert_allclose(step.e_perp, e if gain else 0.0, atol=1e-12)
+        assert step.at_limit == (not lo < want < hi)
+        limited += step.at_limit
+    assert 5 <= limited <= 75

@@ -189,12 +189,44 @@ def test_jacobian_pass_equals_the_full_pass_for_its_frames(arm, frame):
         arm.update(q0)
         run(q)
         np.testing.assert_array_equal(arm.data.oMf[arm.frame_id(off_chain)].translation, kept)
-        with pytest.raises(ModelError, match=f"frame {off_chain!r}: not computed by the last pass"):
+        with pytest.raises(ModelError, match=f"frame {off_chain!r}: not computed by the last pass .* call update"):
             arm.position(off_chain)
+        for read in (lambda: arm.rotation(off_chain), lambda: arm.axis(0), lambda: arm.jacobian(frame)):
+            with pytest.raises(ModelError, match="call update"):
+                read()
     with pytest.raises(ModelError, match=f"frame {off_chain!r} is not on the kinematic chain of frame"):
         arm.jacobian_pass(frame, ("shoulder", off_chain))
     with pytest.raises(ModelError, match="'nose'"):
         arm.jacobian_pass("nose")
+
+
+@pytest.mark.parametrize(("arm", "frame"), [(MODEL, "hand"), (MODEL, "elbow"), (human_description_arm(), "hand")],
+                         ids=["toolkit-wrist-hand", "toolkit-wrist-elbow", "human"])
+def test_relative_pass_is_the_shoulder_jacobian_of_the_chain_and_leaves_the_model_alone(arm, frame):
+    """relative_pass(frame): the columns idx of frame_jacobian(reference="shoulder") (the others are
+    zero), the frame's placement in {R}, from its own data: the model's pass is not touched."""
+    rel = arm.relative_pass(frame)
+    others = np.setdiff1d(np.arange(arm.nv), rel.idx)
+    if rel.columns is not None:
+        np.testing.assert_array_equal(np.arange(arm.nq)[rel.columns], rel.idx)
+    rng = np.random.default_rng(11)
+    q0 = arm.random_q(rng)
+    arm.update(q0)
+    kept = arm.data.oMf[arm.frame_id(frame)].translation.copy()
+    for _ in range(20):
+        q = arm.random_q(rng)
+        j = rel.run(q[rel.idx])
+        np.testing.assert_array_equal(arm.data.oMf[arm.frame_id(frame)].translation, kept)
+        ref = arm.frame_jacobian(q, frame, reference="shoulder")
+        np.testing.assert_allclose(j, ref[:, rel.idx], atol=1e-14)
+        np.testing.assert_allclose(ref[:, others], 0.0, atol=1e-14)
+        np.testing.assert_allclose(rel.position, arm.reference_position(frame), atol=1e-14)
+        np.testing.assert_allclose(rel.rotation, arm.rotation("shoulder").T @ arm.rotation(frame), atol=1e-14)
+        arm.update(q0)
+    with pytest.raises(ValueError):
+        rel.position[0] = 1.0
+    with pytest.raises(ModelError, match="is not on the kinematic chain of frame"):
+        arm.relative_pass("shoulder", frame)
 
 
 def test_readers_are_read_only_views_of_the_last_pass():

@@ -20,9 +20,10 @@ import re
 import sysconfig
 import warnings
 import xml.etree.ElementTree as ET
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -295,8 +296,8 @@ class ArmModel:
 
     def _stale(self, what: str) -> None:
         placed = ", ".join(sorted(self.model.frames[k].name for k in self._partial))
-        raise ModelError(f"{what}: not computed by the last pass (a jacobian_pass, e.g. a general synergy step, "
-                         f"places only {placed}); call update(q) first")
+        raise ModelError(f"{what}: not computed by the last pass (a jacobian_pass places only {placed}); "
+                         "call update(q) first")
 
     def position(self, frame) -> np.ndarray:
         """World position (3,) m of ``frame`` (name, role or Pinocchio id) at the last
@@ -397,6 +398,53 @@ class ArmModel:
             arm._partial = valid
             return j
         return run
+
+    def relative_pass(self, frame, base="shoulder") -> RelativePass:
+        """The kinematics of ``frame`` relative to ``base`` alone, for per-sample loops that work in
+        the base frame (the general synergy in {R}): a :class:`RelativePass` over a Pinocchio model
+        of only the joints between the two frames, rooted at ``base``.
+
+        Its ``run(q[idx])`` returns the Jacobian (6, len(idx)) of ``frame`` relative to ``base`` in
+        base axes, the columns ``idx`` of :meth:`frame_jacobian` with ``reference="shoulder"``
+        (the other columns are zero: joints that move both frames, or neither), and makes its
+        ``position`` and ``rotation`` (``frame`` in base coordinates, read-only views) current.
+        One Pinocchio call on the shorter chain, no rotation into {R} afterwards, and this model's
+        own ``data`` is left untouched. ``ModelError`` if ``base`` is not on ``frame``'s chain."""
+        model = self.model
+        fid, bid = self._fid_of(frame), self._fid_of(base)
+        chain = set(model.supports[model.frames[fid].parentJoint])
+        below = set(model.supports[model.frames[bid].parentJoint])
+        if not below <= chain:
+            raise ModelError(f"frame {model.frames[bid].name!r} is not on the kinematic chain of frame "
+                             f"{model.frames[fid].name!r}")
+        keep = sorted(chain - below)
+        lock = [j for j in range(1, model.njoints) if j not in keep]
+        # Joints that move both frames (below the base) or neither are locked at neutral: they
+        # cannot change the relative placement. The reduced model's root is then moved to the base
+        # frame, so its "world" is the base frame and its Jacobians need no rotation afterwards.
+        red = pin.buildReducedModel(model, lock, pin.neutral(model)) if lock else model.copy()
+        scratch = red.createData()
+        pin.framesForwardKinematics(red, scratch, pin.neutral(red))
+        f_red = red.getFrameId(model.frames[fid].name, model.frames[fid].type)
+        b_red = red.getFrameId(model.frames[bid].name, model.frames[bid].type)
+        to_base = scratch.oMf[b_red].inverse()
+        for j in range(1, red.njoints):
+            if red.parents[j] == 0:
+                red.jointPlacements[j] = to_base * red.jointPlacements[j]
+        for k in range(len(red.frames)):
+            if red.frames[k].parentJoint == 0:
+                fr = red.frames[k]
+                fr.placement = to_base * fr.placement
+                red.frames[k] = fr
+        data = red.createData()
+        idx = np.array([model.joints[j].idx_q for j in keep], dtype=int)
+        jac, lwa = pin.computeFrameJacobian, pin.LOCAL_WORLD_ALIGNED
+
+        def run(q_chain: np.ndarray) -> np.ndarray:
+            return jac(red, data, q_chain, f_red, lwa)
+        contiguous = len(idx) > 0 and bool(np.all(np.diff(idx) == 1))
+        return RelativePass(idx, slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else None, run,
+                            _readonly(data.oMf[f_red].translation), _readonly(data.oMf[f_red].rotation))
 
     def placements(self, q, frames: Sequence[str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """World positions (N, 3) m and rotations (N, 3, 3) of ``frames`` along a trajectory ``q``
@@ -694,6 +742,21 @@ class ArmModel:
         # The pair and its nearest points where the smallest distance was found (computed again there).
         place(model, pdata, geom, gdata, q[best_i])
         return int(first[best_i]), _clearance_of(geom, best_k, distance(geom, gdata, best_k), best_hand)
+
+
+class RelativePass(NamedTuple):
+    """What :meth:`ArmModel.relative_pass` returns: ``idx``, the q indices (and Jacobian columns) of
+    the joints between the two frames; ``columns``, the same as a slice when they are contiguous
+    (``q[columns]`` is cheaper than ``q[idx]``), else ``None``; ``run(q_chain)``, the Jacobian
+    (6, len(idx)) relative to the base in base axes, a new array; ``position`` (3,) and
+    ``rotation`` (3, 3), the frame in base coordinates at the last ``run`` (read-only views into
+    the pass's own data)."""
+
+    idx: np.ndarray
+    columns: slice | None
+    run: Callable[[np.ndarray], np.ndarray]
+    position: np.ndarray
+    rotation: np.ndarray
 
 
 def _along(cols: np.ndarray, v: np.ndarray) -> np.ndarray:

@@ -340,12 +340,6 @@ class GeneralSynergy:
         self._lower1, self._upper1 = float(self._lower[0]), float(self._upper[0])
         self._vmax1 = float(self._vmax[0])
         self._d3 = self._p03 = (0.0, 0.0, 0.0)
-        self._S_u = np.ascontiguousarray(self._S[:, :n_u])
-        self._Mt = np.zeros((arm_model.nv, 2))  # columns: S_u qd_u, unit vector of the prosthetic joint
-        self._Mt[self.p_idx[0], 1] = 1.0
-        self._Mt2 = np.zeros((arm_model.nv, 3))  # the same with both prosthetic joints (n_p = 2)
-        if n_p == 2:
-            self._Mt2[self.p_idx, [1, 2]] = 1.0
         self._bind()
         self.d: np.ndarray | None = None
         self.p0: np.ndarray | None = None
@@ -353,27 +347,40 @@ class GeneralSynergy:
         self._target_frame = "shoulder"
         self._R0: np.ndarray | None = None
 
-    # Views into the model's Pinocchio data and the per-sample pass: made anew after unpickling
-    # (a pickled view would come back as a detached copy that no pass updates).
-    _BOUND = ("_r_view", "_pr_view", "_ph_view", "_u_slices", "_jac", "_rt_view", "_c1")
+    # The per-sample pass and views into its data: made anew after unpickling (a pickled view
+    # would come back as a detached copy that no pass updates).
+    _BOUND = ("_rel", "_Mt", "_u_slices", "_S_u", "_c1")
 
     def _bind(self) -> None:
-        # Read-only views of the model's one pass (overwritten by every arm_model.update).
-        self._r_view = self._arm.rotation(self._rid)
-        self._pr_view = self._arm.position(self._rid)
-        self._ph_view = self._arm.position(self._hid)
-        cols, live = self.u_idx[self._u_live], self._u_live
-        contiguous = len(cols) > 0 and np.all(np.diff(cols) == 1) and np.all(np.diff(live) == 1)
-        self._u_slices = ((slice(int(cols[0]), int(cols[-1]) + 1), slice(int(live[0]), int(live[-1]) + 1))
-                          if contiguous else None)
-        # Kinematics of the per-sample steps for 1-2 joints: the hand Jacobian and the {R} placement
-        # alone (ArmModel.jacobian_pass); constants of the one-joint hot path, one attribute lookup.
-        self._jac = self._arm.jacobian_pass(self._hid, (self._rid,))
+        # Steps for 1-2 prosthetic joints: the hand relative to {R} from the joints between them
+        # alone (ArmModel.relative_pass), already in {R} axes. Mt's columns (chain rows): the
+        # joint-velocity vector of the user joints (column 0), a unit vector per prosthetic joint.
+        rel = self._arm.relative_pass(self._hid, self._rid)
+        row = {int(i): r for r, i in enumerate(rel.idx)}
+        n_u, n_p = self._nu, self._n_p
+        users = [(row[int(self.u_idx[k])], int(k)) for k in self._u_live if int(self.u_idx[k]) in row]
+        self._S_u = np.zeros((len(rel.idx), n_u))
+        for r, k in users:
+            self._S_u[r, k] = 1.0
+        self._Mt = np.zeros((len(rel.idx), 1 + n_p))
+        for c, i in enumerate(self.p_idx.tolist()):
+            if i in row:  # a prosthetic joint off the hand's chain has a zero column
+                self._Mt[row[i], 1 + c] = 1.0
+        rows, ks = [r for r, _ in users], [k for _, k in users]
+        contiguous = len(users) > 0 and np.all(np.diff(rows) == 1) and np.all(np.diff(ks) == 1)
+        self._u_slices = (slice(rows[0], rows[-1] + 1), slice(ks[0], ks[-1] + 1)) if contiguous else None
+        self._rel = rel
+        # Constants of the one-joint hot path, one attribute lookup.
         mt_u, u_src = (self._Mt[self._u_slices[0], 0], self._u_slices[1]) if self._u_slices else (None, None)
-        self._rt_view = self._r_view.T
-        self._c1 = (self._jac, self._Mt, mt_u, u_src, self._rt_view,
-                    (self._nq,), (self._nu,), self._p0, self._lower1, self._upper1, self._vmax1, self._inv_dt,
-                    self._lam)
+        # The common shoulder (three user joints in a row, then the prosthetic joint on the chain):
+        # the hand velocity in scalars from the Jacobian's rows, cheaper than filling Mt and a product.
+        p_row = row.get(self._p0)
+        three = None
+        if self._u_slices is not None and len(rows) == 3 and p_row is not None:
+            three = (*range(rows[0], rows[0] + 3), *range(ks[0], ks[0] + 3), p_row)
+        self._c1 = (rel.run, rel.columns if rel.columns is not None else rel.idx, three, self._Mt, mt_u, u_src,
+                    rel.position, (self._nq,), (self._nu,), self._p0, self._lower1, self._upper1, self._vmax1,
+                    self._inv_dt, self._lam)
 
     def __getstate__(self) -> dict:
         return {k: v for k, v in self.__dict__.items() if k not in self._BOUND}
@@ -508,88 +515,56 @@ class GeneralSynergy:
         """Prosthetic velocities for measured configuration ``q`` (nq,) and user joint
         velocities ``qd_u`` (rad/s, in ``user_joints`` order). See the module docstring.
 
-        Leaves ``arm_model.data`` at ``q``: in full (:meth:`ArmModel.update`) for 3 prosthetic
-        joints; for 1-2, only the hand's chain, the hand and {R} (:meth:`ArmModel.jacobian_pass`):
-        the model's readers refuse the rest until an ``update`` of your own."""
-        if self._n_p == 1:
-            return self._step_one(q, qd_u)
+        For 1-2 prosthetic joints the kinematics are the hand relative to {R} alone
+        (:meth:`ArmModel.relative_pass`, its own data), and ``arm_model.data`` is left as it was,
+        except with a target given in the world, whose {R} placement takes a full
+        :meth:`ArmModel.update` at ``q``; for 3 prosthetic joints the step makes that update."""
+        # One prosthetic joint (the hot path) in scalar arithmetic: the clip of the unconstrained
+        # minimiser is the exact bounded solution in 1-D. Its kinematics are the hand Jacobian
+        # relative to {R} from the chain between them, already in {R} axes.
+        if self._n_p != 1:
+            return self._step_many(q, qd_u)
         if self.d is None:
             self._require_engaged()
-        q, qd_u = self._check(q, qd_u)
-        if self._n_p == 2:
-            return self._step_two(q, qd_u)
-        jh, rt, p_h, p_r = self._kinematics(q)
-        W = rt @ (jh[:3] @ self._S)  # (3, n_u + n_p) in {R}
-        v_u, A = W[:, : self._nu] @ qd_u, W[:, self._nu:]
-        if self._target is not None:
-            d = _unit(self._target_in_reference(rt, p_r) - p_h, "target - hand")
-            e = np.zeros(3)
-        else:
-            d = self.d
-            e = p_h - self.p0
-            e -= d * float(d @ e)
-        PA = A - np.outer(d, d @ A)
-        pv = v_u - d * float(d @ v_u)
-        lo, hi, lo_pos, hi_pos = self._bounds(q[self.p_idx])
-        x, rows = box_least_squares(PA, -pv - self._K * e, self._lam, lo, hi)
-        active = self._describe(rows, lo, hi, lo_pos, hi_pos)
-        if self.secondary is not None:
-            x = self._secondary(q, x, PA, jh, rt, qd_u, lo, hi)
-        return SynergyStep(x, bool(active), active, PA @ x + pv, e, d.copy())
-
-    def _line_and_error(self, rt: np.ndarray) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-        """Unit line direction ``d`` and the hand's error ``e`` perpendicular to it, both in {R} axes
-        (scalars for the per-sample steps; ``rt``: R^T of {R}): towards the target with no error
-        term for a known target; else the frozen line, with the error from the line through ``p0``
-        when closed loop."""
-        if self._target is not None:
-            if self._target_frame == "world":  # R^T (t - p_h): the target seen from the hand
-                tx, ty, tz = rt.dot(self._target - self._ph_view).tolist()
-            else:
-                hx, hy, hz = rt.dot(self._ph_view - self._pr_view).tolist()  # R^T (p_h - p_R)
-                tx, ty, tz = self._t3
-                tx, ty, tz = tx - hx, ty - hy, tz - hz
-            n = math.sqrt(tx * tx + ty * ty + tz * tz)
-            if not n > _MIN_NORM:
-                _unit(np.zeros(3), "target - hand")
-            return (tx / n, ty / n, tz / n), _NO_ERROR
-        hx, hy, hz = rt.dot(self._ph_view - self._pr_view).tolist()
-        dx, dy, dz = self._d3
-        px, py, pz = self._p03
-        ex, ey, ez = hx - px, hy - py, hz - pz
-        de = dx * ex + dy * ey + dz * ez
-        return self._d3, (ex - dx * de, ey - dy * de, ez - dz * de)
-
-    def _step_one(self, q: np.ndarray, qd_u: np.ndarray) -> SynergyStep:
-        """``step`` for one prosthetic joint in scalar arithmetic (the hot path): the clip of the
-        unconstrained minimiser is the exact bounded solution in 1-D. Its kinematics are the hand
-        Jacobian and the {R} placement only (:meth:`ArmModel.jacobian_pass`)."""
-        if self.d is None:
-            self._require_engaged()
-        jac, Mt, mt_u, u_src, rt, q_shape, u_shape, i_p, lower1, upper1, vmax1, inv_dt, lam = self._c1
+        run, chain, three, Mt, mt_u, u_src, hand, q_shape, u_shape, i_p, lower1, upper1, vmax1, inv_dt, lam = self._c1
         if type(q) is not np.ndarray or q.dtype is not _F64 or type(qd_u) is not np.ndarray \
                 or qd_u.dtype is not _F64:
             q, qd_u = self._check(q, qd_u)
-        ql = q.tolist()
+        ql, ul = q.tolist(), qd_u.tolist()
         # A NaN or inf anywhere makes the sum non-finite (cheaper than np.isfinite on tiny arrays).
-        if q.shape != q_shape or qd_u.shape != u_shape or not math.isfinite(sum(ql) + sum(qd_u.tolist())):
+        if q.shape != q_shape or qd_u.shape != u_shape or not math.isfinite(sum(ql) + sum(ul)):
             q, qd_u = self._check(q, qd_u)  # raises, naming the field
         qp = ql[i_p]
         if not lower1 - LIMIT_TOL <= qp <= upper1 + LIMIT_TOL:
             self._bounds(q[self.p_idx])  # raises, naming the joint
-        jh = jac(q)
-        if mt_u is not None:  # joint-velocity vector of the user part (trunk columns zero)
-            mt_u[...] = qd_u[u_src]
+        jr = run(q[chain])  # the hand relative to {R}, in {R} axes
+        # the hand velocity v from qd_u and the prosthetic joint's column a
+        if three is not None:
+            r0, r1, r2, k0, k1, k2, rp = three
+            jx, jy, jz = jr[:3].tolist()
+            w0, w1, w2 = ul[k0], ul[k1], ul[k2]
+            vx = jx[r0] * w0 + jx[r1] * w1 + jx[r2] * w2
+            vy = jy[r0] * w0 + jy[r1] * w1 + jy[r2] * w2
+            vz = jz[r0] * w0 + jz[r1] * w1 + jz[r2] * w2
+            ax, ay, az = jx[rp], jy[rp], jz[rp]
         else:
-            Mt[:, 0] = self._S_u.dot(qd_u)
-        # columns: hand velocity from qd_u and the prosthetic joint's column, R^T J_hand in {R} axes
-        (vx, ax), (vy, ay), (vz, az) = rt.dot(jh[:3].dot(Mt)).tolist()
+            if mt_u is not None:  # joint-velocity vector of the user part (trunk columns zero)
+                mt_u[...] = qd_u[u_src]
+            else:
+                Mt[:, 0] = self._S_u.dot(qd_u)
+            (vx, ax), (vy, ay), (vz, az), _, _, _ = jr.dot(Mt).tolist()  # rows 3:6 angular, unused
         K = self._K
         target = self._target
-        if target is not None or K:
-            (dx, dy, dz), (ex, ey, ez) = self._line_and_error(rt)
+        if target is not None:
+            (dx, dy, dz), (ex, ey, ez) = self._line_and_error(q)
         else:
             dx, dy, dz = self._d3
+            if K:  # the error from the line through p0, as _line_and_error
+                hx, hy, hz = hand.tolist()
+                px, py, pz = self._p03
+                ex, ey, ez = hx - px, hy - py, hz - pz
+                de = dx * ex + dy * ey + dz * ez
+                ex, ey, ez = ex - dx * de, ey - dy * de, ez - dz * de
         dv = dx * vx + dy * vy + dz * vz
         da = dx * ax + dy * ay + dz * az
         pvx, pvy, pvz = vx - dx * dv, vy - dy * dv, vz - dz * dv
@@ -621,20 +596,71 @@ class GeneralSynergy:
         out = np.array((x, pax * x + pvx, pay * x + pvy, paz * x + pvz, dx, dy, dz))
         return _new_step(SynergyStep, (out[0:1], bool(active), active, out[1:4], _ZERO3, out[4:7]))
 
+    def _step_many(self, q: np.ndarray, qd_u: np.ndarray) -> SynergyStep:
+        """``step`` for 2-3 prosthetic joints."""
+        if self.d is None:
+            self._require_engaged()
+        q, qd_u = self._check(q, qd_u)
+        if self._n_p == 2:
+            return self._step_two(q, qd_u)
+        jh, rt, p_h, p_r = self._kinematics(q)
+        W = rt @ (jh[:3] @ self._S)  # (3, n_u + n_p) in {R}
+        v_u, A = W[:, : self._nu] @ qd_u, W[:, self._nu:]
+        if self._target is not None:
+            d = _unit(self._target_in_reference(rt, p_r) - p_h, "target - hand")
+            e = np.zeros(3)
+        else:
+            d = self.d
+            e = p_h - self.p0
+            e -= d * float(d @ e)
+        PA = A - np.outer(d, d @ A)
+        pv = v_u - d * float(d @ v_u)
+        lo, hi, lo_pos, hi_pos = self._bounds(q[self.p_idx])
+        x, rows = box_least_squares(PA, -pv - self._K * e, self._lam, lo, hi)
+        active = self._describe(rows, lo, hi, lo_pos, hi_pos)
+        if self.secondary is not None:
+            x = self._secondary(q, x, PA, jh, rt, qd_u, lo, hi)
+        return SynergyStep(x, bool(active), active, PA @ x + pv, e, d.copy())
+
+    def _line_and_error(self, q: np.ndarray) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """Unit line direction ``d`` and the hand's error ``e`` perpendicular to it, both in {R} axes
+        (scalars for the per-sample steps, after the relative pass at ``q``): towards the target
+        with no error term for a known target; else the frozen line, with the error from the line
+        through ``p0`` when closed loop."""
+        hx, hy, hz = self._rel.position.tolist()  # the hand in {R}
+        if self._target is not None:
+            if self._target_frame == "world":  # R^T (t - p_R): the world target seen from {R}
+                arm = self._arm
+                arm.update(q)
+                tx, ty, tz = arm.rotation(self._rid).T.dot(self._target - arm.position(self._rid)).tolist()
+            else:
+                tx, ty, tz = self._t3
+            tx, ty, tz = tx - hx, ty - hy, tz - hz
+            n = math.sqrt(tx * tx + ty * ty + tz * tz)
+            if not n > _MIN_NORM:
+                _unit(np.zeros(3), "target - hand")
+            return (tx / n, ty / n, tz / n), _NO_ERROR
+        dx, dy, dz = self._d3
+        px, py, pz = self._p03
+        ex, ey, ez = hx - px, hy - py, hz - pz
+        de = dx * ex + dy * ey + dz * ez
+        return self._d3, (ex - dx * de, ey - dy * de, ez - dz * de)
+
     def _step_two(self, q: np.ndarray, qd_u: np.ndarray) -> SynergyStep:
         """``step`` for two prosthetic joints in scalar arithmetic: the same problem,
         :func:`_box2` for the bounded least squares and :func:`_null2` for the null space of
         ``P J_p``, the secondary objective on the null line (as :meth:`_secondary`)."""
-        jh = self._jac(q)  # the hand's chain, as _step_one
-        Mt = self._Mt2
+        rel = self._rel
+        jr = rel.run(q[rel.columns] if rel.columns is not None else q[rel.idx])  # as the one-joint step
+        Mt = self._Mt
         if self._u_slices is not None:
             Mt[self._u_slices[0], 0] = qd_u[self._u_slices[1]]
         else:
             Mt[:, 0] = self._S_u.dot(qd_u)
-        r_r = self._r_view
-        # columns in {R}: hand velocity from qd_u, prosthetic joint 1, prosthetic joint 2
-        (vx, ax, bx_), (vy, ay, by_), (vz, az, bz_) = r_r.T.dot(jh[:3].dot(Mt)).tolist()
-        (dx, dy, dz), (ex, ey, ez) = self._line_and_error(self._rt_view) if self._target is not None or self._K \
+        # columns in {R}: hand velocity from qd_u, prosthetic joint 1, prosthetic joint 2; rows
+        # 3:6 the same for the hand's angular velocity (the "palm" objective)
+        (vx, ax, bx_), (vy, ay, by_), (vz, az, bz_), *angular = jr.dot(Mt).tolist()
+        (dx, dy, dz), (ex, ey, ez) = self._line_and_error(q) if self._target is not None or self._K \
             else (self._d3, _NO_ERROR)
         dv, da, db = dx * vx + dy * vy + dz * vz, dx * ax + dy * ay + dz * az, dx * bx_ + dy * by_ + dz * bz_
         pvx, pvy, pvz = vx - dx * dv, vy - dy * dv, vz - dz * dv
@@ -668,13 +694,14 @@ class GeneralSynergy:
         if self.secondary is not None:
             g = _null2(pax, pay, paz, pbx, pby, pbz)
             if g is None:  # P J_p = 0: a 2-D null space, the general solver
+                jh, rt, _, _ = self._kinematics(q)
                 x = self._secondary(q, np.array((x0, x1)), np.array(((pax, pbx), (pay, pby), (paz, pbz))), jh,
-                                    r_r.T, qd_u, np.array((lo0, lo1)), np.array((hi0, hi1)))
+                                    rt, qd_u, np.array((lo0, lo1)), np.array((hi0, hi1)))
                 x0, x1 = x.tolist()
             elif g and self.secondary == "palm":
                 # hand angular velocity in {R}: from qd_u (w) and per prosthetic joint (columns of B)
-                (wx, Bx0, Bx1), (wy, By0, By1), (wz, Bz0, Bz1) = r_r.T.dot(jh[3:].dot(Mt)).tolist()
-                ex_, ey_, ez_ = pin.log3(r_r.T.dot(self._arm.rotation(self._hid)).dot(self._R0.T)).tolist()
+                (wx, Bx0, Bx1), (wy, By0, By1), (wz, Bz0, Bz1) = angular
+                ex_, ey_, ez_ = pin.log3(rel.rotation.dot(self._R0.T)).tolist()
                 gain = self.secondary_gain
                 g0, g1 = g
                 mx, my, mz = Bx0 * g0 + Bx1 * g1, By0 * g0 + By1 * g1, Bz0 * g0 + Bz1 * g1
