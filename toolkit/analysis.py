@@ -63,9 +63,9 @@ from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from hashlib import sha1
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from toolkit import metrics
 from toolkit.errors import LogFormatError, SynergyError, SynergyInputError
@@ -73,6 +73,12 @@ from toolkit.executor import check_executor, check_workers, default_workers, map
 from toolkit.io.atomic import write_atomic
 from toolkit.io.vrproep import find_trials, read_trial
 from toolkit.trial import MODALITIES, TARGETS, Trial
+
+if TYPE_CHECKING:
+    import pandas as pd
+# pandas (a third of a second to import) is imported where the tables are built, after the
+# trials are computed: the worker processes, forked first, never need it, and the command line
+# imports it while they work (toolkit.cli.analyze).
 
 ANALYSIS_VERSION = "3"  # 2: left-arm joint angles, per-trial arm from userInfo.json; 3: left hand paths mirrored
 """Bumped whenever a per-trial definition changes: invalidates caches."""
@@ -363,7 +369,7 @@ def analyze(dataset_root: str | Path, skip_bad: bool = False, cache_dir: str | P
     check_executor(executor)
     scan = find_trials(dataset_root)
     files = select_subjects(scan, subjects, exclude)
-    groups = subject_groups(dataset_root, sorted({f.subject for f in files}, key=_natural), pool_case_studies)
+    group_rows = _subject_rows(dataset_root, sorted({f.subject for f in files}, key=_natural), pool_case_studies)
     cache_dir = Path(cache_dir) if cache_dir is not None else None
     cached = _load_cache(cache_dir)
     infos: dict[str, int] = {}
@@ -414,6 +420,9 @@ def analyze(dataset_root: str | Path, skip_bad: bool = False, cache_dir: str | P
         trial_paths.append(tp)
     if not rows:
         raise LogFormatError(f"{dataset_root}: every trial log was bad; nothing to analyse")
+    import pandas as pd
+
+    groups = pd.DataFrame(group_rows, columns=list(SUBJECT_COLUMNS))
     trials = pd.DataFrame(rows)
     trials["in_last_10"] = _last_trials(trials)
     _terminal_errors(trials, trial_paths)
@@ -469,6 +478,13 @@ def subject_groups(dataset_root: str | Path, subjects: list[str], pool_case_stud
     counts in and where the type came from. A subject without a userInfo file or without a
     ``type`` field counts as able-bodied, and ``type_source`` says so. A ``type`` other than 0 or
     2 is a ``LogFormatError`` naming the file."""
+    import pandas as pd
+
+    return pd.DataFrame(_subject_rows(dataset_root, subjects, pool_case_studies), columns=list(SUBJECT_COLUMNS))
+
+
+def _subject_rows(dataset_root: str | Path, subjects: list[str], pool_case_studies: bool) -> list[dict]:
+    """The rows of :func:`subject_groups` (its checks, without pandas)."""
     rows = []
     for name in subjects:
         path = Path(dataset_root) / "Raw" / name / "userInfo.json"
@@ -492,7 +508,7 @@ def subject_groups(dataset_root: str | Path, subjects: list[str], pool_case_stud
         if case and pool_case_studies:
             source += "; case study pooled into the population on request"
         rows.append({"subject": name, "type": int(kind), "group": group, "n_trials": 0, "type_source": source})
-    return pd.DataFrame(rows, columns=list(SUBJECT_COLUMNS))
+    return rows
 
 
 def _iteration_differences(trials: pd.DataFrame, paths: list[TrialPaths]) -> np.ndarray:
@@ -587,6 +603,8 @@ def _summarise(trials: pd.DataFrame, paths: list[TrialPaths]):
         else:
             row["hand_path_difference"] = metrics.path_difference(ab[0], mean_paths[key][0])
             row["joint_path_difference_rad"] = metrics.path_difference(ab[1], mean_paths[key][1])
+    import pandas as pd
+
     summary = pd.DataFrame(rows, columns=list(SUMMARY_COLUMNS))
     summary["n_trials"] = summary["n_trials"].astype(int)
     return summary, mean_paths

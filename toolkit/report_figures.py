@@ -28,7 +28,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from toolkit import definitions as defs
 from toolkit.errors import SynergyInputError
@@ -37,6 +36,7 @@ from toolkit.io.atomic import write_atomic
 from toolkit.trial import MODALITIES, TARGETS
 
 if TYPE_CHECKING:
+    import pandas as pd
     from matplotlib.figure import Figure
 
 COLUMN_LABELS: dict[str, tuple[str, str, str]] = {
@@ -241,6 +241,8 @@ def iteration_table(trials: pd.DataFrame, column: str) -> pd.DataFrame:
     sessions of the data set. Columns: modality, target, iteration, value, n_subjects."""
     pop = _population(trials).dropna(subset=[column])
     if pop.empty:
+        import pandas as pd
+
         return pd.DataFrame(columns=["modality", "target", "iteration", "value", "n_subjects"])
     sessions = sorted(set(pop["session"]))
     set_index = pop["session"].map({s: k for k, s in enumerate(sessions)})
@@ -302,6 +304,8 @@ def case_study_table(summary: pd.DataFrame, subject: str, columns: list[str]) ->
                              "population_sd": float(p.std(ddof=1)) if len(p) > 1 else np.nan,
                              "population_n": len(p),
                              "fraction_below": float((p < value).mean()) if len(p) and np.isfinite(value) else np.nan})
+    import pandas as pd
+
     return pd.DataFrame(rows, columns=["metric", "modality", "target", "case_value", "population_mean",
                                        "population_sd", "population_n", "fraction_below"])
 

@@ -11,8 +11,9 @@ import sys
 from toolkit.cli import checks
 
 OUTPUTS = ("trials.csv", "summary.csv", "stats.csv", "subjects.csv")
-_LATER = ("toolkit.stats", "matplotlib.figure", "matplotlib.backends.backend_agg")
-"""What the statistics and figures import (about a second), imported while the workers compute."""
+_LATER = ("pandas", "toolkit.stats", "matplotlib.figure", "matplotlib.backends.backend_agg")
+"""What the tables, statistics and figures import (about a second and a half), imported while the
+workers compute: the workers are forked before any of it, which they do not need."""
 
 
 def add_selection_options(p) -> None:
