@@ -223,7 +223,8 @@ class ArmModel:
     # One forward pass per sample: ``update(q)`` fills ``self.data`` (joint placements, joint
     # Jacobians in the world frame, every frame placement); the readers below read that pass and
     # never recompute. The q-taking methods further down are the same pass plus a reader.
-    # ``jacobian_pass`` is the one partial pass: one frame's chain, for per-sample loops.
+    # ``jacobian_pass`` is the one partial pass: one frame's chain, for per-sample loops;
+    # ``relative_pass`` leaves ``self.data`` alone (a frame relative to another, on its own model).
     def _init_kinematics(self) -> None:
         model, data = self.model, self.data
         self.axis_local = np.zeros((model.nq, 3))
