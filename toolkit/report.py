@@ -43,19 +43,24 @@ import tempfile
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
-from scipy.stats import spearmanr
 
 from toolkit import definitions as defs
 from toolkit import report_figures as rf
 from toolkit.analysis import AnalysisResult, analyze
 from toolkit.errors import OutputExistsError, SynergyInputError
 from toolkit.executor import forked_workers
-from toolkit.stats import glm_tests, population_rows
 from toolkit.trial import MODALITIES, TARGETS
-from toolkit.viz.plots import draw_hand_paths, draw_joint_paths
+
+if TYPE_CHECKING:
+    import pandas as pd
+# pandas, SciPy's statistics, statsmodels (toolkit.stats) and matplotlib (toolkit.viz.plots), about
+# a second and a half to import, are imported where they are used: after the trials, so that the
+# analysis's worker processes are forked without them (``synergy report`` imports them meanwhile).
+REPORT_LIBRARIES = ("pandas", "scipy.stats", "toolkit.stats", "toolkit.viz.plots")
+"""The modules the report needs after the trials, for a caller to import while the workers compute."""
 
 CLAIM_COLUMNS = ("claim_id", "claim", "metric", "target", "comparison", "paper_value", "measured_value",
                  "p_value", "verdict", "reason")
@@ -134,6 +139,10 @@ def _pop_means(summary: pd.DataFrame, column: str, target: str) -> dict[str, flo
 
 def _evaluate(claim: dict, result: AnalysisResult, stats: dict, definitions: str,
               alpha: float) -> dict:
+    from scipy.stats import spearmanr
+
+    from toolkit.stats import population_rows
+
     column = defs.column_for(claim["metric"], definitions)
     kind = claim["kind"]
     out = {"claim_id": claim["claim_id"], "claim": claim["claim"], "metric": column,
@@ -274,6 +283,8 @@ def evaluate_claims(claims: list[dict], result: AnalysisResult, stats: pd.DataFr
     defs.check(definitions)
     by_test = _index_stats(stats)
     rows = [_evaluate(c, result, by_test, definitions, alpha) for c in claims]
+    import pandas as pd
+
     return pd.DataFrame(rows, columns=list(CLAIM_COLUMNS))
 
 
@@ -281,6 +292,8 @@ def evaluate_claims(claims: list[dict], result: AnalysisResult, stats: pd.DataFr
 
 def untestable(result: AnalysisResult, stats: pd.DataFrame, claims: pd.DataFrame) -> list[str]:
     """Plain sentences: every part of the paper's analysis this data set cannot test, and why."""
+    from toolkit.stats import population_rows
+
     out = []
     pop = population_rows(result.trials)
     subjects = result.population
@@ -373,6 +386,8 @@ class _FigureCache:
 
 def _path_figures(result: AnalysisResult, fig_dir: Path, cache: _FigureCache) -> dict[str, dict]:
     """Normalised hand paths and joint paths per target: the population's last 10 trials pooled."""
+    from toolkit.viz.plots import draw_hand_paths, draw_joint_paths
+
     trials = result.trials
     mask = (trials["group"] == "population") & trials["in_last_10"]
     out = {}
@@ -406,6 +421,8 @@ def _path_figures(result: AnalysisResult, fig_dir: Path, cache: _FigureCache) ->
 
 def _figures(result: AnalysisResult, stats: pd.DataFrame, definitions, fig_dir: Path,
              cache: _FigureCache) -> dict[str, dict]:
+    from toolkit.stats import population_rows
+
     fig_dir.mkdir(parents=True, exist_ok=True)
     figures = _path_figures(result, fig_dir, cache)
     pop_summary = population_rows(result.summary)
@@ -592,6 +609,8 @@ def build_report(dataset_root: str | Path, out_dir: str | Path, *, force: bool =
             cache = out_dir / ".cache" if (out_dir / ".cache").is_dir() else tmp / ".cache"
         result = analyze(dataset_root, skip_bad=skip_bad, cache_dir=cache, progress=progress, workers=workers,
                          subjects=subjects, exclude=exclude, pool_case_studies=pool_case_studies)
+        from toolkit.stats import glm_tests
+
         stats = glm_tests(result.trials, result.summary, alpha=alpha, definitions=definitions,
                           workers=forked_workers(workers))
         claims = evaluate_claims(claims_data, result, stats, definitions, alpha)

@@ -8,7 +8,7 @@ import argparse
 from pathlib import Path
 
 from toolkit.cli import checks
-from toolkit.cli.analyze import add_selection_options, progress_bar, selection
+from toolkit.cli.analyze import add_selection_options, importing_meanwhile, progress_bar, selection
 
 
 def add_parser(sub) -> None:
@@ -28,13 +28,15 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from toolkit.cli import freeze_heap
     from toolkit.definitions import describe
-    from toolkit.report import VERDICTS, build_report
+    from toolkit.report import REPORT_LIBRARIES, VERDICTS, build_report
 
     freeze_heap()
     subjects, exclude = selection(args)
+    # The libraries the report needs after the trials are imported while the workers compute them.
     report = build_report(args.dataset_root, Path(args.output), force=args.force, definitions=args.definitions,
                           subjects=subjects, exclude=exclude, pool_case_studies=args.pool_case_studies,
-                          use_cache=not args.no_cache, skip_bad=args.skip_bad, progress=progress_bar(),
+                          use_cache=not args.no_cache, skip_bad=args.skip_bad,
+                          progress=importing_meanwhile(list(REPORT_LIBRARIES), progress_bar()),
                           claims_file=args.claims, workers=args.processes)
     r = report.result
     counts = report.claims["verdict"].value_counts()
