@@ -207,8 +207,7 @@ def test_relative_pass_is_the_shoulder_jacobian_of_the_chain_and_leaves_the_mode
     zero), the frame's placement in {R}, from its own data: the model's pass is not touched."""
     rel = arm.relative_pass(frame)
     others = np.setdiff1d(np.arange(arm.nv), rel.idx)
-    if rel.columns is not None:
-        np.testing.assert_array_equal(np.arange(arm.nq)[rel.columns], rel.idx)
+    np.testing.assert_array_equal(np.arange(arm.nq)[rel.columns], rel.idx)
     rng = np.random.default_rng(11)
     q0 = arm.random_q(rng)
     arm.update(q0)

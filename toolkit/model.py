@@ -444,7 +444,7 @@ class ArmModel:
         def run(q_chain: np.ndarray) -> np.ndarray:
             return jac(red, data, q_chain, f_red, lwa)
         contiguous = len(idx) > 0 and bool(np.all(np.diff(idx) == 1))
-        return RelativePass(idx, slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else None, run,
+        return RelativePass(idx, slice(int(idx[0]), int(idx[-1]) + 1) if contiguous else idx, run,
                             _readonly(data.oMf[f_red].translation), _readonly(data.oMf[f_red].rotation))
 
     def placements(self, q, frames: Sequence[str]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -747,14 +747,15 @@ class ArmModel:
 
 class RelativePass(NamedTuple):
     """What :meth:`ArmModel.relative_pass` returns: ``idx``, the q indices (and Jacobian columns) of
-    the joints between the two frames; ``columns``, the same as a slice when they are contiguous
-    (``q[columns]`` is cheaper than ``q[idx]``), else ``None``; ``run(q_chain)``, the Jacobian
+    the joints between the two frames; ``columns``, what to index ``q`` with for ``run``: the same
+    as a slice when they are contiguous (``q[columns]`` is cheaper than ``q[idx]``), else ``idx``;
+    ``run(q_chain)``, the Jacobian
     (6, len(idx)) relative to the base in base axes, a new array; ``position`` (3,) and
     ``rotation`` (3, 3), the frame in base coordinates at the last ``run`` (read-only views into
     the pass's own data)."""
 
     idx: np.ndarray
-    columns: slice | None
+    columns: slice | np.ndarray
     run: Callable[[np.ndarray], np.ndarray]
     position: np.ndarray
     rotation: np.ndarray

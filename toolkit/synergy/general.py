@@ -378,7 +378,7 @@ class GeneralSynergy:
         three = None
         if self._u_slices is not None and len(rows) == 3 and p_row is not None:
             three = (*range(rows[0], rows[0] + 3), *range(ks[0], ks[0] + 3), p_row)
-        self._c1 = (rel.run, rel.columns if rel.columns is not None else rel.idx, three, self._Mt, mt_u, u_src,
+        self._c1 = (rel.run, rel.columns, three, self._Mt, mt_u, u_src,
                     rel.position, (self._nq,), (self._nu,), self._p0, self._lower1, self._upper1, self._vmax1,
                     self._inv_dt, self._lam)
 
@@ -651,7 +651,7 @@ class GeneralSynergy:
         :func:`_box2` for the bounded least squares and :func:`_null2` for the null space of
         ``P J_p``, the secondary objective on the null line (as :meth:`_secondary`)."""
         rel = self._rel
-        jr = rel.run(q[rel.columns] if rel.columns is not None else q[rel.idx])  # as the one-joint step
+        jr = rel.run(q[rel.columns])  # as the one-joint step
         Mt = self._Mt
         if self._u_slices is not None:
             Mt[self._u_slices[0], 0] = qd_u[self._u_slices[1]]
