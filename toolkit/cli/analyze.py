@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from collections.abc import Sequence
 
 from toolkit.cli import checks
 
@@ -36,10 +37,11 @@ def progress_bar():
     return print_progress if sys.stderr.isatty() else None
 
 
-def importing_meanwhile(modules: list[str], progress):
-    """``progress`` for ``analyze``, which first imports ``modules`` (the statistics and figure
-    libraries, about a second) when the first trials arrive: the worker processes are running
-    then and go on computing, so the import overlaps their work instead of following it."""
+def importing_meanwhile(modules: Sequence[str], progress):
+    """``progress`` for ``analyze`` (and ``build_report``), which first imports ``modules`` (the
+    table, statistics and figure libraries, a second or two) when the first trials arrive: the
+    worker processes are running then and go on computing, so the import overlaps their work
+    instead of following it."""
     pending = list(modules)
 
     def call(done: int, total: int) -> None:

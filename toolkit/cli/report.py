@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     report = build_report(args.dataset_root, Path(args.output), force=args.force, definitions=args.definitions,
                           subjects=subjects, exclude=exclude, pool_case_studies=args.pool_case_studies,
                           use_cache=not args.no_cache, skip_bad=args.skip_bad,
-                          progress=importing_meanwhile(list(REPORT_LIBRARIES), progress_bar()),
+                          progress=importing_meanwhile(REPORT_LIBRARIES, progress_bar()),
                           claims_file=args.claims, workers=args.processes)
     r = report.result
     counts = report.claims["verdict"].value_counts()
