@@ -205,3 +205,41 @@ def test_gyro_of_a_known_path_equals_the_tracker_reading_sample_by_sample():
     for k in range(q.shape[0]):
         arm.update(q[k])
         assert path[k] == pytest.approx(tracker_gyro(arm, qd[k]), abs=1e-13)
+
+
+class RecordingInterface(CountingInterface):
+    """Also keeps every measurement the user fed the interface."""
+
+    def __init__(self, inner) -> None:
+        super().__init__(inner)
+        self.measurements: list = []
+
+    def step(self, m):
+        self.measurements.append(m)
+        return super().step(m)
+
+
+def test_calibrated_ts_users_gyro_is_the_tracker_reading_of_the_last_step(model):
+    """The calibrated TS user computes the platform's gyro inline, in floats from the Jacobian's
+    angular rows (ts_reach); it must be tracker_gyro of the step before each sample: the pass at
+    that step's start and its trunk and shoulder velocities (the recorded path's differences)."""
+    from planners.experiment import resolve_model
+    from planners.users import tracker_gyro
+
+    iface = RecordingInterface(interfaces.TaskSpaceSynergy(DEFAULT_SUBJECT, PAPER_ELBOW, DT))
+    motion = ts_reach(model, iface, target_position(DEFAULT_SUBJECT, "far"), "far", np.random.default_rng(3),
+                      user=resolve_model("default").user())
+    g = geometry(model)
+    k_on = motion.switch_on[0]
+    fed = [m.qd_s for m in iface.measurements]
+    # fed[0] is the switch-on step (no motion before it), fed[-1] the switch-off press (0).
+    assert fed[0] == 0.0 and fed[-1] == 0.0 and len(fed) > 50
+    trunk_moved = 0.0
+    for k in range(1, len(fed) - 1):
+        before, after = motion.q[k_on + k - 2], motion.q[k_on + k - 1]
+        qd = (after - before) / DT
+        qd[g.elbow] = 0.0  # the interface's own output, not the upper arm's motion
+        trunk_moved = max(trunk_moved, float(np.abs(qd[g.trunk]).max()))
+        model.update(before)
+        assert fed[k] == pytest.approx(tracker_gyro(model, qd), abs=1e-12)
+    assert trunk_moved > 0.05  # the far reach leans: the trunk's share of the gyro is exercised
