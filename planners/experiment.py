@@ -51,7 +51,7 @@ import dataclasses
 import math
 import os
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor
 from dataclasses import dataclass
 
@@ -361,29 +361,77 @@ def simulate_reach(subject: Subject, modality: str, target_name: str, prosthesis
     return (setup.ab if modality == "AB" else setup.prosthetic), motion
 
 
-def summary_table(trials: Sequence[Trial], subject: Subject) -> str:
-    """Per modality and target: the median completion time, the mean terminal error against the
-    simulated target, the mean C7 displacement, and for prosthetic trials the smallest clearance
-    of the prosthesis from the body and how many trials had the hand enter it, as a text table."""
+@dataclass(frozen=True)
+class TrialSummary:
+    """The figures of one simulated trial that :func:`summary_table` reports (m, s)."""
+
+    modality: str
+    target: str
+    completion_time: float
+    terminal_error: float
+    """Distance of the final hand position from the simulated target."""
+    c7_displacement: float
+    min_clearance: float | None
+    """Smallest clearance of the prosthesis from the body (prosthetic trials), else ``None``."""
+    hand_enters_body: bool | None
+
+
+def trial_summary(trial: Trial, subject: Subject) -> TrialSummary:
+    """:class:`TrialSummary` of ``trial``, one reach of ``subject``."""
     from toolkit import metrics
 
+    goal = to_log(target_position(_ab_subject(subject) if trial.modality == "AB" else subject, trial.target))
+    clear, inside = None, None
+    if all(c in trial.extra for c in CLEARANCE_COLUMNS):
+        clear, inside = float(trial.extra["min_clearance"][0]), bool(trial.extra["hand_enters_body"][0])
+    return TrialSummary(trial.modality, trial.target, metrics.completion_time(trial.t),
+                        metrics.terminal_error(trial.hand[-1], goal), metrics.displacement(trial.c7), clear, inside)
+
+
+@dataclass(frozen=True)
+class TrialLog:
+    """A simulated trial as ``synergy simulate`` writes it: its place in the VRProEP layout, the
+    log's text and its :class:`TrialSummary`."""
+
+    subject: str
+    modality: str
+    session: int
+    iteration: int
+    text: str
+    summary: TrialSummary
+
+
+def trial_log(trial: Trial, subjects: Mapping[str, Subject]) -> TrialLog:
+    """``trial``'s :class:`TrialLog` (``subjects``: the run's subjects by name). A ``measure`` of
+    :func:`run_experiment`: the log is formatted where the reach ran (most of a log write's cost,
+    :func:`toolkit.io.vrproep.format_trial`), and only its text comes back."""
+    from toolkit.io.vrproep import format_trial
+
+    return TrialLog(trial.subject, trial.modality, trial.session, trial.iteration, format_trial(trial),
+                    trial_summary(trial, subjects[trial.subject]))
+
+
+def summary_table(rows: Sequence[TrialSummary]) -> str:
+    """Per modality and target (in the order the rows first name them): the median completion
+    time, the mean terminal error against the simulated target, the mean C7 displacement, and for
+    prosthetic trials the smallest clearance of the prosthesis from the body and how many trials
+    had the hand enter it, as a text table. ``rows``: :func:`trial_summary` of each trial."""
     lines = [f"{'modality':<9}{'target':<7}{'n':>4}{'t_f median (s)':>16}{'terminal error (mm)':>21}"
              f"{'C7 displacement (mm)':>22}{'min clearance (mm)':>20}{'hand in body':>14}"]
-    modalities = list(dict.fromkeys(t.modality for t in trials))
-    targets = list(dict.fromkeys(t.target for t in trials))
+    modalities = list(dict.fromkeys(r.modality for r in rows))
+    targets = list(dict.fromkeys(r.target for r in rows))
     for modality in modalities:
         for name in targets:
-            group = [t for t in trials if t.modality == modality and t.target == name]
+            group = [r for r in rows if r.modality == modality and r.target == name]
             if not group:
                 continue
-            goal = to_log(target_position(_ab_subject(subject) if modality == "AB" else subject, name))
-            tf = np.median([metrics.completion_time(t.t) for t in group])
-            err = np.mean([metrics.terminal_error(t.hand[-1], goal) for t in group])
-            c7 = np.mean([metrics.displacement(t.c7) for t in group])
+            tf = np.median([r.completion_time for r in group])
+            err = np.mean([r.terminal_error for r in group])
+            c7 = np.mean([r.c7_displacement for r in group])
             row = f"{modality:<9}{name:<7}{len(group):>4}{tf:>16.2f}{err * 1e3:>21.1f}{c7 * 1e3:>22.1f}"
-            if all(c in t.extra for t in group for c in CLEARANCE_COLUMNS):
-                clear = min(float(t.extra["min_clearance"][0]) for t in group)
-                inside = sum(bool(t.extra["hand_enters_body"][0]) for t in group)
+            if all(r.min_clearance is not None for r in group):
+                clear = min(r.min_clearance for r in group)
+                inside = sum(bool(r.hand_enters_body) for r in group)
                 row += f"{clear * 1e3:>20.1f}{inside:>14d}"
             else:
                 row += f"{'-':>20}{'-':>14}"
@@ -472,7 +520,8 @@ def run_experiment(
     users=None,
     executor: Executor | None = None,
     measure: Callable[[Trial], object] | None = None,
-) -> list:
+    sink: Callable[[list], None] | None = None,
+) -> list | None:
     """Simulate the protocol: every subject reaches every target ``iterations`` times under each
     modality. ``subjects`` is a Subject, a sequence of them, or a count of subjects to sample
     (seeded from ``seed``: from the population ``model``, anthropometrics and behaviour, or
@@ -498,7 +547,12 @@ def run_experiment(
     ``measure``: a picklable function of one :class:`Trial`, called where its reach ran (a worker
     process, a cluster node); its results come back, in the same order, instead of the trials.
     For sweeps of 10^5-10^6 reaches, whose trials (60-80 KB each, pickled) would not fit in the
-    caller's memory, e.g. ``toolkit.analysis.trial_metrics``."""
+    caller's memory, e.g. ``toolkit.analysis.trial_metrics``.
+
+    ``sink``: a function called in this process with each task's trials (or measures), in the
+    order the tasks finish, which is not the return order; they are not kept after it, and
+    ``None`` is returned. ``synergy simulate`` writes each task's logs this way, so its memory
+    does not grow with the number of trials."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise PlannerError(f"seed: expected an integer >= 0, got {seed!r}")
     population = resolve_model(model)
@@ -524,8 +578,14 @@ def run_experiment(
         raise PlannerError(f"dt: {dt!r} s is outside the accepted range (0, 0.1] s")
     if measure is not None and not callable(measure):
         raise PlannerError(f"measure: expected a function of one Trial, got {type(measure).__name__}")
+    if sink is not None and not callable(sink):
+        raise PlannerError(f"sink: expected a function of a list of trials, got {type(sink).__name__}")
     jobs = [(i, s, prosthesis, targets, m, name, iterations, int(seed), float(dt), u, measure)
             for i, (s, u) in enumerate(zip(subjects, users, strict=True)) for m in modalities for name in targets]
-    results = map_tasks(_run_block, jobs, executor=executor, chunksize=1,
-                        workers=min(processes, os.cpu_count() or 1) if executor is None else None)
+    workers = min(processes, os.cpu_count() or 1) if executor is None else None
+    if sink is not None:
+        map_tasks(_run_block, jobs, executor=executor, chunksize=1, workers=workers,
+                  on_result=lambda _, block: sink(block), keep=False)
+        return None
+    results = map_tasks(_run_block, jobs, executor=executor, chunksize=1, workers=workers)
     return [t for r in results for t in r]

@@ -81,6 +81,63 @@ def test_a_measure_of_each_trial_comes_back_instead_of_the_trial(serial_trials):
         run_experiment(SUBJECTS, "far", "ab", 1, measure="completion_time_s")
 
 
+def _megabytes(k: int) -> np.ndarray:
+    return np.full(2 * 2**20 // 8, float(k))  # 2 MB
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_results_not_kept_are_let_go_after_on_result(workers):
+    """keep=False: each result reaches on_result and is not held afterwards (neither in the
+    returned list nor by its future), so a sweep's memory does not grow with its results."""
+    import tracemalloc
+
+    seen = []
+    tracemalloc.start()
+    try:
+        kept = map_tasks(_megabytes, range(16), workers=workers, chunksize=1,
+                         on_result=lambda i, r: seen.append((i, float(r[0]))))
+        _, peak_kept = tracemalloc.get_traced_memory()
+        del kept
+        tracemalloc.reset_peak()
+        dropped = map_tasks(_megabytes, range(16), workers=workers, chunksize=1, keep=False,
+                            on_result=lambda i, r: seen.append((i, float(r[0]))))
+        _, peak_dropped = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert dropped is None
+    assert sorted(seen[16:]) == sorted(seen[:16]) == [(k, float(k)) for k in range(16)]
+    assert peak_kept > 16 * 2**21  # all 16 results at once
+    assert peak_dropped < 6 * 2**21  # a few in flight at a time
+
+
+def test_a_sink_gets_every_block_and_nothing_is_kept(serial_trials):
+    blocks = []
+    assert run_experiment(SUBJECTS, "far", "ab,ts,ep", 1, seed=11, processes=2, sink=blocks.append) is None
+    got = sorted((t for b in blocks for t in b), key=lambda t: (t.subject, "ab,ts,ep".upper().split(",").index(
+        t.modality), t.iteration))
+    assert_same_trials(serial_trials, got)
+    with pytest.raises(PlannerError, match="sink: expected a function of a list of trials, got list"):
+        run_experiment(SUBJECTS, "far", "ab", 1, sink=[])
+
+
+def test_the_log_of_a_trial_is_formatted_where_it_ran(serial_trials):
+    """What synergy simulate asks for: the log text (exactly what write_trial writes) and the
+    summary row of each trial, made in the workers."""
+    import functools
+
+    from planners.experiment import trial_log, trial_summary
+    from toolkit.io.vrproep import format_trial
+
+    by_name = {s.name: s for s in SUBJECTS}
+    logs = run_experiment(SUBJECTS, "far", "ab,ts,ep", 1, seed=11, processes=2,
+                          measure=functools.partial(trial_log, subjects=by_name))
+    for log, trial in zip(logs, serial_trials, strict=True):
+        assert (log.subject, log.modality, log.session, log.iteration) == \
+            (trial.subject, trial.modality, trial.session, trial.iteration)
+        assert log.text == format_trial(trial)
+        assert log.summary == trial_summary(trial, by_name[trial.subject])
+
+
 def test_experiment_is_bit_identical_on_a_dask_local_cluster(serial_trials):
     distributed = pytest.importorskip("distributed")
     import dask

@@ -115,14 +115,16 @@ def _apply(fn: Callable, chunk: Sequence) -> list:
 
 def map_tasks(fn: Callable, items: Iterable, executor: Executor | None = None, workers: int | None = None,
               chunksize: int | None = None, on_result: Callable[[int, object], None] | None = None,
-              min_parallel: int = 2) -> list:
+              min_parallel: int = 2, keep: bool = True) -> list | None:
     """``[fn(x) for x in items]``, computed on ``executor`` in chunks of ``chunksize`` items.
 
     ``executor=None``: a local process pool of ``workers`` processes (default
     :func:`default_workers`), made and ended here; with one worker or fewer than
     ``min_parallel`` items the work runs in this process. ``fn`` and the items must be picklable
     for a process or remote executor. ``on_result(index, result)`` is called in this process as
-    each result arrives (in completion order). Exceptions raised by ``fn`` propagate, after the
+    each result arrives (in completion order). ``keep=False``: the results go to ``on_result``
+    only and are dropped after it, and ``None`` is returned (a sweep whose results would not fit
+    in memory writes them out as they come). Exceptions raised by ``fn`` propagate, after the
     remaining chunks are cancelled.
     """
     items = list(items)
@@ -133,17 +135,20 @@ def map_tasks(fn: Callable, items: Iterable, executor: Executor | None = None, w
         if workers == 1 or len(items) < max(min_parallel, 2):
             out = []
             for k, x in enumerate(items):
-                out.append(fn(x))
+                r = fn(x)
+                if keep:
+                    out.append(r)
                 if on_result is not None:
-                    on_result(k, out[-1])
-            return out
+                    on_result(k, r)
+                del r
+            return out if keep else None
     n_slots = workers if workers is not None else default_workers()
     if chunksize is None:
         chunksize = max(1, len(items) // (n_slots * 8))
     chunksize = check_workers(chunksize, "chunksize")
     starts = range(0, len(items), chunksize)
     pool = local_pool(min(workers, len(starts))) if own else executor
-    out: list = [None] * len(items)
+    out: list | None = [None] * len(items) if keep else None
     futures = {}
     try:
         task = functools.partial(_apply, fn)
@@ -155,10 +160,15 @@ def map_tasks(fn: Callable, items: Iterable, executor: Executor | None = None, w
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in sorted(done, key=futures.__getitem__):
                 s = futures[fut]
-                for k, r in enumerate(fut.result()):
-                    out[s + k] = r
+                chunk = fut.result()
+                for k, r in enumerate(chunk):
+                    if out is not None:
+                        out[s + k] = r
                     if on_result is not None:
                         on_result(s + k, r)
+                if out is None:  # the future holds the chunk's results: let both go
+                    del futures[fut]
+                fut = chunk = r = None
     except BaseException as exc:
         if own:
             terminate(pool)  # cancels the rest itself (cancelling here would race its manager thread)

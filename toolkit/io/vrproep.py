@@ -522,12 +522,19 @@ def _format_number(x: float) -> str:
 
 
 def write_trial(trial: Trial, path: str | Path, force: bool = False) -> Path:
-    """Write ``trial`` as a VRProEP log: the column order of its modality (``COLUMNS``), then any
-    ``extra`` columns; hand orientation in degrees, ``enable`` as ``True``/``False``, numbers in
-    the shortest form that reads back to the same float64. Atomic; refuses an existing file
+    """Write ``trial`` as a VRProEP log (:func:`format_trial`). Atomic; refuses an existing file
     unless ``force`` (``OutputExistsError``)."""
     path = Path(path)
-    columns = _trial_columns(trial, path)
+    return write_atomic(path, format_trial(trial, path), force=force)
+
+
+def format_trial(trial: Trial, path: str | Path | None = None) -> str:
+    """The text of ``trial`` as a VRProEP log: the column order of its modality (``COLUMNS``),
+    then any ``extra`` columns; hand orientation in degrees, ``enable`` as ``True``/``False``,
+    numbers in the shortest form that reads back to the same float64. ``path`` (the file it is
+    for) only names it in errors. Most of a write's time (about 10 ms for a 2 s reach): where
+    trials are made in worker processes, format them there."""
+    columns = _trial_columns(trial, Path(path) if path is not None else Path(f"<{trial.modality} trial>"))
     names = [*COLUMNS[trial.modality], *trial.extra]
     text_columns = []
     for name in names:
@@ -544,7 +551,7 @@ def write_trial(trial: Trial, path: str | Path, force: bool = False) -> Path:
                 text[k] = _format_number(float(values[k]))
             text_columns.append(text)
     rows = map(",".join, zip(*text_columns, strict=True))
-    return write_atomic(path, ",".join(names) + "\n" + "".join(r + "\n" for r in rows), force=force)
+    return ",".join(names) + "\n" + "".join(r + "\n" for r in rows)
 
 
 def write_subject(subject: Subject, path: str | Path, force: bool = False) -> Path:
