@@ -189,6 +189,29 @@ def test_cli_simulate_writes_the_vrproep_layout_and_refuses_to_overwrite(tmp_pat
     assert main(["simulate", "--iterations", "0", "-o", str(tmp_path / "x")]) == 2
 
 
+def test_cli_simulate_streams_the_logs_run_experiment_makes(tmp_path, capsys):
+    """simulate writes each task's logs as it finishes (two processes: in completion order): the
+    files are write_trial of run_experiment's trials, the table theirs in the run's order."""
+    from planners.experiment import summary_table, trial_summary
+
+    subject = Subject.from_height(1.8, name="Sim")
+    argv = ["simulate", "--from-height", "1.8", "--name", "Sim", "--target", "far,close", "--modality", "ts,ab",
+            "--iterations", "2", "--seed", "6", "--processes", "2", "-o", str(tmp_path / "cli")]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    trials = run_experiment([subject], "far,close", "ts,ab", 2, seed=6)
+    for tr in trials:
+        write_trial(tr, trial_path(tmp_path / "api", tr.subject, tr.modality, tr.session, tr.iteration))
+        written = trial_path(tmp_path / "cli", tr.subject, tr.modality, tr.session, tr.iteration)
+        assert written.read_bytes() == trial_path(tmp_path / "api", tr.subject, tr.modality, tr.session,
+                                                  tr.iteration).read_bytes()
+    assert len(find_trials(tmp_path / "cli")) == len(trials) == 8
+    table = summary_table([trial_summary(t, subject) for t in trials])
+    assert table in printed
+    assert [line.split()[:2] for line in table.splitlines()[1:]] == [
+        ["TS", "far"], ["TS", "close"], ["AB", "far"], ["AB", "close"]]
+
+
 def test_tracker_rates_and_hand_orientation_match_pinocchio_log_and_rpy():
     import pinocchio as pin
 

@@ -20,6 +20,7 @@ folder ``DIR/Raw/<subject>`` is this command's: it appears complete or not at al
 from __future__ import annotations
 
 import argparse
+import functools
 import re
 import socket
 from pathlib import Path
@@ -27,8 +28,8 @@ from pathlib import Path
 from toolkit.cli import checks
 from toolkit.cli.urdf import add_subject_arguments, subject_from_args
 from toolkit.errors import OutputExistsError, SynergyError, SynergyInputError
-from toolkit.io.atomic import publish_tree, staged_output
-from toolkit.io.vrproep import trial_path, write_subject, write_trial
+from toolkit.io.atomic import publish_tree, staged_output, write_atomic
+from toolkit.io.vrproep import trial_path, write_subject
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -99,6 +100,7 @@ def run(args) -> int:
         resolve_model,
         run_experiment,
         summary_table,
+        trial_log,
     )
     from planners.targets import parse_targets
     from toolkit.errors import PlannerError
@@ -126,34 +128,51 @@ def run(args) -> int:
         if dest.exists() and not args.force:
             raise OutputExistsError(f"{dest}: exists; pass --force to replace the simulated data set of {s.name}")
     client = _connect(args.scheduler) if args.scheduler is not None else None
+    by_name = {s.name: s for s in subjects}
+    rows: dict[str, list] = {s.name: [] for s in subjects}
+    write_failed: list[OSError] = []
+
+    def write_block(logs) -> None:
+        # Each task's logs (formatted where the reaches ran) are written as the task finishes and
+        # only their summaries kept: the memory does not grow with the number of trials.
+        for log in logs:
+            try:
+                write_atomic(trial_path(stage, log.subject, log.modality, log.session, log.iteration), log.text)
+            except OSError as exc:  # the disk's fault, not the cluster's (below)
+                write_failed.append(exc)
+                raise
+            key = (modalities.index(log.modality), log.iteration)  # the run's order: modality, i_1, i_2...
+            rows[log.subject].append((key, log.summary))
+
+    # Written aside, then put in place one folder per subject: no partial data set on an error or
+    # Ctrl-C, and with --force no file of an earlier run survives that this run did not write.
     try:
-        trials = run_experiment(subjects, targets, modalities, args.iterations, seed=args.seed,
-                                processes=args.processes, model=model, users=users,
-                                executor=client.get_executor() if client is not None else None)
-    except (SynergyError, KeyboardInterrupt):
-        raise
-    except Exception as exc:
-        if client is None:
-            raise
-        first = (str(exc).strip().splitlines() or [""])[0]
-        raise SynergyInputError(f"--scheduler {args.scheduler}: the cluster could not run the reaches "
-                                f"({type(exc).__name__}: {first}); its workers need this toolkit installed") from None
+        with staged_output(out) as stage:
+            for subject in subjects:
+                write_subject(subject, stage / "Raw" / subject.name / "userInfo.json")
+            try:
+                run_experiment(subjects, targets, modalities, args.iterations, seed=args.seed,
+                               processes=args.processes, model=model, users=users,
+                               measure=functools.partial(trial_log, subjects=by_name), sink=write_block,
+                               executor=client.get_executor() if client is not None else None)
+            except (SynergyError, KeyboardInterrupt):
+                raise
+            except Exception as exc:
+                if client is None or exc in write_failed:
+                    raise
+                first = (str(exc).strip().splitlines() or [""])[0]
+                raise SynergyInputError(f"--scheduler {args.scheduler}: the cluster could not run the reaches "
+                                        f"({type(exc).__name__}: {first}); its workers need this toolkit "
+                                        "installed") from None
+            for subject, dest in zip(subjects, dests, strict=True):
+                publish_tree(stage / "Raw" / subject.name, dest, force=args.force)
     finally:
         if client is not None:
             client.close()
-    # Written aside, then put in place one folder per subject: no partial data set on an error or
-    # Ctrl-C, and with --force no file of an earlier run survives that this run did not write.
-    with staged_output(out) as stage:
-        for subject in subjects:
-            write_subject(subject, stage / "Raw" / subject.name / "userInfo.json")
-        for tr in trials:
-            write_trial(tr, trial_path(stage, tr.subject, tr.modality, tr.session, tr.iteration))
-        for subject, dest in zip(subjects, dests, strict=True):
-            publish_tree(stage / "Raw" / subject.name, dest, force=args.force)
     users_text = "idealised users" if model is None else f"users from {args.model or 'the shipped population model'}"
     for subject, dest in zip(subjects, dests, strict=True):
-        own = [t for t in trials if t.subject == subject.name]
+        own = [r for _, r in sorted(rows[subject.name], key=lambda x: x[0])]
         print(f"wrote {len(own)} trials of subject {subject.name} (h = {subject.height:.3f} m, {users_text}) "
               f"to {dest}")
-        print(summary_table(own, subject))
+        print(summary_table(own))
     return 0
