@@ -154,6 +154,31 @@ def test_experiment_is_bit_identical_on_a_dask_local_cluster(serial_trials):
     assert_same_trials(serial_trials, trials)
 
 
+def test_cli_simulate_on_a_dask_cluster_writes_the_local_runs_logs(tmp_path, capsys):
+    """--scheduler: the logs are formatted on the cluster's workers and written here, byte for
+    byte those of the local run."""
+    distributed = pytest.importorskip("distributed")
+    import dask
+
+    from toolkit.cli import main
+
+    argv = ["simulate", "--from-height", "1.7", "--name", "D", "--target", "far", "--modality", "ab,ts",
+            "--iterations", "2", "--seed", "3"]
+    assert main([*argv, "-o", str(tmp_path / "local")]) == 0
+    local_text = capsys.readouterr().out
+    fork = dask.config.set({"distributed.worker.multiprocessing-method": "fork"})
+    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=True, host="127.0.0.1",
+                                       dashboard_address=None, protocol="tcp")
+    with fork, cluster:
+        assert main([*argv, "--scheduler", cluster.scheduler_address, "-o", str(tmp_path / "dask")]) == 0
+    dask_text = capsys.readouterr().out
+    assert dask_text.replace(str(tmp_path / "dask"), "OUT") == local_text.replace(str(tmp_path / "local"), "OUT")
+    local = sorted(p.relative_to(tmp_path / "local") for p in (tmp_path / "local").rglob("*") if p.is_file())
+    assert len(local) == 5  # userInfo.json and 4 logs
+    for rel in local:
+        assert (tmp_path / "dask" / rel).read_bytes() == (tmp_path / "local" / rel).read_bytes(), rel
+
+
 def test_analysis_is_identical_on_any_executor():
     serial = analyze(DATA / "vrproep", workers=1)
     with ThreadPoolExecutor(2) as ex:
