@@ -189,11 +189,15 @@ def test_cli_simulate_writes_the_vrproep_layout_and_refuses_to_overwrite(tmp_pat
     assert main(["simulate", "--iterations", "0", "-o", str(tmp_path / "x")]) == 2
 
 
-def test_cli_simulate_streams_the_logs_run_experiment_makes(tmp_path, capsys):
+def test_cli_simulate_streams_the_logs_run_experiment_makes(tmp_path, capsys, monkeypatch):
     """simulate writes each task's logs as it finishes (two processes: in completion order): the
-    files are write_trial of run_experiment's trials, the table theirs in the run's order."""
+    files are write_trial of run_experiment's trials, the table theirs in the run's order, and
+    the progress (a bar on a terminal) counts the trials written."""
+    import toolkit.cli.simulate as simulate_cli
     from planners.experiment import summary_table, trial_summary
 
+    calls = []
+    monkeypatch.setattr(simulate_cli, "progress_bar", lambda: lambda done, total: calls.append((done, total)))
     subject = Subject.from_height(1.8, name="Sim")
     argv = ["simulate", "--from-height", "1.8", "--name", "Sim", "--target", "far,close", "--modality", "ts,ab",
             "--iterations", "2", "--seed", "6", "--processes", "2", "-o", str(tmp_path / "cli")]
@@ -210,6 +214,7 @@ def test_cli_simulate_streams_the_logs_run_experiment_makes(tmp_path, capsys):
     assert table in printed
     assert [line.split()[:2] for line in table.splitlines()[1:]] == [
         ["TS", "far"], ["TS", "close"], ["AB", "far"], ["AB", "close"]]
+    assert calls == [(k, 8) for k in (2, 4, 6, 8)]  # one task (2 iterations) at a time
 
 
 def test_tracker_rates_and_hand_orientation_match_pinocchio_log_and_rpy():

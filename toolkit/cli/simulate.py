@@ -26,6 +26,7 @@ import socket
 from pathlib import Path
 
 from toolkit.cli import checks
+from toolkit.cli.analyze import progress_bar
 from toolkit.cli.urdf import add_subject_arguments, subject_from_args
 from toolkit.errors import OutputExistsError, SynergyError, SynergyInputError
 from toolkit.io.atomic import publish_tree, staged_output, write_atomic
@@ -131,8 +132,11 @@ def run(args) -> int:
     by_name = {s.name: s for s in subjects}
     rows: dict[str, list] = {s.name: [] for s in subjects}
     write_failed: list[OSError] = []
+    progress = progress_bar()  # on a terminal: a sweep can run for minutes
+    total, done = len(subjects) * len(modalities) * len(targets) * args.iterations, 0
 
     def write_block(logs) -> None:
+        nonlocal done
         # Each task's logs (formatted where the reaches ran) are written as the task finishes and
         # only their summaries kept: the memory does not grow with the number of trials.
         for log in logs:
@@ -143,6 +147,9 @@ def run(args) -> int:
                 raise
             key = (modalities.index(log.modality), log.iteration)  # the run's order: modality, i_1, i_2...
             rows[log.subject].append((key, log.summary))
+        done += len(logs)
+        if progress is not None:
+            progress(done, total)
 
     # Written aside, then put in place one folder per subject: no partial data set on an error or
     # Ctrl-C, and with --force no file of an earlier run survives that this run did not write.
