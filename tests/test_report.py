@@ -306,6 +306,24 @@ def test_rerun_on_unchanged_data_reuses_figures_and_redraws_changed_ones(tmp_pat
     assert (out / "figures" / "completion_time.png").read_bytes() != pngs["completion_time.png"]
 
 
+def test_figures_drawn_on_two_processes_are_those_of_one(tmp_path):
+    """The figures are drawn on forked workers (the slowest, a case study's, first): the same PNG
+    files and records as drawn here, their Matplotlib figures pickled back."""
+    root = _tree(tmp_path, {"S1": 2, "S2": 2, "S9": 0})
+    one = build_report(root, tmp_path / "one", workers=1, use_cache=False)
+    two = build_report(root, tmp_path / "two", workers=2, use_cache=False)
+    pngs = sorted(p.name for p in (tmp_path / "one" / "figures").glob("*.png"))
+    assert len(pngs) > 10 and "case_study_S9.png" in pngs
+    for name in pngs:
+        assert (tmp_path / "two" / "figures" / name).read_bytes() == (tmp_path / "one" / "figures" / name).read_bytes()
+    assert list(one.figures) == list(two.figures)  # the report's order, whatever finished first
+    for name, info in one.figures.items():
+        assert set(two.figures[name]) == set(info), name
+        if "figure" in info:
+            assert _bars(two.figures[name]["figure"]) == _bars(info["figure"]), name
+    assert (tmp_path / "two" / "report.md").read_text() == (tmp_path / "one" / "report.md").read_text()
+
+
 def test_analyze_and_plot_leave_the_case_study_out_of_the_population(tmp_path, capsys):
     from toolkit.viz import plots
 

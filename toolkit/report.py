@@ -40,6 +40,7 @@ import math
 import os
 import shutil
 import tempfile
+from collections.abc import Collection
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -51,7 +52,7 @@ from toolkit import definitions as defs
 from toolkit import report_figures as rf
 from toolkit.analysis import AnalysisResult, analyze
 from toolkit.errors import OutputExistsError, SynergyInputError
-from toolkit.executor import forked_workers
+from toolkit.executor import forked_workers, map_tasks
 from toolkit.trial import MODALITIES, TARGETS
 
 if TYPE_CHECKING:
@@ -355,7 +356,9 @@ class _FigureCache:
         if folder is not None:
             folder.mkdir(parents=True, exist_ok=True)
 
-    def figure(self, parts: list, path: Path, draw) -> dict:
+    def lookup(self, parts: list, path: Path) -> tuple[str, dict | None]:
+        """The key of the figure ``path`` drawn from ``parts``, and its record if the cache has it
+        (the PNG then copied to ``path``), else ``None``: draw it, then :meth:`store` it."""
         import matplotlib
 
         digest = hashlib.sha1(f"{FIGURE_VERSION}|{matplotlib.__version__}|{path.name}".encode())
@@ -368,12 +371,13 @@ class _FigureCache:
             if png.is_file() and txt.is_file():
                 shutil.copyfile(png, path)
                 self.hits += 1
-                return {"path": path, "caption": txt.read_text(encoding="utf-8"), "cached": True}
-        info = draw()
+                return key, {"path": path, "caption": txt.read_text(encoding="utf-8"), "cached": True}
+        return key, None
+
+    def store(self, key: str, path: Path, info: dict) -> None:
         if self.folder is not None:
             shutil.copyfile(path, self.folder / f"{key}.png")
             (self.folder / f"{key}.txt").write_text(_caption_of(info), encoding="utf-8")
-        return info
 
     def prune(self) -> None:
         """Drop the entries this run did not use."""
@@ -384,7 +388,42 @@ class _FigureCache:
                 f.unlink()
 
 
-def _path_figures(result: AnalysisResult, fig_dir: Path, cache: _FigureCache) -> dict[str, dict]:
+_PENDING: list = []
+"""The figures :func:`_draw_figures` hands to forked workers: a worker finds them here, inherited
+at the fork (they are closures over the analysis, not picklable)."""
+
+
+def _draw_pending(i: int) -> dict:
+    return _PENDING[i]()  # its Matplotlib figure comes back pickled: about 20 ms, a draw takes 0.3-1 s
+
+
+def _draw_figures(jobs: dict[str, tuple], cache: _FigureCache, workers: int,
+                  first: Collection[str] = ()) -> dict[str, dict]:
+    """``{name: (parts, path, draw)}`` -> ``{name: record}`` in the same order: each figure from
+    the cache, or drawn (``draw()``, which writes ``path``), on ``workers`` forked processes when
+    more than one. ``first``: names to start first, the slowest, so that no worker is left idle
+    at the end while another draws one of them."""
+    out, todo = {}, []
+    for name, (parts, path, draw) in jobs.items():
+        key, out[name] = cache.lookup(parts, path)
+        if out[name] is None:
+            todo.append((name, key, path, draw))
+    todo.sort(key=lambda job: job[0] not in first)  # stable: the rest keep their order
+    if workers > 1 and len(todo) > 1:
+        _PENDING[:] = [draw for *_, draw in todo]
+        try:
+            drawn = map_tasks(_draw_pending, range(len(todo)), workers=workers, chunksize=1)
+        finally:
+            _PENDING.clear()
+    else:
+        drawn = [draw() for *_, draw in todo]
+    for (name, key, path, _), info in zip(todo, drawn, strict=True):
+        cache.store(key, path, info)
+        out[name] = info
+    return out
+
+
+def _path_figures(result: AnalysisResult, fig_dir: Path) -> dict[str, tuple]:
     """Normalised hand paths and joint paths per target: the population's last 10 trials pooled."""
     from toolkit.viz.plots import draw_hand_paths, draw_joint_paths
 
@@ -415,23 +454,22 @@ def _path_figures(result: AnalysisResult, fig_dir: Path, cache: _FigureCache) ->
             def drawn(paths=paths, draw=draw, title=title, path=path, caption=caption):
                 return {"path": path, "caption": caption, "data": draw(paths, title, path, caption=caption)}
 
-            out[name] = cache.figure(parts, path, drawn)
+            out[name] = (parts, path, drawn)
     return out
 
 
 def _figures(result: AnalysisResult, stats: pd.DataFrame, definitions, fig_dir: Path,
-             cache: _FigureCache) -> dict[str, dict]:
+             cache: _FigureCache, workers: int = 1) -> dict[str, dict]:
     from toolkit.stats import population_rows
 
     fig_dir.mkdir(parents=True, exist_ok=True)
-    figures = _path_figures(result, fig_dir, cache)
+    jobs = _path_figures(result, fig_dir)
     pop_summary = population_rows(result.summary)
     for name, column in rf.figure_files(definitions).items():
         path = fig_dir / f"{name}.png"
         data = pop_summary[["subject", "modality", "target", "n_trials", column]].to_csv()
         tests = stats[(stats["metric"] == column) & (stats["test"] == "tukey")].to_csv()
-        figures[name] = cache.figure([data, tests], path, lambda c=column, p=path: rf.plot_metric(
-            result.summary, c, p, stats=stats))
+        jobs[name] = ([data, tests], path, lambda c=column, p=path: rf.plot_metric(result.summary, c, p, stats=stats))
     pop = population_rows(result.trials)
     if not pop.empty and pop.groupby("subject")["session"].nunique().max() > 1:
         for column in rf.LEARNING_METRICS:
@@ -439,18 +477,18 @@ def _figures(result: AnalysisResult, stats: pd.DataFrame, definitions, fig_dir: 
             path = fig_dir / f"{name}.png"
             parts = [rf.iteration_table(pop, column).to_csv(),
                      pop[["subject", "session"]].drop_duplicates().to_csv()]
-            figures[name] = cache.figure(parts, path, lambda c=column, p=path: rf.plot_learning(
-                result.trials, c, p))
+            jobs[name] = (parts, path, lambda c=column, p=path: rf.plot_learning(result.trials, c, p))
     columns = list(rf.figure_files(definitions).values())
+    tables = {}
     for subject in result.case_studies:
         name = f"case_study_{subject}"
         path = fig_dir / f"{name}.png"
-        table = rf.case_study_table(result.summary, subject, columns)
-        parts = [table.to_csv(), pop_summary[["subject", "modality", "target", *columns]].to_csv()]
-        info = cache.figure(parts, path, lambda s=subject, p=path: rf.plot_case_study(
-            result.summary, s, columns, p))
-        info["table"] = table
-        figures[name] = info
+        tables[name] = rf.case_study_table(result.summary, subject, columns)
+        parts = [tables[name].to_csv(), pop_summary[["subject", "modality", "target", *columns]].to_csv()]
+        jobs[name] = (parts, path, lambda s=subject, p=path: rf.plot_case_study(result.summary, s, columns, p))
+    figures = _draw_figures(jobs, cache, workers, first=tables)  # a case study: a panel per metric, 1-2 s
+    for name, table in tables.items():
+        figures[name]["table"] = table
     cache.prune()
     return figures
 
@@ -616,7 +654,8 @@ def build_report(dataset_root: str | Path, out_dir: str | Path, *, force: bool =
         claims = evaluate_claims(claims_data, result, stats, definitions, alpha)
         report = Report(out_dir, result, stats, claims, definitions=definitions)
         figure_cache = _FigureCache(None if cache is None else cache / "figures")
-        report.figures = _figures(result, stats, definitions, tmp / "figures", figure_cache)
+        report.figures = _figures(result, stats, definitions, tmp / "figures", figure_cache,
+                                  workers=forked_workers(workers))
         report.figure_cache_hits = figure_cache.hits
         report.untestable = untestable(result, stats, claims)
         tables = {"trials.csv": result.trials, "summary.csv": result.summary, "stats.csv": stats,
