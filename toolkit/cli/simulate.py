@@ -29,6 +29,7 @@ from toolkit.cli import checks
 from toolkit.cli.analyze import progress_bar
 from toolkit.cli.urdf import add_subject_arguments, subject_from_args
 from toolkit.errors import OutputExistsError, SynergyError, SynergyInputError
+from toolkit.executor import default_workers
 from toolkit.io.atomic import publish_tree, staged_output, write_atomic
 from toolkit.io.vrproep import trial_path, write_subject
 
@@ -45,7 +46,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--iterations", type=checks.count, default=10,
                    help="reaches per target and modality (default 10)")
     p.add_argument("--seed", type=checks.seed, default=0, help="random seed, an integer >= 0 (default 0)")
-    p.add_argument("--processes", type=checks.count, default=1, help="local worker processes (default 1)")
+    checks.add_processes_option(p)
     p.add_argument("--scheduler", metavar="ADDRESS", default=None,
                    help="run the reaches on the Dask cluster whose scheduler is at ADDRESS (e.g. "
                    "tcp://127.0.0.1:8786, started with `dask scheduler`); the trials are the same")
@@ -159,7 +160,8 @@ def run(args) -> int:
                 write_subject(subject, stage / "Raw" / subject.name / "userInfo.json")
             try:
                 run_experiment(subjects, targets, modalities, args.iterations, seed=args.seed,
-                               processes=args.processes, model=model, users=users,
+                               processes=args.processes if args.processes is not None else default_workers(),
+                               model=model, users=users,
                                measure=functools.partial(trial_log, subjects=by_name), sink=write_block,
                                executor=client.get_executor() if client is not None else None)
             except (SynergyError, KeyboardInterrupt):
