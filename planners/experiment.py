@@ -376,7 +376,7 @@ class TrialSummary:
     hand_enters_body: bool | None
 
 
-def trial_summary(trial: Trial, subject: Subject) -> TrialSummary:
+def summary_row(trial: Trial, subject: Subject) -> TrialSummary:
     """:class:`TrialSummary` of ``trial``, one reach of ``subject``."""
     from toolkit import metrics
 
@@ -408,14 +408,14 @@ def trial_log(trial: Trial, subjects: Mapping[str, Subject]) -> TrialLog:
     from toolkit.io.vrproep import format_trial
 
     return TrialLog(trial.subject, trial.modality, trial.session, trial.iteration, format_trial(trial),
-                    trial_summary(trial, subjects[trial.subject]))
+                    summary_row(trial, subjects[trial.subject]))
 
 
 def summary_table(rows: Sequence[TrialSummary]) -> str:
     """Per modality and target (in the order the rows first name them): the median completion
     time, the mean terminal error against the simulated target, the mean C7 displacement, and for
     prosthetic trials the smallest clearance of the prosthesis from the body and how many trials
-    had the hand enter it, as a text table. ``rows``: :func:`trial_summary` of each trial."""
+    had the hand enter it, as a text table. ``rows``: :func:`summary_row` of each trial."""
     lines = [f"{'modality':<9}{'target':<7}{'n':>4}{'t_f median (s)':>16}{'terminal error (mm)':>21}"
              f"{'C7 displacement (mm)':>22}{'min clearance (mm)':>20}{'hand in body':>14}"]
     modalities = list(dict.fromkeys(r.modality for r in rows))

@@ -125,7 +125,7 @@ def test_the_log_of_a_trial_is_formatted_where_it_ran(serial_trials):
     summary row of each trial, made in the workers."""
     import functools
 
-    from planners.experiment import trial_log, trial_summary
+    from planners.experiment import summary_row, trial_log
     from toolkit.io.vrproep import format_trial
 
     by_name = {s.name: s for s in SUBJECTS}
@@ -135,7 +135,7 @@ def test_the_log_of_a_trial_is_formatted_where_it_ran(serial_trials):
         assert (log.subject, log.modality, log.session, log.iteration) == \
             (trial.subject, trial.modality, trial.session, trial.iteration)
         assert log.text == format_trial(trial)
-        assert log.summary == trial_summary(trial, by_name[trial.subject])
+        assert log.summary == summary_row(trial, by_name[trial.subject])
 
 
 def test_experiment_is_bit_identical_on_a_dask_local_cluster(serial_trials):

@@ -194,7 +194,7 @@ def test_cli_simulate_streams_the_logs_run_experiment_makes(tmp_path, capsys, mo
     files are write_trial of run_experiment's trials, the table theirs in the run's order, and
     the progress (a bar on a terminal) counts the trials written."""
     import toolkit.cli.simulate as simulate_cli
-    from planners.experiment import summary_table, trial_summary
+    from planners.experiment import summary_row, summary_table
 
     calls = []
     monkeypatch.setattr(simulate_cli, "progress_bar", lambda: lambda done, total: calls.append((done, total)))
@@ -210,7 +210,7 @@ def test_cli_simulate_streams_the_logs_run_experiment_makes(tmp_path, capsys, mo
         assert written.read_bytes() == trial_path(tmp_path / "api", tr.subject, tr.modality, tr.session,
                                                   tr.iteration).read_bytes()
     assert len(find_trials(tmp_path / "cli")) == len(trials) == 8
-    table = summary_table([trial_summary(t, subject) for t in trials])
+    table = summary_table([summary_row(t, subject) for t in trials])
     assert table in printed
     assert [line.split()[:2] for line in table.splitlines()[1:]] == [
         ["TS", "far"], ["TS", "close"], ["AB", "far"], ["AB", "close"]]

@@ -23,7 +23,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from planners.experiment import run_experiment, simulate_reach, summary_table, trial_summary
+    from planners.experiment import run_experiment, simulate_reach, summary_row, summary_table
     from toolkit.io.vrproep import trial_path, write_subject, write_trial
     from toolkit.model import ArmModel
     from toolkit.subject import DEFAULT_SUBJECT
@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     trials = run_experiment([subject], ["far"], ["AB", "TS", "JS", "EP"], args.iterations, seed=args.seed,
                             processes=2)
     print(f"\nFar target, {args.iterations} simulated reaches per modality (seed {args.seed}):")
-    print(summary_table([trial_summary(t, subject) for t in trials]))
+    print(summary_table([summary_row(t, subject) for t in trials]))
 
     data = out / "sim"
     write_subject(subject, data / "Raw" / subject.name / "userInfo.json", force=True)
