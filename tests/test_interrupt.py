@@ -178,6 +178,32 @@ def test_interrupted_simulate_exits_130_and_publishes_nothing(tmp_path):
                  "-o", str(out)]) == 0
 
 
+def test_a_disk_full_while_simulate_writes_is_one_line_and_publishes_nothing(tmp_path, capsys, monkeypatch):
+    """The logs are written while the reaches run: a write that fails stops the run with the
+    disk's error (exit 2), the workers end and no folder of a partial data set is left."""
+    import errno
+
+    import toolkit.cli.simulate as simulate_cli
+
+    real, written = simulate_cli.write_atomic, []
+
+    def fill_up(path, data, force=False):
+        if len(written) == 3:
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        written.append(path)
+        return real(path, data, force=force)
+
+    monkeypatch.setattr(simulate_cli, "write_atomic", fill_up)
+    out = tmp_path / "sim"
+    argv = ["simulate", "--name", "Ann", "--target", "far,close", "--modality", "ab,ts", "--iterations", "2",
+            "--processes", "2", "-o", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no space left on the device" in err and "i_" in err, err
+    assert "Traceback" not in err and "scheduler" not in err
+    assert not out.exists() or list(out.iterdir()) == []
+
+
 def test_simulate_force_replaces_the_subject_tree_as_a_whole(tmp_path, capsys):
     out = tmp_path / "sim"
     base = ["simulate", "--name", "Ann", "--target", "far", "--iterations", "2", "-o", str(out)]
