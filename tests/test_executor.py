@@ -154,12 +154,15 @@ def test_experiment_is_bit_identical_on_a_dask_local_cluster(serial_trials):
     assert_same_trials(serial_trials, trials)
 
 
-def test_cli_simulate_on_a_dask_cluster_writes_the_local_runs_logs(tmp_path, capsys):
+def test_cli_simulate_on_a_dask_cluster_writes_the_local_runs_logs(tmp_path, capsys, monkeypatch):
     """--scheduler: the logs are formatted on the cluster's workers and written here, byte for
-    byte those of the local run."""
+    byte those of the local run; a local disk error is reported as such, not as the cluster's."""
     distributed = pytest.importorskip("distributed")
+    import errno
+
     import dask
 
+    import toolkit.cli.simulate as simulate_cli
     from toolkit.cli import main
 
     argv = ["simulate", "--from-height", "1.7", "--name", "D", "--target", "far", "--modality", "ab,ts",
@@ -171,7 +174,14 @@ def test_cli_simulate_on_a_dask_cluster_writes_the_local_runs_logs(tmp_path, cap
                                        dashboard_address=None, protocol="tcp")
     with fork, cluster:
         assert main([*argv, "--scheduler", cluster.scheduler_address, "-o", str(tmp_path / "dask")]) == 0
-    dask_text = capsys.readouterr().out
+        dask_text = capsys.readouterr().out
+
+        def full(path, data, force=False):
+            raise OSError(errno.ENOSPC, "No space left on device", str(path))
+        monkeypatch.setattr(simulate_cli, "write_atomic", full)
+        assert main([*argv, "--scheduler", cluster.scheduler_address, "-o", str(tmp_path / "full")]) == 2
+        err = capsys.readouterr().err
+        assert "no space left on the device" in err and "cluster" not in err, err
     assert dask_text.replace(str(tmp_path / "dask"), "OUT") == local_text.replace(str(tmp_path / "local"), "OUT")
     local = sorted(p.relative_to(tmp_path / "local") for p in (tmp_path / "local").rglob("*") if p.is_file())
     assert len(local) == 5  # userInfo.json and 4 logs
