@@ -467,14 +467,19 @@ def _worker_setup(subject: Subject, prosthesis: Prosthesis, modality: str, dt: f
     return setup
 
 
+ITERATIONS_PER_TASK = 10
+"""Reaches per task at most: a task is one subject, modality and target, so a run of few of
+them still spreads over the workers, and what a task sends back stays small (a sink's memory)."""
+
+
 def _run_block(args) -> list[Trial]:
-    """One task: the ``iterations`` reaches of one subject, modality and target (their trials, or
-    ``measure`` of each)."""
-    i, subject, prosthesis, targets, modality, name, iterations, seed, dt, user, measure = args
+    """One task: the reaches ``first..last`` of ``iterations`` of one subject, modality and target
+    (their trials, or ``measure`` of each)."""
+    i, subject, prosthesis, targets, modality, name, first, last, iterations, seed, dt, user, measure = args
     setup = _worker_setup(subject, prosthesis, modality, dt, user)
     arm = setup.ab if modality == "AB" else setup.prosthetic
     out = []
-    for it in range(1, iterations + 1):
+    for it in range(first, last + 1):
         motion = reach(setup, modality, name, _seed_for(seed, i, modality, name, it), dt)
         # Trials of one subject and modality are numbered as the platform did: i_1..i_n
         # running over targets.
@@ -537,8 +542,9 @@ def run_experiment(
     idealised users of :mod:`planners.reach` and :mod:`planners.users`. ``prosthesis`` (default
     :func:`default_prosthesis`): the elbow of the prosthetic modalities.
 
-    The work is split into one task per subject, modality and target (a worker reuses one
-    subject's models and interfaces across its tasks), run on ``executor`` (any
+    The work is split into tasks of one subject, modality and target, up to
+    :data:`ITERATIONS_PER_TASK` reaches each (a worker reuses one subject's models and interfaces
+    across its tasks), run on ``executor`` (any
     ``concurrent.futures.Executor``: a Dask ``distributed`` client's ``get_executor()`` for a
     cluster, a Ray pool...) or, by default, a local pool of ``processes`` processes (1: in this
     process). The trials are identical, to the last bit, whatever runs them. On Ctrl-C the local
@@ -580,8 +586,10 @@ def run_experiment(
         raise PlannerError(f"measure: expected a function of one Trial, got {type(measure).__name__}")
     if sink is not None and not callable(sink):
         raise PlannerError(f"sink: expected a function of a list of trials, got {type(sink).__name__}")
-    jobs = [(i, s, prosthesis, targets, m, name, iterations, int(seed), float(dt), u, measure)
-            for i, (s, u) in enumerate(zip(subjects, users, strict=True)) for m in modalities for name in targets]
+    jobs = [(i, s, prosthesis, targets, m, name, first, min(first + ITERATIONS_PER_TASK - 1, iterations), iterations,
+             int(seed), float(dt), u, measure)
+            for i, (s, u) in enumerate(zip(subjects, users, strict=True)) for m in modalities for name in targets
+            for first in range(1, iterations + 1, ITERATIONS_PER_TASK)]
     workers = min(processes, os.cpu_count() or 1) if executor is None else None
     if sink is not None:
         map_tasks(_run_block, jobs, executor=executor, chunksize=1, workers=workers,
