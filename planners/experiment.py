@@ -467,9 +467,11 @@ def _worker_setup(subject: Subject, prosthesis: Prosthesis, modality: str, dt: f
     return setup
 
 
-ITERATIONS_PER_TASK = 10
+ITERATIONS_PER_TASK = 30
 """Reaches per task at most: a task is one subject, modality and target, so a run of few of
-them still spreads over the workers, and what a task sends back stays small (a sink's memory)."""
+them still spreads over the workers, and what a task sends back stays small (a sink's memory).
+The paper's 30 per target stay one task: a task's dispatch costs about 0.6 ms, which smaller
+tasks would add to the full protocol."""
 
 
 def _run_block(args) -> list[Trial]:

@@ -73,17 +73,19 @@ def _where_and_which(trial: Trial) -> tuple[int, int]:
     return os.getpid(), trial.iteration
 
 
-def test_many_reaches_of_one_target_spread_over_the_workers():
-    """A task holds at most ITERATIONS_PER_TASK reaches: 40 reaches of one subject, modality and
-    target run on both workers, numbered i_1..i_40 in order, as on one process."""
-    from planners.experiment import ITERATIONS_PER_TASK
+def test_many_reaches_of_one_target_spread_over_the_workers(monkeypatch):
+    """A task holds at most ITERATIONS_PER_TASK reaches of one subject, modality and target: more
+    run on both workers, numbered i_1.. in order, the same trials as in one task."""
+    import planners.experiment as experiment
 
-    assert ITERATIONS_PER_TASK < 40
+    assert experiment.ITERATIONS_PER_TASK == 30  # the paper's protocol: one task per target, as before
+    monkeypatch.setattr(experiment, "ITERATIONS_PER_TASK", 1000)
+    whole = run_experiment(SUBJECTS[0], "far", "ts", 12, seed=2, processes=1)
+    monkeypatch.setattr(experiment, "ITERATIONS_PER_TASK", 4)
+    assert_same_trials(whole, run_experiment(SUBJECTS[0], "far", "ts", 12, seed=2, processes=2))
     got = run_experiment(SUBJECTS[0], "far", "ts", 40, seed=2, processes=2, measure=_where_and_which)
     assert [it for _, it in got] == list(range(1, 41))
     assert len({pid for pid, _ in got}) == 2
-    one = run_experiment(SUBJECTS[0], "far", "ts", 12, seed=2, processes=1)
-    assert_same_trials(one, run_experiment(SUBJECTS[0], "far", "ts", 12, seed=2, processes=2))
 
 
 def test_a_measure_of_each_trial_comes_back_instead_of_the_trial(serial_trials):
