@@ -160,15 +160,13 @@ def map_tasks(fn: Callable, items: Iterable, executor: Executor | None = None, w
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in sorted(done, key=futures.__getitem__):
                 s = futures[fut]
-                chunk = fut.result()
-                for k, r in enumerate(chunk):
+                for k, r in enumerate(fut.result()):
                     if out is not None:
                         out[s + k] = r
                     if on_result is not None:
                         on_result(s + k, r)
-                if out is None:  # the future holds the chunk's results: let both go
+                if out is None:  # the future holds the chunk's results: let it go
                     del futures[fut]
-                fut = chunk = r = None
     except BaseException as exc:
         if own:
             terminate(pool)  # cancels the rest itself (cancelling here would race its manager thread)
