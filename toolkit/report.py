@@ -649,13 +649,12 @@ def build_report(dataset_root: str | Path, out_dir: str | Path, *, force: bool =
                          subjects=subjects, exclude=exclude, pool_case_studies=pool_case_studies)
         from toolkit.stats import glm_tests
 
-        stats = glm_tests(result.trials, result.summary, alpha=alpha, definitions=definitions,
-                          workers=forked_workers(workers))
+        forked = forked_workers(workers)  # the statistics and the figures, after the trials
+        stats = glm_tests(result.trials, result.summary, alpha=alpha, definitions=definitions, workers=forked)
         claims = evaluate_claims(claims_data, result, stats, definitions, alpha)
         report = Report(out_dir, result, stats, claims, definitions=definitions)
         figure_cache = _FigureCache(None if cache is None else cache / "figures")
-        report.figures = _figures(result, stats, definitions, tmp / "figures", figure_cache,
-                                  workers=forked_workers(workers))
+        report.figures = _figures(result, stats, definitions, tmp / "figures", figure_cache, workers=forked)
         report.figure_cache_hits = figure_cache.hits
         report.untestable = untestable(result, stats, claims)
         tables = {"trials.csv": result.trials, "summary.csv": result.summary, "stats.csv": stats,
