@@ -71,7 +71,7 @@ from toolkit import metrics
 from toolkit.errors import LogFormatError, SynergyError, SynergyInputError
 from toolkit.executor import check_executor, check_workers, default_workers, map_tasks
 from toolkit.io.atomic import write_atomic
-from toolkit.io.vrproep import find_trials, read_trial
+from toolkit.io.vrproep import find_trials, read_trials
 from toolkit.trial import MODALITIES, TARGETS, Trial
 
 if TYPE_CHECKING:
@@ -247,16 +247,19 @@ def _unpack(row: np.ndarray) -> tuple[dict[str, float], TrialPaths]:
                        row[k + 5 * n:k + 5 * n + 3], row[k + 5 * n + 3:]))
 
 
-def _measure(path: str) -> tuple[str, object]:
-    """Worker: ("ok", ``_pack``-ed row) or ("bad", message) for one file."""
-    try:
-        return "ok", _pack(*trial_metrics(read_trial(path)))
-    except SynergyError as exc:
-        return "bad", str(exc)
-    except OSError as exc:  # e.g. permission denied, a folder named like a log
-        return "bad", f"{path}: cannot read ({(exc.strerror or str(exc)).lower()})"
-    except UnicodeDecodeError as exc:
-        return "bad", f"{path}: not a UTF-8 text file ({exc.reason} at byte {exc.start})"
+def _measure(paths: list[str]) -> list[tuple[str, object]]:
+    """Worker: for each file, ("ok", ``_pack``-ed row) or ("bad", message). The files are read
+    together (``read_trials``), at about half the cost of reading them one by one."""
+    out: list[tuple[str, object]] = []
+    for trial in read_trials(paths):
+        if isinstance(trial, LogFormatError):
+            out.append(("bad", str(trial)))
+            continue
+        try:
+            out.append(("ok", _pack(*trial_metrics(trial))))
+        except SynergyError as exc:
+            out.append(("bad", str(exc)))
+    return out
 
 
 # --- cache -------------------------------------------------------------------------------
@@ -324,7 +327,7 @@ def _save_cache(cache_dir: Path, entries: dict[str, tuple[dict[str, float], Tria
 
 def _compute(paths: list[str], progress: Callable[[int, int], None] | None, done: int, total: int,
              workers: int, executor: Executor | None,
-             on_result: Callable[[int, tuple[str, object]], None]) -> list[tuple[str, object]]:
+             on_result: Callable[[int, tuple[str, object]], None]) -> None:
     """``_measure`` of every path, on ``executor`` (default: a local pool of ``workers``
     processes from 64 files on); ``on_result(i, result)`` as each arrives."""
     n_done = 0
@@ -336,9 +339,18 @@ def _compute(paths: list[str], progress: Callable[[int, int], None] | None, done
         if progress is not None:
             progress(done + n_done, total)
 
-    chunk = max(8, len(paths) // (workers * 64))  # small chunks: the last ones leave little idle time
-    return map_tasks(_measure, paths, executor=executor, workers=workers, chunksize=chunk, on_result=arrived,
-                     min_parallel=64)
+    import pandas  # noqa: F401  read_trials parses with it: imported here once, before the pool forks
+
+    # Batches of files, each read in one go; small enough that the last ones leave little idle time.
+    size = max(8, len(paths) // (workers * 64))
+    batches = [paths[i:i + size] for i in range(0, len(paths), size)]
+
+    def batch_arrived(b: int, results: list[tuple[str, object]]) -> None:
+        for k, res in enumerate(results):
+            arrived(b * size + k, res)
+
+    map_tasks(_measure, batches, executor=executor, workers=workers if len(paths) >= 64 else 1, chunksize=1,
+              on_result=batch_arrived, keep=False)
 
 
 def analyze(dataset_root: str | Path, skip_bad: bool = False, cache_dir: str | Path | None = None,

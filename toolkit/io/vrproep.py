@@ -29,11 +29,15 @@ does not read. A trial's arm (``Trial.side``) comes from its subject's ``userInf
 
 from __future__ import annotations
 
+import codecs
+import csv
 import functools
+import io
 import json
 import os
 import re
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -76,6 +80,7 @@ _TRACKERS_OF["AB"] = ("upper_arm", "forearm", "acromion", "c7")
 _SESSION_RE = re.compile(r"session_(\d+)")
 _ITERATION_RE = re.compile(r"i_(\d+)\.csv")
 _BOOL = {"True": 1.0, "False": 0.0}
+_SPACES = (b" ", b"\t", b"\v", b"\f")
 
 
 @dataclass(frozen=True)
@@ -332,6 +337,137 @@ def read_trial(csv_path: str | Path, modality: str | None = None, side: str | No
     study's AB trials), else the subject folder's ``Raw/<S>/userInfo.json``; ``"right"`` when the
     log is outside the layout or the subject folder has no ``userInfo.json``.
     """
+    path, info, side = _trial_file(csv_path, modality, side, subject)
+    try:
+        fh = open(path, encoding="utf-8-sig")
+    except FileNotFoundError:
+        if path.is_symlink():
+            target = os.readlink(path)
+            raise LogFormatError(f"{path}: broken symbolic link (to {target}, which does not exist)") from None
+        raise LogFormatError(f"{path}: trial file not found") from None
+    except IsADirectoryError:
+        raise LogFormatError(f"{path}: is a directory, expected a trial log (.csv)") from None
+    except OSError as exc:
+        raise LogFormatError(f"{path}: cannot open ({exc.strerror})") from None
+    with fh:
+        try:
+            header = fh.readline()
+        except UnicodeDecodeError:
+            raise LogFormatError(f"{path}: not a UTF-8 text file") from None
+        names, col = _header(path, header, info.modality)
+        enable_col = col.get("enable")
+        converters = {enable_col: _enable_value} if enable_col is not None else None
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)  # "input contained no data": handled below
+                data = np.loadtxt(fh, delimiter=",", dtype=np.float64, ndmin=2, comments=None,
+                                  converters=converters)
+        except UnicodeDecodeError:
+            raise LogFormatError(f"{path}: not a UTF-8 text file") from None
+        except ValueError:
+            raise _diagnose(path, names, enable_col) from None
+    if data.shape[0] == 0:
+        raise LogFormatError(f"{path}: header only, no data rows")
+    if data.shape[1] != len(names) or not np.isfinite(data).all():
+        raise _diagnose(path, names, enable_col)
+    return _trial(path, info, side, col, data)
+
+
+def read_trials(paths: Sequence[str | os.PathLike]) -> list[Trial | LogFormatError]:
+    """``read_trial`` of each of ``paths`` (modality and arm from the path and the subject
+    folder), for many logs at once: in order, each log's ``Trial``, or the ``LogFormatError`` that
+    ``read_trial`` raises for it (returned, not raised: one bad log leaves the others be).
+
+    The logs that share a header are parsed together, in one call of pandas' C reader: about
+    half the instructions of reading them one by one (4.8 M against 9.2 M a log of S1). Its float
+    conversion (fast_float, pandas >= 3.1) is correctly rounded, as loadtxt's, and accepts the same
+    numbers, except spellings of NaN, which it refuses and loadtxt reads (``read_trial`` then
+    refuses them). Cells with whitespace or a leading ``+`` would take pandas off that path, to a
+    converter that is not always correctly rounded: a log with either is read by ``read_trial``
+    itself, as is any log the batch cannot take whole (a bad cell, a short or blank row, a value
+    that is not finite...). So every value and every error is ``read_trial``'s (tests compare them).
+    """
+    out: list[Trial | LogFormatError | None] = [None] * len(paths)
+    groups: dict[tuple[bytes, str], list[tuple[int, Path, TrialFile, str, bytes]]] = {}
+    for k, csv_path in enumerate(paths):
+        try:
+            path, info, side = _trial_file(csv_path, None, None, None)
+            with open(path, "rb") as fh:
+                raw = fh.read()
+        except (LogFormatError, OSError):
+            continue  # read_trial below says why
+        raw = raw[3:] if raw.startswith(codecs.BOM_UTF8) else raw
+        end = raw.find(b"\n") + 1
+        body = raw[end:]
+        if end == 0 or not body or any(c in body for c in _SPACES) or (
+                b"+" in body and (body.startswith(b"+") or b",+" in body or b"\n+" in body)):
+            continue
+        groups.setdefault((raw[:end], info.modality), []).append((k, path, info, side, body))
+    for (header, modality), logs in groups.items():
+        _read_group(header, modality, logs, out)
+    for k, result in enumerate(out):
+        if result is None:
+            out[k] = _read_alone(paths[k])
+    return out  # type: ignore[return-value]
+
+
+def _read_alone(path) -> Trial | LogFormatError:
+    try:
+        return read_trial(path)
+    except LogFormatError as exc:
+        return exc
+    except OSError as exc:  # e.g. a read error after the file opened
+        return LogFormatError(f"{path}: cannot read ({(exc.strerror or str(exc)).lower()})")
+    except UnicodeDecodeError as exc:
+        return LogFormatError(f"{path}: not a UTF-8 text file ({exc.reason} at byte {exc.start})")
+
+
+def _read_group(header: bytes, modality: str, logs: list, out: list) -> None:
+    """Parse the logs of one header in one pandas call and fill their ``out`` slots; a log the
+    batch cannot vouch for keeps ``None`` (``read_trials`` reads it alone)."""
+    import pandas as pd
+
+    try:
+        names, col = _header(logs[0][1], header.decode("utf-8"), modality)
+    except (UnicodeDecodeError, LogFormatError):
+        return
+    bodies = [body if body.endswith(b"\n") else body + b"\n" for *_, body in logs]
+    # Rows per log: its newlines (each row ends in one; pandas keeps blank lines, as rows).
+    rows = [int(np.count_nonzero(np.frombuffer(body, dtype=np.uint8) == 10)) for body in bodies]
+    enable_col = col.get("enable")
+    dtype: dict[int, type] = dict.fromkeys(range(len(names)), np.float64)
+    if enable_col is not None:
+        dtype[enable_col] = object  # pandas' bool parse would also take "true", "TRUE"
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")  # e.g. a row longer than the first: not this batch's
+            frame = pd.read_csv(io.BytesIO(b"".join(bodies)), header=None, dtype=dtype, engine="c", na_filter=False,
+                                quoting=csv.QUOTE_NONE, index_col=False, skip_blank_lines=False,
+                                low_memory=True)
+    except (ValueError, Warning):  # pandas' ParserError is a ValueError
+        return
+    if frame.shape != (sum(rows), len(names)):
+        return  # a blank line, a lone carriage return, a short row...
+    if enable_col is not None:
+        cells = frame.pop(enable_col).to_numpy()
+        enabled = cells == "True"
+        if not (enabled | (cells == "False")).all():
+            return
+        frame.insert(enable_col, enable_col, enabled)
+    data = frame.to_numpy(dtype=np.float64)
+    start = 0
+    for (k, path, info, side, _), n in zip(logs, rows, strict=True):
+        block, start = data[start:start + n], start + n
+        if np.isfinite(block).all():
+            try:
+                out[k] = _trial(path, info, side, col, block)
+            except LogFormatError as exc:
+                out[k] = exc
+
+
+def _trial_file(csv_path, modality: str | None, side: str | None, subject: Subject | None
+                ) -> tuple[Path, TrialFile, str]:
+    """``read_trial``'s path, its ``TrialFile`` (modality checked) and the trial's arm."""
     if not isinstance(csv_path, (str, os.PathLike)):
         raise LogFormatError(f"trial: expected the path of a log file, got {type(csv_path).__name__}")
     path = Path(csv_path)
@@ -355,59 +491,38 @@ def read_trial(csv_path: str | Path, modality: str | None = None, side: str | No
         side = subject.trial_side(modality)
     if side is None:
         side = (_subject_side(path.parents[4], modality) if info.subject else None) or "right"
-    try:
-        fh = open(path, encoding="utf-8-sig")
-    except FileNotFoundError:
-        if path.is_symlink():
-            target = os.readlink(path)
-            raise LogFormatError(f"{path}: broken symbolic link (to {target}, which does not exist)") from None
-        raise LogFormatError(f"{path}: trial file not found") from None
-    except IsADirectoryError:
-        raise LogFormatError(f"{path}: is a directory, expected a trial log (.csv)") from None
-    except OSError as exc:
-        raise LogFormatError(f"{path}: cannot open ({exc.strerror})") from None
-    with fh:
-        try:
-            header = fh.readline()
-        except UnicodeDecodeError:
-            raise LogFormatError(f"{path}: not a UTF-8 text file") from None
-        if not header.strip():
-            raise LogFormatError(f"{path}: empty file (no header line)")
-        names = [name.strip() for name in header.rstrip("\r\n").split(",")]
-        col = {}
-        for k, name in enumerate(names):
-            if name in col:
-                raise LogFormatError(f"{path}: header repeats column {name!r}")
-            col[name] = k
-        other = _modality_of_columns(col, modality)
-        if other is not None:
-            raise LogFormatError(
-                f"{path}: the columns are those of modality {other}, but the file is in the "
-                f"{MODALITY_FOLDERS[modality]} folder (modality {modality})"
-            )
-        missing = [name for name in COLUMNS[modality] if name not in col]
-        if missing:
-            raise LogFormatError(
-                f"{path}: missing column(s) {', '.join(missing)} required for modality {modality}"
-            )
-        enable_col = col.get("enable")
-        converters = {enable_col: _enable_value} if enable_col is not None else None
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", UserWarning)  # "input contained no data": handled below
-                data = np.loadtxt(fh, delimiter=",", dtype=np.float64, ndmin=2, comments=None,
-                                  converters=converters)
-        except UnicodeDecodeError:
-            raise LogFormatError(f"{path}: not a UTF-8 text file") from None
-        except ValueError:
-            raise _diagnose(path, names, enable_col) from None
-    if data.shape[0] == 0:
-        raise LogFormatError(f"{path}: header only, no data rows")
-    if data.shape[1] != len(names):
-        raise _diagnose(path, names, enable_col)
-    if not np.isfinite(data).all():
-        raise _diagnose(path, names, enable_col)
+    return path, info, side
 
+
+def _header(path: Path, header: str, modality: str) -> tuple[list[str], dict[str, int]]:
+    """Column names and their indices from a log's header line, checked against ``modality``."""
+    if not header.strip():
+        raise LogFormatError(f"{path}: empty file (no header line)")
+    names = [name.strip() for name in header.rstrip("\r\n").split(",")]
+    col = {}
+    for k, name in enumerate(names):
+        if name in col:
+            raise LogFormatError(f"{path}: header repeats column {name!r}")
+        col[name] = k
+    other = _modality_of_columns(col, modality)
+    if other is not None:
+        raise LogFormatError(
+            f"{path}: the columns are those of modality {other}, but the file is in the "
+            f"{MODALITY_FOLDERS[modality]} folder (modality {modality})"
+        )
+    missing = [name for name in COLUMNS[modality] if name not in col]
+    if missing:
+        raise LogFormatError(
+            f"{path}: missing column(s) {', '.join(missing)} required for modality {modality}"
+        )
+    return names, col
+
+
+def _trial(path: Path, info: TrialFile, side: str, col: dict[str, int], data: np.ndarray) -> Trial:
+    """The ``Trial`` of a log's parsed rows ``data`` (finite, one column per header name), after
+    the checks of its time and target columns."""
+    modality = info.modality
+    enable_col = col.get("enable")
     t = data[:, col["t"]]
     dt = np.diff(t)
     if dt.size and not (dt > 0).all():
