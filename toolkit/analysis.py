@@ -342,7 +342,7 @@ def _compute(paths: list[str], progress: Callable[[int, int], None] | None, done
     import pandas  # noqa: F401  read_trials parses with it: imported here once, before the pool forks
 
     # Batches of files, each read in one go; small enough that the last ones leave little idle time.
-    size = max(8, len(paths) // (workers * 64))
+    size = max(20, len(paths) // (workers * 64))  # a pandas call costs about 13 M instructions
     batches = [paths[i:i + size] for i in range(0, len(paths), size)]
 
     def batch_arrived(b: int, results: list[tuple[str, object]]) -> None:
