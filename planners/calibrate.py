@@ -619,12 +619,16 @@ def default_model() -> PopulationModel:
 
 def _last_per_cell(files) -> list:
     """The last LAST_TRIALS files per subject x modality x target, by (session, iteration)."""
-    from toolkit.io.vrproep import read_trial
+    from toolkit.io.vrproep import READ_BATCH, read_trials
 
     groups: dict[tuple, list] = {}
-    for f in files:
-        trial = read_trial(f.path)
-        groups.setdefault((f.subject, f.modality, trial.target), []).append((f.session, f.iteration, trial))
+    files = list(files)
+    for start in range(0, len(files), READ_BATCH):
+        batch = files[start:start + READ_BATCH]
+        for f, trial in zip(batch, read_trials([f.path for f in batch]), strict=True):
+            if isinstance(trial, LogFormatError):
+                raise trial
+            groups.setdefault((f.subject, f.modality, trial.target), []).append((f.session, f.iteration, trial))
     out = []
     for key in sorted(groups):
         rows = sorted(groups[key], key=lambda r: (r[0], r[1]))[-LAST_TRIALS:]

@@ -219,3 +219,28 @@ def test_every_shared_log_reads_as_read_trial_reads_it():
         for result, path in zip(read_trials(batch), batch, strict=True):
             assert isinstance(result, Trial), result
             assert _same(result, read_trial(path)), path
+
+
+def _nan_in_one_log(root: Path) -> Path:
+    path = next(p for p in _copy_logs(root) if "/Jac/" in str(p))
+    lines = path.read_text().splitlines()
+    cells = lines[9].split(",")
+    cells[5] = "nan"
+    path.write_text("\n".join([*lines[:9], ",".join(cells), *lines[10:]]) + "\n")
+    return path
+
+
+def test_plot_loader_stops_at_a_bad_log_naming_it(tmp_path):
+    from toolkit.viz.plots import last_trials
+
+    path = _nan_in_one_log(tmp_path)
+    with pytest.raises(LogFormatError, match=f"{path}: line 10, column aUA: 'nan' is not finite"):
+        last_trials(tmp_path, read_trial(LOGS[0]).target)
+
+
+def test_calibration_stops_at_a_bad_log_naming_it(tmp_path):
+    from planners.calibrate import calibrate
+
+    path = _nan_in_one_log(tmp_path)
+    with pytest.raises(LogFormatError, match=f"{path}: line 10, column aUA: 'nan' is not finite"):
+        calibrate(tmp_path)

@@ -81,6 +81,9 @@ _SESSION_RE = re.compile(r"session_(\d+)")
 _ITERATION_RE = re.compile(r"i_(\d+)\.csv")
 _BOOL = {"True": 1.0, "False": 0.0}
 _SPACES = (b" ", b"\t", b"\v", b"\f")
+READ_BATCH = 60
+"""Logs per :func:`read_trials` call for a reader of a whole data set: a pandas call costs about
+13 M instructions, a log about 5 M."""
 
 
 @dataclass(frozen=True)
