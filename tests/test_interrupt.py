@@ -245,3 +245,26 @@ def test_codegen_function_must_be_a_c_identifier_and_not_a_keyword(tmp_path, cap
     err = capsys.readouterr().err
     assert "argument --function" in err and repr(function) in err
     assert not (tmp_path / "c").exists()
+
+
+def test_a_ctrl_c_during_a_late_import_interrupts_after_it(monkeypatch):
+    """``importing_meanwhile`` holds SIGINT while it imports: a Ctrl-C inside a C extension's
+    initialisation (matplotlib's _image) would otherwise surface as an ImportError, a traceback
+    instead of exit 130."""
+    import importlib
+
+    from toolkit.cli.analyze import importing_meanwhile
+
+    done = []
+
+    def importing(name):
+        signal.raise_signal(signal.SIGINT)  # the Ctrl-C arrives mid-import
+        for _ in range(10_000):  # the import goes on: a handled signal would raise here
+            pass
+        done.append(name)
+
+    monkeypatch.setattr(importlib, "import_module", importing)
+    call = importing_meanwhile(["first", "second"], None)
+    with pytest.raises(KeyboardInterrupt):
+        call(1, 2)
+    assert done == ["first"]  # that import completed; the interrupt came before the next

@@ -69,7 +69,7 @@ import numpy as np
 
 from toolkit import metrics
 from toolkit.errors import LogFormatError, SynergyError, SynergyInputError
-from toolkit.executor import check_executor, check_workers, default_workers, map_tasks
+from toolkit.executor import check_executor, check_workers, default_workers, map_tasks, sigint_held
 from toolkit.io.atomic import write_atomic
 from toolkit.io.vrproep import find_trials, read_trials
 from toolkit.trial import MODALITIES, TARGETS, Trial
@@ -339,7 +339,8 @@ def _compute(paths: list[str], progress: Callable[[int, int], None] | None, done
         if progress is not None:
             progress(done + n_done, total)
 
-    import pandas  # noqa: F401  read_trials parses with it: imported here once, before the pool forks
+    with sigint_held():  # a Ctrl-C inside an extension's initialisation would be an ImportError
+        import pandas  # noqa: F401  read_trials parses with it: imported here once, before the pool forks
 
     # Batches of files, each read in one go; small enough that the last ones leave little idle time.
     size = max(20, len(paths) // (workers * 64))  # a pandas call costs about 13 M instructions

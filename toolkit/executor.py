@@ -58,16 +58,18 @@ def _ignore_sigint() -> None:
     # Ctrl-C reaches the whole foreground process group; the parent alone handles it (and
     # terminates the workers), so no worker prints a KeyboardInterrupt traceback of its own.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if hasattr(signal, "pthread_sigmask"):  # forked from inside _sigint_held: not blocked here
+    if hasattr(signal, "pthread_sigmask"):  # forked from inside sigint_held: not blocked here
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
 @contextlib.contextmanager
-def _sigint_held():
-    """SIGINT held pending in the main thread while a local pool forks its workers (on its first
-    submit): a Ctrl-C handled during a fork runs its KeyboardInterrupt inside Python's at-fork
-    callbacks (logging's lock release), which swallow it, and the command would run on to the
-    end. Held, it arrives when the block ends, in ordinary code that cleans up."""
+def sigint_held():
+    """SIGINT held pending in the main thread for the block: while a local pool forks its workers
+    (on its first submit), or a module with C extensions is imported. A Ctrl-C handled during a
+    fork runs its KeyboardInterrupt inside Python's at-fork callbacks (logging's lock release),
+    which swallow it, and the command would run on to the end; during an extension's
+    initialisation it becomes an ImportError ("initialization failed", matplotlib's _image).
+    Held, it arrives when the block ends, in ordinary code that cleans up."""
     if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -152,7 +154,7 @@ def map_tasks(fn: Callable, items: Iterable, executor: Executor | None = None, w
     futures = {}
     try:
         task = functools.partial(_apply, fn)
-        with _sigint_held() if own else contextlib.nullcontext():
+        with sigint_held() if own else contextlib.nullcontext():
             for s in starts:
                 futures[pool.submit(task, items[s:s + chunksize])] = s
         pending = set(futures)

@@ -42,11 +42,14 @@ def importing_meanwhile(modules: Sequence[str], progress):
     table, statistics and figure libraries, a second or two) when the first trials arrive: the
     worker processes are running then and go on computing, so the import overlaps their work
     instead of following it."""
+    from toolkit.executor import sigint_held
+
     pending = list(modules)
 
     def call(done: int, total: int) -> None:
         while pending:
-            importlib.import_module(pending.pop(0))
+            with sigint_held():  # a Ctrl-C then interrupts after the import, not inside it
+                importlib.import_module(pending.pop(0))
         if progress is not None:
             progress(done, total)
     return call
