@@ -51,10 +51,13 @@ summary rows. ``AnalysisResult.subjects`` says, per subject, the type read and w
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import io
 import json
 import math
 import os
+import platform
 import re
 import sys
 import zipfile
@@ -247,9 +250,27 @@ def _unpack(row: np.ndarray) -> tuple[dict[str, float], TrialPaths]:
                        row[k + 5 * n:k + 5 * n + 3], row[k + 5 * n + 3:]))
 
 
+@functools.cache
+def _keep_freed_memory() -> None:
+    """glibc hands freed blocks of 128 KB and more back to the kernel, and pandas' reader allocates
+    and frees some 12 MB a batch: each batch would fault those pages in anew (about 60 page faults
+    a log; a cold analysis of 7,680 logs spent 2.1-2.2 s in the kernel instead of 1.0-1.1 s).
+    Kept in the heap instead, they are reused; a worker's heap then stays at its peak, tens of
+    MB. Only where the C library is glibc."""
+    if platform.libc_ver()[0] != "glibc":
+        return
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:  # pragma: no cover
+        return
+    libc.mallopt(-1, 1 << 30)  # M_TRIM_THRESHOLD: keep up to 1 GB of free heap
+    libc.mallopt(-3, 1 << 26)  # M_MMAP_THRESHOLD: blocks up to 64 MB come from the heap
+
+
 def _measure(paths: list[str]) -> list[tuple[str, object]]:
     """Worker: for each file, ("ok", ``_pack``-ed row) or ("bad", message). The files are read
     together (``read_trials``), at about half the cost of reading them one by one."""
+    _keep_freed_memory()
     out: list[tuple[str, object]] = []
     for trial in read_trials(paths):
         if isinstance(trial, LogFormatError):
