@@ -244,3 +244,16 @@ def test_calibration_stops_at_a_bad_log_naming_it(tmp_path):
     path = _nan_in_one_log(tmp_path)
     with pytest.raises(LogFormatError, match=f"{path}: line 10, column aUA: 'nan' is not finite"):
         calibrate(tmp_path)
+
+
+def test_a_batch_over_its_byte_budget_is_parsed_in_parts_with_the_same_results(monkeypatch):
+    import pandas as pd
+
+    expected = [read_trial(p) for p in LOGS]
+    calls = []
+    real = pd.read_csv
+    monkeypatch.setattr(pd, "read_csv", lambda *a, **k: calls.append(1) or real(*a, **k))
+    monkeypatch.setattr(vrproep, "BATCH_BYTES", 1)  # every log its own call
+    got = read_trials(LOGS)
+    assert len(calls) == len(LOGS)
+    assert all(_same(a, b) for a, b in zip(got, expected, strict=True))

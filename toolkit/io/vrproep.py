@@ -81,6 +81,9 @@ _SESSION_RE = re.compile(r"session_(\d+)")
 _ITERATION_RE = re.compile(r"i_(\d+)\.csv")
 _BOOL = {"True": 1.0, "False": 0.0}
 _SPACES = (b" ", b"\t", b"\v", b"\f")
+BATCH_BYTES = 8 << 20
+""":func:`read_trials` parses at most about this many bytes of logs in one pandas call (its
+buffers take some three times as much)."""
 READ_BATCH = 60
 """Logs per :func:`read_trials` call for a reader of a whole data set: a pandas call costs about
 13 M instructions, a log about 5 M."""
@@ -381,7 +384,8 @@ def read_trials(paths: Sequence[str | os.PathLike]) -> list[Trial | LogFormatErr
     folder), for many logs at once: in order, each log's ``Trial``, or the ``LogFormatError`` that
     ``read_trial`` raises for it (returned, not raised: one bad log leaves the others be).
 
-    The logs that share a header are parsed together, in one call of pandas' C reader: about
+    The logs that share a header are parsed together (up to ``BATCH_BYTES`` of them at a time),
+    in one call of pandas' C reader: about
     half the instructions of reading them one by one (4.8 M against 9.2 M a log of S1). Its float
     conversion (fast_float, pandas >= 3.1) is correctly rounded, as loadtxt's, and accepts the same
     numbers, except spellings of NaN, which it refuses and loadtxt reads (``read_trial`` then
@@ -405,7 +409,11 @@ def read_trials(paths: Sequence[str | os.PathLike]) -> list[Trial | LogFormatErr
         if end == 0 or not body or any(c in body for c in _SPACES) or (
                 b"+" in body and (body.startswith(b"+") or b",+" in body or b"\n+" in body)):
             continue
-        groups.setdefault((raw[:end], info.modality), []).append((k, path, info, side, body))
+        key = (raw[:end], info.modality)
+        logs = groups.setdefault(key, [])
+        logs.append((k, path, info, side, body))
+        if sum(len(log[-1]) for log in logs) >= BATCH_BYTES:  # long recordings: bounded memory
+            _read_group(*key, groups.pop(key), out)
     for (header, modality), logs in groups.items():
         _read_group(header, modality, logs, out)
     for k, result in enumerate(out):
