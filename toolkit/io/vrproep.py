@@ -384,15 +384,15 @@ def read_trials(paths: Sequence[str | os.PathLike]) -> list[Trial | LogFormatErr
     folder), for many logs at once: in order, each log's ``Trial``, or the ``LogFormatError`` that
     ``read_trial`` raises for it (returned, not raised: one bad log leaves the others be).
 
-    The logs that share a header are parsed together (up to ``BATCH_BYTES`` of them at a time),
-    in one call of pandas' C reader: about
-    half the instructions of reading them one by one (4.8 M against 9.2 M a log of S1). Its float
-    conversion (fast_float, pandas >= 3.1) is correctly rounded, as loadtxt's, and accepts the same
-    numbers, except spellings of NaN, which it refuses and loadtxt reads (``read_trial`` then
-    refuses them). Cells with whitespace or a leading ``+`` would take pandas off that path, to a
-    converter that is not always correctly rounded: a log with either is read by ``read_trial``
-    itself, as is any log the batch cannot take whole (a bad cell, a short or blank row, a value
-    that is not finite...). So every value and every error is ``read_trial``'s (tests compare them).
+    The logs that share a header are parsed together (up to ``BATCH_BYTES`` of them at a time), in
+    one call of pandas' C reader: about half the instructions of reading them one by one (4.8 M
+    against 9.2 M a log of S1). Its float conversion (fast_float, pandas >= 3.1) is correctly
+    rounded, as loadtxt's, and accepts the same numbers, except spellings of NaN, which it refuses
+    and loadtxt reads (``read_trial`` then refuses them). Cells with whitespace or a leading ``+``
+    would take pandas off that path, to a converter that is not always correctly rounded: a log with
+    either is read by ``read_trial`` itself, as is any log the batch cannot take whole (a bad cell,
+    a short or blank row, a value that is not finite...). So every value and every error is
+    ``read_trial``'s (tests compare them).
     """
     out: list[Trial | LogFormatError | None] = [None] * len(paths)
     groups: dict[tuple[bytes, str], list[tuple[int, Path, TrialFile, str, bytes]]] = {}
