@@ -383,3 +383,42 @@ def test_cli_processes_option_gives_the_same_tables(tmp_path):
     assert {*outs["1"]} == {"trials.csv", "summary.csv", "stats.csv", "subjects.csv", *(f"{f}.png" for f in FIGURES)}
     assert outs["1"] == outs["3"]
     assert outs["1"]["trials.csv"].count(b"\n") == 72 + 1
+
+
+def _mallopt_calls(_=None) -> list:
+    """The ``mallopt`` calls ``_keep_freed_memory`` makes in this process (libc faked)."""
+    import ctypes
+
+    from toolkit import analysis
+
+    calls: list = []
+
+    class FakeLibc:
+        def __init__(self, name):
+            pass
+
+        def mallopt(self, *args):
+            calls.append(args)
+            return 1
+
+    analysis._keep_freed_memory.cache_clear()
+    real, ctypes.CDLL = ctypes.CDLL, FakeLibc
+    try:
+        analysis._keep_freed_memory()
+    finally:
+        ctypes.CDLL = real
+        analysis._keep_freed_memory.cache_clear()
+    return calls
+
+
+def test_freed_memory_is_kept_in_pool_workers_only():
+    """The glibc setting that saves the batches' page faults is process-wide: a worker takes it,
+    the caller's own session (a notebook running analyze with one worker) does not."""
+    import platform
+    from concurrent.futures import ProcessPoolExecutor
+
+    if platform.libc_ver()[0] != "glibc":
+        pytest.skip("the setting is glibc's")
+    assert _mallopt_calls() == []
+    with ProcessPoolExecutor(1) as pool:
+        assert pool.submit(_mallopt_calls).result() == [(-1, 1 << 30), (-3, 1 << 26)]
