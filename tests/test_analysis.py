@@ -411,14 +411,22 @@ def _mallopt_calls(_=None) -> list:
     return calls
 
 
-def test_freed_memory_is_kept_in_pool_workers_only():
-    """The glibc setting that saves the batches' page faults is process-wide: a worker takes it,
-    the caller's own session (a notebook running analyze with one worker) does not."""
+def test_freed_memory_is_kept_in_local_pool_workers_only():
+    """The glibc setting that saves the batches' page faults is process-wide: a worker of the
+    toolkit's own pool takes it; the caller's session (a notebook running analyze with one worker)
+    and any other executor's process (a Dask worker) do not."""
     import platform
     from concurrent.futures import ProcessPoolExecutor
+
+    from toolkit.executor import local_pool
 
     if platform.libc_ver()[0] != "glibc":
         pytest.skip("the setting is glibc's")
     assert _mallopt_calls() == []
-    with ProcessPoolExecutor(1) as pool:
+    with ProcessPoolExecutor(1) as other:
+        assert other.submit(_mallopt_calls).result() == []
+    pool = local_pool(1)
+    try:
         assert pool.submit(_mallopt_calls).result() == [(-1, 1 << 30), (-3, 1 << 26)]
+    finally:
+        pool.shutdown()

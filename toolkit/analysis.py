@@ -56,7 +56,6 @@ import functools
 import io
 import json
 import math
-import multiprocessing
 import os
 import platform
 import re
@@ -73,7 +72,7 @@ import numpy as np
 
 from toolkit import metrics
 from toolkit.errors import LogFormatError, SynergyError, SynergyInputError
-from toolkit.executor import check_executor, check_workers, default_workers, map_tasks, sigint_held
+from toolkit.executor import check_executor, check_workers, default_workers, in_local_pool, map_tasks, sigint_held
 from toolkit.io.atomic import write_atomic
 from toolkit.io.vrproep import find_trials, read_trials
 from toolkit.trial import MODALITIES, TARGETS, Trial
@@ -257,9 +256,9 @@ def _keep_freed_memory() -> None:
     and frees some 12 MB a batch: each batch would fault those pages in anew (about 60 page faults
     a log; a cold analysis of 7,680 logs spent 2.1-2.2 s in the kernel instead of 1.0-1.1 s).
     Kept in the heap instead, they are reused; a worker's heap then stays at its peak, tens of
-    MB. Only in a worker process (not in a caller's own session, which would keep the setting)
-    and where the C library is glibc."""
-    if multiprocessing.parent_process() is None or platform.libc_ver()[0] != "glibc":
+    MB. Only in a worker of the local pool (not in a caller's own session or a Dask worker, which
+    would keep the setting) and where the C library is glibc."""
+    if not in_local_pool() or platform.libc_ver()[0] != "glibc":
         return
     try:
         libc = ctypes.CDLL("libc.so.6")

@@ -54,7 +54,18 @@ def check_executor(executor, field: str = "executor") -> Executor | None:
     return executor
 
 
+_LOCAL_WORKER = False
+
+
+def in_local_pool() -> bool:
+    """Whether this process is a worker of :func:`local_pool` (a process the toolkit made and
+    ends, which may tune process-wide settings for its work; a remote or caller's one may not)."""
+    return _LOCAL_WORKER
+
+
 def _ignore_sigint() -> None:
+    global _LOCAL_WORKER
+    _LOCAL_WORKER = True
     # Ctrl-C reaches the whole foreground process group; the parent alone handles it (and
     # terminates the workers), so no worker prints a KeyboardInterrupt traceback of its own.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
