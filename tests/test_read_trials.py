@@ -257,3 +257,9 @@ def test_a_batch_over_its_byte_budget_is_parsed_in_parts_with_the_same_results(m
     got = read_trials(LOGS)
     assert len(calls) == len(LOGS)
     assert all(_same(a, b) for a, b in zip(got, expected, strict=True))
+
+
+def test_a_single_path_instead_of_a_list_is_refused_naming_it():
+    with pytest.raises(LogFormatError, match="expected a list of log paths, got the single path"):
+        read_trials(str(LOGS[0]))
+    assert _same(read_trials(p for p in LOGS[:2])[1], read_trial(LOGS[1]))  # any iterable

@@ -37,7 +37,7 @@ import json
 import os
 import re
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -379,7 +379,7 @@ def read_trial(csv_path: str | Path, modality: str | None = None, side: str | No
     return _trial(path, info, side, col, data)
 
 
-def read_trials(paths: Sequence[str | os.PathLike]) -> list[Trial | LogFormatError]:
+def read_trials(paths: Iterable[str | os.PathLike]) -> list[Trial | LogFormatError]:
     """``read_trial`` of each of ``paths`` (modality and arm from the path and the subject
     folder), for many logs at once: in order, each log's ``Trial``, or the ``LogFormatError`` that
     ``read_trial`` raises for it (returned, not raised: one bad log leaves the others be).
@@ -394,6 +394,10 @@ def read_trials(paths: Sequence[str | os.PathLike]) -> list[Trial | LogFormatErr
     a short or blank row, a value that is not finite...). So every value and every error is
     ``read_trial``'s (tests compare them).
     """
+    if isinstance(paths, (str, bytes, os.PathLike)):
+        raise LogFormatError(f"paths: expected a list of log paths, got the single path {paths!r} "
+                             "(read_trial reads one)")
+    paths = list(paths)
     out: list[Trial | LogFormatError | None] = [None] * len(paths)
     groups: dict[tuple[bytes, str], list[tuple[int, Path, TrialFile, str, bytes]]] = {}
     for k, csv_path in enumerate(paths):
