@@ -216,6 +216,21 @@ def test_analysis_is_identical_on_any_executor():
     assert serial.summary.equals(threaded.summary)
 
 
+def test_analysis_is_identical_on_a_dask_local_cluster():
+    """The batches of logs (``read_trials`` in the worker) travel to a Dask worker and back."""
+    distributed = pytest.importorskip("distributed")
+    import dask
+
+    serial = analyze(DATA / "vrproep", workers=1)
+    fork = dask.config.set({"distributed.worker.multiprocessing-method": "fork"})
+    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=True, host="127.0.0.1",
+                                       dashboard_address=None, protocol="tcp")
+    with fork, cluster, distributed.Client(cluster) as client:
+        remote = analyze(DATA / "vrproep", executor=client.get_executor())
+    assert serial.trials.equals(remote.trials)
+    assert serial.summary.equals(remote.summary)
+
+
 def test_wrong_executor_or_worker_count_is_refused():
     with pytest.raises(PlannerError, match="executor: expected a concurrent.futures.Executor"):
         run_experiment(SUBJECTS[0], "far", "ts", 1, executor="dask")
