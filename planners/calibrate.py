@@ -619,16 +619,12 @@ def default_model() -> PopulationModel:
 
 def _last_per_cell(files) -> list:
     """The last LAST_TRIALS files per subject x modality x target, by (session, iteration)."""
-    from toolkit.io.vrproep import READ_BATCH, read_trials
+    from toolkit.io.vrproep import iter_trials
 
     groups: dict[tuple, list] = {}
     files = list(files)
-    for start in range(0, len(files), READ_BATCH):
-        batch = files[start:start + READ_BATCH]
-        for f, trial in zip(batch, read_trials([f.path for f in batch]), strict=True):
-            if isinstance(trial, LogFormatError):
-                raise trial
-            groups.setdefault((f.subject, f.modality, trial.target), []).append((f.session, f.iteration, trial))
+    for f, trial in zip(files, iter_trials(f.path for f in files), strict=True):
+        groups.setdefault((f.subject, f.modality, trial.target), []).append((f.session, f.iteration, trial))
     out = []
     for key in sorted(groups):
         rows = sorted(groups[key], key=lambda r: (r[0], r[1]))[-LAST_TRIALS:]

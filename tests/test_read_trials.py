@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 import toolkit.io.vrproep as vrproep
 from tests.conftest import require_shared
 from toolkit.errors import LogFormatError
-from toolkit.io.vrproep import find_trials, read_trial, read_trials
+from toolkit.io.vrproep import find_trials, iter_trials, read_trial, read_trials
 from toolkit.trial import Tracker, Trial
 
 S1 = Path(__file__).resolve().parent / "data" / "vrproep" / "Raw" / "S1"
@@ -262,4 +262,6 @@ def test_a_batch_over_its_byte_budget_is_parsed_in_parts_with_the_same_results(m
 def test_a_single_path_instead_of_a_list_is_refused_naming_it():
     with pytest.raises(LogFormatError, match="expected a list of log paths, got the single path"):
         read_trials(str(LOGS[0]))
+    with pytest.raises(LogFormatError, match="expected a list of log paths, got the single path"):
+        next(iter_trials(str(LOGS[0])))
     assert _same(read_trials(p for p in LOGS[:2])[1], read_trial(LOGS[1]))  # any iterable

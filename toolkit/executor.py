@@ -63,9 +63,9 @@ def in_local_pool() -> bool:
     return _LOCAL_WORKER
 
 
-def _ignore_sigint() -> None:
+def _init_worker() -> None:
     global _LOCAL_WORKER
-    _LOCAL_WORKER = True
+    _LOCAL_WORKER = True  # in_local_pool()
     # Ctrl-C reaches the whole foreground process group; the parent alone handles it (and
     # terminates the workers), so no worker prints a KeyboardInterrupt traceback of its own.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -93,7 +93,7 @@ def sigint_held():
 
 def local_pool(workers: int) -> ProcessPoolExecutor:
     """The default local process pool: ``workers`` processes that leave Ctrl-C to the parent."""
-    return ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+    return ProcessPoolExecutor(max_workers=workers, initializer=_init_worker)
 
 
 def terminate(pool: ProcessPoolExecutor) -> None:

@@ -37,7 +37,7 @@ import json
 import os
 import re
 import warnings
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -84,9 +84,7 @@ _SPACES = (b" ", b"\t", b"\v", b"\f")
 BATCH_BYTES = 8 << 20
 """:func:`read_trials` parses at most about this many bytes of logs in one pandas call (its
 buffers take some three times as much)."""
-READ_BATCH = 60
-"""Logs per :func:`read_trials` call for a reader of a whole data set: a pandas call costs about
-13 M instructions, a log about 5 M."""
+_ITER_BATCH = 60  # logs per read_trials call of iter_trials: a pandas call costs about 13 M instructions, a log 5 M
 
 
 @dataclass(frozen=True)
@@ -394,10 +392,7 @@ def read_trials(paths: Iterable[str | os.PathLike]) -> list[Trial | LogFormatErr
     a short or blank row, a value that is not finite...). So every value and every error is
     ``read_trial``'s (tests compare them).
     """
-    if isinstance(paths, (str, bytes, os.PathLike)):
-        raise LogFormatError(f"paths: expected a list of log paths, got the single path {paths!r} "
-                             "(read_trial reads one)")
-    paths = list(paths)
+    paths = _path_list(paths)
     out: list[Trial | LogFormatError | None] = [None] * len(paths)
     groups: dict[tuple[bytes, str], list[tuple[int, Path, TrialFile, str, bytes]]] = {}
     for k, csv_path in enumerate(paths):
@@ -424,6 +419,25 @@ def read_trials(paths: Iterable[str | os.PathLike]) -> list[Trial | LogFormatErr
         if result is None:
             out[k] = _read_alone(paths[k])
     return out  # type: ignore[return-value]
+
+
+def iter_trials(paths: Iterable[str | os.PathLike]) -> Iterator[Trial]:
+    """The ``Trial`` of each of ``paths``, in order, read in batches by :func:`read_trials` (for a
+    reader of a whole data set that keeps only some of them); the first bad log raises its
+    ``LogFormatError``, as ``read_trial`` would."""
+    paths = _path_list(paths)
+    for start in range(0, len(paths), _ITER_BATCH):
+        for trial in read_trials(paths[start:start + _ITER_BATCH]):
+            if isinstance(trial, LogFormatError):
+                raise trial
+            yield trial
+
+
+def _path_list(paths) -> list:
+    if isinstance(paths, (str, bytes, os.PathLike)):
+        raise LogFormatError(f"paths: expected a list of log paths, got the single path {paths!r} "
+                             "(read_trial reads one)")
+    return list(paths)
 
 
 def _read_alone(path) -> Trial | LogFormatError:

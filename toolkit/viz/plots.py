@@ -33,9 +33,9 @@ from matplotlib.figure import Figure
 
 from toolkit import metrics
 from toolkit.analysis import LAST_TRIALS, POPULATION, joint_angles, select_subjects, subject_groups
-from toolkit.errors import LogFormatError, OutputExistsError, SynergyInputError
+from toolkit.errors import OutputExistsError, SynergyInputError
 from toolkit.io.atomic import write_atomic
-from toolkit.io.vrproep import READ_BATCH, find_trials, read_trials
+from toolkit.io.vrproep import find_trials, iter_trials
 from toolkit.trial import MODALITIES, TARGETS, Trial
 
 COLORS = {"AB": "#4d4d4d", "EP": "#d95f02", "TS": "#1b9e77", "JS": "#7570b3"}
@@ -257,13 +257,9 @@ def last_trials(dataset_root: str | Path, target: str, last: int = LAST_TRIALS, 
         raise SynergyInputError(f"{dataset_root}: no able-bodied subject left; name case studies with subjects")
     chosen: dict[tuple[str, str], list[Trial]] = {}
     files = sorted(files, key=lambda f: (f.session, f.iteration))
-    for start in range(0, len(files), READ_BATCH):
-        batch = files[start:start + READ_BATCH]
-        for f, tr in zip(batch, read_trials([f.path for f in batch]), strict=True):
-            if isinstance(tr, LogFormatError):
-                raise tr
-            if tr.target == target:
-                chosen.setdefault((f.subject, f.modality), []).append(tr)
+    for f, tr in zip(files, iter_trials(f.path for f in files), strict=True):
+        if tr.target == target:
+            chosen.setdefault((f.subject, f.modality), []).append(tr)
     out = [tr for group in chosen.values() for tr in group[-last:]]
     if not out:
         raise SynergyInputError(f"{dataset_root}: no trial reaches target {target!r}")
