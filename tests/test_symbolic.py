@@ -55,12 +55,15 @@ def _cases(arm, syn, rng, n=40):
 
 
 @pytest.mark.parametrize("solver,tol", [("qrqp", 1e-9), ("qpoases", 1e-9), ("osqp", 1e-7)])
-def test_qp_step_matches_the_exact_solver(solver, tol):
+def test_qp_step_matches_the_exact_solver(solver, tol, capfd):
     arm = ArmModel.from_subject()
     syn = GeneralSynergy(arm, gain=20.0)
     f = SymbolicSynergy(arm, gain=20.0).qp_function(solver)
     rng = np.random.default_rng(4)
     limited = 0
+    syn.engage(arm.neutral())
+    f(arm.neutral(), np.zeros(len(syn.user_joints)), syn.d, syn.p0)
+    capfd.readouterr()  # qpOASES prints its banner when it is built and on the first solve
     for q, qd_u in _cases(arm, syn, rng):
         ref = syn.step(q, qd_u)
         qd_p, v_perp = (np.array(x).ravel() for x in f(q, qd_u, syn.d, syn.p0))
@@ -68,6 +71,7 @@ def test_qp_step_matches_the_exact_solver(solver, tol):
         np.testing.assert_allclose(v_perp, ref.v_perp, atol=tol)
         limited += ref.at_limit
     assert limited >= 5
+    assert capfd.readouterr().out == ""  # nothing printed per step, which would flood a control loop
 
 
 def test_qp_step_with_elbow_and_wrist_on_human_model_matches_the_exact_solver():

@@ -142,9 +142,12 @@ class SymbolicSynergy:
         g = -2 * (A.T @ b)
         inputs = [s["q"], s["qd_u"], s["d"], s["p0"]]
         data = ca.Function("qp_data", inputs, [H, g, s["lo"], s["hi"], A, s["pv"]])
+        # No polishing for OSQP 1.0: its "Polishing not needed" line is printed on every solve with
+        # no active bound, whatever "verbose" says (osqp/osqp#785). Without it the solution is
+        # within 1e-9 rad/s of the exact one at these tolerances (measured on 400 limit-heavy cases).
         opts = {"qpoases": {"printLevel": "none", "error_on_fail": True},
                 "qrqp": {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": True},
-                "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10, "polish": True,
+                "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10, "polish": False,
                                   "max_iter": 10000}, "error_on_fail": True}}[solver]
         # qpOASES through casadi 3.8 ignores lbx/ubx for a single variable without constraint
         # rows (measured: h=2, g=-10, ubx=3 returns 5), so for it the bounds are also passed as
