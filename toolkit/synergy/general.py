@@ -379,7 +379,8 @@ class GeneralSynergy:
         if self._u_slices is not None and len(rows) == 3 and p_row is not None:
             three = (*range(rows[0], rows[0] + 3), *range(ks[0], ks[0] + 3), p_row)
         self._c1 = (rel.run, rel.columns, three, self._Mt, mt_u, u_src,
-                    rel.position, (self._nq,), (self._nu,), self._p0, self._lower1, self._upper1, self._vmax1,
+                    rel.position, (self._nq,), (self._nu,), self._p0, self._lower1 - LIMIT_TOL,
+                    self._upper1 + LIMIT_TOL, self._lower1, self._upper1, -self._vmax1, self._vmax1,
                     self._inv_dt, self._lam)
 
     def __getstate__(self) -> dict:
@@ -526,16 +527,17 @@ class GeneralSynergy:
             return self._step_many(q, qd_u)
         if self.d is None:
             self._require_engaged()
-        run, chain, three, Mt, mt_u, u_src, hand, q_shape, u_shape, i_p, lower1, upper1, vmax1, inv_dt, lam = self._c1
+        (run, chain, three, Mt, mt_u, u_src, hand, q_shape, u_shape, i_p, lower_ok, upper_ok, lower1, upper1, vmin1,
+         vmax1, inv_dt, lam) = self._c1
         if type(q) is not np.ndarray or q.dtype is not _F64 or type(qd_u) is not np.ndarray \
                 or qd_u.dtype is not _F64:
             q, qd_u = self._check(q, qd_u)
         ql, ul = q.tolist(), qd_u.tolist()
         # A NaN or inf anywhere makes the sum non-finite (cheaper than np.isfinite on tiny arrays).
-        if q.shape != q_shape or qd_u.shape != u_shape or not math.isfinite(sum(ql) + sum(ul)):
+        if q.shape != q_shape or qd_u.shape != u_shape or not math.isfinite(sum(ql, sum(ul))):
             q, qd_u = self._check(q, qd_u)  # raises, naming the field
         qp = ql[i_p]
-        if not lower1 - LIMIT_TOL <= qp <= upper1 + LIMIT_TOL:
+        if not lower_ok <= qp <= upper_ok:  # LIMIT_TOL outside the range at most
             self._bounds(q[self.p_idx])  # raises, naming the joint
         jr = run(q[chain])  # the hand relative to {R}, in {R} axes
         # the hand velocity v from qd_u and the prosthetic joint's column a
@@ -576,25 +578,27 @@ class GeneralSynergy:
             x = -(pax * pvx + pay * pvy + paz * pvz) / (pax * pax + pay * pay + paz * paz + lam)
         lo_pos = (lower1 - qp) * inv_dt
         hi_pos = (upper1 - qp) * inv_dt
-        lo = lo_pos if lo_pos > -vmax1 else -vmax1
+        lo = lo_pos if lo_pos > vmin1 else vmin1
         hi = hi_pos if hi_pos < vmax1 else vmax1
         if hi < lo:  # as in _bounds
             hi = lo
-        active: tuple[tuple[str, str], ...] = ()
         if x > hi:
             x = hi
-            active = ((self._pname, "upper" if hi >= hi_pos else "velocity_max"),)
+            active: tuple[tuple[str, str], ...] = ((self._pname, "upper" if hi >= hi_pos else "velocity_max"),)
+            limited = True
         elif x < lo:
             x = lo
             active = ((self._pname, "lower" if lo <= lo_pos else "velocity_min"),)
+            limited = True
+        else:
+            active = ()
+            limited = False
+        # One array per field: cheaper than one array and its slices.
+        v_perp = np.array((pax * x + pvx, pay * x + pvy, paz * x + pvz))
         if target is None:  # d is the engaged line: a shared read-only array, as e_perp open loop
-            if not K:
-                out = np.array((x, pax * x + pvx, pay * x + pvy, paz * x + pvz))
-                return _new_step(SynergyStep, (out[0:1], bool(active), active, out[1:4], _ZERO3, self._d_out))
-            out = np.array((x, pax * x + pvx, pay * x + pvy, paz * x + pvz, ex, ey, ez))
-            return _new_step(SynergyStep, (out[0:1], bool(active), active, out[1:4], out[4:7], self._d_out))
-        out = np.array((x, pax * x + pvx, pay * x + pvy, paz * x + pvz, dx, dy, dz))
-        return _new_step(SynergyStep, (out[0:1], bool(active), active, out[1:4], _ZERO3, out[4:7]))
+            return _new_step(SynergyStep, (np.array((x,)), limited, active, v_perp,
+                                           np.array((ex, ey, ez)) if K else _ZERO3, self._d_out))
+        return _new_step(SynergyStep, (np.array((x,)), limited, active, v_perp, _ZERO3, np.array((dx, dy, dz))))
 
     def _step_many(self, q: np.ndarray, qd_u: np.ndarray) -> SynergyStep:
         """``step`` for 2-3 prosthetic joints."""
