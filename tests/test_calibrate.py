@@ -174,6 +174,38 @@ def test_shared_logs_give_plausible_parameters(shared_fit):
                 assert pop[f"{m}.time_a"]["mean"] + 0.4 * pop[f"{m}.time_b"]["mean"] > ab, m
 
 
+def test_shipped_model_is_what_its_documented_command_fits():
+    """The shipped model is refitted whenever the fit or the geometry it is written against changes
+    (README: ``synergy calibrate ../shared/data/vrproep -o planners/population_model.json
+    --no-fallback --force``). Fitted here on the subjects the shipped model names, so that more
+    subjects in the shared folder do not make it fail; skipped when one of them is missing."""
+    from tests.conftest import require_shared
+
+    root = require_shared("data", "vrproep")
+    shipped = default_model()
+    names = sorted(shipped.subjects)
+    missing = [n for n in names if not (root / "Raw" / n).is_dir()]
+    if missing:
+        pytest.skip(f"the shipped model's subjects {', '.join(missing)} are not in {root}")
+    fresh = calibrate(root, subjects=names, fallback=None)
+    regenerate = "regenerate: synergy calibrate ../shared/data/vrproep -o planners/population_model.json " \
+                 "--no-fallback --force"
+    for name in names:
+        old, new = shipped.subjects[name], fresh.subjects[name]
+        groups = [("anthropometry", old["anthropometry"], new["anthropometry"]),
+                  ("hinge", old["hinge"] or {}, new["hinge"] or {})]
+        groups += [(m, p, new["modalities"][m]) for m, p in old["modalities"].items()]
+        assert sorted(old["modalities"]) == sorted(new["modalities"]), (name, regenerate)
+        for group, shipped_values, fresh_values in groups:
+            assert sorted(shipped_values) == sorted(fresh_values), (name, group, regenerate)
+            for key, value in shipped_values.items():
+                now = fresh_values[key]
+                if value is None or now is None:
+                    assert value is None and now is None, (name, group, key, regenerate)
+                else:
+                    assert now == pytest.approx(value, rel=1e-9, abs=1e-12), (name, group, key, regenerate)
+
+
 def test_leave_one_subject_out_on_the_shared_logs(shared_fit):
     """Fit on all but one subject, predict the held-out subject's 16 cells; the prediction is
     compared with the best any population model without per-subject data can do: the mean of
