@@ -1,5 +1,5 @@
-"""Analyse the recorded S1 trials: per-trial metrics, the far-target summary per modality and the
-paper's tests, then (optionally) the figures.
+"""Analyse the recorded trials of every subject in a data set: per-trial metrics, the far-target
+summary per subject and modality and the paper's tests, then (optionally) the figures.
 
     .venv/bin/python examples/analyze_shared_data.py [DATASET_ROOT] [FIGURE_DIR]
 
@@ -21,14 +21,15 @@ result = analyze(root, progress=print_progress)
 print(f"{len(result.trials)} trials, subjects: {', '.join(sorted(result.trials['subject'].unique()))}")
 
 pd.set_option("display.width", 160)
-far = result.summary[result.summary["target"] == "far"].set_index("modality")
-print("\nFar target, last 10 trials per modality:")
+far = result.summary[result.summary["target"] == "far"].set_index(["subject", "modality"])
+print("\nFar target, last 10 trials per subject and modality:")
 print(far[["completion_time_s", "release_time_s", "terminal_error_m", "hand_sparc", "c7_displacement_m",
            "acromion_displacement_m", "hand_path_variability", "hand_path_difference"]].round(3).to_string())
 
 stats = glm_tests(result.trials, result.summary)
 tukey = stats[(stats["target"] == "far") & (stats["metric"] == "completion_time_s") & (stats["test"] == "tukey")]
-print(f"\nFar target, completion time (log), Tukey comparisons ({tukey['note'].iloc[0]}):")
+note = tukey["note"].iloc[0] if len(tukey) else ""
+print(f"\nFar target, completion time (log), Tukey comparisons{f' ({note})' if note else ''}:")
 print(tukey[["group1", "group2", "statistic", "p_value", "significant"]].round(4).to_string(index=False))
 
 if len(sys.argv) > 2:

@@ -1,5 +1,5 @@
-"""Replay one recorded task-space-synergy trial through the toolkit's TaskSpaceSynergy and print
-how closely the replayed elbow reference matches the logged prosthetic elbow.
+"""Replay one recorded prosthetic trial through the toolkit's interface of its modality (TS, JS or
+EP) and print how closely the replayed elbow reference matches the logged prosthetic elbow.
 
     .venv/bin/python examples/replay_trial.py [TRIAL.csv]
 
@@ -27,12 +27,15 @@ user = path.parents[4] / "userInfo.json"  # Raw/<S>/userInfo.json
 
 trial = read_trial(path)
 subject = read_subject(user)
-ref = replay(trial, subject, "ts")  # log convention: radians, negative = flexion, NaN while off
+interface = {"TS": "ts", "JS": "js", "EP": "ep"}.get(trial.modality)
+if interface is None:
+    sys.exit(f"{path}: {trial.modality} trial: no prosthetic interface to replay (TS, JS or EP logs only)")
+ref = replay(trial, subject, interface)  # log convention: radians, negative = flexion, NaN while off
 a = agreement(ref, trial)
 
-print(f"{path}")
+print(f"{path}: {trial.modality} trial, interface {interface}")
 print(f"subject {subject.name}: l_u = {subject.l_u:.3f} m, l_l = {subject.l_l:.3f} m")
 print(f"{trial.n} samples, interface on for {int(np.isfinite(ref).sum())}")
 print(f"sample-aligned:      RMS {a.rms_deg:.2f} deg, max {a.max_deg:.2f} deg")
 print(f"best lag {a.lag:2d} samples: RMS {a.rms_lag_deg:.2f} deg, max {a.max_lag_deg:.2f} deg "
-      f"(the simulated hinge follows the reference {a.lag / 90 * 1000:.0f} ms later)")
+      f"(the logged hinge follows the reference {a.lag / 90 * 1000:.0f} ms later)")

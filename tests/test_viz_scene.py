@@ -252,7 +252,7 @@ def test_cli_preview_of_a_trial_uses_its_user_info_and_never_clobbers(tmp_path, 
     out = tmp_path / "trial.html"
     argv = ["preview", "--trial", str(TS_TRIAL), "-o", str(out)]
     assert main(argv) == 0
-    assert "subject S1 from" in capsys.readouterr().out
+    assert "subject 'S1' from" in capsys.readouterr().out
     names = {p.rsplit("/", 1)[-1] for p in objects(commands(out.read_text()))}
     assert "elbow_joint" in names  # the subject's l_l was found, so the elbow is drawn
     before = out.read_bytes()

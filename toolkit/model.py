@@ -541,7 +541,7 @@ class ArmModel:
         lines = [f"model {self.model.name}: nq={self.nq}, {len(self.model.frames)} frames"]
         if self.subject is not None:
             s = self.subject
-            lines.append(f"subject {s.name}: height {s.height:.3f} m, l_u {s.l_u:.4f} m, l_l {s.l_l:.4f} m, "
+            lines.append(f"subject {s.name!r}: height {s.height:.3f} m, l_u {s.l_u:.4f} m, l_l {s.l_l:.4f} m, "
                          f"side {s.side}, body mass {s.body_mass:.1f} kg")
         for g in GROUPS:
             for n in self.groups[g]:

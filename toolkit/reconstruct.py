@@ -317,7 +317,7 @@ def model_for(subject: Subject, trial: Trial, prosthesis: Prosthesis = VRPROEP_E
     side = trial.side
     expected = subject.trial_side(trial.modality)
     if side != expected:
-        raise LogFormatError(f"{_where(trial)}: the trial is a {side}-arm log, but subject {subject.name} did "
+        raise LogFormatError(f"{_where(trial)}: the trial is a {side}-arm log, but subject {subject.name!r} did "
                              f"{trial.modality} trials with the {expected} arm (lefty, type in userInfo.json)")
     if side != subject.side:
         from dataclasses import replace

@@ -88,7 +88,7 @@ def replay(trial: Trial | str | Path, subject: Subject | str | Path, interface="
     where = str(trial.source) if trial.source is not None else f"trial {trial.modality}/{trial.target}"
     side = subject.trial_side(trial.modality)
     if trial.side != side:
-        raise LogFormatError(f"{where}: the trial is a {trial.side}-arm log, but subject {subject.name} did "
+        raise LogFormatError(f"{where}: the trial is a {trial.side}-arm log, but subject {subject.name!r} did "
                              f"{trial.modality} trials with the {side} arm (lefty, type in userInfo.json)")
     iface = _make_interface(interface, subject, prosthesis)
     if trial.elbow_angle is None or trial.enable is None:

@@ -38,6 +38,6 @@ def run(args: argparse.Namespace) -> int:
                        dt=1.0 / args.rate, force=args.force)
     for path in paths:
         print(f"wrote {path}")
-    print(f"subject {subject.name}: l_u {subject.l_u:.4f} m, l_l {subject.l_l:.4f} m, {subject.side} side; "
+    print(f"subject {subject.name!r}: l_u {subject.l_u:.4f} m, l_l {subject.l_l:.4f} m, {subject.side} side; "
           f"compile with: cc -O2 -c {paths[0].name} (C99, needs -lm)")
     return 0

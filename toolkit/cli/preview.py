@@ -92,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
         subject, source = _trial_subject(args, trial_path)
         path = scene.export_preview(subject, trial, out, force=args.force)
         what = (f"trial {trial_path} ({trial.modality}, target {trial.target}, {trial.n} samples, "
-                f"{trial.t[-1] - trial.t[0]:.2f} s); subject {subject.name} from {source}")
+                f"{trial.t[-1] - trial.t[0]:.2f} s); subject {subject.name!r} from {source}")
     else:
         subject = subject_from_args(args)
         modality = args.modality or "TS"
@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
         model, motion = simulate_reach(subject, modality, args.simulate, PROSTHESES[args.prosthesis], args.seed)
         path = scene.export_preview(model, motion, out, force=args.force)
         what = (f"simulated {modality} reach to {args.simulate} ({len(motion.t)} samples, "
-                f"{motion.t[-1] - motion.t[0]:.2f} s); subject {subject.name}")
+                f"{motion.t[-1] - motion.t[0]:.2f} s); subject {subject.name!r}")
     size = path.stat().st_size
     print(f"wrote {path} ({size / 1e6:.2f} MB, {time.perf_counter() - start:.2f} s): {what}")
     print("open it in a browser (works offline); add #t=SECONDS to the URL to pause at a time")

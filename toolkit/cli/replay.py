@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
         raise LogFormatError(f"{path}: modality {trial.modality} has no prosthetic interface to replay")
     ref = replay(trial, subject, interface)
     print(f"{path}: {trial.modality} trial ({trial.target}, {trial.n} samples), interface {interface}, "
-          f"subject {subject.name} (l_u {subject.l_u:.4f} m, l_l {subject.l_l:.4f} m), {trial.side} arm")
+          f"subject {subject.name!r} (l_u {subject.l_u:.4f} m, l_l {subject.l_l:.4f} m), {trial.side} arm")
     if not np.isfinite(ref).any():
         # A valid trial: the user never switched the interface on (or only before the log began).
         print("  the interface is never on in a replayable stretch of this trial: nothing to compare")

@@ -181,7 +181,7 @@ def run(args) -> int:
     users_text = "idealised users" if model is None else f"users from {args.model or 'the shipped population model'}"
     for subject, dest in zip(subjects, dests, strict=True):
         own = [r for _, r in sorted(rows[subject.name], key=lambda x: x[0])]
-        print(f"wrote {len(own)} trials of subject {subject.name} (h = {subject.height:.3f} m, {users_text}) "
+        print(f"wrote {len(own)} trials of subject {subject.name!r} (h = {subject.height:.3f} m, {users_text}) "
               f"to {dest}")
         print(summary_table(own))
     return 0

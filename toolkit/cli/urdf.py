@@ -92,6 +92,6 @@ def run(args: argparse.Namespace) -> int:
     prosthesis = dataclasses.replace(base, **changes)
     path = write_urdf(subject, checks.output_file(args.output), prosthesis=prosthesis, force=args.force)
     elbow = f"{math.degrees(prosthesis.elbow_min):.0f}..{math.degrees(prosthesis.elbow_max):.0f} deg"
-    print(f"wrote {path} (subject {subject.name}: l_u {subject.l_u:.4f} m, l_l {subject.l_l:.4f} m, "
+    print(f"wrote {path} (subject {subject.name!r}: l_u {subject.l_u:.4f} m, l_l {subject.l_l:.4f} m, "
           f"{subject.side} side, elbow {elbow})")
     return 0

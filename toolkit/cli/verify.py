@@ -50,7 +50,7 @@ def _model(args: argparse.Namespace):
         base = PROSTHESES[args.prosthesis]
         prosthesis = Prosthesis(**{**base.__dict__, "wrist": True}) if args.wrist else base
         subject = subject_from_args(args)
-        what = f"subject {subject.name} ({subject.side}), {prosthesis.name}" + (" + wrist" if args.wrist else "")
+        what = f"subject {subject.name!r} ({subject.side}), {prosthesis.name}" + (" + wrist" if args.wrist else "")
         return ArmModel.from_subject(subject, prosthesis), what
     if args.urdf == "human_description" and not (args.groups or args.frames):
         from toolkit.human_description import HUMAN_URDF, human_description_arm

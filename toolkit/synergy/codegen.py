@@ -141,7 +141,7 @@ def generate_c(arm_model: ArmModel, out_dir: str | Path, name: str = "synergy_st
         header = (Path(tmp) / f"{name}.h").read_text()
     src_extra, decl = _wrapper(f, name)
     s = arm_model.subject
-    who = (f"subject {s.name}: height {s.height:.4f} m, l_u {s.l_u:.4f} m, l_l {s.l_l:.4f} m, side {s.side}"
+    who = (f"subject {s.name!r}: height {s.height:.4f} m, l_u {s.l_u:.4f} m, l_l {s.l_l:.4f} m, side {s.side}"
            if s is not None else f"model {arm_model.model.name}")
     names = arm_model.joint_names
     codes = ", ".join(f"{k} {v or 'none'}" for k, v in ACTIVE_CODES.items())
