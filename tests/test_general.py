@@ -590,6 +590,32 @@ def test_two_joint_known_target_step_equals_scipy_bounded_least_squares():
 
 
 @pytest.mark.parametrize("gain", [0.0, 3.0])
+@pytest.mark.parametrize("first", ["direction", "target"])
+def test_a_refused_engage_leaves_the_previous_line_in_force(gain, first):
+    arm = ArmModel.from_subject(DEFAULT_SUBJECT)
+    syn = GeneralSynergy(arm, gain=gain)
+    q = arm.neutral()
+    q[arm.idx_q(["shoulder_flexion"])] = 0.4
+    q[arm.idx_q(["elbow_flexion"])] = 0.9
+    hand = syn.hand_in_reference(q)
+    syn.engage(q, **({"target": hand + [0.3, 0.0, 0.1]} if first == "target" else {}))
+    q2 = q.copy()
+    q2[arm.idx_q(["shoulder_flexion", "shoulder_abduction"])] += [0.05, 0.02]
+    qd_u = np.full(len(syn.user_joints), 0.3)
+    before = syn.step(q2, qd_u)
+    for bad in ({"target": hand}, {"target": [np.nan, 0, 0]}, {"direction": [0, 0, 0]},
+                {"target": hand + 0.1, "target_frame": "hips"}):
+        with pytest.raises((SynergyInputError, FrameError)):
+            syn.engage(q, **bad)
+        after = syn.step(q2, qd_u)
+        for field in ("qd_p", "v_perp", "e_perp", "d"):
+            np.testing.assert_array_equal(getattr(after, field), getattr(before, field), err_msg=f"{bad} {field}")
+    # A later engage without a target does switch the target off.
+    syn.engage(q)
+    assert syn.step(q, qd_u).d is syn.step(q2, qd_u).d  # the engaged line, shared read-only
+
+
+@pytest.mark.parametrize("gain", [0.0, 3.0])
 def test_a_pickled_engaged_synergy_steps_like_the_original(gain):
     import pickle
 

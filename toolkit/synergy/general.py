@@ -383,6 +383,7 @@ class GeneralSynergy:
                     self._upper1 + LIMIT_TOL, self._lower1, self._upper1, -self._vmax1, self._vmax1,
                     self._inv_dt, self._lam)
 
+
     def __getstate__(self) -> dict:
         return {k: v for k, v in self.__dict__.items() if k not in self._BOUND}
 
@@ -443,17 +444,21 @@ class GeneralSynergy:
         if target_frame not in TARGET_FRAMES:
             raise SynergyInputError(f"target_frame: {target_frame!r} is not one of {', '.join(TARGET_FRAMES)}")
         _, rt, p_h, p_r = self._kinematics(q)
-        self._target = None
+        new_target = None
         if target is not None:
-            self._target = _vector3(target, "target")
-            self._t3 = tuple(self._target.tolist())
-            self._target_frame = target_frame
-            d = _unit(self._target_in_reference(rt, p_r) - p_h, "target - hand")
+            new_target = _vector3(target, "target")
+            seen = rt @ (new_target - p_r) if target_frame == "world" else new_target  # in {R}
+            d = _unit(seen - p_h, "target - hand")
         elif direction is not None:
             d = _unit(_vector3(direction, "direction"), "direction")
         else:
             p_o = rt @ (self._arm.position(self._oid) - p_r)
             d = _unit(p_h - p_o, "shoulder -> hand")
+        # Every check passed: a refused engage leaves the previous line in force.
+        self._target = new_target
+        if new_target is not None:
+            self._t3 = tuple(new_target.tolist())
+            self._target_frame = target_frame
         self.d, self.p0 = d, p_h.copy()
         self._d3, self._p03 = tuple(d.tolist()), tuple(p_h.tolist())
         self._d_out = d.copy()
