@@ -9,6 +9,7 @@ import json
 import multiprocessing
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -220,6 +221,26 @@ def test_simulate_force_replaces_the_subject_tree_as_a_whole(tmp_path, capsys):
     assert not stray.exists()
     assert [f.modality for f in find_trials(out) if f.subject == "Bob"] == ["AB"]  # another subject's: kept
     assert sorted(p.name for p in out.iterdir()) == ["Raw"]
+
+
+@pytest.mark.parametrize("recorded", ["a log", "avatarInfo.json"])
+def test_simulate_force_does_not_replace_recorded_data(tmp_path, capsys, recorded):
+    # A copy of a recorded data set given as -o: --force replaces simulated subjects only.
+    out = tmp_path / "copy"
+    shutil.copytree(DATA / "vrproep", out)
+    subject = out / "Raw/S1"
+    if recorded == "avatarInfo.json":  # only the avatar file: the recorded logs moved elsewhere
+        shutil.rmtree(subject / "Data")
+    else:
+        (subject / "avatarInfo.json").unlink()
+    before = sorted(p.relative_to(out) for p in out.rglob("*"))
+    argv = ["simulate", "--user", str(subject / "userInfo.json"), "--target", "far", "--modality", "ts",
+            "--iterations", "1", "-o", str(out), "--force"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    named = "avatarInfo.json" if recorded == "avatarInfo.json" else "Motion/session_3/i_"
+    assert err.count("\n") == 1 and "simulated data sets only" in err and named in err, err
+    assert sorted(p.relative_to(out) for p in out.rglob("*")) == before
 
 
 @pytest.mark.parametrize("name", ["../evil", "a/b", "..", ".", "", "x" * 65, "-rf", "a\x00b"])

@@ -14,7 +14,7 @@ subjects drawn from the model (anthropometrics and behaviour, ``SIM1..SIMN``) in
 subject given by the subject options.
 The simulation lives in :mod:`planners` (imported here, at the top layer, only). The subject's
 folder ``DIR/Raw/<subject>`` is this command's: it appears complete or not at all, and
-``--force`` replaces it as a whole.
+``--force`` replaces it as a whole, unless it holds recorded data (then it is refused).
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ from toolkit.errors import OutputExistsError, SynergyError, SynergyInputError
 from toolkit.executor import default_workers
 from toolkit.io.atomic import publish_tree, staged_output, write_atomic
 from toolkit.io.vrproep import trial_path, write_subject
+from toolkit.trial import SIMULATED
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -57,7 +58,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--population", type=checks.count, metavar="N",
                    help="simulate N subjects sampled from the model instead of the given subject")
     p.add_argument("--force", action="store_true",
-                   help="replace the subjects' earlier simulated data sets (DIR/Raw/<subject>) as a whole")
+                   help="replace the subjects' earlier simulated data sets (DIR/Raw/<subject>) as a whole; a "
+                   "subject folder holding recorded data (a log without the 'simulated' column, avatarInfo.json) "
+                   "is refused")
     p.add_argument("-o", "--output", type=Path, required=True, help="output data set folder DIR")
     p.set_defaults(run=run)
     return p
@@ -75,7 +78,12 @@ def _connect(address: str):
         from distributed import Client
     except ImportError:
         raise SynergyInputError("--scheduler: needs the `distributed` package (pip install distributed)") from None
-    probe = re.fullmatch(r"tcp://\[?([^\]]+?)\]?:(\d+)", address)
+    shape = re.fullmatch(r"(?:(tcp|tls|ws|wss|ucx)://)?(\[[^\]\s]+\]|[^\[\]:/\s]+):(\d{1,5})", address)
+    if shape is None or not 0 < int(shape.group(3)) < 65536:
+        # Dask would try to resolve anything for 10 s and then complain from a finaliser.
+        raise SynergyInputError(f"--scheduler {address!r}: expected an address HOST:PORT, optionally with a scheme "
+                                "(tcp://127.0.0.1:8786, tls://..., ws://..., ucx://...)")
+    probe = re.fullmatch(r"(?:tcp://)?\[?([^\]]+?)\]?:(\d+)", address)
     if probe is not None:  # a refused or unreachable port: say so now, not after Dask's retries
         try:
             socket.create_connection((probe.group(1), int(probe.group(2))), timeout=5).close()
@@ -93,6 +101,26 @@ def _connect(address: str):
         raise SynergyInputError(f"--scheduler {address}: no worker joined the scheduler within {WORKER_WAIT:g} s "
                                 "(start some: dask worker ADDRESS)") from None
     return client
+
+
+def _check_simulated(dest: Path) -> None:
+    """``OutputExistsError`` if ``dest`` holds recorded data: a trial log without the ``simulated``
+    column that every log of this command carries, or the platform's ``avatarInfo.json``.
+    ``--force`` replaces a simulated data set as a whole; a recorded one in the same place (e.g. a
+    copy of the published set given as ``-o``) must not go with it."""
+    found = [dest / "avatarInfo.json"] if (dest / "avatarInfo.json").exists() else []
+    for path in sorted((dest / "Data").rglob("*.csv")) if not found else ():
+        try:
+            with path.open("rb") as f:
+                header = f.readline(1 << 16).decode("utf-8", "replace").strip().split(",")
+        except OSError:
+            header = []
+        if SIMULATED not in header:
+            found.append(path)
+            break
+    if found:
+        raise OutputExistsError(f"{dest}: holds {found[0].relative_to(dest)}, which `synergy simulate` did not write "
+                                "(recorded data?); --force replaces simulated data sets only: choose another -o")
 
 
 def run(args) -> int:
@@ -129,6 +157,8 @@ def run(args) -> int:
     for dest, s in zip(dests, subjects, strict=True):
         if dest.exists() and not args.force:
             raise OutputExistsError(f"{dest}: exists; pass --force to replace the simulated data set of {s.name}")
+        if dest.exists():
+            _check_simulated(dest)
     client = _connect(args.scheduler) if args.scheduler is not None else None
     by_name = {s.name: s for s in subjects}
     rows: dict[str, list] = {s.name: [] for s in subjects}
