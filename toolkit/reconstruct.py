@@ -341,6 +341,14 @@ class _Problem:
         self.hid = rec_model.frame_id("hand")
 
 
+def min_samples(modality: str, hand_lag: int = HAND_LAG) -> int:
+    """The fewest samples :func:`reconstruct` can calibrate a ``modality`` trial from: the logged
+    hand at sample ``k`` is paired with the arm pose of sample ``k - hand_lag``, and the hand
+    registration of a prosthetic trial (:func:`_register_hand`: 9 unknowns, 3 equations per
+    pair and 3 from the shoulder centre) needs 2 such pairs; an AB trial's calibration needs 1."""
+    return int(hand_lag) + (1 if modality == "AB" else 2)
+
+
 def reconstruct(trial: Trial, subject: Subject, prosthesis: Prosthesis = VRPROEP_ELBOW,
                 model: ArmModel | None = None, calibration_samples: int = 6, smoothing: float = 1e-4,
                 max_iterations: int = 2, tol: float = 1e-9, hand_lag: int = HAND_LAG) -> Reconstruction:
@@ -351,11 +359,19 @@ def reconstruct(trial: Trial, subject: Subject, prosthesis: Prosthesis = VRPROEP
     the elbow of sample ``k`` (:data:`HAND_LAG`; 0 for simulated trials).
 
     ``LogFormatError`` naming the trial for a log without the needed trackers (C7, acromion,
-    upper arm; AB also the forearm), without ``qE`` (prosthetic), or with non-finite values.
+    upper arm; AB also the forearm), without ``qE`` (prosthetic), with non-finite values, or
+    shorter than :func:`min_samples` (the file, its sample count and the minimum).
     """
     if not isinstance(trial, Trial):
         raise SynergyInputError(f"trial: expected a toolkit Trial, got {type(trial).__name__}")
     _check_trial(trial)
+    if isinstance(hand_lag, bool) or not isinstance(hand_lag, (int, np.integer)) or hand_lag < 0:
+        raise SynergyInputError(f"hand_lag: {hand_lag!r} is not accepted; expected an integer >= 0 (samples)")
+    need = min_samples(trial.modality, int(hand_lag))
+    if trial.n < need:
+        raise LogFormatError(f"{_where(trial)}: the log is too short: {trial.n} sample(s); reconstructing a "
+                             f"{trial.modality} trial needs at least {need} (hand lag {int(hand_lag)} + "
+                             f"{need - int(hand_lag)} for the arm calibration)")
     arm = model if model is not None else model_for(subject, trial, prosthesis)
     names = _trackers_needed(trial)
     prob = _Problem(arm, trial, names)
@@ -381,9 +397,6 @@ def reconstruct(trial: Trial, subject: Subject, prosthesis: Prosthesis = VRPROEP
         offsets[k] = pin.SE3(oMf.rotation.T @ prob.rot_L[k][0], oMf.rotation.T @ (p_W - oMf.translation))
 
     # 2. arm calibration with the logged hand.
-    if isinstance(hand_lag, bool) or not isinstance(hand_lag, (int, np.integer)) or not 0 <= hand_lag < max(n, 1):
-        raise SynergyInputError(f"hand_lag: {hand_lag!r} is not accepted; expected an integer 0..{max(n - 1, 0)} "
-                                "(samples)")
     lag = int(hand_lag)
     m = max(1, min(int(calibration_samples), n - lag))
     cal = np.unique(np.linspace(0, n - 1 - lag, m).round().astype(int))

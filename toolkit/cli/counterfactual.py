@@ -109,6 +109,9 @@ def run(args: argparse.Namespace) -> int:
         raise CounterfactualError(bad[0][1] + more)
     for path, message in bad:
         print(f"skipped {path}: {message}", file=sys.stderr)
+    if len(bad) == len(files):
+        raise CounterfactualError(f"{src}: every selected trial log was bad ({len(bad)} skipped, listed above); "
+                                  "nothing to replay")
     if not rows:
         raise CounterfactualError(f"{src}: no replayable enabled stretch in the selected trials")
     stretches = pd.DataFrame(rows)

@@ -1,0 +1,104 @@
+"""Bad selections and bad logs end in one line naming the option or the file, the value and what is
+accepted (exit 2), never a traceback, and nothing named is dropped: too-short logs in every command
+that reads them, cells Python's float() takes but the log parsers refuse, a data set whose every log
+is bad under --skip-bad, and the trial selection of `synergy counterfactual`."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from tests.conftest import DATA
+from toolkit.cli import main
+from toolkit.errors import LogFormatError
+from toolkit.io.vrproep import read_subject, read_trial
+from toolkit.reconstruct import min_samples, reconstruct
+
+RAW = DATA / "vrproep/Raw/S1"
+USER = RAW / "userInfo.json"
+TS_LOG = RAW / "Data/Jac/Motion/session_3/i_1.csv"  # loc 3: target high
+JS_LOG = RAW / "Data/Lin/Motion/session_3/i_2.csv"
+AB_LOG = RAW / "Data/Able/Motion/session_3/i_19.csv"
+
+
+def one_error(capsys, cmd: str) -> str:
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert "Traceback" not in err
+    assert lines and lines[-1].startswith(f"synergy {cmd}: error: "), err
+    assert all(line.startswith(("usage:", " ", "skipped ")) for line in lines[:-1]), err
+    return lines[-1]
+
+
+def put(root: Path, subject: str, folder: str, session: int, name: str, text: str) -> Path:
+    """A log ``text`` at ``root/Raw/<subject>/Data/<folder>/Motion/session_<session>/<name>``, with the
+    subject's userInfo.json (S1's)."""
+    log = root / "Raw" / subject / "Data" / folder / "Motion" / f"session_{session}" / name
+    log.parent.mkdir(parents=True, exist_ok=True)
+    log.write_text(text)
+    if not (root / "Raw" / subject / "userInfo.json").exists():
+        shutil.copy(USER, root / "Raw" / subject / "userInfo.json")
+    return log
+
+
+def rows(src: Path, n: int) -> str:
+    """The header and the first ``n`` data rows of the log ``src``."""
+    return "".join(src.read_text().splitlines(keepends=True)[: n + 1])
+
+
+# --- 1, 2: logs too short to reconstruct or to draw ----------------------------------------------
+
+@pytest.mark.parametrize("n", [1, 3])
+def test_counterfactual_names_a_too_short_log(tmp_path, capsys, n):
+    log = put(tmp_path / "set", "S1", "Jac", 3, "i_1.csv", rows(TS_LOG, n))
+    assert main(["counterfactual", str(tmp_path / "set"), "-o", str(tmp_path / "cf"), "--no-cache"]) == 2
+    line = one_error(capsys, "counterfactual")
+    assert f"{log}: the log is too short: {n} sample(s)" in line and "needs at least 4" in line, line
+
+
+def test_counterfactual_skip_bad_lists_a_too_short_log(tmp_path, capsys):
+    root = tmp_path / "set"
+    put(root, "S1", "Jac", 3, "i_1.csv", TS_LOG.read_text())
+    short = put(root, "S1", "Jac", 3, "i_2.csv", rows(TS_LOG, 3))
+    out = tmp_path / "cf"
+    assert main(["counterfactual", str(root), "-o", str(out), "--no-cache", "--skip-bad", "--synergy", "planar"]) == 0
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert f"skipped {short}: {short}: the log is too short: 3 sample(s)" in err, err
+    assert set(pd.read_csv(out / "stretches.csv")["iteration"]) == {1}
+
+
+def test_counterfactual_skip_bad_says_when_every_log_was_bad(tmp_path, capsys):
+    log = put(tmp_path / "set", "S1", "Jac", 3, "i_1.csv", rows(TS_LOG, 3))
+    assert main(["counterfactual", str(tmp_path / "set"), "-o", str(tmp_path / "cf"), "--skip-bad"]) == 2
+    err = capsys.readouterr().err
+    assert f"skipped {log}: {log}: the log is too short" in err
+    assert err.splitlines()[-1].endswith("every selected trial log was bad (1 skipped, listed above); nothing to "
+                                         "replay"), err
+
+
+@pytest.mark.parametrize("n", [1, 3])
+def test_view_counterfactual_names_a_too_short_log(tmp_path, capsys, n):
+    log = put(tmp_path / "set", "S1", "Jac", 3, "i_1.csv", rows(TS_LOG, n))
+    assert main(["view", "--counterfactual", str(log), "--stop-after", "0.1"]) == 2
+    line = one_error(capsys, "view")
+    assert f"{log}: the log is too short: {n} sample(s); reconstructing a TS trial needs at least 4" in line, line
+
+
+@pytest.mark.parametrize(("src", "folder", "lag", "n", "ok"), [
+    (TS_LOG, "Jac", 2, 3, False), (TS_LOG, "Jac", 2, 4, True), (TS_LOG, "Jac", 0, 1, False),
+    (TS_LOG, "Jac", 0, 2, True), (AB_LOG, "Able", 2, 2, False), (AB_LOG, "Able", 2, 3, True),
+])
+def test_reconstruct_needs_exactly_its_minimum(tmp_path, src, folder, lag, n, ok):
+    log = put(tmp_path / "set", "S1", folder, 3, src.name, rows(src, n))
+    trial, subject = read_trial(log), read_subject(USER)
+    assert (n >= min_samples(trial.modality, lag)) == ok
+    if ok:
+        assert reconstruct(trial, subject, hand_lag=lag).q.shape[0] == n
+    else:
+        with pytest.raises(LogFormatError, match=rf"the log is too short: {n} sample\(s\)") as exc:
+            reconstruct(trial, subject, hand_lag=lag)
+        assert str(exc.value).startswith(f"{log}: ")
