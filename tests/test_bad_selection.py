@@ -102,3 +102,10 @@ def test_reconstruct_needs_exactly_its_minimum(tmp_path, src, folder, lag, n, ok
         with pytest.raises(LogFormatError, match=rf"the log is too short: {n} sample\(s\)") as exc:
             reconstruct(trial, subject, hand_lag=lag)
         assert str(exc.value).startswith(f"{log}: ")
+
+
+def test_plot_names_a_one_row_log(tmp_path, capsys):
+    log = put(tmp_path / "set", "S1", "Jac", 3, "i_1.csv", rows(TS_LOG, 1))
+    assert main(["plot", str(tmp_path / "set"), "--target", "high", "-o", str(tmp_path / "fig")]) == 2
+    line = one_error(capsys, "plot")
+    assert line.endswith(f"{log}: the log is too short: 1 sample(s); a figure needs at least 2"), line

@@ -198,7 +198,7 @@ def trial_metrics(trial: Trial, n: int = metrics.N_SAMPLES) -> tuple[dict[str, f
     """The per-trial numbers of ``_SCALARS`` and the paths of one trial (see the module notes)."""
     t = trial.t
     if trial.n < 3:
-        raise LogFormatError(f"{trial.source}: {trial.n} samples; a reach needs at least 3")
+        raise LogFormatError(f"{trial.source}: the log is too short: {trial.n} sample(s); a reach needs at least 3")
     fs = 1.0 / float(np.median(np.diff(t)))
     hand = trial.hand
     joint = np.column_stack(joint_angles(trial))

@@ -33,7 +33,7 @@ from matplotlib.figure import Figure
 
 from toolkit import metrics
 from toolkit.analysis import LAST_TRIALS, POPULATION, joint_angles, select_subjects, subject_groups
-from toolkit.errors import OutputExistsError, SynergyInputError
+from toolkit.errors import LogFormatError, OutputExistsError, SynergyInputError
 from toolkit.io.atomic import write_atomic
 from toolkit.io.vrproep import find_trials, iter_trials
 from toolkit.trial import MODALITIES, TARGETS, Trial
@@ -71,13 +71,27 @@ def group_trials(trials: Iterable[Trial], target: str) -> dict[str, list[Trial]]
     return groups
 
 
+MIN_SAMPLES = 2
+"""Samples a trial needs to be drawn: a hand path from its start to its end, one time step."""
+
+
+def _long_enough(trial: Trial) -> None:
+    """``LogFormatError`` naming the log when ``trial`` is shorter than :data:`MIN_SAMPLES`."""
+    if trial.n < MIN_SAMPLES:
+        where = trial.source if trial.source is not None else f"trial {trial.modality}/{trial.target}"
+        raise LogFormatError(f"{where}: the log is too short: {trial.n} sample(s); a figure needs at least "
+                             f"{MIN_SAMPLES}")
+
+
 def hand_paths(trial: Trial, n: int = metrics.N_SAMPLES) -> np.ndarray:
     """Normalised hand path (n, 3) of one trial (module docstring)."""
+    _long_enough(trial)
     return metrics.resample(metrics.normalise_path(trial.hand), n, t=trial.t)
 
 
 def joint_paths(trial: Trial, n: int = metrics.N_SAMPLES) -> np.ndarray:
     """Joint path (n, 2) [q_s, q_e] rad of one trial, resampled over time."""
+    _long_enough(trial)
     q_s, q_e = joint_angles(trial)
     return metrics.resample(np.column_stack([q_s, q_e]), n, t=trial.t)
 
@@ -188,6 +202,7 @@ def draw_joint_paths(paths: Mapping[str, np.ndarray], title: str, path: str | Pa
 
 def trial_summary(trial: Trial) -> dict[str, float]:
     """The per-trial metrics of :data:`BOXPLOT_METRICS` for one trial."""
+    _long_enough(trial)
     fs = 1.0 / float(np.median(np.diff(trial.t)))
     return {
         "completion_time_s": metrics.completion_time(trial.t),
