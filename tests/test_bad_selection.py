@@ -14,7 +14,7 @@ import pytest
 from tests.conftest import DATA
 from toolkit.cli import main
 from toolkit.errors import LogFormatError
-from toolkit.io.vrproep import read_subject, read_trial
+from toolkit.io.vrproep import read_subject, read_trial, read_trials
 from toolkit.reconstruct import min_samples, reconstruct
 
 RAW = DATA / "vrproep/Raw/S1"
@@ -109,3 +109,34 @@ def test_plot_names_a_one_row_log(tmp_path, capsys):
     assert main(["plot", str(tmp_path / "set"), "--target", "high", "-o", str(tmp_path / "fig")]) == 2
     line = one_error(capsys, "plot")
     assert line.endswith(f"{log}: the log is too short: 1 sample(s); a figure needs at least 2"), line
+
+
+# --- 3: cells float() takes and the parsers refuse ------------------------------------------------
+
+def _with_cell(text: str, line: int, col: int, cell: str) -> str:
+    lines = text.split("\n")
+    cells = lines[line - 1].split(",")
+    cells[col] = cell
+    lines[line - 1] = ",".join(cells)
+    return "\n".join(lines)
+
+
+@pytest.mark.parametrize("cell", ["1_0", "0.1_5", "\u0661", "\uff11.5"])
+def test_every_reader_names_the_cell_float_takes_but_the_parser_refuses(tmp_path, capsys, cell):
+    log = put(tmp_path / "set", "S1", "Jac", 3, "i_1.csv", _with_cell(TS_LOG.read_text(), 6, 3, cell))
+    want = f"{log}: line 6, column bDotUA: {cell!r} is not a number"
+    with pytest.raises(LogFormatError) as exc:
+        read_trial(log)
+    assert str(exc.value) == want
+    assert str(read_trials([log])[0]) == want
+    assert main(["plot", str(tmp_path / "set"), "--target", "high", "-o", str(tmp_path / "fig")]) == 2
+    assert one_error(capsys, "plot").endswith(want)
+
+
+def test_diagnosis_counts_lines_as_the_parser_does(tmp_path):
+    # A form feed in a cell is a space to the parser, not a line break: the bad cell is on line 6.
+    text = _with_cell(TS_LOG.read_text(), 3, 4, "0.5\f")
+    log = put(tmp_path / "set", "S1", "Jac", 3, "i_1.csv", _with_cell(text, 6, 3, "1_0"))
+    with pytest.raises(LogFormatError) as exc:
+        read_trial(log)
+    assert str(exc.value) == f"{log}: line 6, column bDotUA: '1_0' is not a number"

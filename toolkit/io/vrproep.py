@@ -266,10 +266,24 @@ def _enable_value(cell: str) -> float:
         raise ValueError(cell) from None
 
 
+def _log_number(cell: str) -> float:
+    """A numeric log cell as ``read_trial``'s parser (numpy's ``loadtxt``) reads it; ``ValueError``
+    where that parser refuses it. Python's ``float`` alone would also take digits grouped with
+    ``_`` (``1_0``) and non-ASCII digits (``\u0661``, ``\uff11``), which ``loadtxt`` and pandas refuse."""
+    text = cell.strip()
+    if "_" in text or not text.isascii():
+        raise ValueError(cell)
+    return float(text)
+
+
 def _diagnose(path: Path, names: list[str], enable_col: int | None) -> LogFormatError:
     """Slow pass after the fast parser failed: the first bad line/cell, by file line number."""
     with open(path, encoding="utf-8-sig") as fh:
-        lines = fh.read().splitlines()
+        # Lines as loadtxt sees them: split at newlines only (str.splitlines would also split at
+        # form feeds, \x1c-\x1e, \x85, \u2028..., which loadtxt takes as spaces within a row).
+        lines = fh.read().split("\n")
+    if lines and not lines[-1]:
+        lines.pop()
     for lineno, line in enumerate(lines[1:], start=2):
         if not line.strip():
             continue
@@ -287,7 +301,7 @@ def _diagnose(path: Path, names: list[str], enable_col: int | None) -> LogFormat
                     )
                 continue
             try:
-                value = float(cell)
+                value = _log_number(cell)
             except ValueError:
                 return LogFormatError(f"{path}: line {lineno}, column {names[col]}: {cell!r} is not a number")
             if not np.isfinite(value):
