@@ -5,6 +5,7 @@ is bad under --skip-bad, and the trial selection of `synergy counterfactual`."""
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -140,3 +141,29 @@ def test_diagnosis_counts_lines_as_the_parser_does(tmp_path):
     with pytest.raises(LogFormatError) as exc:
         read_trial(log)
     assert str(exc.value) == f"{log}: line 6, column bDotUA: '1_0' is not a number"
+
+
+# --- 4: --skip-bad when every log is bad ----------------------------------------------------------
+
+@pytest.mark.parametrize("cmd", ["analyze", "report"])
+def test_every_log_bad_names_the_first_and_why(tmp_path, capsys, cmd):
+    root = tmp_path / "set"
+    first = put(root, "S1", "Jac", 3, "i_1.csv", TS_LOG.read_text())
+    put(root, "S1", "Lin", 3, "i_2.csv", JS_LOG.read_text())
+    info = json.loads(USER.read_text(encoding="utf-8-sig"))
+    del info["forearmLength"]
+    (root / "Raw/S1/userInfo.json").write_text(json.dumps(info))
+    assert main([cmd, str(root), "-o", str(tmp_path / "out"), "--skip-bad", "--no-cache"]) == 2
+    line = one_error(capsys, cmd)
+    assert f"every trial log was bad (2 skipped); nothing to analyse; the first skipped: {first}: " in line, line
+    assert line.endswith(f"{root / 'Raw/S1/userInfo.json'}: missing field(s) forearmLength"), line
+
+
+def test_every_log_unreadable_names_the_first_once(tmp_path, capsys):
+    root = tmp_path / "set"
+    first = put(root, "S1", "Jac", 3, "i_1.csv", rows(TS_LOG, 1))
+    put(root, "S1", "Lin", 3, "i_2.csv", "")
+    assert main(["analyze", str(root), "-o", str(tmp_path / "out"), "--skip-bad", "--no-cache"]) == 2
+    line = one_error(capsys, "analyze")
+    assert line.endswith(f"{root}: every trial log was bad (2 skipped); nothing to analyse; the first skipped: "
+                         f"{first}: the log is too short: 1 sample(s); a reach needs at least 3"), line

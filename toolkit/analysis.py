@@ -384,7 +384,8 @@ def analyze(dataset_root: str | Path, skip_bad: bool = False, cache_dir: str | P
     session_<k>/i_<n>.csv``).
 
     A bad file raises ``LogFormatError`` naming it, unless ``skip_bad``: then it is left out and
-    listed in ``AnalysisResult.skipped``. ``cache_dir``: per-trial results are kept there in one
+    listed in ``AnalysisResult.skipped`` (if every file is bad, ``LogFormatError`` naming the first
+    and why). ``cache_dir``: per-trial results are kept there in one
     ``.npz``, keyed by the file's absolute path, size and modification time (and the analysis
     version), and reused on the next run. ``progress(done, total)`` is called as trials finish.
     ``workers``: processes of the default local pool (default: 2, or 1 below 64 trials to
@@ -453,8 +454,11 @@ def analyze(dataset_root: str | Path, skip_bad: bool = False, cache_dir: str | P
                      "target": TARGETS[int(values["target_index"])], "session": f.session,
                      "iteration": f.iteration, **values, "file": str(f.path)})
         trial_paths.append(tp)
-    if not rows:
-        raise LogFormatError(f"{dataset_root}: every trial log was bad; nothing to analyse")
+    if not rows:  # skip_bad, and every log was skipped: say why, as the CLI prints no list then
+        path, reason = skipped[0]
+        first = reason if reason.startswith(f"{path}:") else f"{path}: {reason}"
+        raise LogFormatError(f"{dataset_root}: every trial log was bad ({len(skipped)} skipped); nothing to "
+                             f"analyse; the first skipped: {first}")
     import pandas as pd
 
     groups = pd.DataFrame(group_rows, columns=list(SUBJECT_COLUMNS))
