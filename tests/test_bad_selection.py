@@ -167,3 +167,58 @@ def test_every_log_unreadable_names_the_first_once(tmp_path, capsys):
     line = one_error(capsys, "analyze")
     assert line.endswith(f"{root}: every trial log was bad (2 skipped); nothing to analyse; the first skipped: "
                          f"{first}: the log is too short: 1 sample(s); a reach needs at least 3"), line
+
+
+# --- 5: the selection of synergy counterfactual ---------------------------------------------------
+
+@pytest.fixture
+def two_subjects(tmp_path) -> Path:
+    """S1: TS in sessions 1 and 3, JS in session 3; S2: TS in session 3."""
+    root = tmp_path / "set"
+    put(root, "S1", "Jac", 1, "i_1.csv", TS_LOG.read_text())
+    put(root, "S1", "Jac", 3, "i_1.csv", TS_LOG.read_text())
+    put(root, "S1", "Lin", 3, "i_2.csv", JS_LOG.read_text())
+    put(root, "S2", "Jac", 3, "i_1.csv", TS_LOG.read_text())
+    return root
+
+
+@pytest.mark.parametrize(("options", "message"), [
+    (["--subjects", "S1,S9"], "subjects: subject(s) S9 not in the data set; found S1, S2"),
+    (["--sessions", "3,99"], "--sessions: no session 99 among the EP, TS, JS trial logs in the data set; "
+                             "found session(s) 1, 3"),
+    (["--sessions=-1"], "--sessions: no session -1 among the EP, TS, JS trial logs in the data set; "
+                        "found session(s) 1, 3"),
+    (["--subjects", "S2", "--sessions", "1"], "--sessions: no session 1 among the EP, TS, JS trial logs of "
+                                              "subject(s) S2; found session(s) 3"),
+    (["--subjects", "S1,S2", "--sessions", "1"], "--subjects: S2 has no EP, TS, JS trial logs in session(s) 1; "
+                                                 "found them for S1"),
+    (["--modalities", "TS,EP"], "--modalities: no EP trial logs in the data set; found TS, JS"),
+    (["--subjects", "S2", "--modalities", "JS"], "--modalities: no JS trial logs of subject(s) S2; found TS"),
+    (["--modalities", "TS,AB"], "--modalities: 'TS,AB'; accepted: TS, JS, EP"),
+])
+def test_counterfactual_selection_drops_nothing(two_subjects, tmp_path, capsys, options, message):
+    assert main(["counterfactual", str(two_subjects), "-o", str(tmp_path / "cf"), *options]) == 2
+    line = one_error(capsys, "counterfactual")
+    assert line.startswith(f"synergy counterfactual: error: {message}"), line
+    assert not (tmp_path / "cf/stretches.csv").exists()
+
+
+def test_counterfactual_selection_applies_every_option(two_subjects, tmp_path, capsys):
+    out = tmp_path / "cf"
+    assert main(["counterfactual", str(two_subjects), "-o", str(out), "--subjects", "S1", "--sessions", "1",
+                 "--modalities", "ts", "--synergy", "planar"]) == 0
+    table = pd.read_csv(out / "stretches.csv")
+    assert set(zip(table["subject"], table["session"], table["modality"], strict=True)) == {("S1", 1, "TS")}
+
+
+@pytest.mark.parametrize(("options", "named"), [
+    (["--subjects", "S2"], "--subjects: selects"), (["--modalities", "JS"], "--modalities: selects"),
+    (["--sessions", "3"], "--sessions: selects"),
+    (["--subjects", "S1", "--sessions", "3"], "--subjects, --sessions: select"),
+])
+def test_counterfactual_refuses_a_selection_with_one_trial_file(tmp_path, capsys, options, named):
+    assert main(["counterfactual", str(TS_LOG), "-o", str(tmp_path / "cf"), *options]) == 2
+    line = one_error(capsys, "counterfactual")
+    assert line.startswith(f"synergy counterfactual: error: {named} trial logs in a data set folder; {TS_LOG} is a "
+                           "single trial file"), line
+    assert not (tmp_path / "cf").exists()

@@ -55,10 +55,14 @@ def importing_meanwhile(modules: Sequence[str], progress):
     return call
 
 
+def subject_names(text: str | None) -> list[str] | None:
+    """The names of a comma-separated ``--subjects``/``--exclude`` value, as given (``None``: not
+    given); ``analysis.select_subjects`` checks them."""
+    return None if text is None else [n.strip() for n in text.split(",")]
+
+
 def selection(args: argparse.Namespace) -> tuple[list[str] | None, list[str] | None]:
-    def names(text):
-        return None if text is None else [n.strip() for n in text.split(",")]
-    return names(args.subjects), names(args.exclude)
+    return subject_names(args.subjects), subject_names(args.exclude)
 
 
 def add_parser(sub) -> None:

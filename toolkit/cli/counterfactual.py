@@ -12,6 +12,10 @@ from pathlib import Path
 from toolkit.cli import checks
 
 OUTPUTS = ("stretches.csv", "summary.csv")
+PROSTHETIC = ("EP", "TS", "JS")
+"""The modalities with a prosthetic interface, in ``trial.MODALITIES`` order."""
+SELECTION = ("subjects", "modalities", "sessions")
+"""The options that choose trial logs within a data set folder."""
 
 
 def add_parser(sub) -> None:
@@ -21,9 +25,10 @@ def add_parser(sub) -> None:
     p.add_argument("--user", metavar="USERINFO", help="userInfo.json (default: Raw/<S>/userInfo.json of each trial)")
     p.add_argument("--synergy", default="planar,general,closed,target,wrist",
                    help="comma-separated list of planar, general, closed, target, wrist (default: all)")
-    p.add_argument("--subjects", help="comma-separated subject folders to include (data set; default all)")
-    p.add_argument("--modalities", default="TS,JS,EP", help="prosthetic modalities (default TS,JS,EP)")
-    p.add_argument("--sessions", help="comma-separated sessions to include (default: all)")
+    p.add_argument("--subjects", metavar="S1,S2,...",
+                   help="comma-separated subject folders to include (data set; default all)")
+    p.add_argument("--modalities", help="prosthetic modalities (data set; default TS,JS,EP)")
+    p.add_argument("--sessions", help="comma-separated sessions to include (data set; default: all)")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder")
     p.add_argument("--skip-bad", action="store_true", help="leave out trials that fail (listed)")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
@@ -43,6 +48,58 @@ def _user(path: Path, explicit: str | None) -> Path:
     return candidate
 
 
+def select_trials(root: Path, subjects: str | None, modalities: str | None, sessions: str | None) -> list:
+    """The ``TrialFile``s of the data set ``root`` chosen by ``--subjects``, ``--modalities`` and
+    ``--sessions`` (comma-separated text, ``None``: not given; by default every subject and session
+    of the TS, JS and EP logs). Nothing named is dropped: a subject not in the data set is an error
+    as in ``synergy analyze`` (``analysis.select_subjects``), and so is a modality or session with no
+    log among the subjects (and modalities) chosen, or a named subject left without a log; each
+    error names the option and the value and lists what there is."""
+    from toolkit.analysis import select_subjects
+    from toolkit.cli.analyze import subject_names
+    from toolkit.counterfactual import CounterfactualError
+    from toolkit.errors import LogFormatError
+    from toolkit.io.vrproep import find_trials
+
+    names = subject_names(subjects)
+    files = select_subjects(find_trials(root), names, None)
+    of = f" of subject(s) {', '.join(names)}" if names is not None else " in the data set"
+    present = [m for m in PROSTHETIC if any(f.modality == m for f in files)]
+    if modalities is None:
+        wanted_m = list(PROSTHETIC)
+    else:
+        wanted_m = list(dict.fromkeys(m.strip().upper() for m in modalities.split(",") if m.strip()))
+        if not wanted_m or not set(wanted_m) <= set(PROSTHETIC):
+            raise CounterfactualError(f"--modalities: {modalities!r}; accepted: TS, JS, EP (comma-separated)")
+        missing = [m for m in wanted_m if m not in present]
+        if missing:
+            raise CounterfactualError(f"--modalities: no {', '.join(missing)} trial logs{of}; found "
+                                      f"{', '.join(present) or 'no TS, JS or EP logs'}")
+    files = [f for f in files if f.modality in wanted_m]
+    mods = ", ".join(m for m in PROSTHETIC if m in wanted_m)
+    if sessions is not None:
+        try:
+            wanted_k = list(dict.fromkeys(int(k) for k in sessions.split(",")))
+        except ValueError:
+            raise CounterfactualError(f"--sessions: {sessions!r} is not a comma-separated list of "
+                                      "session numbers") from None
+        have = sorted({f.session for f in files})
+        unknown = [k for k in wanted_k if k not in have]
+        if unknown:
+            raise CounterfactualError(f"--sessions: no session {', '.join(map(str, unknown))} among the {mods} "
+                                      f"trial logs{of}; found session(s) {', '.join(map(str, have)) or 'none'}")
+        files = [f for f in files if f.session in wanted_k]
+    if names is not None:
+        empty = [n for n in dict.fromkeys(names) if not any(f.subject == n for f in files)]
+        if empty:
+            where = f" in session(s) {sessions}" if sessions is not None else ""
+            raise CounterfactualError(f"--subjects: {', '.join(empty)} has no {mods} trial logs{where}; found them "
+                                      f"for {', '.join(dict.fromkeys(f.subject for f in files)) or 'no subject'}")
+    if not files:
+        raise LogFormatError(f"{root}: no {mods} trial logs match the selection")
+    return files
+
+
 def run(args: argparse.Namespace) -> int:
     import pandas as pd
 
@@ -58,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
     )
     from toolkit.errors import LogFormatError, OutputExistsError
     from toolkit.io.atomic import publish_files, staged_output, write_atomic
-    from toolkit.io.vrproep import find_trials, parse_trial_path, read_subject
+    from toolkit.io.vrproep import parse_trial_path, read_subject
     from toolkit.trial import TARGETS
 
     synergies = [s.strip() for s in args.synergy.split(",") if s.strip()]
@@ -72,24 +129,15 @@ def run(args: argparse.Namespace) -> int:
         raise OutputExistsError(f"{existing[0]}: exists; pass --force to overwrite")
     src = Path(args.source)
     if src.is_file():
+        given = [f"--{o}" for o in SELECTION if getattr(args, o) is not None]
+        if given:
+            raise CounterfactualError(f"{', '.join(given)}: select{'s' if len(given) == 1 else ''} trial logs in a "
+                                      f"data set folder; {src} is a single trial file (leave "
+                                      f"{'it' if len(given) == 1 else 'them'} out, or give the data set folder)")
         files = [(str(src), str(_user(src, args.user)))]
     elif src.is_dir():
-        wanted_s = None if not args.subjects else {s.strip() for s in args.subjects.split(",")}
-        wanted_m = {m.strip().upper() for m in args.modalities.split(",") if m.strip()}
-        if not wanted_m or not wanted_m <= {"TS", "JS", "EP"}:
-            raise CounterfactualError(f"--modalities: {args.modalities!r}; accepted: TS, JS, EP (comma-separated)")
-        wanted_k = None
-        if args.sessions:
-            try:
-                wanted_k = {int(k) for k in args.sessions.split(",")}
-            except ValueError:
-                raise CounterfactualError(f"--sessions: {args.sessions!r} is not a comma-separated list of "
-                                          "session numbers") from None
-        files = [(str(f.path), str(_user(f.path, args.user))) for f in find_trials(src)
-                 if f.modality in wanted_m and (wanted_s is None or f.subject in wanted_s)
-                 and (wanted_k is None or f.session in wanted_k)]
-        if not files:
-            raise LogFormatError(f"{src}: no {', '.join(sorted(wanted_m))} trial logs match the selection")
+        files = [(str(f.path), str(_user(f.path, args.user)))
+                 for f in select_trials(src, args.subjects, args.modalities, args.sessions)]
     else:
         raise LogFormatError(f"{src}: no such file or folder")
     # Targets from the subject's table (planners.targets), in the standing frame: the reconstruction's
