@@ -76,7 +76,9 @@ from pathlib import Path
 import numpy as np
 
 from toolkit.errors import LogFormatError, PlannerError, SynergyError
+from toolkit.io import json_text
 from toolkit.io.atomic import write_atomic
+from toolkit.io.json_text import JSONLimitError
 from toolkit.trial import MODALITIES, TARGETS, Trial
 
 LAST_TRIALS = 10
@@ -542,9 +544,11 @@ class PopulationModel:
         """Read a model JSON; ``CalibrationError`` naming the file on any defect."""
         path = Path(path)
         try:
-            data = json.loads(path.read_text())
+            data = json_text.loads(path.read_text())
         except FileNotFoundError:
             raise CalibrationError(f"{path}: model file not found") from None
+        except JSONLimitError as exc:
+            raise CalibrationError(f"{path}: {exc}") from None
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise CalibrationError(f"{path}: not a readable JSON model ({exc})") from None
         return cls.from_dict(data, str(path))

@@ -54,7 +54,6 @@ from __future__ import annotations
 import ctypes
 import functools
 import io
-import json
 import math
 import os
 import platform
@@ -73,7 +72,9 @@ import numpy as np
 from toolkit import metrics
 from toolkit.errors import LogFormatError, SynergyError, SynergyInputError
 from toolkit.executor import check_executor, check_workers, default_workers, in_local_pool, map_tasks, sigint_held
+from toolkit.io import json_text
 from toolkit.io.atomic import write_atomic
+from toolkit.io.json_text import JSONLimitError
 from toolkit.io.vrproep import find_trials, read_trials
 from toolkit.trial import MODALITIES, TARGETS, Trial
 
@@ -528,7 +529,9 @@ def _subject_rows(dataset_root: str | Path, subjects: list[str], pool_case_studi
             source = "no userInfo.json: taken as able-bodied (type 2)"
         else:
             try:
-                info = json.loads(path.read_text(encoding="utf-8-sig"))
+                info = json_text.loads(path.read_text(encoding="utf-8-sig"))
+            except JSONLimitError as exc:
+                raise LogFormatError(f"{path}: {exc}") from None
             except (OSError, ValueError) as exc:
                 raise LogFormatError(f"{path}: cannot read the subject type ({exc})") from None
             if not isinstance(info, dict) or "type" not in info:

@@ -503,6 +503,7 @@ def run_dataset(files: Sequence[tuple[str, str]], synergies: Sequence[str],
 
     from toolkit.analysis import _key
     from toolkit.executor import check_executor, check_workers, default_workers, map_tasks
+    from toolkit.io import json_text
     from toolkit.io.atomic import write_atomic
     from toolkit.io.vrproep import parse_trial_path
 
@@ -513,7 +514,7 @@ def run_dataset(files: Sequence[tuple[str, str]], synergies: Sequence[str],
     cache: dict = {}
     if cache_file is not None and cache_file.is_file():
         try:
-            cache = json.loads(cache_file.read_text())
+            cache = json_text.loads(cache_file.read_text())
         except (OSError, ValueError):
             cache = {}
     jobs, keys = [], []

@@ -35,7 +35,6 @@ from __future__ import annotations
 import base64
 import hashlib
 import html
-import json
 import math
 import os
 import shutil
@@ -53,6 +52,8 @@ from toolkit import report_figures as rf
 from toolkit.analysis import AnalysisResult, analyze
 from toolkit.errors import OutputExistsError, SynergyInputError
 from toolkit.executor import forked_workers, map_tasks
+from toolkit.io import json_text
+from toolkit.io.json_text import JSONLimitError
 from toolkit.trial import MODALITIES, TARGETS
 
 if TYPE_CHECKING:
@@ -81,7 +82,9 @@ def load_claims(path: str | Path | None = None) -> list[dict]:
             name = "toolkit/data/claims.json"
         else:
             text, name = Path(path).read_text(encoding="utf-8"), str(path)
-        claims = json.loads(text)["claims"]
+        claims = json_text.loads(text)["claims"]
+    except JSONLimitError as exc:
+        raise SynergyInputError(f"{name}: {exc}") from None
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise SynergyInputError(f"{path or 'toolkit/data/claims.json'}: cannot read the claims ({exc})") from None
     for c in claims:

@@ -19,6 +19,8 @@ from pathlib import Path
 from toolkit import anthropometry
 from toolkit._validate import finite_in_range, one_of
 from toolkit.errors import LogFormatError, SubjectError
+from toolkit.io import json_text
+from toolkit.io.json_text import JSONLimitError
 from toolkit.trial import MODALITIES
 
 HEIGHT_RANGE = (0.5, 2.5)
@@ -156,13 +158,15 @@ class Subject:
             raise LogFormatError(f"userInfo: expected the path of a userInfo.json file, got {path!r}")
         path = Path(path)
         try:
-            info = json.loads(path.read_text(encoding="utf-8-sig"))
+            info = json_text.loads(path.read_text(encoding="utf-8-sig"))
         except FileNotFoundError:
             raise LogFormatError(f"{path}: userInfo file not found") from None
         except IsADirectoryError:
             raise LogFormatError(f"{path}: is a directory, expected a userInfo.json file") from None
         except OSError as exc:
             raise LogFormatError(f"{path}: cannot read ({exc.strerror})") from None
+        except JSONLimitError as exc:
+            raise LogFormatError(f"{path}: {exc}") from None
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise LogFormatError(f"{path}: not valid JSON ({exc})") from None
         if not isinstance(info, dict):

@@ -1,1 +1,1 @@
-"""Reading and writing files: VRProEP logs, atomic output."""
+"""Reading and writing files: VRProEP logs, JSON text, atomic output."""
