@@ -463,8 +463,8 @@ class PopulationModel:
         def draw(key: str) -> float:
             e = self.population[key]
             if e.get("sd") is None:
-                raise CalibrationError(f"model: parameter {key!r} has no spread (fitted on {e['n']} subject(s)); "
-                                       "cannot sample a population from it")
+                raise CalibrationError(f"model: parameter {key!r} has no spread (fitted on {e.get('n', '?')} "
+                                       "subject(s)); cannot sample a population from it")
             mean, sd = float(e["mean"]), float(e["sd"]) * sd_scale
             name = key.split(".", 1)[1]
             if name in positive and mean > 0:
@@ -512,6 +512,11 @@ class PopulationModel:
 
     @classmethod
     def from_dict(cls, data, where: str = "model") -> PopulationModel:
+        """The model of a :meth:`to_dict` dictionary; ``CalibrationError`` naming ``where``, the
+        field and the value on any defect: wrong format or version, an unknown parameter or law,
+        a population entry out of range (:func:`_check_entry`: finite, within :data:`PLAUSIBLE`,
+        ``sd >= 0``, ``min <= mean <= max``), a covariance that is not a plausible symmetric
+        positive semi-definite 2x2 matrix (:func:`_check_covariance`), a required parameter missing."""
         if not isinstance(data, dict) or data.get("format") != "synergy-toolkit population model":
             raise CalibrationError(f"{where}: not a synergy-toolkit population model (field 'format')")
         if data.get("version") != MODEL_VERSION:
@@ -524,16 +529,9 @@ class PopulationModel:
         model = cls(dict(data["subjects"]), dict(data["population"]), list(data.get("fallbacks", [])),
                     str(data.get("source", "")), dict(data.get("covariance") or {}))
         for key, c in model.covariance.items():
-            try:
-                mean, cov = np.asarray(c["mean"], dtype=float), np.asarray(c["cov"], dtype=float)
-            except (TypeError, KeyError, ValueError):
-                mean = cov = np.zeros(0)
-            finite = bool(np.all(np.isfinite(mean)) and np.all(np.isfinite(cov)))
-            if mean.shape != (2,) or cov.shape != (2, 2) or not finite:
-                raise CalibrationError(f"{where}: covariance[{key!r}] must hold a finite 'mean' (2) and 'cov' (2x2)")
+            _check_covariance(key, c, where)
         for key, e in model.population.items():
-            if not isinstance(e, dict) or not isinstance(e.get("mean"), (int, float)) or not math.isfinite(e["mean"]):
-                raise CalibrationError(f"{where}: population[{key!r}].mean must be a finite number")
+            _check_entry(key, e, where)
         missing = [k for k in REQUIRED if k not in model.population]
         if missing:
             raise CalibrationError(f"{where}: missing parameters {', '.join(missing)}")
@@ -552,6 +550,113 @@ class PopulationModel:
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise CalibrationError(f"{path}: not a readable JSON model ({exc})") from None
         return cls.from_dict(data, str(path))
+
+
+PLAUSIBLE: dict[str, float] = {"s": 60.0, "s/m": 100.0, "log s": 2.0, "m": 3.0, "log m": 2.0, "1": 200.0,
+                                "count": 100.0, "rad/s": 10000.0, "deg": 180.0}
+"""Largest magnitude a model file may give a parameter's mean, s.d., min or max, per unit: a reach
+of a minute, 100 s per metre, a log-normal s.d. of 2 (a factor e^2), 3 m, 200 for a ratio, a
+growth rate or a damping (the hinge fit's bounds are a damping of 100 and 5000 rad/s), 100
+counts, 180 deg. Beyond them the simulation would build astronomically long reaches or overflow."""
+
+
+def parameter_unit(key: str) -> str | None:
+    """The unit of a population key (``"<modality>.<name>"``, ``"hinge.<name>"``,
+    ``"anthropometry.<name>"``); None if the toolkit has no such parameter."""
+    group, _, name = key.partition(".")
+    if group in MODALITIES and name in PARAMETERS:
+        return PARAMETERS[name][0]
+    if group == "hinge" and name in HINGE_PARAMETERS:
+        return HINGE_PARAMETERS[name][0]
+    if group == "anthropometry" and name in ANTHROPOMETRY:
+        return "m" if name == "height" else "1"
+    return None
+
+
+def _is_number(x) -> bool:
+    """A JSON number (not a boolean) that is finite as a float (a 400-digit integer is not)."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return False
+    try:
+        return math.isfinite(float(x))
+    except OverflowError:
+        return False
+
+
+def _check_entry(key, e, where: str) -> None:
+    """``CalibrationError`` naming the file, parameter and value unless ``e`` is a population entry
+    of a known parameter: finite ``mean``, ``sd`` (or null: no spread), ``min`` and ``max`` (or
+    null) within :data:`PLAUSIBLE` for its unit, ``sd >= 0``, ``min <= mean <= max``, ``n`` (when
+    given) an integer >= 1."""
+    unit = parameter_unit(key) if isinstance(key, str) else None
+    if unit is None:
+        group, _, name = key.partition(".") if isinstance(key, str) else ("", "", "")
+        names = {**dict.fromkeys(MODALITIES, PARAMETERS), "hinge": HINGE_PARAMETERS, "anthropometry": ANTHROPOMETRY}
+        accepted = (f"{group}.<name>, name one of {', '.join(names[group])}" if group in names else
+                    f"<group>.<name>, group one of {', '.join(names)}")
+        raise CalibrationError(f"{where}: population[{key!r}]: not a parameter of this toolkit; accepted: {accepted}")
+    if not isinstance(e, dict):
+        raise CalibrationError(f"{where}: population[{key!r}]: {e!r}; accepted: an object with mean, sd, min, max, n")
+    limit = PLAUSIBLE[unit]
+    unit_text = "(dimensionless)" if unit == "1" else unit
+    for stat in ("mean", "sd", "min", "max"):
+        value = e.get(stat)
+        if value is None and stat != "mean":
+            continue
+        low = 0.0 if stat == "sd" else -limit
+        if not _is_number(value) or not low <= value <= limit:
+            accepted = f"a finite number in [{low:g}, {limit:g}] {unit_text}"
+            accepted = {"mean": accepted, "sd": f"null (no spread) or {accepted}"}.get(stat, f"null or {accepted}")
+            raise CalibrationError(f"{where}: population[{key!r}].{stat}: {value!r}; accepted: {accepted}")
+    mean, low, high = e["mean"], e.get("min"), e.get("max")
+    slack = 1e-9 * max(1.0, abs(mean))
+    if (low is not None and mean < low - slack) or (high is not None and mean > high + slack):
+        raise CalibrationError(f"{where}: population[{key!r}]: mean {mean!r} outside its range [min {low!r}, "
+                               f"max {high!r}]; accepted: min <= mean <= max")
+    n = e.get("n")
+    if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
+        raise CalibrationError(f"{where}: population[{key!r}].n: {n!r}; accepted: an integer >= 1 (subjects fitted)")
+
+
+LOG_TIME = (math.log(0.01), math.log(PLAUSIBLE["s"]))
+"""Range of a completion-time law's log-times (log s) in a model's covariance: 10 ms to a minute."""
+
+
+def _check_covariance(key, c, where: str) -> None:
+    """``CalibrationError`` unless ``c`` is the covariance of a known law (``"<modality>.time"``,
+    ``"<modality>.c7"``): a finite ``mean`` (2) in the coordinates of :func:`_law_coordinates`,
+    within :data:`PLAUSIBLE` (log-times within :data:`LOG_TIME`, ``log c7_a`` at most log 3 m),
+    and a symmetric positive semi-definite ``cov`` (2x2) whose coordinates vary by an s.d. within
+    :data:`PLAUSIBLE` (2 for the log coordinates, 200 for ``c7_b``)."""
+    group, _, law = key.partition(".") if isinstance(key, str) else ("", "", "")
+    if group not in MODALITIES or law not in ("time", "c7"):
+        raise CalibrationError(f"{where}: covariance[{key!r}]: not a law of this toolkit; accepted: "
+                               f"<{'|'.join(MODALITIES)}>.<time|c7>")
+    try:
+        mean, cov = np.asarray(c["mean"], dtype=float), np.asarray(c["cov"], dtype=float)
+    except (TypeError, KeyError, ValueError, OverflowError):
+        mean = cov = np.zeros(0)
+    finite = bool(np.all(np.isfinite(mean)) and np.all(np.isfinite(cov)))
+    if mean.shape != (2,) or cov.shape != (2, 2) or not finite:
+        raise CalibrationError(f"{where}: covariance[{key!r}] must hold a finite 'mean' (2) and 'cov' (2x2)")
+    if law == "time":
+        lows, highs, names = (LOG_TIME[0],) * 2, (LOG_TIME[1],) * 2, ("log t_f(d1) (log s)", "log t_f(d2) (log s)")
+        sds = (PLAUSIBLE["log s"],) * 2
+    else:
+        names = ("log c7_a (log m)", "c7_b")
+        lows, highs = (math.log(1e-6), -PLAUSIBLE["1"]), (math.log(PLAUSIBLE["m"]), PLAUSIBLE["1"])
+        sds = (PLAUSIBLE["log m"], PLAUSIBLE["1"])
+    for i in range(2):
+        if not lows[i] <= mean[i] <= highs[i]:
+            raise CalibrationError(f"{where}: covariance[{key!r}].mean[{i}] ({names[i]}): {float(mean[i])!r}; "
+                                   f"accepted: [{lows[i]:.3g}, {highs[i]:.3g}]")
+        if not cov[i, i] <= sds[i] ** 2:
+            raise CalibrationError(f"{where}: covariance[{key!r}].cov[{i}][{i}] ({names[i]}): {float(cov[i, i])!r}; "
+                                   f"accepted: a variance of at most {sds[i] ** 2:g}")
+    scale = float(np.abs(cov).max())
+    if abs(cov[0, 1] - cov[1, 0]) > 1e-9 * scale or float(np.linalg.eigvalsh(cov).min()) < -1e-9 * scale:
+        raise CalibrationError(f"{where}: covariance[{key!r}].cov: {cov.tolist()!r}; accepted: a symmetric positive "
+                               "semi-definite 2x2 matrix")
 
 
 LAW_ANCHORS = (0.15, 0.5)

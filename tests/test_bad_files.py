@@ -79,3 +79,68 @@ def test_json_too_deep_or_with_a_too_long_integer_is_one_line_naming_the_file(js
     assert main([a.format(**fill) for a in argv]) == 2
     assert expected.format(**fill) in one_error(capfd, cmd)
     assert not json_files["out"].exists() or not any(json_files["out"].rglob("*.*"))
+
+
+# --- population models (simulate --model) -----------------------------------------------------
+
+SHIPPED_MODEL = Path(__file__).resolve().parents[1] / "planners/population_model.json"
+
+
+def _set(*path_and_value):
+    *path, value = path_and_value
+
+    def edit(data: dict) -> None:
+        node = data
+        for key in path[:-1]:
+            node = node[key]
+        node[path[-1]] = value
+
+    return edit
+
+
+MODEL_CASES = [
+    # (edit of the shipped model, --population N or None, text the message must contain)
+    (_set("population", "AB.time_a", "mean", 1e308), None,
+     "population['AB.time_a'].mean: 1e+308; accepted: a finite number in [-60, 60] s"),
+    (_set("population", "AB.time_a", "mean", 1e308), 2, "population['AB.time_a'].mean: 1e+308"),
+    (_set("population", "TS.time_b", "sd", -0.5), None,
+     "population['TS.time_b'].sd: -0.5; accepted: null (no spread) or a finite number in [0, 100] s/m"),
+    (_set("population", "TS.time_b", "sd", -0.5), 2, "population['TS.time_b'].sd: -0.5"),
+    (_set("population", "anthropometry.height", "sd", 1e300), 2, "population['anthropometry.height'].sd: 1e+300"),
+    (_set("population", "hinge.hinge_zeta", "max", float("inf")), None, "population['hinge.hinge_zeta'].max: inf"),
+    (_set("population", "JS.reaction", "mean", 0.5), None,
+     "population['JS.reaction']: mean 0.5 outside its range [min 0.0, max 0.2444444]; accepted: min <= mean <= max"),
+    (_set("population", "TS.speed", {"mean": 1.0}), None,
+     "population['TS.speed']: not a parameter of this toolkit; accepted: TS.<name>, name one of time_a"),
+    (_set("covariance", "EP.time", "mean", [700.0, 700.0]), 2,
+     "covariance['EP.time'].mean[0] (log t_f(d1) (log s)): 700.0; accepted: [-4.61, 4.09]"),
+    (_set("covariance", "EP.c7", "cov", [[1.0, 0.0], [0.0, -1.0]]), 2,
+     "covariance['EP.c7'].cov: [[1.0, 0.0], [0.0, -1.0]]; accepted: a symmetric positive semi-definite"),
+]
+
+
+@pytest.mark.parametrize("edit, population, expected", MODEL_CASES,
+                         ids=[f"{c[2].split(':')[0]} population={c[1]}" for c in MODEL_CASES])
+def test_out_of_range_model_values_are_one_line_naming_file_parameter_and_value(tmp_path, capfd, edit, population,
+                                                                               expected):
+    data = json.loads(SHIPPED_MODEL.read_text())
+    edit(data)
+    model = tmp_path / "m.json"
+    model.write_text(json.dumps(data))
+    out = tmp_path / "out"
+    argv = ["simulate", "--model", str(model), "--target", "far", "--modality", "ts", "--iterations", "1",
+            "-o", str(out)]
+    if population is not None:
+        argv += ["--population", str(population)]
+    assert main(argv) == 2
+    assert f"{model}: {expected}" in one_error(capfd, "simulate")
+    assert not out.exists() or not any(out.rglob("*.*"))
+
+
+def test_the_shipped_and_a_freshly_fitted_model_still_load(tmp_path):
+    from planners.calibrate import PopulationModel, calibrate, default_model
+
+    assert PopulationModel.load(SHIPPED_MODEL).population == default_model().population
+    one_subject = calibrate(DATA / "vrproep", fallback=None)  # no spreads: sd null
+    again = PopulationModel.load(one_subject.save(tmp_path / "m.json"))
+    assert again.population == one_subject.population
