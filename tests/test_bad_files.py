@@ -144,3 +144,41 @@ def test_the_shipped_and_a_freshly_fitted_model_still_load(tmp_path):
     one_subject = calibrate(DATA / "vrproep", fallback=None)  # no spreads: sd null
     again = PopulationModel.load(one_subject.save(tmp_path / "m.json"))
     assert again.population == one_subject.population
+
+
+# --- URDFs (preview, view, verify --urdf) -------------------------------------------------------
+
+CYCLE = ('<robot name="r"><link name="a"/><link name="b"/>'
+         '<joint name="j1" type="fixed"><parent link="a"/><child link="b"/></joint>'
+         '<joint name="j2" type="fixed"><parent link="b"/><child link="a"/></joint></robot>')
+URDFS = {
+    "utf16.urdf": '<robot name="r"><link name="a"/></robot>'.encode("utf-16"),
+    "binary.urdf": bytes(range(256)) * 4,
+    "nolinks.urdf": b'<robot name="r"></robot>',
+    "deep.urdf": b'<robot name="r">' + b"<a>" * 100_000 + b"</a>" * 100_000 + b"</robot>",
+    "cycle.urdf": CYCLE.encode(),
+    "nanbox.urdf": b'<robot name="r"><link name="a"><visual><geometry><box size="nan 1 1"/></geometry></visual>'
+                   b'</link></robot>',
+    "passwd.urdf": b'<robot name="r"><link name="a"><visual><geometry><mesh filename="/etc/passwd"/></geometry>'
+                   b'</visual></link></robot>',
+}
+URDF_CASES = [
+    # (file, commands, text the message must contain after "<path>: ")
+    ("utf16.urdf", ("preview", "view", "verify"), "not a UTF-8 text file (invalid start byte at byte 0)"),
+    ("binary.urdf", ("preview", "view", "verify"), "not a UTF-8 text file (invalid start byte at byte 128)"),
+]
+URDF_ARGV = {"preview": ["preview", "--urdf", "{urdf}", "-o", "{out}/p.html"],
+             "view": ["view", "--urdf", "{urdf}", "--stop-after", "1"],
+             "verify": ["verify", "--urdf", "{urdf}"]}
+
+
+@pytest.mark.parametrize("name, cmd, expected", [(n, c, e) for n, cmds, e in URDF_CASES for c in cmds],
+                         ids=[f"{c} {n}" for n, cmds, _ in URDF_CASES for c in cmds])
+def test_bad_urdf_is_one_line_naming_the_file_and_what_is_wrong(tmp_path, capfd, name, cmd, expected):
+    urdf = tmp_path / name
+    urdf.write_bytes(URDFS[name])
+    out = tmp_path / "out"
+    assert main([a.format(urdf=urdf, out=out) for a in URDF_ARGV[cmd]]) == 2
+    assert f"{urdf}: {expected}" in one_error(capfd, cmd)  # urdfdom's own "Error:" lines folded into it
+    assert not out.exists()
+

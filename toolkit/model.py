@@ -138,10 +138,7 @@ class ArmModel:
         first use (:attr:`visual_model`), meshes resolved through ``package_dirs`` (geometry section).
         """
         path = Path(path)
-        try:
-            text = path.read_text()
-        except OSError as exc:
-            raise ModelError(f"{path}: cannot read URDF ({exc.strerror})") from None
+        text = read_urdf(path)
         model = cls._load(text, source=str(path))
         names = list(model.names)[1:]
         arm = cls(model, groups if groups is not None else _default_groups(names), frames=frames, urdf=text)
@@ -887,16 +884,25 @@ def load_geometry(model: pin.Model, urdf: str, kind: str, src: GeometrySource) -
         raise ModelError(f"{src.name}: Pinocchio could not build the {tag} geometry ({exc})") from None
 
 
+def read_urdf(path: Path) -> str:
+    """The text of a URDF file (UTF-8, a byte-order mark allowed); ``ModelError`` naming the path
+    if it cannot be read or is not UTF-8 text."""
+    try:
+        return path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ModelError(f"{path}: not a UTF-8 text file ({exc.reason} at byte {exc.start}); a URDF is "
+                         "UTF-8 XML") from None
+    except OSError as exc:
+        raise ModelError(f"{path}: cannot read URDF ({exc.strerror})") from None
+
+
 def load_urdf_geometry(path: str | Path, package_dirs: Sequence[str | Path] = ()
                        ) -> tuple[pin.Model, pin.GeometryModel]:
     """Any URDF (no joint groups needed, e.g. a robot arm): its Pinocchio model and visual
     ``GeometryModel``. Only parsed (XML, then Pinocchio), not held to :func:`toolkit.urdf.validate_urdf`:
     drawing needs no dynamics (a UR5's massless ``ee_link`` is fine here)."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ModelError(f"{path}: cannot read URDF ({exc.strerror})") from None
+    text = read_urdf(path)
     try:
         ET.fromstring(text)
     except ET.ParseError as exc:
