@@ -166,6 +166,18 @@ URDF_CASES = [
     # (file, commands, text the message must contain after "<path>: ")
     ("utf16.urdf", ("preview", "view", "verify"), "not a UTF-8 text file (invalid start byte at byte 0)"),
     ("binary.urdf", ("preview", "view", "verify"), "not a UTF-8 text file (invalid start byte at byte 128)"),
+    ("nolinks.urdf", ("preview", "view"), "Pinocchio could not build the model (No link elements found in urdf file"),
+    ("nolinks.urdf", ("verify",), "no <link> element directly under <robot> (it is empty); a URDF needs at least one"),
+    ("deep.urdf", ("preview",), "Pinocchio could not build the model (Error=XML_ELEMENT_DEPTH_EXCEEDED"),
+    ("deep.urdf", ("verify",), "no <link> element directly under <robot> (it holds <a>)"),
+    ("cycle.urdf", ("preview", "view"), "Pinocchio could not build the model (Failed to find root link"),
+    ("cycle.urdf", ("verify",), "expected one root link, found none: every link is a joint's child (a kinematic "
+                                "cycle through link 'a')"),
+    ("nanbox.urdf", ("preview", "view", "verify"), "urdfdom could not parse part of the URDF, building the model "
+     "(Unable to parse component [nan] to a double (while parsing a vector value); Could not parse visual element "
+     "for Link [a])"),
+    ("passwd.urdf", ("preview", "view"), "link 'a' visual mesh '/etc/passwd': cannot be loaded (Could not load "
+     "resource /etc/passwd; No suitable reader found for the file format of file \"/etc/passwd\".)"),
 ]
 URDF_ARGV = {"preview": ["preview", "--urdf", "{urdf}", "-o", "{out}/p.html"],
              "view": ["view", "--urdf", "{urdf}", "--stop-after", "1"],
@@ -182,3 +194,19 @@ def test_bad_urdf_is_one_line_naming_the_file_and_what_is_wrong(tmp_path, capfd,
     assert f"{urdf}: {expected}" in one_error(capfd, cmd)  # urdfdom's own "Error:" lines folded into it
     assert not out.exists()
 
+
+def test_fd2_is_restored_and_other_native_output_passed_on(capfd):
+    import os
+
+    from toolkit import native_stderr
+
+    with native_stderr.capture() as out:
+        os.write(2, b"Warning: a native warning\nError:   a native error\n         at line 3 in /x.cpp\n")
+    assert out.errors == ["a native error"]
+    assert capfd.readouterr().err == ""  # captured, not shown
+    native_stderr.pass_on(out)
+    assert "Warning: a native warning" in capfd.readouterr().err
+    with pytest.raises(KeyboardInterrupt), native_stderr.capture():
+        raise KeyboardInterrupt
+    os.write(2, b"after\n")  # fd 2 is the terminal's (here pytest's) again
+    assert capfd.readouterr().err == "after\n"

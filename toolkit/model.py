@@ -28,6 +28,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from toolkit import native_stderr
 from toolkit import urdf as _urdf
 from toolkit.errors import ModelError, SynergyInputError
 from toolkit.prosthesis import PAPER_ELBOW, Prosthesis
@@ -148,10 +149,7 @@ class ArmModel:
     @staticmethod
     def _load(text: str, source: str) -> pin.Model:
         _urdf.validate_urdf(text, source=source)
-        try:
-            model = pin.buildModelFromXML(text)
-        except Exception as exc:  # Pinocchio raises plain ValueError/RuntimeError
-            raise ModelError(f"{source}: Pinocchio could not build the model ({exc})") from None
+        model = build_model(text, source)
         model.gravity.linear = np.array([0.0, -9.81, 0.0])  # y up
         return model
 
@@ -868,20 +866,31 @@ def resolve_mesh(filename: str, src: GeometrySource) -> Path | None:
 def load_geometry(model: pin.Model, urdf: str, kind: str, src: GeometrySource) -> pin.GeometryModel:
     """Visual or collision ``GeometryModel`` of ``urdf`` for ``model`` (Pinocchio
     ``buildGeomFromUrdfString``). A mesh that cannot be found raises :class:`ModelError` naming
-    the file and the link, before Pinocchio is asked."""
+    the file and the link, before Pinocchio is asked; one that Pinocchio cannot load (not a mesh
+    format it reads) names them too, and what urdfdom prints is folded into the error (:func:`_native`)."""
     tag = "visual" if kind == "visual" else "collision"
     root = ET.fromstring(urdf)
+    meshes = []
     for link in root.findall("link"):
         for el in link.findall(f"{tag}/geometry/mesh"):
             name = el.get("filename") or ""
-            if resolve_mesh(name, src) is None:
+            found = resolve_mesh(name, src)
+            if found is None:
                 dirs = ", ".join(_package_dirs(src))
                 raise ModelError(f"{src.name}: link {link.get('name')!r} {tag} mesh {name!r} not found "
                                  f"(package dirs: {dirs}; pass --package-dir DIR)")
+            meshes.append((link.get("name"), name, str(found)))
     try:
-        return pin.buildGeomFromUrdfString(model, urdf, _KINDS[kind], package_dirs=_package_dirs(src))
-    except Exception as exc:  # Pinocchio raises plain ValueError/RuntimeError
-        raise ModelError(f"{src.name}: Pinocchio could not build the {tag} geometry ({exc})") from None
+        return _native(src.name, f"the {tag} geometry", pin.buildGeomFromUrdfString, model, urdf, _KINDS[kind],
+                       package_dirs=_package_dirs(src))
+    except _NativeError as exc:
+        # Every mesh was found above: a load failure is the file's content, not the package dirs.
+        detail = exc.detail.replace("; Hint: the mesh directory may be wrong.", "")
+        for link_name, name, found in meshes:
+            if found in detail or (name and name in detail):
+                raise ModelError(f"{src.name}: link {link_name!r} {tag} mesh {name!r}: cannot be loaded "
+                                 f"({detail})") from None
+        raise ModelError(f"{src.name}: Pinocchio could not build the {tag} geometry ({detail})") from None
 
 
 def read_urdf(path: Path) -> str:
@@ -896,6 +905,44 @@ def read_urdf(path: Path) -> str:
         raise ModelError(f"{path}: cannot read URDF ({exc.strerror})") from None
 
 
+def build_model(text: str, source: str) -> pin.Model:
+    """Pinocchio's model of the URDF ``text`` (``pin.buildModelFromXML``), what urdfdom prints
+    folded into one :class:`ModelError` naming ``source`` (:func:`_native`)."""
+    return _native(source, "the model", pin.buildModelFromXML, text)
+
+
+class _NativeError(ModelError):
+    """A Pinocchio URDF parse failed; ``detail``: urdfdom's and Pinocchio's messages on one line."""
+
+    def __init__(self, message: str, detail: str) -> None:
+        super().__init__(message)
+        self.detail = detail
+
+
+def _native(source: str, what: str, build: Callable, *args, **kwargs):
+    """``build(*args, **kwargs)`` (a Pinocchio URDF parse) with fd 2 captured
+    (:mod:`toolkit.native_stderr`): a failure, or an ``Error:`` urdfdom printed while going on
+    (it drops what it cannot parse, e.g. a ``<visual>`` with a NaN size), is one
+    :class:`ModelError` naming ``source`` with urdfdom's and Pinocchio's messages on one line;
+    anything else captured is passed on to stderr."""
+    out = None
+    try:
+        with native_stderr.capture() as out:
+            result = build(*args, **kwargs)
+    except Exception as exc:  # Pinocchio raises plain ValueError/RuntimeError
+        detail = native_stderr.one_line("\n".join([*(out.errors if out is not None else []), str(exc)]))
+        raise _NativeError(f"{source}: Pinocchio could not build {what} ({detail})", detail) from None
+    except BaseException:  # Ctrl-C: what was captured still goes where it was going
+        if out is not None:
+            native_stderr.pass_on(out)
+        raise
+    if out.errors:
+        detail = native_stderr.one_line("\n".join(out.errors))
+        raise ModelError(f"{source}: urdfdom could not parse part of the URDF, building {what} ({detail})")
+    native_stderr.pass_on(out)
+    return result
+
+
 def load_urdf_geometry(path: str | Path, package_dirs: Sequence[str | Path] = ()
                        ) -> tuple[pin.Model, pin.GeometryModel]:
     """Any URDF (no joint groups needed, e.g. a robot arm): its Pinocchio model and visual
@@ -907,8 +954,5 @@ def load_urdf_geometry(path: str | Path, package_dirs: Sequence[str | Path] = ()
         ET.fromstring(text)
     except ET.ParseError as exc:
         raise ModelError(f"{path}: not well-formed XML ({exc})") from None
-    try:
-        model = pin.buildModelFromXML(text)
-    except Exception as exc:
-        raise ModelError(f"{path}: Pinocchio could not build the model ({exc})") from None
+    model = build_model(text, str(path))
     return model, load_geometry(model, text, "visual", GeometrySource(str(path), path.parent, tuple(package_dirs)))

@@ -360,12 +360,12 @@ def validate_urdf(text: str, source: str = "URDF") -> ET.Element:
     """Check a URDF the way neither yourdfpy nor Pinocchio does, and return its XML root.
 
     Raises :class:`ModelError` naming the element for: duplicate link/joint names, joints whose
-    parent or child link is missing, a child with two parents, more than one root (or a cycle),
-    a moving joint whose axis is not a finite unit vector, limits that are not ordered or a
-    non-positive velocity limit, an ``<inertial>`` without ``<origin>``, a non-positive or
-    non-finite mass, and an inertia that is not positive definite or violates the triangle
-    inequality (Ixx + Iyy >= Izz and permutations, principal moments). Time linear in the
-    number of links and joints.
+    parent or child link is missing, a child with two parents, no ``<link>`` at all, more than
+    one root or none (a cycle), a moving joint whose axis is not a finite unit vector, limits
+    that are not ordered or a non-positive velocity limit, an ``<inertial>`` without
+    ``<origin>``, a non-positive or non-finite mass, and an inertia that is not positive
+    definite or violates the triangle inequality (Ixx + Iyy >= Izz and permutations, principal
+    moments). Time linear in the number of links and joints.
     """
     if not isinstance(text, (str, bytes)):
         raise ModelError(f"{source}: expected the URDF text (str), got {type(text).__name__}")
@@ -423,9 +423,20 @@ def validate_urdf(text: str, source: str = "URDF") -> ET.Element:
                 raise ModelError(f"{where}: limit lower ({lo:g}) must be below upper ({hi:g})")
             if not vel > 0:
                 raise ModelError(f"{where}: limit velocity {vel:g} must be positive")
+    if not link_set:
+        tags = sorted({f"<{el.tag}>" for el in root if isinstance(el.tag, str)})
+        found = f" (it holds {', '.join(tags)})" if tags else " (it is empty)"
+        raise ModelError(f"{source}: no <link> element directly under <robot>{found}; a URDF needs at least one")
     roots = link_set - set(parent_of)
+    if not roots:  # every link is some joint's child: walking up from any link comes round again
+        at, seen = links[0], set()
+        while at not in seen:
+            seen.add(at)
+            at = parent_of[at]
+        raise ModelError(f"{source}: expected one root link, found none: every link is a joint's child "
+                         f"(a kinematic cycle through link {at!r})")
     if len(roots) != 1:
-        raise ModelError(f"{source}: expected one root link, found {sorted(roots) or 'none (a cycle)'}")
+        raise ModelError(f"{source}: expected one root link, found {sorted(roots)}")
     # Every link must reach the root; each walk stops at a link already known to, so the whole
     # check visits each link once (a cycle never reaches the root).
     reaches_root = set(roots)
