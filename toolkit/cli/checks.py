@@ -42,6 +42,14 @@ def count(text: str) -> int:
     return value
 
 
+def port(text: str) -> int:
+    """A TCP port to listen on: an integer in 1024..65535 (no privileged port)."""
+    value = _int(text)
+    if not 1024 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"{text}; accepted: a port number in 1024..65535")
+    return value
+
+
 def add_processes_option(p) -> None:
     """``--processes P`` of the data-set commands (``analyze``, ``report``, ``counterfactual``) and
     ``simulate``: the local worker processes, default :func:`toolkit.executor.default_workers` (2,

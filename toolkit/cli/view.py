@@ -36,13 +36,15 @@ def add_parser(sub) -> None:
     p.add_argument("--modality", type=str.upper, choices=MODALITIES, default=None,
                    help="simulated user (default TS); with --trial, the modality of a log outside the layout")
     p.add_argument("--prosthesis", choices=sorted(PROSTHESES), default="paper", help="prosthetic elbow (simulation)")
-    p.add_argument("--seed", type=int, default=None, help="seed of the simulated user's variability")
+    p.add_argument("--seed", type=checks.seed, default=None, help="seed of the simulated user's variability "
+                   "(an integer >= 0; default: the nominal, noise-free user)")
     p.add_argument("--package-dir", action="append", default=[], metavar="DIR", type=checks.existing_folder,
                    help="with --urdf: a folder holding the packages of package:// mesh URIs (repeatable)")
     p.add_argument("--up", choices=("y", "z"), default="z", help="with --urdf: the model's vertical axis (default z)")
     p.add_argument("--speed", type=float, default=1.0, help="playback speed (default 1 = real time)")
     p.add_argument("--loop", action="store_true", help="play over and over until Ctrl-C")
-    p.add_argument("--port", type=int, default=None, help="web port on 127.0.0.1 (default: first free from 7000)")
+    p.add_argument("--port", type=checks.port, default=None,
+                   help="web port on 127.0.0.1, 1024..65535 (default: first free from 7000)")
     p.add_argument("--stop-after", type=float, default=None, metavar="SECONDS",
                    help="stop by itself after this many seconds (default: Ctrl-C; without --loop the last "
                    "frame stays on screen until then)")
@@ -106,12 +108,15 @@ def _interrupt(signum, frame):
 
 
 def run(args: argparse.Namespace) -> int:
-    from toolkit.viz.live import LiveViewer
-
+    for option in ("trial", "counterfactual", "urdf"):
+        if getattr(args, option) is not None:
+            checks.input_file(getattr(args, option), f"--{option}")
     if not (math.isfinite(args.speed) and 0.01 <= args.speed <= 100):
         raise SynergyInputError(f"--speed: {args.speed:g} is outside 0.01..100")
     if args.stop_after is not None and not (math.isfinite(args.stop_after) and args.stop_after > 0):
         raise SynergyInputError(f"--stop-after: {args.stop_after:g} must be a positive number of seconds")
+    from toolkit.viz.live import LiveViewer
+
     sk, targets, what = _scene(args)
     previous = signal.signal(signal.SIGTERM, _interrupt)  # `kill` stops as cleanly as Ctrl-C
     try:
