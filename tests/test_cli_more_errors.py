@@ -5,6 +5,8 @@ values (``-o ''``, ``S1,``) refused, and codegen's constants held to documented 
 
 from __future__ import annotations
 
+import builtins
+import signal
 from pathlib import Path
 
 import pytest
@@ -43,3 +45,52 @@ def test_view_checks_its_options_before_any_work(tmp_path, capsys, argv, expecte
     assert main(["view", *argv, "--stop-after", "1"]) == 2
     assert expected.format(tmp=tmp_path) in one_error(capsys, "view")
     assert "live viewer" not in capsys.readouterr().out
+
+
+# --- 2. a Ctrl-C during the start-up imports --------------------------------------------------
+
+def _swallowing(monkeypatch, module: str, where=builtins, attr: str = "__import__") -> list[str]:
+    """The first import of ``module`` gets a Ctrl-C mid-import, which a library's guarded optional
+    import catches (trimesh wraps them in ``except BaseException``): unless SIGINT is held during the
+    import, the interrupt is lost and the command runs on to exit 0."""
+    real, fired = getattr(where, attr), []
+
+    def importing(name, *args, **kwargs):
+        if name == module and not fired:
+            fired.append(name)
+            try:
+                signal.raise_signal(signal.SIGINT)
+                for _ in range(10_000):  # a handled signal raises here, inside the import
+                    pass
+            except KeyboardInterrupt:
+                pass
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(where, attr, importing)
+    return fired
+
+
+@pytest.mark.parametrize("module, argv", [
+    ("toolkit.viz", ["preview", "--simulate", "far", "-o", "{out}/p.html"]),
+    ("planners.experiment", ["preview", "--simulate", "far", "-o", "{out}/p.html"]),
+    ("planners.experiment", ["demo", "--iterations", "1", "-o", "{out}"]),
+])
+def test_a_ctrl_c_during_a_command_s_imports_exits_130_with_no_output(tmp_path, capsys, monkeypatch, module, argv):
+    out = tmp_path / "out"
+    fired = _swallowing(monkeypatch, module)
+    assert main([a.format(out=out) for a in argv]) == 130
+    assert fired == [module]
+    assert capsys.readouterr().err.strip().endswith("interrupted")
+    assert _files(out) == []
+
+
+def test_a_ctrl_c_while_the_subcommands_are_imported_exits_130(tmp_path, monkeypatch):
+    import importlib
+
+    import toolkit.cli
+
+    fired = _swallowing(monkeypatch, "toolkit.cli.urdf", importlib, "import_module")
+    assert toolkit.cli.importlib is importlib
+    assert main(["urdf", "-o", str(tmp_path / "a.urdf")]) == 130
+    assert fired == ["toolkit.cli.urdf"]
+    assert _files(tmp_path) == []

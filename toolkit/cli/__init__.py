@@ -107,8 +107,14 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(argv: list[str] | None) -> int:
+    from toolkit.executor import sigint_held
+
     try:
-        args = build_parser().parse_args(argv)
+        # Held while the subcommand modules (numpy...) and the option checks (casadi, for codegen's
+        # --function) are imported: a Ctrl-C inside a C extension's initialisation would be an
+        # ImportError, or swallowed by a library's guarded optional import; held, it interrupts here.
+        with sigint_held():
+            args = build_parser().parse_args(argv)
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
     except SystemExit as exc:  # --help (0) or argparse's usage error (2), already printed

@@ -23,12 +23,18 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from planners.experiment import run_experiment, simulate_reach, summary_row, summary_table
-    from toolkit.io.vrproep import trial_path, write_subject, write_trial
-    from toolkit.model import ArmModel
-    from toolkit.subject import DEFAULT_SUBJECT
-    from toolkit.urdf import write_urdf
-    from toolkit.viz import export_preview, plot_trials
+    from toolkit.executor import sigint_held
+
+    # The imports (pinocchio, casadi, meshcat, trimesh, matplotlib: a second or two) run with Ctrl-C
+    # held: inside a C extension's initialisation it would be an ImportError, and trimesh's guarded
+    # optional imports swallow it; held, it interrupts right after the import.
+    with sigint_held():
+        from planners.experiment import run_experiment, simulate_reach, summary_row, summary_table
+        from toolkit.io.vrproep import trial_path, write_subject, write_trial
+        from toolkit.model import ArmModel
+        from toolkit.subject import DEFAULT_SUBJECT
+        from toolkit.urdf import write_urdf
+        from toolkit.viz import export_preview, plot_trials
 
     out, subject = checks.output_folder(args.output), DEFAULT_SUBJECT
 

@@ -70,12 +70,18 @@ def _trial_subject(args: argparse.Namespace, trial_path: Path):
 
 
 def run(args: argparse.Namespace) -> int:
-    from toolkit.viz import scene
+    from toolkit.executor import sigint_held
 
     out = checks.output_file(args.output)
+    # The imports (meshcat, trimesh, pinocchio, casadi: seconds) run with Ctrl-C held: inside a C
+    # extension's initialisation it would be an ImportError, and trimesh's guarded optional imports
+    # swallow it (the preview was written, exit 0); held, it interrupts right after the import.
+    with sigint_held():
+        from toolkit.viz import scene
     start = time.perf_counter()
     if args.urdf is not None:
-        from toolkit.model import load_urdf_geometry
+        with sigint_held():
+            from toolkit.model import load_urdf_geometry
 
         if not 0.5 <= args.duration <= 600:
             raise SynergyInputError(f"--duration: {args.duration:g} s is outside 0.5..600 s")
@@ -85,7 +91,8 @@ def run(args: argparse.Namespace) -> int:
         path = scene.export_skeleton(sk, out, force=args.force)
         what = f"URDF {args.urdf}: {visual.ngeoms} visual objects, {model.nq} joints swept over {args.duration:g} s"
     elif args.trial is not None:
-        from toolkit.io.vrproep import read_trial
+        with sigint_held():
+            from toolkit.io.vrproep import read_trial
 
         trial_path = checks.input_file(args.trial, "--trial")
         trial = read_trial(trial_path, modality=args.modality)
@@ -96,7 +103,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         subject = subject_from_args(args)
         modality = args.modality or "TS"
-        from planners.experiment import simulate_reach
+        with sigint_held():
+            from planners.experiment import simulate_reach
 
         model, motion = simulate_reach(subject, modality, args.simulate, PROSTHESES[args.prosthesis], args.seed)
         path = scene.export_preview(model, motion, out, force=args.force)
