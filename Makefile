@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/synergy demo -o out
+	$(BIN)/synergy demo -o out --force
 
 test: $(STAMP)
 	$(BIN)/ruff check toolkit planners tests examples

@@ -6,12 +6,16 @@ values (``-o ''``, ``S1,``) refused, and codegen's constants held to documented 
 from __future__ import annotations
 
 import builtins
+import os
 import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
 
-from tests.conftest import DATA
+from tests.conftest import DATA, ROOT
 from toolkit.cli import main
 
 TRIAL = DATA / "vrproep/Raw/S1/Data/Jac/Motion/session_3/i_1.csv"
@@ -94,3 +98,55 @@ def test_a_ctrl_c_while_the_subcommands_are_imported_exits_130(tmp_path, monkeyp
     assert main(["urdf", "-o", str(tmp_path / "a.urdf")]) == 130
     assert fired == ["toolkit.cli.urdf"]
     assert _files(tmp_path) == []
+
+
+# --- 3. demo: staged, published as a set, --force -----------------------------------------------
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        out += [int(c) for c in (task / "children").read_text().split()]
+    return out
+
+
+def test_an_interrupted_demo_exits_130_and_leaves_none_of_its_files(tmp_path):
+    out = tmp_path / "d"
+    proc = subprocess.Popen([sys.executable, "-m", "toolkit.cli", "demo", "--iterations", "40", "-o", str(out)],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    start = time.monotonic()
+    while len(_children(proc.pid)) < 2:  # the reaches run in the pool: the URDF was written before, in place
+        assert proc.poll() is None, f"finished before the interrupt: {proc.communicate()}"
+        assert time.monotonic() - start < 60, "the pool never started"
+        time.sleep(0.05)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and err.strip().splitlines()[-1] == "synergy demo: interrupted"
+    assert _files(out) == [] and (not out.exists() or list(out.iterdir()) == [])  # no staging folder either
+
+
+def test_demo_refuses_an_earlier_run_s_outputs_and_force_replaces_them_as_a_set(tmp_path, capsys):
+    from toolkit.io.vrproep import find_trials
+
+    out = tmp_path / "dm"
+    assert main(["demo", "-o", str(out), "--iterations", "3"]) == 0
+    mine = out / "notes.txt"
+    mine.write_text("mine")
+    before = {p: (out / p).read_bytes() for p in _files(out)}
+    capsys.readouterr()
+    assert main(["demo", "-o", str(out), "--iterations", "1", "--seed", "5"]) == 2
+    assert "pass --force" in one_error(capsys, "demo")
+    assert {p: (out / p).read_bytes() for p in _files(out)} == before  # nothing touched
+    assert main(["demo", "-o", str(out), "--iterations", "1", "--seed", "5", "--force"]) == 0
+    trials = find_trials(out / "sim")
+    assert sorted((f.modality, f.iteration) for f in trials) == [("AB", 1), ("EP", 1), ("JS", 1), ("TS", 1)]
+    assert mine.read_text() == "mine"  # not the demo's: kept
+    assert not list(out.rglob(".*"))  # no staging or old-tree folder left
+    assert (out / "preview.html").read_bytes() != before["preview.html"]  # seed 5's reach, not seed 0's
+
+
+def test_make_demo_passes_force_so_it_runs_twice():
+    recipe = (ROOT / "Makefile").read_text().split("\ndemo:", 1)[1].split("\n\n", 1)[0]
+    assert "synergy demo -o out --force" in recipe
