@@ -150,3 +150,45 @@ def test_demo_refuses_an_earlier_run_s_outputs_and_force_replaces_them_as_a_set(
 def test_make_demo_passes_force_so_it_runs_twice():
     recipe = (ROOT / "Makefile").read_text().split("\ndemo:", 1)[1].split("\n\n", 1)[0]
     assert "synergy demo -o out --force" in recipe
+
+
+# --- 4. calibrate's -o, before the fit ---------------------------------------------------------
+
+@pytest.fixture
+def no_fit(monkeypatch):
+    import importlib
+
+    def fit(*args, **kwargs):
+        raise AssertionError("the fit ran before -o was checked")
+
+    # The module (planners.calibrate, the attribute, is its function).
+    monkeypatch.setattr(importlib.import_module("planners.calibrate"), "calibrate", fit)
+
+
+def test_calibrate_checks_its_output_before_the_fit(tmp_path, capsys, no_fit):
+    afile, folder = tmp_path / "afile", tmp_path / "cal"
+    afile.write_text("x")
+    folder.mkdir()
+    for argv, expected in (
+        (["-o", f"{afile}/x.json"], f"-o {afile}/x.json: {afile} is a file, where a folder is needed"),
+        (["-o", str(folder)], f"-o {folder}: is a folder, expected a file name"),
+        (["-o", str(folder), "--force"], f"-o {folder}: is a folder, expected a file name"),
+    ):
+        assert main(["calibrate", str(DATA / "vrproep"), *argv]) == 2
+        assert expected in one_error(capsys, "calibrate")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile", "cal"] and list(folder.iterdir()) == []
+
+
+def test_calibrate_on_a_read_only_file_system_names_the_output(tmp_path, capsys, monkeypatch, no_fit):
+    rofs = tmp_path / "rofs"
+    rofs.mkdir()
+    real_access, real_statvfs = os.access, os.statvfs
+
+    class ReadOnly:
+        f_flag = os.ST_RDONLY
+
+    monkeypatch.setattr(os, "access", lambda p, mode, **kw: False if Path(p) == rofs else real_access(p, mode, **kw))
+    monkeypatch.setattr(os, "statvfs", lambda p: ReadOnly() if Path(p) == rofs else real_statvfs(p))
+    assert main(["calibrate", str(DATA / "vrproep"), "-o", str(rofs / "m.json")]) == 2
+    assert one_error(capsys, "calibrate").endswith(
+        f"-o {rofs / 'm.json'}: read-only file system (cannot write in {rofs})")

@@ -15,6 +15,7 @@ import argparse
 import math
 from pathlib import Path
 
+from toolkit.cli import checks
 from toolkit.errors import OutputExistsError
 
 
@@ -36,10 +37,12 @@ def _fmt(v) -> str:
 
 
 def run(args) -> int:
+    checks.input_folder(args.dataset, "DATASET")
+    out = checks.output_file(args.output)  # before the fit (seconds), naming -o and the path as given
+    if out.exists() and not args.force:
+        raise OutputExistsError(f"{out}: exists; pass --force to overwrite")
     from planners.calibrate import calibrate
 
-    if args.output.exists() and not args.force:
-        raise OutputExistsError(f"{args.output}: exists; pass --force to overwrite")
     subjects = None
     if args.subjects is not None:
         subjects = [s.strip() for s in args.subjects.split(",") if s.strip()]
@@ -52,6 +55,6 @@ def run(args) -> int:
               f"{_fmt(e.get('max')):>10}{e.get('n', 0):>4}  {e.get('unit', '')}{mark}")
     for line in model.fallbacks:
         print(f"fallback: {line}")
-    out = model.save(args.output, force=args.force)
+    out = model.save(out, force=args.force)
     print(f"wrote {out}")
     return 0

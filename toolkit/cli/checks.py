@@ -138,6 +138,16 @@ def _nearest_existing(path: Path) -> Path:
     return p
 
 
+def _not_writable(folder: Path) -> str:
+    """Why ``folder`` cannot be written in: its file system is mounted read-only, or permissions."""
+    try:
+        if os.statvfs(folder).f_flag & os.ST_RDONLY:
+            return "read-only file system"
+    except OSError:
+        pass
+    return "permission denied"
+
+
 def output_folder(path: str | Path, option: str = "-o") -> Path:
     """``path`` usable as an output folder (existing or creatable and writable), else
     ``SynergyInputError`` naming ``option``; nothing is created."""
@@ -146,13 +156,13 @@ def output_folder(path: str | Path, option: str = "-o") -> Path:
         if not path.is_dir():
             raise SynergyInputError(f"{option} {path}: is a file, expected a folder")
         if not os.access(path, os.W_OK | os.X_OK):
-            raise SynergyInputError(f"{option} {path}: permission denied (folder not writable)")
+            raise SynergyInputError(f"{option} {path}: {_not_writable(path)} (folder not writable)")
         return path
     base = _nearest_existing(path.parent if str(path.parent) else Path("."))
     if not base.is_dir():
         raise SynergyInputError(f"{option} {path}: {base} is a file, where a folder is needed")
     if not os.access(base, os.W_OK | os.X_OK):
-        raise SynergyInputError(f"{option} {path}: permission denied (cannot create it in {base})")
+        raise SynergyInputError(f"{option} {path}: {_not_writable(base)} (cannot create it in {base})")
     return path
 
 
@@ -166,7 +176,7 @@ def output_file(path: str | Path, option: str = "-o") -> Path:
     if not base.is_dir():
         raise SynergyInputError(f"{option} {path}: {base} is a file, where a folder is needed")
     if not os.access(base, os.W_OK | os.X_OK):
-        raise SynergyInputError(f"{option} {path}: permission denied (cannot write in {base})")
+        raise SynergyInputError(f"{option} {path}: {_not_writable(base)} (cannot write in {base})")
     return path
 
 
