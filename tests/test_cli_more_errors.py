@@ -192,3 +192,43 @@ def test_calibrate_on_a_read_only_file_system_names_the_output(tmp_path, capsys,
     assert main(["calibrate", str(DATA / "vrproep"), "-o", str(rofs / "m.json")]) == 2
     assert one_error(capsys, "calibrate").endswith(
         f"-o {rofs / 'm.json'}: read-only file system (cannot write in {rofs})")
+
+
+# --- 5. empty values ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("argv, cmd, expected", [
+    (["replay", str(TRIAL), "-o", ""], "replay", "argument -o/--output: '' is empty; accepted: a file or folder path"),
+    (["codegen", "-o", ""], "codegen", "argument -o/--output: '' is empty"),
+    (["simulate", "--target", "far", "--modality", "ts", "--iterations", "1", "-o", ""], "simulate",
+     "argument -o/--output: '' is empty"),
+    (["demo", "--iterations", "1", "-o", " "], "demo", "argument -o/--output: ' ' is empty"),
+    (["analyze", "", "-o", "x"], "analyze", "argument DATASET_ROOT: '' is empty"),
+    (["calibrate", "", "-o", "m.json"], "calibrate", "argument DATASET: '' is empty"),
+    (["calibrate", str(DATA / "vrproep"), "-o", ""], "calibrate", "argument -o/--output: '' is empty"),
+    (["calibrate", str(DATA / "vrproep"), "--subjects", ",", "-o", "m.json"], "calibrate",
+     "argument --subjects: ',': an empty item"),
+    (["urdf", "--user", "", "-o", "a.urdf"], "urdf", "argument --from-vrproep/--user/--subject: '' is empty"),
+    (["view", "--trial", "", "--stop-after", "1"], "view", "argument --trial: '' is empty"),
+    (["simulate", "--target", "far,", "--modality", "ts", "-o", "sim"], "simulate",
+     "argument --target: 'far,': an empty item; accepted: one or more values separated by commas"),
+    (["simulate", "--target", "far", "--modality", "", "-o", "sim"], "simulate", "argument --modality: '': an empty"),
+    (["analyze", str(DATA / "vrproep"), "--subjects", "S1,", "-o", "x"], "analyze",
+     "argument --subjects: 'S1,': an empty item"),
+    (["analyze", str(DATA / "vrproep"), "--exclude", "", "-o", "x"], "analyze", "argument --exclude: '': an empty"),
+    (["analyze", str(DATA / "vrproep"), "--definitions", "scripts,", "-o", "x"], "analyze",
+     "definitions: 'scripts,' has an empty item"),
+    (["plot", str(DATA / "vrproep"), "--subjects", ",S1", "-o", "x"], "plot", "argument --subjects: ',S1': an empty"),
+    (["counterfactual", str(DATA / "vrproep"), "--subjects", "", "-o", "cf"], "counterfactual",
+     "argument --subjects: '': an empty item"),
+    (["counterfactual", str(TRIAL), "--synergy", "planar,,general", "-o", "cf"], "counterfactual",
+     "argument --synergy: 'planar,,general': an empty item"),
+    (["verify", "--urdf", "urdf/default_subject.urdf", "--groups", "trunk=a,,b"], "verify",
+     "--groups trunk= 'a,,b': an empty item"),
+])
+def test_empty_values_are_errors_not_all_nor_the_current_folder(tmp_path, capsys, monkeypatch, argv, cmd, expected):
+    if cmd == "verify":
+        argv[2] = str(ROOT / argv[2])
+    monkeypatch.chdir(tmp_path)  # '' was the current folder: the old code wrote here
+    assert main(argv) == 2
+    assert expected in one_error(capsys, cmd)
+    assert list(tmp_path.iterdir()) == []

@@ -108,7 +108,10 @@ def resolve(definitions) -> dict[str, str]:
     if isinstance(definitions, dict):
         items, default = list(definitions.items()), "paper"
     elif isinstance(definitions, str):
-        parts = [p.strip() for p in definitions.split(",") if p.strip()]
+        parts = [p.strip() for p in definitions.split(",")]
+        if not all(parts):  # "" or "scripts," is a mistake, not the paper's defaults
+            raise SynergyInputError(f"definitions: {definitions!r} has an empty item; accepted: paper, scripts or "
+                                    "NAME=paper|scripts, comma-separated")
         default = "paper"
         if parts and "=" not in parts[0]:
             default = parts.pop(0)

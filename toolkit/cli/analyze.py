@@ -19,8 +19,10 @@ workers compute: the workers are forked before any of it, which they do not need
 
 def add_selection_options(p) -> None:
     """``--subjects``, ``--exclude``, ``--pool-case-studies``, ``--definitions`` (shared with ``report``)."""
-    p.add_argument("--subjects", metavar="S1,S2,...", help="analyse only these subjects (comma-separated)")
-    p.add_argument("--exclude", metavar="S1,S2,...", help="leave these subjects out (comma-separated)")
+    p.add_argument("--subjects", type=checks.comma_list, metavar="S1,S2,...",
+                   help="analyse only these subjects (comma-separated)")
+    p.add_argument("--exclude", type=checks.comma_list, metavar="S1,S2,...",
+                   help="leave these subjects out (comma-separated)")
     p.add_argument("--pool-case-studies", action="store_true",
                    help="count case-study subjects (userInfo type 0) in the population statistics")
     p.add_argument("--definitions", default="paper", metavar="paper|scripts|NAME=VALUE,...",
@@ -56,16 +58,15 @@ def importing_meanwhile(modules: Sequence[str], progress):
 
 
 def selection(args: argparse.Namespace) -> tuple[list[str] | None, list[str] | None]:
-    def names(text):
-        return None if text is None else [n.strip() for n in text.split(",")]
-    return names(args.subjects), names(args.exclude)
+    """``--subjects`` and ``--exclude`` (lists from :func:`checks.comma_list`, or None)."""
+    return args.subjects, args.exclude
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("analyze", help="metrics, statistics and figures of recorded VRProEP trials",
                        description=__doc__)
-    p.add_argument("dataset_root", metavar="DATASET_ROOT", help="folder holding Raw/<Subject>/...")
-    p.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder")
+    p.add_argument("dataset_root", type=checks.path, metavar="DATASET_ROOT", help="folder holding Raw/<Subject>/...")
+    p.add_argument("-o", "--output", type=checks.path, required=True, metavar="DIR", help="output folder")
     p.add_argument("--skip-bad", action="store_true", help="leave out unreadable trial files (listed)")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.add_argument("--no-cache", action="store_true",

@@ -123,6 +123,34 @@ def c_identifier(text: str) -> str:
     return text
 
 
+def split_list(text: str, option: str) -> list[str]:
+    """The items of the comma-separated list ``text`` (blanks around them stripped), else
+    ``SynergyInputError`` naming ``option``: an empty item (``S1,``, ``,``, ``''``) is an error,
+    never dropped nor read as "all"."""
+    items = [item.strip() for item in text.split(",")]
+    if not all(items):
+        raise SynergyInputError(f"{option} {text!r}: an empty item; accepted: one or more values separated by "
+                                "commas, e.g. a,b")
+    return items
+
+
+def comma_list(text: str) -> list[str]:
+    """A comma-separated list on the command line (argparse ``type=``: ``--subjects S1,S2``,
+    ``--target far,close``): :func:`split_list`, an empty item being argparse's usage error."""
+    try:
+        return split_list(text, "")
+    except SynergyInputError as exc:
+        raise argparse.ArgumentTypeError(str(exc).lstrip()) from None
+
+
+def path(text: str) -> str:
+    """A file or folder path on the command line (argparse ``type=``): the text as given, unless
+    it is empty or blank, which ``Path`` would read as the current folder (``-o ''`` wrote there)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"{text!r} is empty; accepted: a file or folder path")
+    return text
+
+
 def existing_folder(text: str) -> str:
     """An existing folder (argparse ``type=``, e.g. ``--package-dir``)."""
     path = Path(text)

@@ -22,7 +22,7 @@ def add_parser(sub) -> None:
                    help="control rate, Hz (default 90, the VR platform's)")
     p.add_argument("--function", dest="function_name", type=checks.c_identifier, default="synergy_step",
                    help="C function and file name: a C identifier, not a keyword (default synergy_step)")
-    p.add_argument("-o", "--output", required=True, help="output folder")
+    p.add_argument("-o", "--output", type=checks.path, required=True, help="output folder")
     p.add_argument("--force", action="store_true", help="overwrite existing files")
     p.set_defaults(run=run)
 

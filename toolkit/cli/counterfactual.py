@@ -17,14 +17,18 @@ OUTPUTS = ("stretches.csv", "summary.csv")
 def add_parser(sub) -> None:
     p = sub.add_parser("counterfactual", help="replay recorded motion through other synergies (open loop)",
                        description=__doc__)
-    p.add_argument("source", metavar="TRIAL.csv|DATASET", help="one VRProEP log, or a folder holding Raw/<S>/...")
-    p.add_argument("--user", metavar="USERINFO", help="userInfo.json (default: Raw/<S>/userInfo.json of each trial)")
-    p.add_argument("--synergy", default="planar,general,closed,target,wrist",
+    p.add_argument("source", type=checks.path, metavar="TRIAL.csv|DATASET",
+                   help="one VRProEP log, or a folder holding Raw/<S>/...")
+    p.add_argument("--user", type=checks.path, metavar="USERINFO",
+                   help="userInfo.json (default: Raw/<S>/userInfo.json of each trial)")
+    p.add_argument("--synergy", type=checks.comma_list, default="planar,general,closed,target,wrist",
                    help="comma-separated list of planar, general, closed, target, wrist (default: all)")
-    p.add_argument("--subjects", help="comma-separated subject folders to include (data set; default all)")
-    p.add_argument("--modalities", default="TS,JS,EP", help="prosthetic modalities (default TS,JS,EP)")
-    p.add_argument("--sessions", help="comma-separated sessions to include (default: all)")
-    p.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--subjects", type=checks.comma_list,
+                   help="comma-separated subject folders to include (data set; default all)")
+    p.add_argument("--modalities", type=checks.comma_list, default="TS,JS,EP",
+                   help="prosthetic modalities (default TS,JS,EP)")
+    p.add_argument("--sessions", type=checks.comma_list, help="comma-separated sessions to include (default: all)")
+    p.add_argument("-o", "--output", type=checks.path, required=True, metavar="DIR", help="output folder")
     p.add_argument("--skip-bad", action="store_true", help="leave out trials that fail (listed)")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.add_argument("--no-cache", action="store_true", help="do not use the per-trial cache (DIR/.cache)")
@@ -61,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     from toolkit.io.vrproep import find_trials, parse_trial_path, read_subject
     from toolkit.trial import TARGETS
 
-    synergies = [s.strip() for s in args.synergy.split(",") if s.strip()]
+    synergies = args.synergy
     for s in synergies:
         if s not in SYNERGIES:
             raise CounterfactualError(f"--synergy: {s!r} is not one of {', '.join(SYNERGIES)}")
@@ -74,16 +78,17 @@ def run(args: argparse.Namespace) -> int:
     if src.is_file():
         files = [(str(src), str(_user(src, args.user)))]
     elif src.is_dir():
-        wanted_s = None if not args.subjects else {s.strip() for s in args.subjects.split(",")}
-        wanted_m = {m.strip().upper() for m in args.modalities.split(",") if m.strip()}
+        wanted_s = None if args.subjects is None else set(args.subjects)
+        wanted_m = {m.upper() for m in args.modalities}
         if not wanted_m or not wanted_m <= {"TS", "JS", "EP"}:
-            raise CounterfactualError(f"--modalities: {args.modalities!r}; accepted: TS, JS, EP (comma-separated)")
+            raise CounterfactualError(f"--modalities: {','.join(args.modalities)!r}; accepted: TS, JS, EP "
+                                      "(comma-separated)")
         wanted_k = None
-        if args.sessions:
+        if args.sessions is not None:
             try:
-                wanted_k = {int(k) for k in args.sessions.split(",")}
+                wanted_k = {int(k) for k in args.sessions}
             except ValueError:
-                raise CounterfactualError(f"--sessions: {args.sessions!r} is not a comma-separated list of "
+                raise CounterfactualError(f"--sessions: {','.join(args.sessions)!r} is not a comma-separated list of "
                                           "session numbers") from None
         files = [(str(f.path), str(_user(f.path, args.user))) for f in find_trials(src)
                  if f.modality in wanted_m and (wanted_s is None or f.subject in wanted_s)

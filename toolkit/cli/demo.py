@@ -21,7 +21,7 @@ URDF, PREVIEW = "default_subject.urdf", "preview.html"
 
 def add_parser(sub) -> None:
     p = sub.add_parser("demo", help="build, simulate and preview the default subject", description=__doc__)
-    p.add_argument("-o", "--output", default="out", help="output folder (default: out)")
+    p.add_argument("-o", "--output", type=checks.path, default="out", help="output folder (default: out)")
     p.add_argument("--iterations", type=checks.count, default=10, help="reaches per modality (default 10)")
     p.add_argument("--seed", type=checks.seed, default=0, help="random seed (default 0)")
     p.add_argument("--force", action="store_true",

@@ -11,14 +11,17 @@ from toolkit.trial import TARGETS
 
 def add_parser(sub) -> None:
     p = sub.add_parser("plot", help="figures of a VRProEP data set for one target", description=__doc__)
-    p.add_argument("dataset", metavar="DATASET_ROOT", help="data set folder holding Raw/<Subject>/...")
+    p.add_argument("dataset", type=checks.path, metavar="DATASET_ROOT",
+                   help="data set folder holding Raw/<Subject>/...")
     p.add_argument("--target", choices=TARGETS, default="far", help="target (default: far)")
     p.add_argument("--last", type=checks.count, default=None,
                    help="trials per subject x modality, the last ones (default: the analysis's 10)")
-    p.add_argument("-o", "--output", required=True, help="output folder for the PNG files")
+    p.add_argument("-o", "--output", type=checks.path, required=True, help="output folder for the PNG files")
     p.add_argument("--force", action="store_true", help="overwrite existing figures")
-    p.add_argument("--subjects", metavar="S1,S2,...", help="only these subjects (comma-separated)")
-    p.add_argument("--exclude", metavar="S1,S2,...", help="leave these subjects out (comma-separated)")
+    p.add_argument("--subjects", type=checks.comma_list, metavar="S1,S2,...",
+                   help="only these subjects (comma-separated)")
+    p.add_argument("--exclude", type=checks.comma_list, metavar="S1,S2,...",
+                   help="leave these subjects out (comma-separated)")
     p.add_argument("--pool-case-studies", action="store_true",
                    help="include case-study subjects (userInfo type 0; left out by default)")
     p.set_defaults(run=run)

@@ -24,10 +24,11 @@ def add_parser(sub) -> None:
     p = sub.add_parser("preview", help="offline HTML preview of a trial or a simulated reach", description=__doc__)
     add_subject_arguments(p)
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--trial", metavar="TRIAL.csv", help="a VRProEP trial log (log frame, trackers)")
+    src.add_argument("--trial", type=checks.path, metavar="TRIAL.csv", help="a VRProEP trial log (log frame, trackers)")
     src.add_argument("--simulate", metavar="TARGET", choices=TARGETS,
                      help=f"simulate a reach of the subject's model to a target ({', '.join(TARGETS)})")
-    src.add_argument("--urdf", metavar="PATH", help="any URDF: its visual geometry through a joint sweep")
+    src.add_argument("--urdf", type=checks.path, metavar="PATH",
+                     help="any URDF: its visual geometry through a joint sweep")
     p.add_argument("--package-dir", action="append", default=[], metavar="DIR", type=checks.existing_folder,
                    help="with --urdf: a folder holding the packages of package:// mesh URIs (repeatable; "
                    "example-robot-data's is always searched)")
@@ -41,7 +42,7 @@ def add_parser(sub) -> None:
                    help="prosthetic elbow of the simulated model (default: paper, 5..140 deg)")
     p.add_argument("--seed", type=checks.seed, default=None, help="seed of the simulated user's variability "
                    "(default: the nominal, noise-free user)")
-    p.add_argument("-o", "--output", required=True, help="output HTML file")
+    p.add_argument("-o", "--output", type=checks.path, required=True, help="output HTML file")
     p.add_argument("--force", action="store_true", help="overwrite an existing file")
     p.set_defaults(run=run)
 

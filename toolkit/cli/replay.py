@@ -18,14 +18,14 @@ _DEFAULT_INTERFACE = {"TS": "ts", "JS": "js", "EP": "ep"}
 
 def add_parser(sub) -> None:
     p = sub.add_parser("replay", help="replay a VRProEP trial through an interface", description=__doc__)
-    p.add_argument("trial", metavar="TRIAL.csv", help="VRProEP trial log (EMG, Jac or Lin modality)")
-    p.add_argument("--user", metavar="USERINFO",
+    p.add_argument("trial", type=checks.path, metavar="TRIAL.csv", help="VRProEP trial log (EMG, Jac or Lin modality)")
+    p.add_argument("--user", type=checks.path, metavar="USERINFO",
                    help="the subject's userInfo.json (default: Raw/<S>/userInfo.json above the trial)")
     p.add_argument("--interface", choices=("ts", "js", "ep"),
                    help="interface to replay (default: the trial's own, from its folder)")
     p.add_argument("--max-lag", type=checks.samples, default=None,
                    help="largest lag searched, samples (default 15, or the trial's length - 1 if shorter)")
-    p.add_argument("-o", "--output", help="write t, qE, ref (rad, log convention) and enabled as CSV")
+    p.add_argument("-o", "--output", type=checks.path, help="write t, qE, ref (rad, log convention) and enabled as CSV")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.set_defaults(run=run)
 
@@ -45,9 +45,9 @@ def run(args: argparse.Namespace) -> int:
     from toolkit.replay import agreement, replay
 
     path = checks.input_file(args.trial, "TRIAL.csv")
-    if args.output:
+    if args.output is not None:
         checks.output_file(args.output)
-    if args.output and Path(args.output).exists() and not args.force:
+    if args.output is not None and Path(args.output).exists() and not args.force:
         raise OutputExistsError(f"{args.output}: exists; pass --force to overwrite")
     subject = read_subject(_user_path(args, path))
     trial = read_trial(path, subject=subject)  # the subject's lefty/type decide the arm
@@ -71,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"  sample-aligned: RMS {a.rms_deg:.3f} deg, max {a.max_deg:.3f} deg")
         print(f"  best lag {a.lag} samples ({a.lag * 1000 / 90:.0f} ms): RMS {a.rms_lag_deg:.3f} deg, "
               f"max {a.max_lag_deg:.3f} deg")
-    if args.output:
+    if args.output is not None:
         on = np.isfinite(ref)
         rows = "".join(f"{t!r},{q!r},{'' if not e else repr(r)},{e}\n"
                        for t, q, r, e in zip(trial.t.tolist(), trial.elbow_angle.tolist(), ref.tolist(),

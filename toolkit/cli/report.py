@@ -14,12 +14,14 @@ from toolkit.cli.analyze import add_selection_options, importing_meanwhile, prog
 def add_parser(sub) -> None:
     p = sub.add_parser("report", help="reproduce the paper's Results (figures, claims, report) from raw logs",
                        description=__doc__)
-    p.add_argument("dataset_root", metavar="DATASET_ROOT", help="folder holding Raw/<Subject>/...")
-    p.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder (written as a set)")
+    p.add_argument("dataset_root", type=checks.path, metavar="DATASET_ROOT", help="folder holding Raw/<Subject>/...")
+    p.add_argument("-o", "--output", type=checks.path, required=True, metavar="DIR",
+                   help="output folder (written as a set)")
     p.add_argument("--force", action="store_true", help="replace an existing report folder")
     p.add_argument("--skip-bad", action="store_true", help="leave out unreadable trial files (listed)")
     p.add_argument("--no-cache", action="store_true", help="do not read or write the per-trial cache (DIR/.cache)")
-    p.add_argument("--claims", metavar="JSON", help="claims file (default: the paper's, shipped with the toolkit)")
+    p.add_argument("--claims", type=checks.path, metavar="JSON",
+                   help="claims file (default: the paper's, shipped with the toolkit)")
     add_selection_options(p)
     checks.add_processes_option(p)
     p.set_defaults(run=run)

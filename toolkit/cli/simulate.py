@@ -41,8 +41,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         description=__doc__.splitlines()[0],
     )
     add_subject_arguments(p)
-    p.add_argument("--target", default="all", help="close, mid, far, high, a comma list or all (default all)")
-    p.add_argument("--modality", default="all", help="ab, ts, js, ep, a comma list or all (default all)")
+    p.add_argument("--target", type=checks.comma_list, default="all",
+                   help="close, mid, far, high, a comma list or all (default all)")
+    p.add_argument("--modality", type=checks.comma_list, default="all",
+                   help="ab, ts, js, ep, a comma list or all (default all)")
     p.add_argument("--iterations", type=checks.count, default=10,
                    help="reaches per target and modality (default 10)")
     p.add_argument("--seed", type=checks.seed, default=0, help="random seed, an integer >= 0 (default 0)")
@@ -51,14 +53,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="run the reaches on the Dask cluster whose scheduler is at ADDRESS (e.g. "
                    "tcp://127.0.0.1:8786, started with `dask scheduler`); the trials are the same")
     users = p.add_mutually_exclusive_group()
-    users.add_argument("--model", type=Path, metavar="MODEL.json",
+    users.add_argument("--model", type=checks.path, metavar="MODEL.json",
                        help="population model from `synergy calibrate` (default: the shipped S1-S3 model)")
     users.add_argument("--idealised", action="store_true", help="uncalibrated, idealised users (no model)")
     p.add_argument("--population", type=checks.count, metavar="N",
                    help="simulate N subjects sampled from the model instead of the given subject")
     p.add_argument("--force", action="store_true",
                    help="replace the subjects' earlier simulated data sets (DIR/Raw/<subject>) as a whole")
-    p.add_argument("-o", "--output", type=Path, required=True, help="output data set folder DIR")
+    p.add_argument("-o", "--output", type=checks.path, required=True, help="output data set folder DIR")
     p.set_defaults(run=run)
     return p
 
@@ -111,7 +113,7 @@ def run(args) -> int:
     if args.model is not None:
         checks.input_file(args.model, "--model")
     targets, modalities = parse_targets(args.target), parse_modalities(args.modality)
-    model = None if args.idealised else resolve_model(args.model if args.model is not None else "default")
+    model = None if args.idealised else resolve_model(Path(args.model) if args.model is not None else "default")
     if args.population is not None:
         if model is None:
             raise PlannerError("--population: sampling subjects needs a model; drop --idealised")

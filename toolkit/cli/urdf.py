@@ -22,7 +22,7 @@ def add_subject_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--forearm", type=float, help="forearm length, m")
     g.add_argument("--hand", type=float, help="hand length, m (grasp point at half of it)")
     g.add_argument("--side", choices=("right", "left"), default=None, help="prosthetic side")
-    g.add_argument("--from-vrproep", "--user", "--subject", dest="user", metavar="USERINFO",
+    g.add_argument("--from-vrproep", "--user", "--subject", dest="user", type=checks.path, metavar="USERINFO",
                    help="VRProEP userInfo.json")
     g.add_argument("--from-height", type=float, metavar="H", help="de Leva lengths from height H, m")
     g.add_argument("--sex", choices=("male", "female"), default=None, help="de Leva table (with --from-height)")
@@ -75,7 +75,7 @@ def add_parser(sub) -> None:
                    help="paper: elbow 5..140 deg (default); vrproep: the VR platform's 0..145 deg")
     p.add_argument("--elbow-range", nargs=2, type=float, metavar=("MIN", "MAX"), help="elbow range, deg")
     p.add_argument("--wrist", action="store_true", help="add a prosthetic wrist rotator")
-    p.add_argument("-o", "--output", required=True, help="output URDF file")
+    p.add_argument("-o", "--output", type=checks.path, required=True, help="output URDF file")
     p.add_argument("--force", action="store_true", help="overwrite an existing file")
     p.set_defaults(run=run)
 

@@ -19,7 +19,7 @@ def _pairs(text: str, option: str) -> dict[str, list[str]]:
         key, eq, value = part.partition("=")
         if not eq or not key.strip() or not value.strip():
             raise ModelError(f"{option}: {part!r} is not NAME=a,b,... (got {text!r})")
-        out[key.strip()] = [v.strip() for v in value.split(",") if v.strip()]
+        out[key.strip()] = checks.split_list(value, f"{option} {key.strip()}=")
     return out
 
 

@@ -26,9 +26,11 @@ def add_parser(sub) -> None:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--simulate", metavar="TARGET", choices=TARGETS,
                      help=f"simulate a reach of the subject's model to a target ({', '.join(TARGETS)})")
-    src.add_argument("--trial", metavar="TRIAL.csv", help="a recorded VRProEP trial log (trackers, rebuilt elbow)")
-    src.add_argument("--urdf", metavar="PATH", help="any URDF: its visual geometry through a joint sweep")
-    src.add_argument("--counterfactual", metavar="TRIAL.csv",
+    src.add_argument("--trial", type=checks.path, metavar="TRIAL.csv",
+                     help="a recorded VRProEP trial log (trackers, rebuilt elbow)")
+    src.add_argument("--urdf", type=checks.path, metavar="PATH",
+                     help="any URDF: its visual geometry through a joint sweep")
+    src.add_argument("--counterfactual", type=checks.path, metavar="TRIAL.csv",
                      help="a recorded TS/JS/EP trial, reconstructed, with the elbow a synergy would have "
                      "commanded (--synergy; open-loop replay of the person's motion)")
     p.add_argument("--synergy", choices=("planar", "general", "closed"), default="general",
