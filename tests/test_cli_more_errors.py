@@ -232,3 +232,30 @@ def test_empty_values_are_errors_not_all_nor_the_current_folder(tmp_path, capsys
     assert main(argv) == 2
     assert expected in one_error(capsys, cmd)
     assert list(tmp_path.iterdir()) == []
+
+
+# --- 6. codegen's constants ----------------------------------------------------------------------
+
+@pytest.mark.parametrize("option, value, expected", [
+    ("--rate", "1e308", "argument --rate: 1e308; accepted: a number in 10..10000 Hz"),
+    ("--rate", "1e-300", "argument --rate: 1e-300; accepted: a number in 10..10000 Hz"),
+    ("--rate", "5", "argument --rate: 5; accepted"),
+    ("--rate", "20000", "argument --rate: 20000; accepted"),
+    ("--damping", "1e308", "argument --damping: 1e308; accepted: a number in 1e-15..0.01 m^2"),
+    ("--damping", "1", "argument --damping: 1; accepted"),
+    ("--damping", "1e-20", "argument --damping: 1e-20; accepted"),
+    ("--gain", "1e308", "argument --gain: 1e308; accepted: a number in 0..100 1/s"),
+    ("--gain", "101", "argument --gain: 101; accepted"),
+    ("--gain", "95", "--gain 95: above --rate 90; accepted: a gain (1/s) at most the control rate (Hz)"),
+])
+def test_codegen_constants_outside_their_documented_ranges_are_refused(tmp_path, capsys, option, value, expected):
+    assert main(["codegen", option, value, "-o", str(tmp_path / "c")]) == 2
+    assert expected in one_error(capsys, "codegen")
+    assert not (tmp_path / "c").exists()
+
+
+def test_codegen_accepts_the_ends_of_its_ranges(tmp_path):
+    out = tmp_path / "c"
+    assert main(["codegen", "--rate", "10", "--gain", "10", "--damping", "1e-2", "-o", str(out)]) == 0
+    header = (out / "synergy_step.h").read_text()
+    assert "gain 10 1/s, damping 0.01 m^2, dt 0.1 s" in header

@@ -74,7 +74,7 @@ def _float(text: str) -> float:
 
 
 def positive(text: str) -> float:
-    """A finite number > 0 (a rate, a damping)."""
+    """A finite number > 0."""
     value = _float(text)
     if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"{text}; accepted: a finite number > 0")
@@ -82,11 +82,48 @@ def positive(text: str) -> float:
 
 
 def nonnegative(text: str) -> float:
-    """A finite number >= 0 (a gain)."""
+    """A finite number >= 0."""
     value = _float(text)
     if not (math.isfinite(value) and value >= 0):
         raise argparse.ArgumentTypeError(f"{text}; accepted: a finite number >= 0")
     return value
+
+
+def _within(text: str, lo: float, hi: float, unit: str, why: str) -> float:
+    value = _float(text)
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise argparse.ArgumentTypeError(f"{text}; accepted: a number in {lo:g}..{hi:g} {unit} ({why})")
+    return value
+
+
+RATE_HZ = (10.0, 10_000.0)
+"""``codegen --rate``, Hz: what a prosthesis controller runs at (the VR platform 90 Hz, embedded
+motor loops up to a few kHz). Below 10 Hz the elbow (3 rad/s) would move over 17 deg per step, which
+the step's position-limit bound and the straight-line model do not describe."""
+DAMPING_M2 = (1e-15, 1e-2)
+"""``codegen --damping``, m^2: from the synergy's floor (``toolkit.synergy.general.DAMPING_FLOOR``:
+a smaller value would be raised to it, silently) to 1e-2, i.e. a damping length of 0.1 m; the
+elbow's lever |P J_p|^2 is at most (l_l)^2, 0.13 m^2 for the default subject, and a larger damping
+would distort the synergy instead of regularising it near a singularity."""
+GAIN_PER_S = (0.0, 100.0)
+"""``codegen --gain``, 1/s: 0 (open loop, the paper's) to 100, a 10 ms time constant on the
+perpendicular hand error, faster than the arm moves (a larger gain only amplifies tracker noise).
+It must also not exceed the control rate (checked by the command, which knows both)."""
+
+
+def control_rate(text: str) -> float:
+    """A control rate, Hz, within :data:`RATE_HZ`."""
+    return _within(text, *RATE_HZ, "Hz", "a prosthesis controller's rate")
+
+
+def damping(text: str) -> float:
+    """A least-squares damping, m^2, within :data:`DAMPING_M2`."""
+    return _within(text, *DAMPING_M2, "m^2", "the synergy's floor up to a 0.1 m damping length")
+
+
+def gain(text: str) -> float:
+    """A closed-loop gain, 1/s, within :data:`GAIN_PER_S`."""
+    return _within(text, *GAIN_PER_S, "1/s", "0 is open loop; 100 is a 10 ms time constant")
 
 
 def name(text: str) -> str:

@@ -7,6 +7,7 @@ import argparse
 
 from toolkit.cli import checks
 from toolkit.cli.urdf import PROSTHESES, add_subject_arguments, subject_from_args
+from toolkit.errors import SynergyInputError
 
 
 def add_parser(sub) -> None:
@@ -14,12 +15,13 @@ def add_parser(sub) -> None:
     add_subject_arguments(p)
     p.add_argument("--prosthesis", choices=sorted(PROSTHESES), default="paper",
                    help="paper: elbow 5..140 deg, 3 rad/s (default); vrproep: 0..145 deg")
-    p.add_argument("--gain", type=checks.nonnegative, default=0.0,
-                   help="closed-loop gain on the perpendicular hand error, 1/s (default 0: open loop, the paper's)")
-    p.add_argument("--damping", type=checks.positive, default=1e-6,
-                   help="damping of the least squares, m^2 (default 1e-6)")
-    p.add_argument("--rate", type=checks.positive, default=90.0,
-                   help="control rate, Hz (default 90, the VR platform's)")
+    p.add_argument("--gain", type=checks.gain, default=0.0,
+                   help="closed-loop gain on the perpendicular hand error, 1/s: 0..100 and at most --rate "
+                   "(default 0: open loop, the paper's)")
+    p.add_argument("--damping", type=checks.damping, default=1e-6,
+                   help="damping of the least squares, m^2: 1e-15..1e-2 (default 1e-6)")
+    p.add_argument("--rate", type=checks.control_rate, default=90.0,
+                   help="control rate, Hz: 10..10000 (default 90, the VR platform's)")
     p.add_argument("--function", dest="function_name", type=checks.c_identifier, default="synergy_step",
                    help="C function and file name: a C identifier, not a keyword (default synergy_step)")
     p.add_argument("-o", "--output", type=checks.path, required=True, help="output folder")
@@ -32,6 +34,9 @@ def run(args: argparse.Namespace) -> int:
     from toolkit.synergy.codegen import generate_c
 
     checks.output_folder(args.output)
+    if args.gain > args.rate:  # the loop would correct more than the whole error in one period: it overshoots
+        raise SynergyInputError(f"--gain {args.gain:g}: above --rate {args.rate:g}; accepted: a gain (1/s) at most "
+                                "the control rate (Hz), else each step corrects more than the whole hand error")
     subject = subject_from_args(args)
     model = ArmModel.from_subject(subject, PROSTHESES[args.prosthesis])
     paths = generate_c(model, args.output, name=args.function_name, gain=args.gain, damping=args.damping,
