@@ -13,17 +13,17 @@ from __future__ import annotations
 
 import argparse
 import math
-from pathlib import Path
 
+from toolkit.cli import checks
 from toolkit.errors import OutputExistsError
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("calibrate", help="fit virtual users on recorded VRProEP logs",
                               description=__doc__.splitlines()[0])
-    p.add_argument("dataset", type=Path, metavar="DATASET", help="data set folder (holding Raw/<Subject>/...)")
-    p.add_argument("-o", "--output", type=Path, required=True, help="model JSON to write")
-    p.add_argument("--subjects", help="comma list of subject folders to fit (default: all)")
+    p.add_argument("dataset", type=checks.path, metavar="DATASET", help="data set folder (holding Raw/<Subject>/...)")
+    p.add_argument("-o", "--output", type=checks.path, required=True, help="model JSON to write")
+    p.add_argument("--subjects", type=checks.comma_list, help="comma list of subject folders to fit (default: all)")
     p.add_argument("--no-fallback", action="store_true",
                    help="fail instead of taking unfittable parameters from the shipped model")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
@@ -36,14 +36,13 @@ def _fmt(v) -> str:
 
 
 def run(args) -> int:
+    checks.input_folder(args.dataset, "DATASET")
+    out = checks.output_file(args.output)  # before the fit (seconds), naming -o and the path as given
+    if out.exists() and not args.force:
+        raise OutputExistsError(f"{out}: exists; pass --force to overwrite")
     from planners.calibrate import calibrate
 
-    if args.output.exists() and not args.force:
-        raise OutputExistsError(f"{args.output}: exists; pass --force to overwrite")
-    subjects = None
-    if args.subjects is not None:
-        subjects = [s.strip() for s in args.subjects.split(",") if s.strip()]
-    model = calibrate(args.dataset, subjects, fallback=None if args.no_fallback else "default")
+    model = calibrate(args.dataset, args.subjects, fallback=None if args.no_fallback else "default")
     print(f"fitted {len(model.subjects)} subject(s): {', '.join(model.subjects)}")
     print(f"{'parameter':<30}{'mean':>10}{'sd':>10}{'min':>10}{'max':>10}{'n':>4}  unit")
     for key, e in model.population.items():
@@ -52,6 +51,6 @@ def run(args) -> int:
               f"{_fmt(e.get('max')):>10}{e.get('n', 0):>4}  {e.get('unit', '')}{mark}")
     for line in model.fallbacks:
         print(f"fallback: {line}")
-    out = model.save(args.output, force=args.force)
+    out = model.save(out, force=args.force)
     print(f"wrote {out}")
     return 0

@@ -42,6 +42,14 @@ def count(text: str) -> int:
     return value
 
 
+def port(text: str) -> int:
+    """A TCP port to listen on: an integer in 1024..65535 (no privileged port)."""
+    value = _int(text)
+    if not 1024 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"{text}; accepted: a port number in 1024..65535")
+    return value
+
+
 def add_processes_option(p) -> None:
     """``--processes P`` of the data-set commands (``analyze``, ``report``, ``counterfactual``) and
     ``simulate``: the local worker processes, default :func:`toolkit.executor.default_workers` (2,
@@ -66,7 +74,7 @@ def _float(text: str) -> float:
 
 
 def positive(text: str) -> float:
-    """A finite number > 0 (a rate, a damping)."""
+    """A finite number > 0."""
     value = _float(text)
     if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"{text}; accepted: a finite number > 0")
@@ -74,11 +82,48 @@ def positive(text: str) -> float:
 
 
 def nonnegative(text: str) -> float:
-    """A finite number >= 0 (a gain)."""
+    """A finite number >= 0."""
     value = _float(text)
     if not (math.isfinite(value) and value >= 0):
         raise argparse.ArgumentTypeError(f"{text}; accepted: a finite number >= 0")
     return value
+
+
+def _within(text: str, lo: float, hi: float, unit: str, why: str) -> float:
+    value = _float(text)
+    if not (math.isfinite(value) and lo <= value <= hi):
+        raise argparse.ArgumentTypeError(f"{text}; accepted: a number in {lo:g}..{hi:g} {unit} ({why})")
+    return value
+
+
+RATE_HZ = (10.0, 10_000.0)
+"""``codegen --rate``, Hz: what a prosthesis controller runs at (the VR platform 90 Hz, embedded
+motor loops up to a few kHz). Below 10 Hz the elbow (3 rad/s) would move over 17 deg per step, which
+the step's position-limit bound and the straight-line model do not describe."""
+DAMPING_M2 = (1e-15, 1e-2)
+"""``codegen --damping``, m^2: from the synergy's floor (``toolkit.synergy.general.DAMPING_FLOOR``:
+a smaller value would be raised to it, silently) to 1e-2, i.e. a damping length of 0.1 m; the
+elbow's lever |P J_p|^2 is at most (l_l)^2, 0.13 m^2 for the default subject, and a larger damping
+would distort the synergy instead of regularising it near a singularity."""
+GAIN_PER_S = (0.0, 100.0)
+"""``codegen --gain``, 1/s: 0 (open loop, the paper's) to 100, a 10 ms time constant on the
+perpendicular hand error, faster than the arm moves (a larger gain only amplifies tracker noise).
+It must also not exceed the control rate (checked by the command, which knows both)."""
+
+
+def control_rate(text: str) -> float:
+    """A control rate, Hz, within :data:`RATE_HZ`."""
+    return _within(text, *RATE_HZ, "Hz", "a prosthesis controller's rate")
+
+
+def damping(text: str) -> float:
+    """A least-squares damping, m^2, within :data:`DAMPING_M2`."""
+    return _within(text, *DAMPING_M2, "m^2", "the synergy's floor up to a 0.1 m damping length")
+
+
+def gain(text: str) -> float:
+    """A closed-loop gain, 1/s, within :data:`GAIN_PER_S`."""
+    return _within(text, *GAIN_PER_S, "1/s", "0 is open loop; 100 is a 10 ms time constant")
 
 
 def name(text: str) -> str:
@@ -115,6 +160,34 @@ def c_identifier(text: str) -> str:
     return text
 
 
+def split_list(text: str, option: str) -> list[str]:
+    """The items of the comma-separated list ``text`` (blanks around them stripped), else
+    ``SynergyInputError`` naming ``option``: an empty item (``S1,``, ``,``, ``''``) is an error,
+    never dropped nor read as "all"."""
+    items = [item.strip() for item in text.split(",")]
+    if not all(items):
+        raise SynergyInputError(f"{option} {text!r}: an empty item; accepted: one or more values separated by "
+                                "commas, e.g. a,b")
+    return items
+
+
+def comma_list(text: str) -> list[str]:
+    """A comma-separated list on the command line (argparse ``type=``: ``--subjects S1,S2``,
+    ``--target far,close``): :func:`split_list`, an empty item being argparse's usage error."""
+    try:
+        return split_list(text, "")
+    except SynergyInputError as exc:
+        raise argparse.ArgumentTypeError(str(exc).lstrip()) from None
+
+
+def path(text: str) -> str:
+    """A file or folder path on the command line (argparse ``type=``): the text as given, unless
+    it is empty or blank, which ``Path`` would read as the current folder (``-o ''`` wrote there)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"{text!r} is empty; accepted: a file or folder path")
+    return text
+
+
 def existing_folder(text: str) -> str:
     """An existing folder (argparse ``type=``, e.g. ``--package-dir``)."""
     path = Path(text)
@@ -130,6 +203,16 @@ def _nearest_existing(path: Path) -> Path:
     return p
 
 
+def _not_writable(folder: Path) -> str:
+    """Why ``folder`` cannot be written in: its file system is mounted read-only, or permissions."""
+    try:
+        if os.statvfs(folder).f_flag & os.ST_RDONLY:
+            return "read-only file system"
+    except OSError:
+        pass
+    return "permission denied"
+
+
 def output_folder(path: str | Path, option: str = "-o") -> Path:
     """``path`` usable as an output folder (existing or creatable and writable), else
     ``SynergyInputError`` naming ``option``; nothing is created."""
@@ -138,13 +221,13 @@ def output_folder(path: str | Path, option: str = "-o") -> Path:
         if not path.is_dir():
             raise SynergyInputError(f"{option} {path}: is a file, expected a folder")
         if not os.access(path, os.W_OK | os.X_OK):
-            raise SynergyInputError(f"{option} {path}: permission denied (folder not writable)")
+            raise SynergyInputError(f"{option} {path}: {_not_writable(path)} (folder not writable)")
         return path
     base = _nearest_existing(path.parent if str(path.parent) else Path("."))
     if not base.is_dir():
         raise SynergyInputError(f"{option} {path}: {base} is a file, where a folder is needed")
     if not os.access(base, os.W_OK | os.X_OK):
-        raise SynergyInputError(f"{option} {path}: permission denied (cannot create it in {base})")
+        raise SynergyInputError(f"{option} {path}: {_not_writable(base)} (cannot create it in {base})")
     return path
 
 
@@ -158,7 +241,7 @@ def output_file(path: str | Path, option: str = "-o") -> Path:
     if not base.is_dir():
         raise SynergyInputError(f"{option} {path}: {base} is a file, where a folder is needed")
     if not os.access(base, os.W_OK | os.X_OK):
-        raise SynergyInputError(f"{option} {path}: permission denied (cannot write in {base})")
+        raise SynergyInputError(f"{option} {path}: {_not_writable(base)} (cannot write in {base})")
     return path
 
 

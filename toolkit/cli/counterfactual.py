@@ -21,15 +21,18 @@ SELECTION = ("subjects", "modalities", "sessions")
 def add_parser(sub) -> None:
     p = sub.add_parser("counterfactual", help="replay recorded motion through other synergies (open loop)",
                        description=__doc__)
-    p.add_argument("source", metavar="TRIAL.csv|DATASET", help="one VRProEP log, or a folder holding Raw/<S>/...")
-    p.add_argument("--user", metavar="USERINFO", help="userInfo.json (default: Raw/<S>/userInfo.json of each trial)")
-    p.add_argument("--synergy", default="planar,general,closed,target,wrist",
+    p.add_argument("source", type=checks.path, metavar="TRIAL.csv|DATASET",
+                   help="one VRProEP log, or a folder holding Raw/<S>/...")
+    p.add_argument("--user", type=checks.path, metavar="USERINFO",
+                   help="userInfo.json (default: Raw/<S>/userInfo.json of each trial)")
+    p.add_argument("--synergy", type=checks.comma_list, default="planar,general,closed,target,wrist",
                    help="comma-separated list of planar, general, closed, target, wrist (default: all)")
-    p.add_argument("--subjects", metavar="S1,S2,...",
+    p.add_argument("--subjects", type=checks.comma_list, metavar="S1,S2,...",
                    help="comma-separated subject folders to include (data set; default all)")
-    p.add_argument("--modalities", help="prosthetic modalities (data set; default TS,JS,EP)")
-    p.add_argument("--sessions", help="comma-separated sessions to include (data set; default: all)")
-    p.add_argument("-o", "--output", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--modalities", type=checks.comma_list, help="prosthetic modalities (data set; default TS,JS,EP)")
+    p.add_argument("--sessions", type=checks.comma_list,
+                   help="comma-separated sessions to include (data set; default: all)")
+    p.add_argument("-o", "--output", type=checks.path, required=True, metavar="DIR", help="output folder")
     p.add_argument("--skip-bad", action="store_true", help="leave out trials that fail (listed)")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.add_argument("--no-cache", action="store_true", help="do not use the per-trial cache (DIR/.cache)")
@@ -48,29 +51,29 @@ def _user(path: Path, explicit: str | None) -> Path:
     return candidate
 
 
-def select_trials(root: Path, subjects: str | None, modalities: str | None, sessions: str | None) -> list:
+def select_trials(root: Path, subjects: list[str] | None, modalities: list[str] | None,
+                  sessions: list[str] | None) -> list:
     """The ``TrialFile``s of the data set ``root`` chosen by ``--subjects``, ``--modalities`` and
-    ``--sessions`` (comma-separated text, ``None``: not given; by default every subject and session
+    ``--sessions`` (lists of the comma-separated values, ``None``: not given; by default every subject and session
     of the TS, JS and EP logs). Nothing named is dropped: a subject not in the data set is an error
     as in ``synergy analyze`` (``analysis.select_subjects``), and so is a modality or session with no
     log among the subjects (and modalities) chosen, or a named subject left without a log; each
     error names the option and the value and lists what there is."""
     from toolkit.analysis import select_subjects
-    from toolkit.cli.analyze import subject_names
     from toolkit.counterfactual import CounterfactualError
     from toolkit.errors import LogFormatError
     from toolkit.io.vrproep import find_trials
 
-    names = subject_names(subjects)
+    names = subjects
     files = select_subjects(find_trials(root), names, None)
     of = f" of subject(s) {', '.join(names)}" if names is not None else " in the data set"
     present = [m for m in PROSTHETIC if any(f.modality == m for f in files)]
     if modalities is None:
         wanted_m = list(PROSTHETIC)
     else:
-        wanted_m = list(dict.fromkeys(m.strip().upper() for m in modalities.split(",") if m.strip()))
+        wanted_m = list(dict.fromkeys(m.upper() for m in modalities))
         if not wanted_m or not set(wanted_m) <= set(PROSTHETIC):
-            raise CounterfactualError(f"--modalities: {modalities!r}; accepted: TS, JS, EP (comma-separated)")
+            raise CounterfactualError(f"--modalities: {','.join(modalities)!r}; accepted: TS, JS, EP (comma-separated)")
         missing = [m for m in wanted_m if m not in present]
         if missing:
             raise CounterfactualError(f"--modalities: no {', '.join(missing)} trial logs{of}; found "
@@ -79,9 +82,9 @@ def select_trials(root: Path, subjects: str | None, modalities: str | None, sess
     mods = ", ".join(m for m in PROSTHETIC if m in wanted_m)
     if sessions is not None:
         try:
-            wanted_k = list(dict.fromkeys(int(k) for k in sessions.split(",")))
+            wanted_k = list(dict.fromkeys(int(k) for k in sessions))
         except ValueError:
-            raise CounterfactualError(f"--sessions: {sessions!r} is not a comma-separated list of "
+            raise CounterfactualError(f"--sessions: {','.join(sessions)!r} is not a comma-separated list of "
                                       "session numbers") from None
         have = sorted({f.session for f in files})
         unknown = [k for k in wanted_k if k not in have]
@@ -92,7 +95,7 @@ def select_trials(root: Path, subjects: str | None, modalities: str | None, sess
     if names is not None:
         empty = [n for n in dict.fromkeys(names) if not any(f.subject == n for f in files)]
         if empty:
-            where = f" in session(s) {sessions}" if sessions is not None else ""
+            where = f" in session(s) {','.join(sessions)}" if sessions is not None else ""
             raise CounterfactualError(f"--subjects: {', '.join(empty)} has no {mods} trial logs{where}; found them "
                                       f"for {', '.join(dict.fromkeys(f.subject for f in files)) or 'no subject'}")
     if not files:
@@ -118,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
     from toolkit.io.vrproep import parse_trial_path, read_subject
     from toolkit.trial import TARGETS
 
-    synergies = [s.strip() for s in args.synergy.split(",") if s.strip()]
+    synergies = args.synergy
     for s in synergies:
         if s not in SYNERGIES:
             raise CounterfactualError(f"--synergy: {s!r} is not one of {', '.join(SYNERGIES)}")

@@ -24,10 +24,11 @@ def add_parser(sub) -> None:
     p = sub.add_parser("preview", help="offline HTML preview of a trial or a simulated reach", description=__doc__)
     add_subject_arguments(p)
     src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--trial", metavar="TRIAL.csv", help="a VRProEP trial log (log frame, trackers)")
+    src.add_argument("--trial", type=checks.path, metavar="TRIAL.csv", help="a VRProEP trial log (log frame, trackers)")
     src.add_argument("--simulate", metavar="TARGET", choices=TARGETS,
                      help=f"simulate a reach of the subject's model to a target ({', '.join(TARGETS)})")
-    src.add_argument("--urdf", metavar="PATH", help="any URDF: its visual geometry through a joint sweep")
+    src.add_argument("--urdf", type=checks.path, metavar="PATH",
+                     help="any URDF: its visual geometry through a joint sweep")
     p.add_argument("--package-dir", action="append", default=[], metavar="DIR", type=checks.existing_folder,
                    help="with --urdf: a folder holding the packages of package:// mesh URIs (repeatable; "
                    "example-robot-data's is always searched)")
@@ -41,7 +42,7 @@ def add_parser(sub) -> None:
                    help="prosthetic elbow of the simulated model (default: paper, 5..140 deg)")
     p.add_argument("--seed", type=checks.seed, default=None, help="seed of the simulated user's variability "
                    "(default: the nominal, noise-free user)")
-    p.add_argument("-o", "--output", required=True, help="output HTML file")
+    p.add_argument("-o", "--output", type=checks.path, required=True, help="output HTML file")
     p.add_argument("--force", action="store_true", help="overwrite an existing file")
     p.set_defaults(run=run)
 
@@ -70,12 +71,18 @@ def _trial_subject(args: argparse.Namespace, trial_path: Path):
 
 
 def run(args: argparse.Namespace) -> int:
-    from toolkit.viz import scene
+    from toolkit.executor import sigint_held
 
     out = checks.output_file(args.output)
+    # The imports (meshcat, trimesh, pinocchio, casadi: seconds) run with Ctrl-C held: inside a C
+    # extension's initialisation it would be an ImportError, and trimesh's guarded optional imports
+    # swallow it (the preview was written, exit 0); held, it interrupts right after the import.
+    with sigint_held():
+        from toolkit.viz import scene
     start = time.perf_counter()
     if args.urdf is not None:
-        from toolkit.model import load_urdf_geometry
+        with sigint_held():
+            from toolkit.model import load_urdf_geometry
 
         if not 0.5 <= args.duration <= 600:
             raise SynergyInputError(f"--duration: {args.duration:g} s is outside 0.5..600 s")
@@ -85,7 +92,8 @@ def run(args: argparse.Namespace) -> int:
         path = scene.export_skeleton(sk, out, force=args.force)
         what = f"URDF {args.urdf}: {visual.ngeoms} visual objects, {model.nq} joints swept over {args.duration:g} s"
     elif args.trial is not None:
-        from toolkit.io.vrproep import read_trial
+        with sigint_held():
+            from toolkit.io.vrproep import read_trial
 
         trial_path = checks.input_file(args.trial, "--trial")
         trial = read_trial(trial_path, modality=args.modality)
@@ -96,7 +104,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         subject = subject_from_args(args)
         modality = args.modality or "TS"
-        from planners.experiment import simulate_reach
+        with sigint_held():
+            from planners.experiment import simulate_reach
 
         model, motion = simulate_reach(subject, modality, args.simulate, PROSTHESES[args.prosthesis], args.seed)
         path = scene.export_preview(model, motion, out, force=args.force)
