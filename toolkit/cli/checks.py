@@ -73,22 +73,6 @@ def _float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
 
 
-def positive(text: str) -> float:
-    """A finite number > 0."""
-    value = _float(text)
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"{text}; accepted: a finite number > 0")
-    return value
-
-
-def nonnegative(text: str) -> float:
-    """A finite number >= 0."""
-    value = _float(text)
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"{text}; accepted: a finite number >= 0")
-    return value
-
-
 def _within(text: str, lo: float, hi: float, unit: str, why: str) -> float:
     value = _float(text)
     if not (math.isfinite(value) and lo <= value <= hi):
