@@ -29,6 +29,19 @@ def require_shared(*parts: str) -> Path:
     return path
 
 
+def one_error(capture, cmd: str, also: tuple[str, ...] = ()) -> str:
+    """The CLI's one error line for ``synergy cmd`` from ``capture`` (pytest's ``capsys``, or
+    ``capfd`` so that a native library's own output on fd 2 counts too), asserting there is no
+    traceback and nothing else on stderr but argparse's usage lines (or lines starting with one
+    of ``also``)."""
+    err = capture.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert "Traceback" not in err
+    assert lines and lines[-1].startswith(f"synergy {cmd}: error: "), err
+    assert all(line.startswith(("usage:", " ", *also)) for line in lines[:-1]), err  # usage, then one line
+    return lines[-1]
+
+
 @pytest.fixture
 def shared_vrproep() -> Path:
     return require_shared("data", "vrproep")

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import DATA
+from tests.conftest import DATA, one_error
 from toolkit.cli import main
 
 USER = DATA / "vrproep/Raw/S1/userInfo.json"
@@ -19,15 +19,6 @@ TRIAL = DATA / "vrproep/Raw/S1/Data/Jac/Motion/session_3/i_1.csv"
 DEEP = "[" * 100_000
 DEEP_TEXT = "JSON nested too deeply"
 LONG_INT_TEXT = "JSON holds an integer of 5000 digits; accepted: at most 4300 digits"
-
-
-def one_error(capfd, cmd: str) -> str:
-    """The single stderr line (fd 2, so that a C++ library's own output counts too)."""
-    err = capfd.readouterr().err
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert "Traceback" not in err
-    assert len(lines) == 1 and lines[0].startswith(f"synergy {cmd}: error: "), err
-    return lines[0]
 
 
 def long_int_user(path: Path) -> Path:

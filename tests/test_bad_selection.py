@@ -12,7 +12,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from tests.conftest import DATA
+from tests.conftest import DATA, one_error
 from toolkit.cli import main
 from toolkit.errors import LogFormatError
 from toolkit.io.vrproep import read_subject, read_trial, read_trials
@@ -23,15 +23,6 @@ USER = RAW / "userInfo.json"
 TS_LOG = RAW / "Data/Jac/Motion/session_3/i_1.csv"  # loc 3: target high
 JS_LOG = RAW / "Data/Lin/Motion/session_3/i_2.csv"
 AB_LOG = RAW / "Data/Able/Motion/session_3/i_19.csv"
-
-
-def one_error(capsys, cmd: str) -> str:
-    err = capsys.readouterr().err
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert "Traceback" not in err
-    assert lines and lines[-1].startswith(f"synergy {cmd}: error: "), err
-    assert all(line.startswith(("usage:", " ", "skipped ")) for line in lines[:-1]), err
-    return lines[-1]
 
 
 def put(root: Path, subject: str, folder: str, session: int, name: str, text: str) -> Path:
@@ -56,7 +47,7 @@ def rows(src: Path, n: int) -> str:
 def test_counterfactual_names_a_too_short_log(tmp_path, capsys, n):
     log = put(tmp_path / "set", "S1", "Jac", 3, "i_1.csv", rows(TS_LOG, n))
     assert main(["counterfactual", str(tmp_path / "set"), "-o", str(tmp_path / "cf"), "--no-cache"]) == 2
-    line = one_error(capsys, "counterfactual")
+    line = one_error(capsys, "counterfactual", also=("skipped ",))
     assert f"{log}: the log is too short: {n} sample(s)" in line and "needs at least 4" in line, line
 
 
@@ -85,7 +76,7 @@ def test_counterfactual_skip_bad_says_when_every_log_was_bad(tmp_path, capsys):
 def test_view_counterfactual_names_a_too_short_log(tmp_path, capsys, n):
     log = put(tmp_path / "set", "S1", "Jac", 3, "i_1.csv", rows(TS_LOG, n))
     assert main(["view", "--counterfactual", str(log), "--stop-after", "0.1"]) == 2
-    line = one_error(capsys, "view")
+    line = one_error(capsys, "view", also=("skipped ",))
     assert f"{log}: the log is too short: {n} sample(s); reconstructing a TS trial needs at least 4" in line, line
 
 
@@ -108,7 +99,7 @@ def test_reconstruct_needs_exactly_its_minimum(tmp_path, src, folder, lag, n, ok
 def test_plot_names_a_one_row_log(tmp_path, capsys):
     log = put(tmp_path / "set", "S1", "Jac", 3, "i_1.csv", rows(TS_LOG, 1))
     assert main(["plot", str(tmp_path / "set"), "--target", "high", "-o", str(tmp_path / "fig")]) == 2
-    line = one_error(capsys, "plot")
+    line = one_error(capsys, "plot", also=("skipped ",))
     assert line.endswith(f"{log}: the log is too short: 1 sample(s); a figure needs at least 2"), line
 
 
@@ -131,7 +122,7 @@ def test_every_reader_names_the_cell_float_takes_but_the_parser_refuses(tmp_path
     assert str(exc.value) == want
     assert str(read_trials([log])[0]) == want
     assert main(["plot", str(tmp_path / "set"), "--target", "high", "-o", str(tmp_path / "fig")]) == 2
-    assert one_error(capsys, "plot").endswith(want)
+    assert one_error(capsys, "plot", also=("skipped ",)).endswith(want)
 
 
 def test_diagnosis_counts_lines_as_the_parser_does(tmp_path):
@@ -164,7 +155,7 @@ def test_every_log_unreadable_names_the_first_once(tmp_path, capsys):
     first = put(root, "S1", "Jac", 3, "i_1.csv", rows(TS_LOG, 1))
     put(root, "S1", "Lin", 3, "i_2.csv", "")
     assert main(["analyze", str(root), "-o", str(tmp_path / "out"), "--skip-bad", "--no-cache"]) == 2
-    line = one_error(capsys, "analyze")
+    line = one_error(capsys, "analyze", also=("skipped ",))
     assert line.endswith(f"{root}: every trial log was bad (2 skipped); nothing to analyse; the first skipped: "
                          f"{first}: the log is too short: 1 sample(s); a reach needs at least 3"), line
 
@@ -198,7 +189,7 @@ def two_subjects(tmp_path) -> Path:
 ])
 def test_counterfactual_selection_drops_nothing(two_subjects, tmp_path, capsys, options, message):
     assert main(["counterfactual", str(two_subjects), "-o", str(tmp_path / "cf"), *options]) == 2
-    line = one_error(capsys, "counterfactual")
+    line = one_error(capsys, "counterfactual", also=("skipped ",))
     assert line.startswith(f"synergy counterfactual: error: {message}"), line
     assert not (tmp_path / "cf/stretches.csv").exists()
 
@@ -218,7 +209,7 @@ def test_counterfactual_selection_applies_every_option(two_subjects, tmp_path, c
 ])
 def test_counterfactual_refuses_a_selection_with_one_trial_file(tmp_path, capsys, options, named):
     assert main(["counterfactual", str(TS_LOG), "-o", str(tmp_path / "cf"), *options]) == 2
-    line = one_error(capsys, "counterfactual")
+    line = one_error(capsys, "counterfactual", also=("skipped ",))
     assert line.startswith(f"synergy counterfactual: error: {named} trial logs in a data set folder; {TS_LOG} is a "
                            "single trial file"), line
     assert not (tmp_path / "cf").exists()

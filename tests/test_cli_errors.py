@@ -13,20 +13,11 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import DATA, ROOT
+from tests.conftest import DATA, ROOT, one_error
 from toolkit.cli import main
 
 USER = DATA / "vrproep/Raw/S1/userInfo.json"
 TRIAL = DATA / "vrproep/Raw/S1/Data/Jac/Motion/session_3/i_1.csv"
-
-
-def one_error(capsys, cmd: str) -> str:
-    err = capsys.readouterr().err
-    lines = [line for line in err.splitlines() if line.strip()]
-    assert "Traceback" not in err
-    assert lines and lines[-1].startswith(f"synergy {cmd}: error: ")
-    assert all(line.startswith(("usage:", " ")) for line in lines[:-1]), err  # argparse: usage, then one line
-    return lines[-1]
 
 
 @pytest.fixture
