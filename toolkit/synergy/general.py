@@ -89,6 +89,12 @@ def _unit(v: np.ndarray, what: str) -> np.ndarray:
     return v / n
 
 
+def _in_reference(target: np.ndarray, frame: str, rt: np.ndarray, p_r: np.ndarray) -> np.ndarray:
+    """``target`` (given in ``frame``, one of :data:`TARGET_FRAMES`) in {R}: ``R^T (t - p_R)`` for a
+    world target, as given for one in {R} (it moves with the trunk)."""
+    return rt @ (target - p_r) if frame == "world" else target
+
+
 def _vector3(value, field: str) -> np.ndarray:
     v = np.asarray(value, dtype=float)
     if v.shape != (3,) or not np.all(np.isfinite(v)):
@@ -383,7 +389,6 @@ class GeneralSynergy:
                     self._upper1 + LIMIT_TOL, self._lower1, self._upper1, -self._vmax1, self._vmax1,
                     self._inv_dt, self._lam)
 
-
     def __getstate__(self) -> dict:
         return {k: v for k, v in self.__dict__.items() if k not in self._BOUND}
 
@@ -447,8 +452,7 @@ class GeneralSynergy:
         new_target = None
         if target is not None:
             new_target = _vector3(target, "target")
-            seen = rt @ (new_target - p_r) if target_frame == "world" else new_target  # in {R}
-            d = _unit(seen - p_h, "target - hand")
+            d = _unit(_in_reference(new_target, target_frame, rt, p_r) - p_h, "target - hand")
         elif direction is not None:
             d = _unit(_vector3(direction, "direction"), "direction")
         else:
@@ -466,11 +470,6 @@ class GeneralSynergy:
         if self.secondary == "palm":
             self._R0 = rt @ self._arm.rotation(self._hid)
         return d.copy()
-
-    def _target_in_reference(self, rt: np.ndarray, p_r: np.ndarray) -> np.ndarray:
-        if self._target_frame == "world":
-            return rt @ (self._target - p_r)
-        return self._target
 
     def perpendicular_error(self, q) -> np.ndarray:
         """Hand offset from the line ``p0 + s d``, perpendicular to ``d``, in {R}, m."""
@@ -616,7 +615,7 @@ class GeneralSynergy:
         W = rt @ (jh[:3] @ self._S)  # (3, n_u + n_p) in {R}
         v_u, A = W[:, : self._nu] @ qd_u, W[:, self._nu:]
         if self._target is not None:
-            d = _unit(self._target_in_reference(rt, p_r) - p_h, "target - hand")
+            d = _unit(_in_reference(self._target, self._target_frame, rt, p_r) - p_h, "target - hand")
             e = np.zeros(3)
         else:
             d = self.d
