@@ -59,6 +59,8 @@ CASES = [
     (["simulate", "--target", "far", "--modality", "ts", "-o", "{file}"], "simulate", "-o {file}: is a file"),
     (["simulate", "--scheduler", "tcp://127.0.0.1:9", "--target", "far", "--modality", "ts", "--iterations", "1",
       "-o", "{out}"], "simulate", "--scheduler tcp://127.0.0.1:9: cannot connect"),
+    (["simulate", "--scheduler", "tls://127.0.0.1:9", "--target", "far", "--modality", "ts", "--iterations", "1",
+      "-o", "{out}"], "simulate", "--scheduler tls://127.0.0.1:9: cannot connect"),
     (["simulate", "--scheduler", "garbage", "--target", "far", "--modality", "ts", "--iterations", "1",
       "-o", "{out}"], "simulate", "--scheduler 'garbage': expected an address HOST:PORT"),
     (["simulate", "--scheduler", "tcp://127.0.0.1:70000", "--target", "far", "--modality", "ts", "--iterations", "1",

@@ -85,10 +85,10 @@ def _connect(address: str):
         # Dask would try to resolve anything for 10 s and then complain from a finaliser.
         raise SynergyInputError(f"--scheduler {address!r}: expected an address HOST:PORT, optionally with a scheme "
                                 "(tcp://127.0.0.1:8786, tls://..., ws://..., ucx://...)")
-    probe = re.fullmatch(r"(?:tcp://)?\[?([^\]]+?)\]?:(\d+)", address)
-    if probe is not None:  # a refused or unreachable port: say so now, not after Dask's retries
+    scheme, host, port = shape.groups()
+    if scheme != "ucx":  # over TCP: a refused or unreachable port is said now, not after Dask's retries
         try:
-            socket.create_connection((probe.group(1), int(probe.group(2))), timeout=5).close()
+            socket.create_connection((host.strip("[]"), int(port)), timeout=5).close()
         except OSError as exc:
             raise SynergyInputError(f"--scheduler {address}: cannot connect to a Dask scheduler "
                                     f"({exc.strerror or exc})") from None
@@ -110,19 +110,20 @@ def _check_simulated(dest: Path) -> None:
     column that every log of this command carries, or the platform's ``avatarInfo.json``.
     ``--force`` replaces a simulated data set as a whole; a recorded one in the same place (e.g. a
     copy of the published set given as ``-o``) must not go with it."""
-    found = [dest / "avatarInfo.json"] if (dest / "avatarInfo.json").exists() else []
-    for path in sorted((dest / "Data").rglob("*.csv")) if not found else ():
+    def refuse(path: Path) -> None:
+        raise OutputExistsError(f"{dest}: holds {path.relative_to(dest)}, which `synergy simulate` did not write "
+                                "(recorded data?); --force replaces simulated data sets only: choose another -o")
+
+    if (dest / "avatarInfo.json").exists():
+        refuse(dest / "avatarInfo.json")
+    for path in sorted((dest / "Data").rglob("*.csv")):
         try:
             with path.open("rb") as f:
                 header = f.readline(1 << 16).decode("utf-8", "replace").strip().split(",")
         except OSError:
             header = []
         if SIMULATED not in header:
-            found.append(path)
-            break
-    if found:
-        raise OutputExistsError(f"{dest}: holds {found[0].relative_to(dest)}, which `synergy simulate` did not write "
-                                "(recorded data?); --force replaces simulated data sets only: choose another -o")
+            refuse(path)
 
 
 def run(args) -> int:
