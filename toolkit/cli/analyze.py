@@ -57,11 +57,6 @@ def importing_meanwhile(modules: Sequence[str], progress):
     return call
 
 
-def selection(args: argparse.Namespace) -> tuple[list[str] | None, list[str] | None]:
-    """``--subjects`` and ``--exclude`` (lists from :func:`checks.comma_list`, or None)."""
-    return args.subjects, args.exclude
-
-
 def add_parser(sub) -> None:
     p = sub.add_parser("analyze", help="metrics, statistics and figures of recorded VRProEP trials",
                        description=__doc__)
@@ -91,12 +86,11 @@ def run(args: argparse.Namespace) -> int:
     existing = [p for p in planned if p.exists()]
     if existing and not args.force:  # fail before the work, not after
         raise OutputExistsError(f"{existing[0]}: exists; pass --force to overwrite")
-    subjects, exclude = selection(args)
     freeze_heap()
     result = analyze(args.dataset_root, skip_bad=args.skip_bad,
                      cache_dir=None if args.no_cache else out / ".cache",
                      progress=importing_meanwhile(_LATER, progress_bar()),
-                     subjects=subjects, exclude=exclude, pool_case_studies=args.pool_case_studies,
+                     subjects=args.subjects, exclude=args.exclude, pool_case_studies=args.pool_case_studies,
                      workers=args.processes)
     from toolkit.executor import forked_workers
     from toolkit.report_figures import plot_summary

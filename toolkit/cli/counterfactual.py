@@ -10,10 +10,11 @@ import sys
 from pathlib import Path
 
 from toolkit.cli import checks
+from toolkit.trial import MODALITIES
 
 OUTPUTS = ("stretches.csv", "summary.csv")
-PROSTHETIC = ("EP", "TS", "JS")
-"""The modalities with a prosthetic interface, in ``trial.MODALITIES`` order."""
+PROSTHETIC = tuple(m for m in MODALITIES if m != "AB")
+"""The modalities with a prosthetic interface (EP, TS, JS), in ``trial.MODALITIES`` order."""
 SELECTION = ("subjects", "modalities", "sessions")
 """The options that choose trial logs within a data set folder."""
 
@@ -64,9 +65,8 @@ def select_trials(root: Path, subjects: list[str] | None, modalities: list[str] 
     from toolkit.errors import LogFormatError
     from toolkit.io.vrproep import find_trials
 
-    names = subjects
-    files = select_subjects(find_trials(root), names, None)
-    of = f" of subject(s) {', '.join(names)}" if names is not None else " in the data set"
+    files = select_subjects(find_trials(root), subjects, None)
+    of = f" of subject(s) {', '.join(subjects)}" if subjects is not None else " in the data set"
     present = [m for m in PROSTHETIC if any(f.modality == m for f in files)]
     if modalities is None:
         wanted_m = list(PROSTHETIC)
@@ -92,8 +92,8 @@ def select_trials(root: Path, subjects: list[str] | None, modalities: list[str] 
             raise CounterfactualError(f"--sessions: no session {', '.join(map(str, unknown))} among the {mods} "
                                       f"trial logs{of}; found session(s) {', '.join(map(str, have)) or 'none'}")
         files = [f for f in files if f.session in wanted_k]
-    if names is not None:
-        empty = [n for n in dict.fromkeys(names) if not any(f.subject == n for f in files)]
+    if subjects is not None:
+        empty = [n for n in dict.fromkeys(subjects) if not any(f.subject == n for f in files)]
         if empty:
             where = f" in session(s) {','.join(sessions)}" if sessions is not None else ""
             raise CounterfactualError(f"--subjects: {', '.join(empty)} has no {mods} trial logs{where}; found them "

@@ -28,14 +28,12 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from toolkit.cli.analyze import selection
     from toolkit.viz import plots  # matplotlib and scipy load only when plotting
 
     checks.input_folder(args.dataset, "DATASET_ROOT")
     checks.output_folder(args.output)
     last = plots.LAST_TRIALS if args.last is None else args.last
-    subjects, exclude = selection(args)
-    trials = plots.last_trials(args.dataset, args.target, last=last, subjects=subjects, exclude=exclude,
+    trials = plots.last_trials(args.dataset, args.target, last=last, subjects=args.subjects, exclude=args.exclude,
                                pool_case_studies=args.pool_case_studies)
     counts = {}
     for tr in trials:

@@ -8,7 +8,7 @@ import argparse
 from pathlib import Path
 
 from toolkit.cli import checks
-from toolkit.cli.analyze import add_selection_options, importing_meanwhile, progress_bar, selection
+from toolkit.cli.analyze import add_selection_options, importing_meanwhile, progress_bar
 
 
 def add_parser(sub) -> None:
@@ -33,10 +33,9 @@ def run(args: argparse.Namespace) -> int:
     from toolkit.report import REPORT_LIBRARIES, VERDICTS, build_report
 
     freeze_heap()
-    subjects, exclude = selection(args)
     # The libraries the report needs after the trials are imported while the workers compute them.
     report = build_report(args.dataset_root, Path(args.output), force=args.force, definitions=args.definitions,
-                          subjects=subjects, exclude=exclude, pool_case_studies=args.pool_case_studies,
+                          subjects=args.subjects, exclude=args.exclude, pool_case_studies=args.pool_case_studies,
                           use_cache=not args.no_cache, skip_bad=args.skip_bad,
                           progress=importing_meanwhile(REPORT_LIBRARIES, progress_bar()),
                           claims_file=args.claims, workers=args.processes)
