@@ -24,3 +24,27 @@ def test_existing_file_is_kept_without_force_and_no_temporary_is_left(tmp_path):
     write_atomic(path, b"second", force=True)
     assert path.read_bytes() == b"second"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.bin"]
+
+
+def test_a_ctrl_c_during_publishing_arrives_after_the_whole_set(tmp_path, monkeypatch):
+    import signal
+
+    from toolkit.io import atomic
+
+    stage, out = tmp_path / "stage", tmp_path / "out"
+    stage.mkdir()
+    out.mkdir()
+    for name in ("a.csv", "b.csv", "c.png"):
+        (stage / name).write_text(name)
+    real_replace, calls = os.replace, []
+
+    def replace(src, dst):
+        calls.append(dst)
+        if len(calls) == 1:
+            signal.raise_signal(signal.SIGINT)  # Ctrl-C after the first rename
+        real_replace(src, dst)
+
+    monkeypatch.setattr(atomic.os, "replace", replace)
+    with pytest.raises(KeyboardInterrupt):
+        atomic.publish_files(stage, out)
+    assert sorted(p.name for p in out.iterdir()) == ["a.csv", "b.csv", "c.png"]  # none left behind

@@ -79,10 +79,22 @@ def sigint_held():
     (on its first submit), or a module with C extensions is imported. A Ctrl-C handled during a
     fork runs its KeyboardInterrupt inside Python's at-fork callbacks (logging's lock release),
     which swallow it, and the command would run on to the end; during an extension's
-    initialisation it becomes an ImportError ("initialization failed", matplotlib's _image).
-    Held, it arrives when the block ends, in ordinary code that cleans up."""
-    if not hasattr(signal, "pthread_sigmask") or threading.current_thread() is not threading.main_thread():
+    initialisation it becomes an ImportError ("initialization failed", matplotlib's _image); and
+    a set of renames (:mod:`toolkit.io.atomic`) is never left half done. Held, it arrives when the
+    block ends, in ordinary code that cleans up. Without ``pthread_sigmask`` the Python handler is
+    replaced for the block and the Ctrl-C it caught handed to the previous one afterwards."""
+    if threading.current_thread() is not threading.main_thread():
         yield
+        return
+    if not hasattr(signal, "pthread_sigmask"):
+        caught: list = []
+        previous_handler = signal.signal(signal.SIGINT, lambda *a: caught.append(a))
+        try:
+            yield
+        finally:
+            signal.signal(signal.SIGINT, previous_handler)
+            if caught and callable(previous_handler):  # e.g. the handler raising KeyboardInterrupt
+                previous_handler(*caught[0])
         return
     previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     try:

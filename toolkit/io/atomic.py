@@ -10,12 +10,11 @@ import contextlib
 import errno
 import os
 import shutil
-import signal
 import tempfile
-import threading
 from pathlib import Path
 
 from toolkit.errors import OutputExistsError
+from toolkit.executor import sigint_held
 
 
 def write_atomic(path: str | Path, data: str | bytes, force: bool = False) -> Path:
@@ -39,23 +38,6 @@ def write_atomic(path: str | Path, data: str | bytes, force: bool = False) -> Pa
         os.unlink(tmp)
         raise
     return path
-
-
-@contextlib.contextmanager
-def _sigint_deferred():
-    """Hold a Ctrl-C back (main thread only) until the block is done: a few renames, never
-    half of them."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    caught = []
-    previous = signal.signal(signal.SIGINT, lambda *a: caught.append(a))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-        if caught and callable(previous):  # the handler held back, e.g. raising KeyboardInterrupt
-            previous(*caught[0])
 
 
 @contextlib.contextmanager
@@ -84,7 +66,7 @@ def publish_files(stage: str | Path, out_dir: str | Path, force: bool = False) -
         for name in names:
             if (out_dir / name).exists():
                 raise OutputExistsError(f"{out_dir / name}: exists; pass --force to overwrite")
-    with _sigint_deferred():
+    with sigint_held():
         for name in names:
             os.replace(stage / name, out_dir / name)
     return [out_dir / name for name in names]
@@ -102,7 +84,7 @@ def publish_tree(staged: str | Path, dest: str | Path, force: bool = False) -> P
         raise OutputExistsError(f"{dest}: exists; pass --force to replace it")
     dest.parent.mkdir(parents=True, exist_ok=True)
     old = None
-    with _sigint_deferred():
+    with sigint_held():
         if dest.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{dest.name}.old-", dir=dest.parent))
             os.replace(dest, old / dest.name)
