@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from toolkit.analysis import analyze, print_progress
-from toolkit.report_figures import plot_summary
-from toolkit.stats import glm_tests
+from toolkit.analysis.dataset import analyze, print_progress
+from toolkit.analysis.stats import glm_tests
+from toolkit.viz.figures import plot_summary
 
 root = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parents[1].parent / "shared/data/vrproep"
 result = analyze(root, progress=print_progress)

@@ -10,8 +10,8 @@ import tempfile
 
 import numpy as np
 
-from toolkit.human_description import human_description_arm
-from toolkit.model import ArmModel
+from toolkit.arm.human_description import human_description_arm
+from toolkit.arm.model import ArmModel
 from toolkit.synergy.codegen import generate_c
 from toolkit.synergy.general import GeneralSynergy
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from planners.experiment import simulate_reach
 from planners.targets import target_position
-from toolkit.subject import Subject
+from toolkit.arm.subject import Subject
 from toolkit.viz import export_preview
 
 height = float(sys.argv[1]) if len(sys.argv) > 1 else 1.75

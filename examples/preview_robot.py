@@ -12,8 +12,8 @@ OUT.html`` and ``synergy view --urdf PATH --loop``.
 import sys
 from pathlib import Path
 
-from toolkit.human_description import HUMAN_URDF, human_description_arm
-from toolkit.model import example_robot_data_dir, load_urdf_geometry
+from toolkit.arm.human_description import HUMAN_URDF, human_description_arm
+from toolkit.arm.model import example_robot_data_dir, load_urdf_geometry
 from toolkit.viz import scene
 
 args = [a for a in sys.argv[1:] if not a.startswith("--")]

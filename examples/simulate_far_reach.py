@@ -10,10 +10,10 @@ from planners.optimal import optimal_reach, resimulate
 from planners.reach import HUMAN_ELBOW, able_bodied_reach, geometry
 from planners.targets import target_position
 from planners.users import ep_reach, js_reach, ts_reach
-from toolkit import interfaces
-from toolkit.model import ArmModel
-from toolkit.prosthesis import PAPER_ELBOW
-from toolkit.subject import DEFAULT_SUBJECT
+from toolkit.arm.model import ArmModel
+from toolkit.arm.prosthesis import PAPER_ELBOW
+from toolkit.arm.subject import DEFAULT_SUBJECT
+from toolkit.synergy import interfaces
 
 subject = DEFAULT_SUBJECT
 target = target_position(subject, "far")

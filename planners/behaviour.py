@@ -1,7 +1,7 @@
 """Calibrated behaviour of one simulated reach: the numbers a virtual user fitted by
 :mod:`planners.calibrate` brings to a reach, and the platform's hinge.
 
-:func:`plan_reach` turns a user's :class:`~planners.calibrate.UserParameters` into a
+:func:`plan_reach` turns a user's :class:`~planners.population.UserParameters` into a
 :class:`ReachPlan` for one modality and target geometry (``d``: Start hand to target, m; ``r``:
 shoulder to target over the arm's reach ``l_u + l_l``), drawing the trial-to-trial variability
 from the caller's seeded generator (``rng=None``: the nominal reach):
@@ -38,7 +38,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planners.calibrate import UserParameters, follower_matrices
+from planners.hinge import follower_matrices
+from planners.population import UserParameters
 
 HOLD = 0.3
 """Logged time after the release (s), as :data:`planners.reach.HOLD`."""

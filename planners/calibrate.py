@@ -43,7 +43,7 @@ numbers are available to the simulation for any subject and target:
   peak logged hinge speed ``|qDotE|``.
 - **Hinge** (pooled over the subject's TS and JS trials): the logged ``qE`` as a second-order
   follower ``qE'' = wn^2 (ref - qE) - 2 zeta wn qE'`` of the reference that
-  :func:`toolkit.replay.replay` rebuilds from the logged inputs (held while the interface is off),
+  :func:`toolkit.recordings.replay.replay` rebuilds from the logged inputs (held while the interface is off),
   integrated by exact zero-order-hold discretisation at ``dt = 1/90 s`` from the logged
   ``qE, qDotE`` at each trial's first switch-on; ``hinge_wn`` (rad/s) and ``hinge_zeta`` by
   least squares on ``qE`` (:func:`fit_hinge`), ``hinge_rms_deg`` the residual and
@@ -65,261 +65,22 @@ do; both are listed in ``PopulationModel.fallbacks``.
 
 from __future__ import annotations
 
-import functools
-import json
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-from toolkit.errors import LogFormatError, PlannerError, SynergyError
-from toolkit.io import json_text
-from toolkit.io.atomic import write_atomic
-from toolkit.io.json_text import JSONLimitError
-from toolkit.trial import MODALITIES, TARGETS, Trial
+from planners.features import trial_features
+from planners.hinge import fit_hinge
+from planners.population import PROSTHETIC, REQUIRED, CalibrationError, PopulationModel, default_model
+from toolkit.protocol import MODALITIES, TARGETS
+from toolkit.recordings.trial import Trial
 
 LAST_TRIALS = 10
 """Trials per subject x modality x target used (the paper's analysis: the last 10)."""
-ONSET_SHARE = 0.1
-"""Share of the peak hand speed that marks the movement onset (reaction time)."""
-PEAK_PROMINENCE = 0.15
-"""Prominence (share of the peak speed) of a hand-speed peak counted as a sub-movement."""
-GRASP_WINDOW = 0.5
-"""Window (s) after the grasp searched for the hand's rest before the movement."""
-CORRECTION_RADIUS = 0.03
-"""Distance (m) from the final hand position that starts the corrective phase."""
 MIN_TARGETS = 3
 """Targets a subject needs in a modality for the laws' slopes (fewer: flat, the mean)."""
-DT = 1.0 / 90.0
-MODEL_VERSION = 1
-DEFAULT_MODEL = "population_model.json"
-"""File name of the shipped population model in the ``planners`` package data."""
-
-PROSTHETIC = ("TS", "JS", "EP")
-
-PARAMETERS: dict[str, tuple[str, str]] = {
-    "time_a": ("s", "completion-time law t_f = time_a + time_b d: intercept"),
-    "time_b": ("s/m", "completion-time law: slope against the Start-target distance d"),
-    "timing_sd": ("log s", "within-cell s.d. of log t_f (trial-to-trial timing)"),
-    "c7_a": ("m", "trunk law C7 = c7_a exp(c7_b (r - 1)): C7 displacement at r = 1"),
-    "c7_b": ("1", "trunk law: growth rate against r = |target - shoulder| / (l_u + l_l)"),
-    "c7_sd": ("log m", "within-cell s.d. of log C7 displacement"),
-    "reaction": ("s", "grasp to hand-speed onset (10 % of peak)"),
-    "on_share": ("1", "switch-on delay t_on as a share of t_f (median over trials)"),
-    "tail": ("s", "last switch-off to end of log (corrective phase + logged hold)"),
-    "stretches": ("count", "enabled stretches per trial"),
-    "starts_on": ("1", "share of trials whose log starts with the interface already on"),
-    "submovements": ("count", "hand-speed peaks with prominence > 15 % of the peak"),
-    "peak_ratio": ("1", "peak speed x t_f / path length (minimum jerk: 1.875)"),
-    "curvature": ("1", "largest distance of the hand path from its chord / chord length"),
-    "path_variability": ("1", "normalised hand-path variability (metrics.path_variability)"),
-    "terminal_error": ("m", "final hand position to the median AB end point"),
-    "terminal_scatter": ("m", "RMS distance of the final hand positions from their own mean, per target"),
-    "correction": ("s", "hand within 3 cm of its final position to end of log"),
-    "elbow_speed": ("rad/s", "peak logged hinge speed |qDotE| per trial (prosthetic modalities)"),
-}
-"""Per-modality parameters: unit and definition (module docstring)."""
-HINGE_PARAMETERS: dict[str, tuple[str, str]] = {
-    "hinge_wn": ("rad/s", "natural frequency of the second-order hinge follower"),
-    "hinge_zeta": ("1", "damping ratio of the hinge follower"),
-    "hinge_rms_deg": ("deg", "RMS of logged qE against the fitted follower"),
-    "hinge_delay_s": ("s", "follower's low-frequency lag 2 zeta / wn"),
-}
-ANTHROPOMETRY = ("height", "upper_arm_ratio", "forearm_ratio", "hand_ratio")
-"""Anthropometric figures per subject: height (m) and segment lengths / height."""
-
-
-class CalibrationError(PlannerError):
-    """A data set or model file cannot be calibrated from / read as a population model."""
-
-
-# --- per-trial features ---------------------------------------------------------------------
-
-
-def _smoothed_speed(hand: np.ndarray, t: np.ndarray) -> np.ndarray:
-    k = np.ones(5) / 5.0
-    if hand.shape[0] > 5:
-        pad = np.pad(hand, ((2, 2), (0, 0)), mode="edge")
-        hand = np.stack([np.convolve(pad[:, i], k, mode="valid") for i in range(3)], axis=1)
-    v = np.gradient(hand, t, axis=0)
-    return np.linalg.norm(v, axis=1)
-
-
-def _interface_state(trial: Trial) -> np.ndarray:
-    en = np.asarray(trial.enable, dtype=bool)
-    return np.concatenate([en[1:], en[-1:]])
-
-
-def trial_features(trial: Trial) -> dict[str, float]:
-    """Per-trial figures of the module docstring (NaN where one does not apply)."""
-    from scipy.signal import find_peaks
-
-    t = np.asarray(trial.t, dtype=float)
-    hand = np.asarray(trial.hand, dtype=float)
-    if trial.n < 10:
-        raise LogFormatError(f"{trial.source}: {trial.n} samples; calibration needs at least 10")
-    speed = _smoothed_speed(hand, t)
-    # The logged hand jumps in the first samples after the grasp (the object snaps to the hand):
-    # speed figures start at the slowest sample of the first GRASP_WINDOW s.
-    k0 = int(np.argmin(speed[: max(int(GRASP_WINDOW / max(t[1] - t[0], 1e-9)), 1)]))
-    speed = speed.copy()
-    speed[:k0] = speed[k0]
-    peak = float(speed.max())
-    t_f = float(t[-1] - t[0])
-    chord = hand[-1] - hand[0]
-    length = float(np.linalg.norm(chord))
-    path_len = float(np.linalg.norm(np.diff(hand, axis=0), axis=1).sum())
-    out = {
-        "t_f": t_f,
-        "c7": float(np.linalg.norm(trial.c7[-1] - trial.c7[0])),
-        "reaction": float(t[k0 + int(np.argmax(speed[k0:] > ONSET_SHARE * peak))] - t[0]) if peak > 0 else math.nan,
-        "submovements": float(len(find_peaks(speed, prominence=PEAK_PROMINENCE * peak)[0])) if peak > 0 else 0.0,
-        "peak_ratio": peak * t_f / path_len if path_len > 0 else math.nan,
-        "t_on": math.nan,
-        "elbow_speed": (float(np.max(np.abs(trial.elbow_velocity))) if trial.elbow_velocity is not None
-                        and trial.n else math.nan),
-        "tail": math.nan,
-        "stretches": math.nan,
-        "starts_on": math.nan,
-    }
-    if length > 1e-3:
-        u = chord / length
-        rel = hand - hand[0]
-        perp = rel - np.outer(rel @ u, u)
-        out["curvature"] = float(np.linalg.norm(perp, axis=1).max() / length)
-    else:
-        out["curvature"] = math.nan
-    near = np.linalg.norm(hand - hand[-1], axis=1) < CORRECTION_RADIUS
-    out["correction"] = float(t[-1] - t[int(np.argmax(near))])
-    if trial.enable is not None:
-        state = _interface_state(trial)
-        rises = np.flatnonzero(state[1:] & ~state[:-1]) + 1
-        falls = np.flatnonzero(~state[1:] & state[:-1]) + 1
-        out["stretches"] = float(rises.size + (1 if state[0] else 0))
-        out["starts_on"] = float(state[0])
-        if not state[0] and rises.size:
-            out["t_on"] = float(t[rises[0]] - t[0])
-        if falls.size and not state[-1]:
-            out["tail"] = float(t[-1] - t[falls[-1]])
-        elif not state.any():
-            out["tail"] = math.nan
-        else:
-            out["tail"] = 0.0 if state[-1] else math.nan
-    return out
-
-
-# --- hinge ------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class HingeFit:
-    """Second-order follower of the elbow reference fitted to the logged hinge."""
-
-    wn: float
-    zeta: float
-    rms_deg: float
-    n: int
-
-    @property
-    def delay(self) -> float:
-        return 2.0 * self.zeta / self.wn
-
-
-@functools.lru_cache(maxsize=256)
-def follower_matrices(wn: float, zeta: float, dt: float = DT) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold discretisation ``x+ = A x + B ref`` of the follower, state (angle,
-    rate): ``x'' = wn^2 (ref - x) - 2 zeta wn x'``."""
-    from scipy.linalg import expm
-
-    m = np.zeros((3, 3))
-    m[0, 1] = 1.0
-    m[1, 0] = -wn * wn
-    m[1, 1] = -2.0 * zeta * wn
-    m[1, 2] = wn * wn
-    e = expm(m * dt)
-    a, b = e[:2, :2].copy(), e[:2, 2].copy()
-    a.flags.writeable = b.flags.writeable = False  # cached: shared by every caller
-    return a, b
-
-
-def _hinge_segments(trials: Sequence[Trial], subject) -> list[tuple[np.ndarray, np.ndarray, float, float]]:
-    """(reference held while off, logged qE, qE0, qDotE0) from each trial's first replayed
-    switch-on to its end; log sign (negative = flexion), rad."""
-    from toolkit.replay import replay
-
-    iface = {"TS": "ts", "JS": "js"}
-    out = []
-    for tr in trials:
-        if tr.modality not in iface or tr.elbow_angle is None:
-            continue
-        try:
-            ref = replay(tr, subject, iface[tr.modality])
-        except SynergyError:
-            continue
-        ok = np.isfinite(ref)
-        if ok.sum() < 10:
-            continue
-        k0 = int(np.argmax(ok))
-        ref = ref[k0:].copy()
-        for k in range(1, ref.shape[0]):  # the reference holds while the interface is off
-            if not np.isfinite(ref[k]):
-                ref[k] = ref[k - 1]
-        qe = np.asarray(tr.elbow_angle, dtype=float)[k0:]
-        qd = np.asarray(tr.elbow_velocity, dtype=float)[k0:] if tr.elbow_velocity is not None else None
-        out.append((ref, qe, float(qe[0]), float(qd[0]) if qd is not None else 0.0))
-    return out
-
-
-def _follow(segments, wn: float, zeta: float) -> np.ndarray:
-    """Residuals (rad) of the follower against the logged qE, all segments at once."""
-    a, b = follower_matrices(wn, zeta)
-    n = max(s[0].shape[0] for s in segments)
-    ref = np.zeros((len(segments), n))
-    log = np.full((len(segments), n), np.nan)
-    for i, (r, q, _, _) in enumerate(segments):
-        ref[i, : r.shape[0]] = r
-        ref[i, r.shape[0]:] = r[-1]
-        log[i, : q.shape[0]] = q
-    x = np.array([[s[2] for s in segments], [s[3] for s in segments]])
-    pred = np.empty_like(ref)
-    for k in range(n):
-        pred[:, k] = x[0]
-        x = a @ x + np.outer(b, ref[:, k])
-    e = (pred - log)[:, 1:]
-    return e[np.isfinite(e)]
-
-
-def fit_hinge(trials: Sequence[Trial], subject) -> HingeFit:
-    """Least-squares hinge follower (module docstring) over the TS and JS ``trials`` of one
-    ``subject`` (EP is left out: its replayed reference itself differs from the platform's by
-    about 2 deg RMS, more than the hinge's dynamics explain); ``CalibrationError`` when none can
-    be replayed."""
-
-    segments = _hinge_segments(trials, subject)
-    if not segments:
-        raise CalibrationError("hinge: no TS or JS trial with a replayable enabled stretch")
-    return fit_follower(segments)
-
-
-def fit_follower(segments) -> HingeFit:
-    """Least-squares ``(wn, zeta)`` of the follower for ``segments`` of ``(reference (n,),
-    logged angle (n,), initial angle, initial rate)`` (rad, rad/s), all sampled at ``DT``; the
-    residual is taken from the second sample on."""
-    from scipy.optimize import least_squares
-
-    res = least_squares(
-        lambda p: _follow(segments, math.exp(p[0]), math.exp(p[1])),
-        x0=[math.log(25.0), 0.0],
-        bounds=([math.log(1.0), math.log(0.05)], [math.log(5000.0), math.log(100.0)]),
-        x_scale=[0.3, 0.3],
-    )
-    wn, zeta = math.exp(res.x[0]), math.exp(res.x[1])
-    e = _follow(segments, wn, zeta)
-    return HingeFit(wn, zeta, math.degrees(math.sqrt(float(np.mean(e * e)))), int(e.size))
-
 
 # --- geometry ---------------------------------------------------------------------------------
 
@@ -328,7 +89,7 @@ def reach_geometry(subject, target: str) -> tuple[float, float]:
     """``(d, r)`` of the module docstring for ``subject`` and target name ``target``."""
     from planners.reach import HUMAN_ELBOW, start_posture
     from planners.targets import arm_length, target_position
-    from toolkit.model import ArmModel
+    from toolkit.arm.model import ArmModel
 
     key = (subject.height, subject.upper_arm_length, subject.forearm_length, subject.hand_length, subject.side, target)
     if key not in _GEOMETRY:
@@ -357,378 +118,13 @@ def _line_fit(x: Sequence[float], y: Sequence[float]) -> tuple[float, float]:
     return float(a), float(b)
 
 
-# --- the model --------------------------------------------------------------------------------
-
-
-@dataclass
-class PopulationModel:
-    """Fitted users: per subject the anthropometrics and per-modality parameters
-    (:data:`PARAMETERS`, :data:`HINGE_PARAMETERS`), the population statistics over subjects, the
-    fallbacks taken and where the data came from."""
-
-    subjects: dict[str, dict] = field(default_factory=dict)
-    population: dict[str, dict] = field(default_factory=dict)
-    fallbacks: list[str] = field(default_factory=list)
-    source: str = ""
-    covariance: dict[str, list] = field(default_factory=dict)
-
-    # -- statistics --
-
-    def _values(self, modality: str | None, name: str) -> list[float]:
-        out = []
-        for s in self.subjects.values():
-            v = s["hinge"].get(name) if modality is None else s["modalities"].get(modality, {}).get(name)
-            if v is not None and math.isfinite(v):
-                out.append(float(v))
-        return out
-
-    def _summarise(self) -> None:
-        pop: dict[str, dict] = {}
-
-        def stats(vals: list[float], unit: str, what: str) -> dict:
-            a = np.asarray(vals, dtype=float)
-            return {
-                "mean": float(a.mean()) if a.size else None,
-                "sd": float(a.std(ddof=1)) if a.size > 1 else None,
-                "min": float(a.min()) if a.size else None,
-                "max": float(a.max()) if a.size else None,
-                "n": int(a.size),
-                "unit": unit,
-                "definition": what,
-            }
-
-        for m in MODALITIES:
-            for name, (unit, what) in PARAMETERS.items():
-                vals = self._values(m, name)
-                if vals:
-                    pop[f"{m}.{name}"] = stats(vals, unit, what)
-        for name, (unit, what) in HINGE_PARAMETERS.items():
-            vals = self._values(None, name)
-            if vals:
-                pop[f"hinge.{name}"] = stats(vals, unit, what)
-        for name in ANTHROPOMETRY:
-            vals = [float(s["anthropometry"][name]) for s in self.subjects.values()]
-            pop[f"anthropometry.{name}"] = stats(vals, "m" if name == "height" else "1", "subject measurement")
-        self.population = pop
-        # Law coefficients are strongly correlated across subjects (a slow start, a flat slope):
-        # keep their covariance so that sampled users draw them jointly.
-        cov: dict[str, dict] = {}
-        for m in MODALITIES:
-            for law in ("time", "c7"):
-                pairs = [v for v in (_law_coordinates(sub["modalities"].get(m, {}), law)
-                                     for sub in self.subjects.values()) if v is not None]
-                if len(pairs) >= 2:
-                    arr = np.asarray(pairs)
-                    cov[f"{m}.{law}"] = {"mean": arr.mean(axis=0).tolist(),
-                                         "cov": np.cov(arr.T, ddof=1).tolist()}
-        self.covariance = cov
-
-    # -- users --
-
-    def parameter(self, key: str) -> float:
-        """Population mean of ``"<modality>.<name>"``, ``"hinge.<name>"`` or
-        ``"anthropometry.<name>"``; ``CalibrationError`` if the model has no value for it."""
-        entry = self.population.get(key)
-        if entry is None or entry.get("mean") is None:
-            known = ", ".join(sorted(self.population))
-            raise CalibrationError(f"model: no value for parameter {key!r} (fitted: {known})")
-        return float(entry["mean"])
-
-    def user(self) -> UserParameters:
-        """The population-mean user."""
-        mods = {}
-        for m in MODALITIES:
-            mods[m] = {n: self.population[f"{m}.{n}"]["mean"] for n in PARAMETERS if f"{m}.{n}" in self.population}
-        hinge = {n: self.population[f"hinge.{n}"]["mean"] for n in HINGE_PARAMETERS if f"hinge.{n}" in self.population}
-        return UserParameters(mods, hinge)
-
-    def sample(self, n: int, rng: np.random.Generator, sd_scale: float = 1.0):
-        """``n`` users drawn from the population: each parameter independently, normal with the
-        population mean and standard deviation (log-normal for the strictly positive ones: the
-        hinge, times other than the law coefficients, counts), except each law, drawn jointly from
-        its covariance across subjects (completion time: the log-times at :data:`LAW_ANCHORS`;
-        trunk: ``(log c7_a, c7_b)``) when the model has it; anthropometrics likewise (height, and segment
-        lengths as height ratios). Returns ``[(Subject, UserParameters)]`` named
-        ``SIM1..SIMn``; ``CalibrationError`` if a spread is missing (one-subject model without
-        a fallback)."""
-        from toolkit.subject import Subject
-
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-            raise CalibrationError(f"population: expected an integer >= 1, got {n!r}")
-        positive = {"timing_sd", "c7_sd", "c7_a", "reaction", "tail", "terminal_scatter", "elbow_speed",
-                    "submovements", "peak_ratio",
-                    "curvature", "path_variability", "terminal_error", "correction",
-                    "hinge_wn", "hinge_zeta", "hinge_rms_deg", "hinge_delay_s"}
-
-        def draw(key: str) -> float:
-            e = self.population[key]
-            if e.get("sd") is None:
-                raise CalibrationError(f"model: parameter {key!r} has no spread (fitted on {e.get('n', '?')} "
-                                       "subject(s)); cannot sample a population from it")
-            mean, sd = float(e["mean"]), float(e["sd"]) * sd_scale
-            name = key.split(".", 1)[1]
-            if name in positive and mean > 0:
-                s = math.sqrt(math.log(1.0 + (sd / mean) ** 2))
-                return float(mean * math.exp(rng.normal(-0.5 * s * s, s)))
-            return float(rng.normal(mean, sd))
-
-        out = []
-        for i in range(int(n)):
-            h = draw("anthropometry.height")
-            lengths = {f"{k}_length": draw(f"anthropometry.{k}_ratio") * h for k in ("upper_arm", "forearm", "hand")}
-            subj = Subject(height=h, name=f"SIM{i + 1}", **lengths)
-            mods = {m: {p: draw(f"{m}.{p}") for p in PARAMETERS if f"{m}.{p}" in self.population}
-                    for m in MODALITIES}
-            for m in MODALITIES:  # the laws jointly, where the model knows their covariance
-                for law in ("time", "c7"):
-                    c = self.covariance.get(f"{m}.{law}")
-                    if c is not None and m in mods:
-                        x = rng.multivariate_normal(c["mean"], np.asarray(c["cov"]) * sd_scale**2, method="eigh")
-                        mods[m].update(_law_coefficients(x, law))
-            # The lag 2 zeta / wn is what the data pin down (module docstring): draw it and zeta,
-            # and derive wn, so that a drawn hinge keeps a plausible lag.
-            hinge = {p: draw(f"hinge.{p}") for p in ("hinge_delay_s", "hinge_zeta", "hinge_rms_deg")}
-            hinge["hinge_wn"] = 2.0 * hinge["hinge_zeta"] / hinge["hinge_delay_s"]
-            out.append((subj, UserParameters(mods, hinge)))
-        return out
-
-    # -- files --
-
-    def to_dict(self) -> dict:
-        return {
-            "format": "synergy-toolkit population model",
-            "version": MODEL_VERSION,
-            "source": self.source,
-            "fallbacks": list(self.fallbacks),
-            "covariance": self.covariance,
-            "population": self.population,
-            "subjects": self.subjects,
-        }
-
-    def save(self, path: str | Path, force: bool = False) -> Path:
-        """Write the model as JSON (atomically; ``OutputExistsError`` unless ``force``)."""
-        text = json.dumps(self.to_dict(), indent=1, sort_keys=False, allow_nan=False) + "\n"
-        return write_atomic(Path(path), text.encode(), force=force)
-
-    @classmethod
-    def from_dict(cls, data, where: str = "model") -> PopulationModel:
-        """The model of a :meth:`to_dict` dictionary; ``CalibrationError`` naming ``where``, the
-        field and the value on any defect: wrong format or version, an unknown parameter or law,
-        a population entry out of range (:func:`_check_entry`: finite, within :data:`PLAUSIBLE`,
-        ``sd >= 0``, ``min <= mean <= max``), a covariance that is not a plausible symmetric
-        positive semi-definite 2x2 matrix (:func:`_check_covariance`), a required parameter missing."""
-        if not isinstance(data, dict) or data.get("format") != "synergy-toolkit population model":
-            raise CalibrationError(f"{where}: not a synergy-toolkit population model (field 'format')")
-        if data.get("version") != MODEL_VERSION:
-            raise CalibrationError(
-                f"{where}: version {data.get('version')!r}; this toolkit reads version {MODEL_VERSION}"
-            )
-        for key in ("population", "subjects"):
-            if not isinstance(data.get(key), dict):
-                raise CalibrationError(f"{where}: field {key!r} must be an object")
-        model = cls(dict(data["subjects"]), dict(data["population"]), list(data.get("fallbacks", [])),
-                    str(data.get("source", "")), dict(data.get("covariance") or {}))
-        for key, c in model.covariance.items():
-            _check_covariance(key, c, where)
-        for key, e in model.population.items():
-            _check_entry(key, e, where)
-        missing = [k for k in REQUIRED if k not in model.population]
-        if missing:
-            raise CalibrationError(f"{where}: missing parameters {', '.join(missing)}")
-        return model
-
-    @classmethod
-    def load(cls, path: str | Path) -> PopulationModel:
-        """Read a model JSON; ``CalibrationError`` naming the file on any defect."""
-        path = Path(path)
-        try:
-            data = json_text.loads(path.read_text())
-        except FileNotFoundError:
-            raise CalibrationError(f"{path}: model file not found") from None
-        except JSONLimitError as exc:
-            raise CalibrationError(f"{path}: {exc}") from None
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise CalibrationError(f"{path}: not a readable JSON model ({exc})") from None
-        return cls.from_dict(data, str(path))
-
-
-PLAUSIBLE: dict[str, float] = {"s": 60.0, "s/m": 100.0, "log s": 2.0, "m": 3.0, "log m": 2.0, "1": 200.0,
-                                "count": 100.0, "rad/s": 10000.0, "deg": 180.0}
-"""Largest magnitude a model file may give a parameter's mean, s.d., min or max, per unit: a reach
-of a minute, 100 s per metre, a log-normal s.d. of 2 (a factor e^2), 3 m, 200 for a ratio, a
-growth rate or a damping (the hinge fit's bounds are a damping of 100 and 5000 rad/s), 100
-counts, 180 deg. Beyond them the simulation would build astronomically long reaches or overflow."""
-
-
-def parameter_unit(key: str) -> str | None:
-    """The unit of a population key (``"<modality>.<name>"``, ``"hinge.<name>"``,
-    ``"anthropometry.<name>"``); None if the toolkit has no such parameter."""
-    group, _, name = key.partition(".")
-    if group in MODALITIES and name in PARAMETERS:
-        return PARAMETERS[name][0]
-    if group == "hinge" and name in HINGE_PARAMETERS:
-        return HINGE_PARAMETERS[name][0]
-    if group == "anthropometry" and name in ANTHROPOMETRY:
-        return "m" if name == "height" else "1"
-    return None
-
-
-def _is_number(x) -> bool:
-    """A JSON number (not a boolean) that is finite as a float (a 400-digit integer is not)."""
-    if isinstance(x, bool) or not isinstance(x, (int, float)):
-        return False
-    try:
-        return math.isfinite(float(x))
-    except OverflowError:
-        return False
-
-
-def _check_entry(key, e, where: str) -> None:
-    """``CalibrationError`` naming the file, parameter and value unless ``e`` is a population entry
-    of a known parameter: finite ``mean``, ``sd`` (or null: no spread), ``min`` and ``max`` (or
-    null) within :data:`PLAUSIBLE` for its unit, ``sd >= 0``, ``min <= mean <= max``, ``n`` (when
-    given) an integer >= 1."""
-    unit = parameter_unit(key) if isinstance(key, str) else None
-    if unit is None:
-        group, _, name = key.partition(".") if isinstance(key, str) else ("", "", "")
-        names = {**dict.fromkeys(MODALITIES, PARAMETERS), "hinge": HINGE_PARAMETERS, "anthropometry": ANTHROPOMETRY}
-        accepted = (f"{group}.<name>, name one of {', '.join(names[group])}" if group in names else
-                    f"<group>.<name>, group one of {', '.join(names)}")
-        raise CalibrationError(f"{where}: population[{key!r}]: not a parameter of this toolkit; accepted: {accepted}")
-    if not isinstance(e, dict):
-        raise CalibrationError(f"{where}: population[{key!r}]: {e!r}; accepted: an object with mean, sd, min, max, n")
-    limit = PLAUSIBLE[unit]
-    unit_text = "(dimensionless)" if unit == "1" else unit
-    for stat in ("mean", "sd", "min", "max"):
-        value = e.get(stat)
-        if value is None and stat != "mean":
-            continue
-        low = 0.0 if stat == "sd" else -limit
-        if not _is_number(value) or not low <= value <= limit:
-            accepted = f"a finite number in [{low:g}, {limit:g}] {unit_text}"
-            accepted = {"mean": accepted, "sd": f"null (no spread) or {accepted}"}.get(stat, f"null or {accepted}")
-            raise CalibrationError(f"{where}: population[{key!r}].{stat}: {value!r}; accepted: {accepted}")
-    mean, low, high = e["mean"], e.get("min"), e.get("max")
-    slack = 1e-9 * max(1.0, abs(mean))
-    if (low is not None and mean < low - slack) or (high is not None and mean > high + slack):
-        raise CalibrationError(f"{where}: population[{key!r}]: mean {mean!r} outside its range [min {low!r}, "
-                               f"max {high!r}]; accepted: min <= mean <= max")
-    n = e.get("n")
-    if n is not None and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
-        raise CalibrationError(f"{where}: population[{key!r}].n: {n!r}; accepted: an integer >= 1 (subjects fitted)")
-
-
-LOG_TIME = (math.log(0.01), math.log(PLAUSIBLE["s"]))
-"""Range of a completion-time law's log-times (log s) in a model's covariance: 10 ms to a minute."""
-
-
-def _check_covariance(key, c, where: str) -> None:
-    """``CalibrationError`` unless ``c`` is the covariance of a known law (``"<modality>.time"``,
-    ``"<modality>.c7"``): a finite ``mean`` (2) in the coordinates of :func:`_law_coordinates`,
-    within :data:`PLAUSIBLE` (log-times within :data:`LOG_TIME`, ``log c7_a`` at most log 3 m),
-    and a symmetric positive semi-definite ``cov`` (2x2) whose coordinates vary by an s.d. within
-    :data:`PLAUSIBLE` (2 for the log coordinates, 200 for ``c7_b``)."""
-    group, _, law = key.partition(".") if isinstance(key, str) else ("", "", "")
-    if group not in MODALITIES or law not in ("time", "c7"):
-        raise CalibrationError(f"{where}: covariance[{key!r}]: not a law of this toolkit; accepted: "
-                               f"<{'|'.join(MODALITIES)}>.<time|c7>")
-    try:
-        mean, cov = np.asarray(c["mean"], dtype=float), np.asarray(c["cov"], dtype=float)
-    except (TypeError, KeyError, ValueError, OverflowError):
-        mean = cov = np.zeros(0)
-    finite = bool(np.all(np.isfinite(mean)) and np.all(np.isfinite(cov)))
-    if mean.shape != (2,) or cov.shape != (2, 2) or not finite:
-        raise CalibrationError(f"{where}: covariance[{key!r}] must hold a finite 'mean' (2) and 'cov' (2x2)")
-    if law == "time":
-        lows, highs, names = (LOG_TIME[0],) * 2, (LOG_TIME[1],) * 2, ("log t_f(d1) (log s)", "log t_f(d2) (log s)")
-        sds = (PLAUSIBLE["log s"],) * 2
-    else:
-        names = ("log c7_a (log m)", "c7_b")
-        lows, highs = (math.log(1e-6), -PLAUSIBLE["1"]), (math.log(PLAUSIBLE["m"]), PLAUSIBLE["1"])
-        sds = (PLAUSIBLE["log m"], PLAUSIBLE["1"])
-    for i in range(2):
-        if not lows[i] <= mean[i] <= highs[i]:
-            raise CalibrationError(f"{where}: covariance[{key!r}].mean[{i}] ({names[i]}): {float(mean[i])!r}; "
-                                   f"accepted: [{lows[i]:.3g}, {highs[i]:.3g}]")
-        if not cov[i, i] <= sds[i] ** 2:
-            raise CalibrationError(f"{where}: covariance[{key!r}].cov[{i}][{i}] ({names[i]}): {float(cov[i, i])!r}; "
-                                   f"accepted: a variance of at most {sds[i] ** 2:g}")
-    scale = float(np.abs(cov).max())
-    if abs(cov[0, 1] - cov[1, 0]) > 1e-9 * scale or float(np.linalg.eigvalsh(cov).min()) < -1e-9 * scale:
-        raise CalibrationError(f"{where}: covariance[{key!r}].cov: {cov.tolist()!r}; accepted: a symmetric positive "
-                               "semi-definite 2x2 matrix")
-
-
-LAW_ANCHORS = (0.15, 0.5)
-"""Start-target distances (m) at which a sampled user's completion-time law is drawn (about Close
-and Far): the log-times there, jointly normal, give a law that stays positive between them."""
-
-
-def _law_coordinates(p: dict, law: str) -> tuple[float, float] | None:
-    """The coordinates a law is sampled in: ``(log t_f(d1), log t_f(d2))`` at :data:`LAW_ANCHORS`
-    (time), ``(log c7_a, c7_b)`` (trunk); None if the law is missing or not positive there."""
-    if law == "time":
-        a, b = p.get("time_a"), p.get("time_b")
-        if a is None or b is None:
-            return None
-        t = [a + b * d for d in LAW_ANCHORS]
-        return (math.log(t[0]), math.log(t[1])) if min(t) > 0 else None
-    a, b = p.get("c7_a"), p.get("c7_b")
-    return (math.log(a), b) if a is not None and b is not None and a > 0 else None
-
-
-def _law_coefficients(x, law: str) -> dict[str, float]:
-    """Inverse of :func:`_law_coordinates`."""
-    if law == "time":
-        t1, t2 = math.exp(x[0]), math.exp(x[1])
-        b = (t2 - t1) / (LAW_ANCHORS[1] - LAW_ANCHORS[0])
-        return {"time_a": t1 - b * LAW_ANCHORS[0], "time_b": b}
-    return {"c7_a": math.exp(x[0]), "c7_b": float(x[1])}
-
-
-REQUIRED = tuple(f"{m}.{p}" for m in MODALITIES for p in ("time_a", "time_b", "c7_a", "c7_b", "reaction")) + tuple(
-    f"{m}.{p}" for m in ("TS", "JS") for p in ("on_share", "tail")
-) + ("hinge.hinge_wn", "hinge.hinge_zeta", "hinge.hinge_delay_s", "hinge.hinge_rms_deg")
-"""Parameters every model must hold (the simulated users read them)."""
-
-
-@dataclass
-class UserParameters:
-    """One virtual user's behaviour: ``modalities[m][name]`` (:data:`PARAMETERS`) and ``hinge``."""
-
-    modalities: dict[str, dict[str, float]]
-    hinge: dict[str, float]
-
-    def get(self, modality: str, name: str) -> float:
-        return float(self.modalities[modality][name])
-
-    def completion_time(self, modality: str, d: float) -> float:
-        m = self.modalities[modality]
-        return float(m["time_a"] + m["time_b"] * d)
-
-    def c7(self, modality: str, r: float) -> float:
-        m = self.modalities[modality]
-        return float(m["c7_a"] * math.exp(m["c7_b"] * (r - 1.0)))
-
-
-
-
-def default_model() -> PopulationModel:
-    """The shipped population model (fitted on the shared S1-S3 logs; README)."""
-    ref = resources.files("planners").joinpath(DEFAULT_MODEL)
-    try:
-        data = json.loads(ref.read_text())
-    except FileNotFoundError:
-        raise CalibrationError(f"planners/{DEFAULT_MODEL}: the shipped model is missing from the install") from None
-    return PopulationModel.from_dict(data, f"planners/{DEFAULT_MODEL}")
-
 
 # --- fitting ----------------------------------------------------------------------------------
 
 
-def _last_per_cell(files) -> list:
+def last_per_cell(files) -> list:
     """The last LAST_TRIALS files per subject x modality x target, by (session, iteration)."""
-    from toolkit.io.vrproep import iter_trials
+    from toolkit.recordings.vrproep import iter_trials
 
     groups: dict[tuple, list] = {}
     files = list(files)
@@ -796,8 +192,8 @@ def fit_subject(subject, trials: Sequence[Trial], ab_ends: dict[str, np.ndarray]
             starts = [f["starts_on"] for fs in cells.values() for f in fs]
             p["starts_on"] = float(np.mean(starts))
         if len(cells) >= 1:
-            from toolkit import metrics
-            from toolkit.analysis import trial_metrics
+            from toolkit.analysis import metrics
+            from toolkit.analysis.dataset import trial_metrics
 
             var = []
             for t in cells:
@@ -838,7 +234,7 @@ def calibrate(
     subject: no spread) is taken from ``fallback`` (``"default"``: the shipped model; ``None``:
     left out, then ``CalibrationError`` if a required parameter is missing) and listed in
     ``fallbacks``. ``CalibrationError`` / ``LogFormatError`` name what is wrong."""
-    from toolkit.io.vrproep import find_trials, find_user_info, read_subject
+    from toolkit.recordings.vrproep import find_trials, find_user_info, read_subject
 
     root = Path(dataset_root)
     files = find_trials(root)
@@ -849,7 +245,7 @@ def calibrate(
             raise CalibrationError(f"subjects: {', '.join(sorted(unknown))} not found under {root / 'Raw'}")
         files = [f for f in files if f.subject in wanted]
     by_subject: dict[str, list] = {}
-    for key, trial in _last_per_cell(files):
+    for key, trial in last_per_cell(files):
         by_subject.setdefault(key[0], []).append(trial)
     model = PopulationModel(source=f"{root} (subjects {', '.join(sorted(by_subject))}; last {LAST_TRIALS} "
                                    f"trials per target and modality)")
@@ -912,112 +308,3 @@ def _apply_fallbacks(model: PopulationModel, fallback) -> None:
     if missing:
         raise CalibrationError(f"calibration: cannot fit {', '.join(missing)} from this data set and no fallback model "
                                "is available")
-
-
-# --- validation -------------------------------------------------------------------------------
-
-
-TIME_TOLERANCE = 0.2
-"""Leave-one-out criterion: predicted completion time within 20 % of the recorded one."""
-C7_TOLERANCE = (0.015, 0.3)
-"""Leave-one-out criterion: predicted C7 displacement within max(1.5 cm, 30 %) of the recorded."""
-
-
-def submodel(model: PopulationModel, names: Sequence[str]) -> PopulationModel:
-    """The population of ``model`` restricted to the subjects ``names`` (statistics recomputed)."""
-    missing = [n for n in names if n not in model.subjects]
-    if missing:
-        raise CalibrationError(f"subjects: {', '.join(missing)} not in the model ({', '.join(model.subjects)})")
-    sub = PopulationModel({n: model.subjects[n] for n in names}, source=f"{model.source}; subjects {', '.join(names)}")
-    sub._summarise()
-    return sub
-
-
-def leave_one_out(dataset_root: str | Path, iterations: int = 10, seed: int = 0, model: PopulationModel | None = None,
-                  processes: int = 1, idealised: bool = False):
-    """Leave-one-subject-out validation: for each subject of the data set, a population fitted on
-    the others predicts its 16 cells (modality x target) by simulating it (its own
-    ``userInfo.json``, the population-mean user, ``iterations`` reaches per cell, the platform's
-    elbow ``VRPROEP_ELBOW``); compared with its recorded cells (median completion time, mean C7
-    displacement of the last 10 trials, as :func:`toolkit.analysis.analyze`). Returns a
-    ``pandas.DataFrame``, one row per subject x modality x target: recorded and predicted values,
-    relative errors and whether each meets :data:`TIME_TOLERANCE` / :data:`C7_TOLERANCE`.
-    ``model``: the full fit, if already computed (``calibrate(dataset_root, fallback=None)``).
-    ``idealised``: predict with the uncalibrated users instead (the baseline calibration has to
-    beat)."""
-    import pandas as pd
-
-    from planners.experiment import run_experiment
-    from toolkit import metrics
-    from toolkit.io.vrproep import find_user_info, read_subject
-    from toolkit.prosthesis import VRPROEP_ELBOW
-
-    root = Path(dataset_root)
-    full = model if model is not None else calibrate(root, fallback=None)
-    names = list(full.subjects)
-    if len(names) < 2:
-        raise CalibrationError(f"leave-one-out: needs at least 2 subjects, {root} has {len(names)}")
-    recorded = _recorded_cells(root)
-    rows = []
-    for held in names:
-        sub = submodel(full, [n for n in names if n != held])
-        subject = read_subject(find_user_info(root / "Raw" / held))
-        trials = run_experiment([subject], "all", "all", iterations, seed=seed, prosthesis=VRPROEP_ELBOW,
-                                model=None if idealised else sub, processes=processes)
-        for m in MODALITIES:
-            for t in TARGETS:
-                group = [tr for tr in trials if tr.modality == m and tr.target == t]
-                rec = recorded.get((held, m, t))
-                if rec is None or not group:
-                    continue
-                tf = float(np.median([metrics.completion_time(tr.t) for tr in group]))
-                c7 = float(np.mean([metrics.displacement(tr.c7) for tr in group]))
-                rows.append({"subject": held, "modality": m, "target": t,
-                             "t_f_recorded": rec[0], "t_f_predicted": tf, "t_f_error": tf / rec[0] - 1.0,
-                             "c7_recorded": rec[1], "c7_predicted": c7, "c7_error_m": c7 - rec[1]})
-    out = pd.DataFrame(rows)
-    out["t_f_ok"] = out["t_f_error"].abs() <= TIME_TOLERANCE
-    out["c7_ok"] = out["c7_error_m"].abs() <= np.maximum(C7_TOLERANCE[0], C7_TOLERANCE[1] * out["c7_recorded"])
-    return out
-
-
-def _recorded_cells(root: Path) -> dict[tuple[str, str, str], tuple[float, float]]:
-    """(subject, modality, target) -> (median t_f, mean C7) of the last LAST_TRIALS trials."""
-    from toolkit.io.vrproep import find_trials
-
-    groups: dict[tuple, list] = {}
-    for key, trial in _last_per_cell(find_trials(root)):
-        groups.setdefault(key, []).append(trial)
-    return {k: (float(np.median([t.t[-1] - t.t[0] for t in v])),
-                float(np.mean([np.linalg.norm(t.c7[-1] - t.c7[0]) for t in v]))) for k, v in groups.items()}
-
-
-def ordering_agreement(table) -> dict[str, float]:
-    """Share of (subject, target) pairs whose modality ordering by completion time, and by C7,
-    is the same in the prediction as in the recording (from a :func:`leave_one_out` table)."""
-    out = {}
-    for col in ("t_f", "c7"):
-        same = []
-        for _, g in table.groupby(["subject", "target"]):
-            rec = list(g.sort_values(f"{col}_recorded")["modality"])
-            pred = list(g.sort_values(f"{col}_predicted")["modality"])
-            same.append(rec == pred)
-        out[col] = float(np.mean(same)) if same else math.nan
-    return out
-
-
-__all__ = [
-    "CalibrationError",
-    "HingeFit",
-    "PopulationModel",
-    "UserParameters",
-    "calibrate",
-    "default_model",
-    "fit_hinge",
-    "fit_subject",
-    "leave_one_out",
-    "ordering_agreement",
-    "submodel",
-    "reach_geometry",
-    "trial_features",
-]

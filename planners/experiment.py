@@ -1,6 +1,6 @@
 """The simulated experiment: subjects x modalities x targets x iterations, as VRProEP-like trials.
 
-Results are :class:`toolkit.trial.Trial` objects in the **log world frame** of the recorded
+Results are :class:`toolkit.recordings.trial.Trial` objects in the **log world frame** of the recorded
 data, so one reader/metrics pipeline handles both. The VRProEP world is Unity's, which is
 *left-handed*: y up, the subject faces -x, and the subject's right is +z (in S1's logs the right
 acromion tracker is at larger z than C7, and the Close target, +0.12 m to the right in the table,
@@ -32,7 +32,7 @@ stands for the grasp at Start; the log runs 0.3 s past the release as on the pla
   platform's logs show.
 - ``hand_orientation``: roll-pitch-yaw (as ``pinocchio.rpy.matrixToRpy``) of the hand frame in the standing
   frame, wrapped to [0, 2 pi) (the log's 0..360 deg range); not Unity's Euler angles either.
-- Extra columns: ``simulated`` (1.0, :data:`toolkit.trial.SIMULATED`, on every simulated log: the
+- Extra columns: ``simulated`` (1.0, :data:`toolkit.protocol.SIMULATED`, on every simulated log: the
   reconstruction refuses it, as the angles above are not Unity Euler angles) and, on prosthetic
   trials, the clearance figures (:data:`CLEARANCE_COLUMNS`).
 - ``qE = -q_e``, ``qDotE = -qd_e`` (log sign: negative = flexion); ``enable`` is the
@@ -40,7 +40,7 @@ stands for the grasp at Start; the log runs 0.3 s past the release as on the pla
   simulated processed sEMG, columns A (flexor) and B (extensor).
 - A left arm (the model of a left-side subject, the z-mirror of the right one) is logged in the
   platform's left-arm convention: its motion mirrored back to the right arm (``z -> -z``,
-  rotations ``M R M``), logged as above and mirrored with :meth:`toolkit.trial.Trial.mirrored`
+  rotations ``M R M``), logged as above and mirrored with :meth:`toolkit.recordings.trial.Trial.mirrored`
   about the standing frame's mid-line (``z0 = 0``); positions are then those of the left model.
   A case-study subject (``Subject.is_case_study``) does the AB trials with the sound arm.
 """
@@ -60,12 +60,13 @@ import numpy as np
 from planners.reach import DT, HUMAN_ELBOW, Motion, able_bodied_reach, check_reachable, geometry
 from planners.targets import parse_targets, target_position
 from planners.users import ep_reach, js_reach, ts_reach
+from toolkit.arm.model import ArmModel
+from toolkit.arm.prosthesis import PAPER_ELBOW, VRPROEP_ELBOW, Prosthesis
+from toolkit.arm.subject import Subject
 from toolkit.errors import PlannerError
-from toolkit.executor import map_tasks
-from toolkit.model import ArmModel
-from toolkit.prosthesis import PAPER_ELBOW, VRPROEP_ELBOW, Prosthesis
-from toolkit.subject import Subject
-from toolkit.trial import MODALITIES, SIMULATED, TARGETS, Tracker, Trial
+from toolkit.protocol import MODALITIES, SIMULATED, TARGETS
+from toolkit.recordings.trial import Tracker, Trial
+from toolkit.runtime.executor import map_tasks
 
 LOG_ORIGIN = np.zeros(3)
 """Standing-frame origin in the log world (m)."""
@@ -267,7 +268,7 @@ class _SubjectSetup:
         """The interface object of each prosthetic modality in ``modalities``."""
         if not any(m != "AB" for m in modalities):
             return {}
-        from toolkit import interfaces
+        from toolkit.synergy import interfaces
 
         makers = {
             "TS": interfaces.TaskSpaceSynergy,
@@ -308,9 +309,9 @@ def with_clearance(arm: ArmModel, motion: Motion) -> Motion:
 
 
 def resolve_model(model):
-    """The :class:`planners.calibrate.PopulationModel` meant by ``model``: ``"default"`` (the
+    """The :class:`planners.population.PopulationModel` meant by ``model``: ``"default"`` (the
     shipped one), a path to a model JSON, a model, or ``None`` (idealised users, no model)."""
-    from planners.calibrate import PopulationModel, default_model
+    from planners.population import PopulationModel, default_model
 
     if model is None or isinstance(model, PopulationModel):
         return model
@@ -323,7 +324,7 @@ def resolve_model(model):
 
 def default_prosthesis(model) -> Prosthesis:
     """The elbow simulated by default: the platform's (``VRPROEP_ELBOW``, 0..145 deg, the range
-    the recorded people and :mod:`toolkit.replay` used) for calibrated users, so that their logs
+    the recorded people and :mod:`toolkit.recordings.replay` used) for calibrated users, so that their logs
     replay as recorded ones do; the paper's (``PAPER_ELBOW``, 5..140 deg, 3 rad/s) for the
     idealised users (``model`` None)."""
     return PAPER_ELBOW if model is None else VRPROEP_ELBOW
@@ -331,7 +332,7 @@ def default_prosthesis(model) -> Prosthesis:
 
 def population_subjects(model, n: int, seed: int = 0) -> tuple[list[Subject], list]:
     """``n`` virtual subjects drawn from the population ``model`` (:func:`resolve_model`):
-    anthropometrics and behaviour (:meth:`planners.calibrate.PopulationModel.sample`), named
+    anthropometrics and behaviour (:meth:`planners.population.PopulationModel.sample`), named
     ``SIM1..SIMn``, seeded from ``seed`` as :func:`run_experiment` does."""
     population = resolve_model(model)
     if population is None:
@@ -378,7 +379,7 @@ class TrialSummary:
 
 def summary_row(trial: Trial, subject: Subject) -> TrialSummary:
     """:class:`TrialSummary` of ``trial``, one reach of ``subject``."""
-    from toolkit import metrics
+    from toolkit.analysis import metrics
 
     goal = to_log(target_position(_ab_subject(subject) if trial.modality == "AB" else subject, trial.target))
     clear, inside = None, None
@@ -404,8 +405,8 @@ class TrialLog:
 def trial_log(trial: Trial, subjects: Mapping[str, Subject]) -> TrialLog:
     """``trial``'s :class:`TrialLog` (``subjects``: the run's subjects by name). A ``measure`` of
     :func:`run_experiment`: the log is formatted where the reach ran (most of a log write's cost,
-    :func:`toolkit.io.vrproep.format_trial`), and only its text comes back."""
-    from toolkit.io.vrproep import format_trial
+    :func:`toolkit.recordings.vrproep.format_trial`), and only its text comes back."""
+    from toolkit.recordings.vrproep import format_trial
 
     return TrialLog(trial.subject, trial.modality, trial.session, trial.iteration, format_trial(trial),
                     summary_row(trial, subjects[trial.subject]))
@@ -540,7 +541,7 @@ def run_experiment(
     ``model`` (:func:`resolve_model`): the calibrated virtual users (:mod:`planners.calibrate`),
     by default the shipped population model fitted on the shared S1-S3 logs; given Subjects
     behave as its population-mean user unless ``users`` (one
-    :class:`~planners.calibrate.UserParameters` per subject) says otherwise. ``None``: the
+    :class:`~planners.population.UserParameters` per subject) says otherwise. ``None``: the
     idealised users of :mod:`planners.reach` and :mod:`planners.users`. ``prosthesis`` (default
     :func:`default_prosthesis`): the elbow of the prosthetic modalities.
 
@@ -555,7 +556,7 @@ def run_experiment(
     ``measure``: a picklable function of one :class:`Trial`, called where its reach ran (a worker
     process, a cluster node); its results come back, in the same order, instead of the trials.
     For sweeps of 10^5-10^6 reaches, whose trials (60-80 KB each, pickled) would not fit in the
-    caller's memory, e.g. ``toolkit.analysis.trial_metrics``.
+    caller's memory, e.g. ``toolkit.analysis.dataset.trial_metrics``.
 
     ``sink``: a function called in this process with each task's trials (or measures), in the
     order the tasks finish, which is not the return order; they are not kept after it, and

@@ -3,7 +3,7 @@ least trunk displacement and jerk (the best case the interface allows), by CasAD
 
 Kinematics: :class:`SymbolicChain` rebuilds the ArmModel's kinematic tree as CasADi SX
 expressions from the Pinocchio model itself (``jointPlacements``, joint axes, frame placements;
-revolute joints only), so the optimiser and :class:`toolkit.model.ArmModel` share one geometry;
+revolute joints only), so the optimiser and :class:`toolkit.arm.model.ArmModel` share one geometry;
 a test checks them against each other.
 
 Problem (interface ``"TS"``, the task-space synergy), on ``n`` intervals of ``duration / n`` s:
@@ -40,8 +40,8 @@ from scipy.interpolate import CubicSpline
 
 from planners.reach import DT, Motion, geometry, start_posture
 from planners.users import InterfaceDriver
+from toolkit.arm.model import ArmModel, joint_axis
 from toolkit.errors import PlannerError
-from toolkit.model import ArmModel, joint_axis
 from toolkit.synergy.symbolic import rotation_about
 
 INTERFACES = ("TS",)
@@ -219,7 +219,7 @@ def resimulate(
     and the elbow is the interface's reference, integrated from the Start angle. Returns the
     resulting :class:`Motion` (standing frame), whose hand can be checked against the target and
     the line."""
-    from toolkit.interfaces import TaskSpaceSynergy
+    from toolkit.synergy.interfaces import TaskSpaceSynergy
 
     arm, g = model, geometry(model)
     t, q_plan = resample(opt, dt)

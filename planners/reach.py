@@ -1,7 +1,7 @@
 """Able-bodied reach: a minimum-jerk straight hand path turned into joint motion at 90 Hz.
 
-Everything here is in the standing frame of :mod:`toolkit.urdf` (x forward, y up, z right, m)
-and on an :class:`toolkit.model.ArmModel` (Pinocchio). The joint motion comes from closed-loop
+Everything here is in the standing frame of :mod:`toolkit.arm.urdf` (x forward, y up, z right, m)
+and on an :class:`toolkit.arm.model.ArmModel` (Pinocchio). The joint motion comes from closed-loop
 differential inverse kinematics: at each step ``qd = W J^T (J W J^T + lambda^2 I)^-1 (v_d + K e)``
 with ``J`` the hand's world Jacobian (linear rows), ``v_d`` the path velocity and ``e`` the hand's
 position error; ``W`` weights the joints. Joint limits are respected by an active set: a joint
@@ -23,7 +23,7 @@ Modelling assumptions (a planner, not a model of human motor control):
   ``numpy.random.Generator``.
 - After the hand stops, the log runs ``HOLD`` s more (the platform logged ~0.3 s past release).
 
-With ``user=`` (a calibrated :class:`planners.calibrate.UserParameters`, the default of
+With ``user=`` (a calibrated :class:`planners.population.UserParameters`, the default of
 :func:`planners.experiment.run_experiment`) the duration, reaction, aim scatter, path bow and
 the trunk's participation come from the fitted laws instead (:mod:`planners.behaviour`): the
 trunk flexes by the angle that moves C7 by the planned displacement, in time with the hand, and
@@ -39,9 +39,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from toolkit.arm.model import ArmModel
+from toolkit.arm.prosthesis import Prosthesis
 from toolkit.errors import PlannerError
-from toolkit.model import ArmModel
-from toolkit.prosthesis import Prosthesis
 
 DT = 1.0 / 90.0
 """Sample time of the VR platform's physics step (s)."""
@@ -55,7 +55,7 @@ START_UPPER_ARM_FLEXION = 2.0 * math.pi / 180.0
 START_UPPER_ARM_ABDUCTION = 12.0 * math.pi / 180.0
 """Tilt of the upper arm at Start from the vertical (rad): forwards (flexion, sagittal plane) and
 away from the body (abduction, frontal plane). S1-S3's recorded grasps (the 480 session-3 trials
-of every modality reconstructed by :func:`toolkit.reconstruct.reconstruct`, the upper arm in the
+of every modality reconstructed by :func:`toolkit.recordings.reconstruct.reconstruct`, the upper arm in the
 trunk frame at the first sample) hold it 2 deg forwards (median; quartiles -5, 9) and 12 deg out
 (quartiles 8, 18), not hanging; with a hanging upper arm, the forearm turned in to the mid-line
 crossed the trunk's front."""
@@ -101,7 +101,7 @@ def smooth_step(x):
 @dataclass
 class Motion:
     """A simulated reach in the standing frame: what :mod:`planners.experiment` turns into a
-    :class:`toolkit.trial.Trial`.
+    :class:`toolkit.recordings.trial.Trial`.
 
     ``q`` (N, nq) joint positions (rad) of ``model`` at times ``t`` (N,) s; ``enable`` (N,) the
     interface's own state (not lagged; None for AB); ``emg`` (N, 2) simulated sEMG A/B (EP only);
@@ -363,7 +363,7 @@ def start_posture(model: ArmModel) -> np.ndarray:
 
 def _upper_arm_turned(flexion: float, abduction: float, turn: float) -> np.ndarray:
     """Angles of the Y-X-Z shoulder joints (rotation about y, abduction about -x, flexion about z:
-    :mod:`toolkit.urdf`, right-side axes; a left model mirrors them at the same angles) that turn
+    :mod:`toolkit.arm.urdf`, right-side axes; a left model mirrors them at the same angles) that turn
     the hanging upper arm by ``turn`` (rad, internal) about its own axis and then tilt it, by the
     smallest rotation, to the direction ``(tan flexion, -1, tan abduction)``."""
     d = np.array([math.tan(flexion), -1.0, math.tan(abduction)])
@@ -436,7 +436,7 @@ def track_path(arm: ArmModel, q0: np.ndarray, p_path: np.ndarray, v_path: np.nda
     """Follow the hand path ``p_path``, ``v_path`` (n, 3) (desired positions and velocities, rows
     k = 1..n-1 tracked) from ``q0`` by the CLIK above; ``weights(arm, p_d) -> (nq,)`` (``p_d`` 3
     floats) may read the current positions of the hand and shoulder frames (the pass is the hand's
-    :meth:`~toolkit.model.ArmModel.jacobian_pass`, so the other readers raise). ``feed = (i, rate)`` (optional):
+    :meth:`~toolkit.arm.model.ArmModel.jacobian_pass`, so the other readers raise). ``feed = (i, rate)`` (optional):
     joint ``i`` moves at ``rate[k]`` rad/s on top (the planned trunk motion), the CLIK solving for
     what it leaves of the hand velocity. Returns q (n, nq)."""
     q = np.array(q0, dtype=float)
@@ -486,7 +486,7 @@ def able_bodied_reach(
     """Able-bodied reach from ``q0`` (default :func:`start_posture`) to the standing-frame point
     ``target`` (3,) m: minimum-jerk straight hand path, joint motion by weighted CLIK (module
     docstring). ``rng=None`` gives the nominal reach (no variability). ``user``
-    (:class:`planners.calibrate.UserParameters`) replaces the idealised timing, trunk and
+    (:class:`planners.population.UserParameters`) replaces the idealised timing, trunk and
     variability by the calibrated ones (:mod:`planners.behaviour`): the hand rests for the
     reaction time, the movement lasts what the completion-time law leaves, the trunk flexes by
     the planned C7 displacement in time with the hand."""

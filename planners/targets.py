@@ -1,6 +1,6 @@
 """The experiment's target positions (method.md section 5) for a subject, in the standing frame.
 
-Standing frame (the model world of :mod:`toolkit.urdf`): origin on the floor below the hip joint
+Standing frame (the model world of :mod:`toolkit.arm.urdf`): origin on the floor below the hip joint
 centre, x forward, y up, z to the subject's right (prosthetic side). The table gives each
 position relative to the *initial standing position*, with ``h`` the height and ``l`` the arm
 length::
@@ -41,9 +41,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from toolkit.arm.subject import Subject
 from toolkit.errors import PlannerError
-from toolkit.subject import Subject
-from toolkit.trial import TARGETS
+from toolkit.protocol import TARGETS
 
 TABLE: dict[str, tuple[float, float, float]] = {
     "start": (0.5, 0.5, 0.0),

@@ -1,6 +1,6 @@
 """Simulated prosthesis users (TS, JS, EP) that drive the toolkit's online interfaces.
 
-Two kinds of user: the **calibrated** user (``user=`` a :class:`planners.calibrate.UserParameters`,
+Two kinds of user: the **calibrated** user (``user=`` a :class:`planners.population.UserParameters`,
 what :func:`planners.experiment.run_experiment` uses by default, fitted on recorded people) and
 the **idealised** user (``user=None``), described below first. The calibrated user is the
 idealised one with these changes (:mod:`planners.behaviour` turns the parameters into one reach's
@@ -12,7 +12,7 @@ plan):
   (world angular velocity, trunk included, about the upper arm's elbow axis; the log's
   ``-aDotUA``), read at the next sample as the platform did. The prosthesis' elbow is the fitted
   hinge (a second-order follower of the reference, lag ~75 ms), and the interfaces read it as
-  ``q_e``. Simulated logs therefore replay through :mod:`toolkit.replay` as recorded ones do.
+  ``q_e``. Simulated logs therefore replay through :mod:`toolkit.recordings.replay` as recorded ones do.
 - Timing from the fitted laws: rest for the reaction time, (TS) aim and press the button at the
   fitted share of the completion time, extend for what the completion-time law leaves before the
   fitted corrective phase, keeping the synergy's elbow below the fitted peak hinge speed; (JS)
@@ -34,10 +34,10 @@ plan):
 
 The idealised user:
 
-Each user is a scripted planner on an :class:`toolkit.model.ArmModel` (standing frame: x
+Each user is a scripted planner on an :class:`toolkit.arm.model.ArmModel` (standing frame: x
 forward, y up, z right, m, rad) at the platform's 90 Hz. The elbow is never planned by the user:
 every sample the user's "measurement" is handed to the interface object of
-:mod:`toolkit.interfaces` (``TaskSpaceSynergy``, ``JointSpaceSynergy(theta=1)``,
+:mod:`toolkit.synergy.interfaces` (``TaskSpaceSynergy``, ``JointSpaceSynergy(theta=1)``,
 ``EMGProportional``; the same objects the replay of recorded logs uses) and the elbow joint is
 set to the reference it returns. None of this claims to model a human; the assumptions are:
 
@@ -47,7 +47,7 @@ Measurement fed to the planar interfaces (what the platform's trackers gave it):
   in {R} at the button press; in-plane axes ``e1`` (the {R} forward axis projected on the plane;
   {R}'s up axis if the plane is frontal) and ``e2 = n x e1``. ``q_s`` is the angle of the
   upper arm (shoulder->elbow, in {R}) from ``e1`` about ``n``; for a sagittal arm plane this is
-  the :class:`~toolkit.interfaces.Measurement` definition (sagittal angle, the platform's
+  the :class:`~toolkit.synergy.interfaces.Measurement` definition (sagittal angle, the platform's
   ``gUA + pi/2``). For the other targets the arm plane is not sagittal, and the planar synergy
   is exact only in the arm's own plane, so that is the plane the simulated tracker reports
   (the platform's sagittal projection would add an error this simulation does not model).
@@ -121,8 +121,8 @@ from planners.reach import (
     start_posture,
     trunk_weight,
 )
-from toolkit.interfaces import EMGProportional, JointSpaceSynergy, Measurement
-from toolkit.model import ArmModel
+from toolkit.arm.model import ArmModel
+from toolkit.synergy.interfaces import EMGProportional, JointSpaceSynergy, Measurement
 
 AIM_ERROR = 0.01
 """Standard deviation of the TS user's aim direction error (rad)."""
@@ -496,8 +496,8 @@ def ts_reach(
     user=None,
 ) -> Motion:
     """Task-space synergy user (module docstring) reaching the standing-frame ``target`` (3,) m;
-    ``iface`` is a ``toolkit.interfaces.TaskSpaceSynergy`` for this subject, reset here.
-    ``user`` (:class:`planners.calibrate.UserParameters`): the calibrated user (module docstring)."""
+    ``iface`` is a ``toolkit.synergy.interfaces.TaskSpaceSynergy`` for this subject, reset here.
+    ``user`` (:class:`planners.population.UserParameters`): the calibrated user (module docstring)."""
     target, timing, q0, rec = _start(arm, iface, target, target_name, rng)
     g = geometry(arm)
     hand = arm.frame_id("hand")
@@ -746,8 +746,8 @@ def js_reach(
     user=None,
 ) -> Motion:
     """Joint-space synergy user (module docstring) reaching the standing-frame ``target`` (3,) m;
-    ``iface`` is a ``toolkit.interfaces.JointSpaceSynergy`` for this subject, reset here.
-    ``user`` (:class:`planners.calibrate.UserParameters`): the calibrated user (module docstring)."""
+    ``iface`` is a ``toolkit.synergy.interfaces.JointSpaceSynergy`` for this subject, reset here.
+    ``user`` (:class:`planners.population.UserParameters`): the calibrated user (module docstring)."""
     target, timing, q0, rec = _start(arm, iface, target, target_name, rng)
     g = geometry(arm)
     plan = _plan(arm, user, "JS", q0, target, rng)
@@ -830,8 +830,8 @@ def ep_reach(
     user=None,
 ) -> Motion:
     """sEMG proportional user (module docstring) reaching the standing-frame ``target`` (3,) m;
-    ``iface`` is a ``toolkit.interfaces.EMGProportional`` for this subject, reset here.
-    ``user`` (:class:`planners.calibrate.UserParameters`): the calibrated user (module docstring)."""
+    ``iface`` is a ``toolkit.synergy.interfaces.EMGProportional`` for this subject, reset here.
+    ``user`` (:class:`planners.population.UserParameters`): the calibrated user (module docstring)."""
     target, timing, q0, rec = _start(arm, iface, target, target_name, rng)
     g = geometry(arm)
     plan = _plan(arm, user, "EP", q0, target, rng)

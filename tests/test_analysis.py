@@ -14,10 +14,10 @@ import pandas as pd
 import pytest
 
 from tests.conftest import require_shared
-from toolkit.analysis import TRIAL_COLUMNS, analyze, print_progress
+from toolkit.analysis.dataset import TRIAL_COLUMNS, analyze, print_progress
 from toolkit.cli import main
 from toolkit.errors import LogFormatError
-from toolkit.report_figures import FIGURES, figure_data, plot_summary
+from toolkit.viz.figures import FIGURES, figure_data, plot_summary
 
 HERE = Path(__file__).resolve().parent
 SMALL = HERE / "data" / "vrproep"
@@ -389,7 +389,7 @@ def _mallopt_calls(_=None) -> list:
     """The ``mallopt`` calls ``_keep_freed_memory`` makes in this process (libc faked)."""
     import ctypes
 
-    from toolkit import analysis
+    from toolkit.analysis import dataset as analysis
 
     calls: list = []
 
@@ -418,7 +418,7 @@ def test_freed_memory_is_kept_in_local_pool_workers_only():
     import platform
     from concurrent.futures import ProcessPoolExecutor
 
-    from toolkit.executor import local_pool
+    from toolkit.runtime.executor import local_pool
 
     if platform.libc_ver()[0] != "glibc":
         pytest.skip("the setting is glibc's")

@@ -129,7 +129,8 @@ def test_out_of_range_model_values_are_one_line_naming_file_parameter_and_value(
 
 
 def test_the_shipped_and_a_freshly_fitted_model_still_load(tmp_path):
-    from planners.calibrate import PopulationModel, calibrate, default_model
+    from planners.calibrate import calibrate
+    from planners.population import PopulationModel, default_model
 
     assert PopulationModel.load(SHIPPED_MODEL).population == default_model().population
     one_subject = calibrate(DATA / "vrproep", fallback=None)  # no spreads: sd null
@@ -189,7 +190,7 @@ def test_bad_urdf_is_one_line_naming_the_file_and_what_is_wrong(tmp_path, capfd,
 def test_fd2_is_restored_and_other_native_output_passed_on(capfd):
     import os
 
-    from toolkit import native_stderr
+    from toolkit.runtime import native_stderr
 
     with native_stderr.capture() as out:
         os.write(2, b"Warning: a native warning\nError:   a native error\n         at line 3 in /x.cpp\n")

@@ -15,8 +15,8 @@ import pytest
 from tests.conftest import DATA, one_error
 from toolkit.cli import main
 from toolkit.errors import LogFormatError
-from toolkit.io.vrproep import read_subject, read_trial, read_trials
-from toolkit.reconstruct import min_samples, reconstruct
+from toolkit.recordings.reconstruct import min_samples, reconstruct
+from toolkit.recordings.vrproep import read_subject, read_trial, read_trials
 
 RAW = DATA / "vrproep/Raw/S1"
 USER = RAW / "userInfo.json"

@@ -25,9 +25,9 @@ import umsgpack
 from PIL import Image
 
 from tests.conftest import DATA
-from toolkit.io.vrproep import read_subject, read_trial
-from toolkit.model import ArmModel, example_robot_data_dir, load_urdf_geometry
-from toolkit.subject import DEFAULT_SUBJECT
+from toolkit.arm.model import ArmModel, example_robot_data_dir, load_urdf_geometry
+from toolkit.arm.subject import DEFAULT_SUBJECT
+from toolkit.recordings.vrproep import read_subject, read_trial
 from toolkit.viz import scene
 from toolkit.viz.live import LiveViewer
 

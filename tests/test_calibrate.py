@@ -10,18 +10,12 @@ import shutil
 import numpy as np
 import pytest
 
-from planners.calibrate import (
-    REQUIRED,
-    CalibrationError,
-    PopulationModel,
-    calibrate,
-    default_model,
-    fit_follower,
-    follower_matrices,
-    trial_features,
-)
+from planners.calibrate import calibrate
+from planners.features import trial_features
+from planners.hinge import fit_follower, follower_matrices
+from planners.population import REQUIRED, CalibrationError, PopulationModel, default_model
 from tests.conftest import DATA
-from toolkit.trial import TARGETS
+from toolkit.protocol import TARGETS
 
 
 def _follow(ref, wn, zeta, x0=(0.0, 0.0)):
@@ -58,7 +52,7 @@ def test_follower_settles_on_a_held_reference():
 
 
 def test_features_of_a_recorded_trial_are_physical():
-    from toolkit.io.vrproep import read_trial
+    from toolkit.recordings.vrproep import read_trial
 
     trial = read_trial(DATA / "vrproep/Raw/S1/Data/Jac/Motion/session_3/i_1.csv")
     f = trial_features(trial)
@@ -210,7 +204,7 @@ def test_leave_one_subject_out_on_the_shared_logs(shared_fit):
     """Fit on all but one subject, predict the held-out subject's 16 cells; the prediction is
     compared with the best any population model without per-subject data can do: the mean of
     the other subjects' own recorded cells."""
-    from planners.calibrate import C7_TOLERANCE, TIME_TOLERANCE, leave_one_out
+    from planners.crossval import C7_TOLERANCE, TIME_TOLERANCE, leave_one_out
 
     root, full = shared_fit
     table = leave_one_out(root, iterations=3, model=full, processes=2)

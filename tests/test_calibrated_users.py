@@ -10,14 +10,15 @@ import numpy as np
 import pytest
 
 from planners.behaviour import Hinge, plan_reach, trunk_flexion
-from planners.calibrate import default_model, reach_geometry
+from planners.calibrate import reach_geometry
 from planners.experiment import motion_to_trial, population_subjects, run_experiment, simulate_reach
-from toolkit import metrics
+from planners.population import default_model
+from toolkit.analysis import metrics
+from toolkit.arm.prosthesis import VRPROEP_ELBOW
+from toolkit.arm.subject import DEFAULT_SUBJECT
 from toolkit.cli import main
-from toolkit.io.vrproep import read_subject
-from toolkit.prosthesis import VRPROEP_ELBOW
-from toolkit.replay import agreement, replay
-from toolkit.subject import DEFAULT_SUBJECT
+from toolkit.recordings.replay import agreement, replay
+from toolkit.recordings.vrproep import read_subject
 
 
 @pytest.fixture(scope="module")

@@ -3,11 +3,11 @@ import math
 import pytest
 
 from tests.conftest import require_shared
+from toolkit.arm.model import ArmModel
+from toolkit.arm.prosthesis import Prosthesis
+from toolkit.arm.subject import Subject
+from toolkit.arm.urdf import build_urdf
 from toolkit.cli import main
-from toolkit.model import ArmModel
-from toolkit.prosthesis import Prosthesis
-from toolkit.subject import Subject
-from toolkit.urdf import build_urdf
 
 
 def test_urdf_from_measurements_left_side(tmp_path, capsys):

@@ -12,11 +12,11 @@ import subprocess
 import numpy as np
 import pytest
 
+from toolkit.arm.model import ArmModel
+from toolkit.arm.prosthesis import Prosthesis
+from toolkit.arm.subject import Subject
 from toolkit.cli import main
 from toolkit.errors import ModelError, OutputExistsError, SynergyInputError
-from toolkit.model import ArmModel
-from toolkit.prosthesis import Prosthesis
-from toolkit.subject import Subject
 from toolkit.synergy.codegen import generate_c, io_offsets
 from toolkit.synergy.general import GeneralSynergy
 from toolkit.synergy.symbolic import ACTIVE_CODES

@@ -11,14 +11,14 @@ import pytest
 
 from tests.conftest import require_shared
 from tests.test_reconstruct import simulated_trial
-from toolkit.counterfactual import CounterfactualError, counterfactual, subject_summary
-from toolkit.io.vrproep import find_trials, read_subject, read_trial
-from toolkit.model import ArmModel
-from toolkit.prosthesis import PAPER_ELBOW
-from toolkit.reconstruct import reconstruct, reconstruction_from_q, tracker_angles
-from toolkit.replay import agreement
-from toolkit.subject import DEFAULT_SUBJECT
-from toolkit.trial import Tracker, Trial
+from toolkit.arm.model import ArmModel
+from toolkit.arm.prosthesis import PAPER_ELBOW
+from toolkit.arm.subject import DEFAULT_SUBJECT
+from toolkit.recordings.counterfactual import CounterfactualError, counterfactual, subject_summary
+from toolkit.recordings.reconstruct import reconstruct, reconstruction_from_q, tracker_angles
+from toolkit.recordings.replay import agreement
+from toolkit.recordings.trial import Tracker, Trial
+from toolkit.recordings.vrproep import find_trials, read_subject, read_trial
 
 
 def sagittal_reconstruction(n: int = 120, on: int = 10, amplitude: float = 0.9):

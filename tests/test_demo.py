@@ -2,11 +2,11 @@ import re
 
 import matplotlib.image as mpimg
 
+from toolkit.arm.model import ArmModel
+from toolkit.arm.subject import DEFAULT_SUBJECT
+from toolkit.arm.urdf import build_urdf
 from toolkit.cli import main
-from toolkit.io.vrproep import find_trials, read_trial
-from toolkit.model import ArmModel
-from toolkit.subject import DEFAULT_SUBJECT
-from toolkit.urdf import build_urdf
+from toolkit.recordings.vrproep import find_trials, read_trial
 
 
 def test_demo_writes_model_trials_preview_and_figures(tmp_path, capsys):

@@ -16,11 +16,11 @@ import pytest
 
 from planners.experiment import run_experiment
 from tests.conftest import DATA
-from toolkit.analysis import analyze, trial_metrics
+from toolkit.analysis.dataset import analyze, trial_metrics
+from toolkit.arm.subject import Subject
 from toolkit.errors import PlannerError, SynergyInputError
-from toolkit.executor import default_workers, forked_workers, local_pool, map_tasks
-from toolkit.subject import Subject
-from toolkit.trial import Trial
+from toolkit.recordings.trial import Trial
+from toolkit.runtime.executor import default_workers, forked_workers, local_pool, map_tasks
 
 SUBJECTS = [Subject.from_height(1.62, sex="female", name="A"), Subject.from_height(1.84, name="B")]
 
@@ -145,7 +145,7 @@ def test_the_log_of_a_trial_is_formatted_where_it_ran(serial_trials):
     import functools
 
     from planners.experiment import summary_row, trial_log
-    from toolkit.io.vrproep import format_trial
+    from toolkit.recordings.vrproep import format_trial
 
     by_name = {s.name: s for s in SUBJECTS}
     logs = run_experiment(SUBJECTS, "far", "ab,ts,ep", 1, seed=11, processes=2,
@@ -241,7 +241,7 @@ def test_wrong_executor_or_worker_count_is_refused():
 
 
 def test_interrupted_local_pool_ends_its_workers_at_once(monkeypatch):
-    import toolkit.executor as executor_module
+    import toolkit.runtime.executor as executor_module
 
     pools, workers = [], []
     monkeypatch.setattr(executor_module, "local_pool", lambda n: pools.append(local_pool(n)) or pools[-1])
@@ -279,7 +279,7 @@ def test_ctrl_c_while_the_local_pool_forks_is_not_lost():
     # Handled during the fork, the KeyboardInterrupt would be raised inside Python's at-fork
     # callbacks, which print "Exception ignored" and go on: the work would run to its end.
     processes: list[dict] = []  # the pool's own table of its workers (the pool drops it on shutdown)
-    import toolkit.executor as executor_module
+    import toolkit.runtime.executor as executor_module
 
     original = executor_module.local_pool
 

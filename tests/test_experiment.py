@@ -17,12 +17,12 @@ from planners.experiment import (
 )
 from planners.reach import HUMAN_ELBOW, START_UPPER_ARM_FLEXION, able_bodied_reach, geometry
 from planners.targets import target_position
-from toolkit import metrics
+from toolkit.analysis import metrics
+from toolkit.arm.model import ArmModel
+from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
 from toolkit.cli import main
 from toolkit.errors import PlannerError
-from toolkit.io.vrproep import find_trials, read_subject, read_trial, trial_path, write_trial
-from toolkit.model import ArmModel
-from toolkit.subject import DEFAULT_SUBJECT, Subject
+from toolkit.recordings.vrproep import find_trials, read_subject, read_trial, trial_path, write_trial
 
 
 @pytest.fixture(scope="module")
@@ -89,7 +89,7 @@ def test_enable_is_logged_one_step_late():
 
 
 def test_simulated_trials_round_trip_through_the_vrproep_reader_and_metrics(trials, tmp_path):
-    from planners.calibrate import default_model
+    from planners.population import default_model
 
     user = default_model().user()
     scatter = {m: user.get(m, "terminal_scatter") for m in ("AB", "TS", "JS", "EP")}
@@ -241,7 +241,7 @@ def test_analysis_reads_the_simulated_elbow_angle_back_from_the_trackers(trials)
     # (measured on S1's AB logs) is a sagittal-plane angle, so it must return the simulated elbow
     # exactly for sagittal motion, and the side view of the Start posture on real reaches.
     from planners.reach import Motion, minimum_jerk
-    from toolkit.analysis import joint_angles
+    from toolkit.analysis.dataset import joint_angles
 
     kin = ArmModel.from_subject(DEFAULT_SUBJECT, HUMAN_ELBOW)
     t = np.arange(90) / 90

@@ -9,8 +9,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from toolkit.errors import FrameError
-from toolkit.frames import (
+from toolkit.arm.frames import (
     STRAIGHT_ARM_TOL,
     direction_frame,
     paper_euler_angles,
@@ -18,6 +17,7 @@ from toolkit.frames import (
     planar_angles,
     yxz_angles,
 )
+from toolkit.errors import FrameError
 
 finite = st.floats(-1.0, 1.0, allow_nan=False)
 vec = st.tuples(finite, finite, finite).map(np.array)

@@ -9,11 +9,11 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+from toolkit.arm.human_description import human_description_arm
+from toolkit.arm.model import ArmModel
+from toolkit.arm.prosthesis import PAPER_ELBOW, Prosthesis
+from toolkit.arm.subject import DEFAULT_SUBJECT
 from toolkit.errors import FrameError, ModelError, SynergyInputError
-from toolkit.human_description import human_description_arm
-from toolkit.model import ArmModel
-from toolkit.prosthesis import PAPER_ELBOW, Prosthesis
-from toolkit.subject import DEFAULT_SUBJECT
 from toolkit.synergy.general import GeneralSynergy, box_least_squares
 from toolkit.synergy.planar import elbow_velocity_scalar
 

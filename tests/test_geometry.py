@@ -16,12 +16,12 @@ import yourdfpy
 from scipy.optimize import brentq
 
 from tests.conftest import DATA
+from toolkit.arm.model import ArmModel, example_robot_data_dir, load_urdf_geometry
+from toolkit.arm.prosthesis import Prosthesis
+from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
+from toolkit.arm.urdf import GEOMETRY_RATIOS, build_urdf
 from toolkit.errors import ModelError
-from toolkit.io.vrproep import read_subject
-from toolkit.model import ArmModel, example_robot_data_dir, load_urdf_geometry
-from toolkit.prosthesis import Prosthesis
-from toolkit.subject import DEFAULT_SUBJECT, Subject
-from toolkit.urdf import GEOMETRY_RATIOS, build_urdf
+from toolkit.recordings.vrproep import read_subject
 
 ROBOTS = example_robot_data_dir() / "example-robot-data" / "robots"
 HUMAN_RGBA = (79 / 255, 124 / 255, 192 / 255)
@@ -294,7 +294,7 @@ def test_simulated_trials_report_min_clearance_and_whether_the_hand_entered_the_
 def test_human_description_meshes_load_and_its_clearance_uses_them():
     model, visual = load_urdf_geometry(ROBOTS / "human_description" / "robots" / "human.urdf")
     assert visual.ngeoms > 15 and all(o.meshPath.lower().endswith(".stl") for o in visual.geometryObjects)
-    from toolkit.human_description import human_description_arm
+    from toolkit.arm.human_description import human_description_arm
 
     arm = human_description_arm()
     c = arm.clearance(arm.neutral())
@@ -312,9 +312,9 @@ def test_a_missing_mesh_names_the_file_and_the_link(tmp_path):
 
 
 def test_counterfactual_rows_carry_the_clearance_of_the_replayed_motion():
-    from toolkit.counterfactual import ROW_COLUMNS, counterfactual
-    from toolkit.io.vrproep import read_trial
-    from toolkit.reconstruct import reconstruct
+    from toolkit.recordings.counterfactual import ROW_COLUMNS, counterfactual
+    from toolkit.recordings.reconstruct import reconstruct
+    from toolkit.recordings.vrproep import read_trial
 
     s1 = DATA / "vrproep" / "Raw" / "S1"
     rec = reconstruct(read_trial(s1 / "Data" / "Jac" / "Motion" / "session_3" / "i_1.csv"),

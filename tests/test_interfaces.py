@@ -11,16 +11,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.signal import lfilter
 
+from toolkit.arm.prosthesis import PAPER_ELBOW, VRPROEP_ELBOW, Prosthesis
+from toolkit.arm.subject import Subject
 from toolkit.errors import SynergyInputError
-from toolkit.interfaces import (
+from toolkit.synergy.interfaces import (
     ElbowInterface,
     EMGProportional,
     JointSpaceSynergy,
     Measurement,
     TaskSpaceSynergy,
 )
-from toolkit.prosthesis import PAPER_ELBOW, VRPROEP_ELBOW, Prosthesis
-from toolkit.subject import Subject
 
 S1 = Subject(1.65, 0.28, 0.23, 0.165, name="S1")
 DT = 1.0 / 90.0

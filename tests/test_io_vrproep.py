@@ -15,8 +15,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests.conftest import require_shared
+from toolkit.arm.subject import Subject
 from toolkit.errors import LogFormatError, OutputExistsError
-from toolkit.io.vrproep import (
+from toolkit.protocol import MODALITIES, MODALITY_FOLDERS, TARGETS
+from toolkit.recordings.vrproep import (
     COLUMNS,
     TrialFile,
     find_avatar_info,
@@ -29,8 +31,6 @@ from toolkit.io.vrproep import (
     write_subject,
     write_trial,
 )
-from toolkit.subject import Subject
-from toolkit.trial import MODALITIES, MODALITY_FOLDERS, TARGETS
 
 DATA = Path(__file__).resolve().parent / "data" / "vrproep"
 S1 = DATA / "Raw" / "S1"

@@ -13,12 +13,19 @@ from conftest import DATA, require_shared
 
 from planners.experiment import motion_to_trial, run_experiment, simulate_reach
 from planners.reach import START_UPPER_ARM_FLEXION
-from toolkit.analysis import analyze, joint_angles, trial_metrics
+from toolkit.analysis.dataset import analyze, joint_angles, trial_metrics
+from toolkit.arm.subject import DEFAULT_SUBJECT
 from toolkit.cli import main
 from toolkit.errors import LogFormatError
-from toolkit.io.vrproep import find_avatar_info, find_trials, read_subject, read_trial, write_subject, write_trial
-from toolkit.replay import agreement, replay
-from toolkit.subject import DEFAULT_SUBJECT
+from toolkit.recordings.replay import agreement, replay
+from toolkit.recordings.vrproep import (
+    find_avatar_info,
+    find_trials,
+    read_subject,
+    read_trial,
+    write_subject,
+    write_trial,
+)
 from toolkit.viz.scene import trial_skeleton
 
 S1_DIR = DATA / "vrproep" / "Raw" / "S1"
@@ -248,8 +255,8 @@ def test_simulated_case_study_does_ab_with_the_right_arm_and_the_rest_with_the_l
 def test_case_study_userinfo_builds_a_left_model_with_the_measured_body_mass(tmp_path, capsys):
     import xml.etree.ElementTree as ET
 
-    from toolkit import anthropometry
-    from toolkit.model import ArmModel
+    from toolkit.arm import anthropometry
+    from toolkit.arm.model import ArmModel
 
     info = tmp_path / "Raw" / "S16" / "userInfo.json"
     write_subject(dataclasses.replace(CASE, mass=55.0), info)

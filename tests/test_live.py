@@ -16,9 +16,9 @@ import psutil
 import pytest
 
 from tests.conftest import ROOT
+from toolkit.arm.model import ArmModel
 from toolkit.cli import main
 from toolkit.errors import ViewerError
-from toolkit.model import ArmModel
 from toolkit.viz import scene
 from toolkit.viz.live import LiveViewer
 

@@ -10,8 +10,10 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from toolkit.arm.prosthesis import PAPER_ELBOW
+from toolkit.arm.subject import DEFAULT_SUBJECT
 from toolkit.errors import SynergyInputError
-from toolkit.interfaces import (
+from toolkit.synergy.interfaces import (
     ANGLE_LIMIT,
     ELBOW_TOLERANCE,
     EMGProportional,
@@ -19,8 +21,6 @@ from toolkit.interfaces import (
     Measurement,
     TaskSpaceSynergy,
 )
-from toolkit.prosthesis import PAPER_ELBOW
-from toolkit.subject import DEFAULT_SUBJECT
 
 OK = dict(button=False, q_s=-1.0, qd_s=0.2, q_e=1.5, emg_a=10.0, emg_b=30.0)
 BAD_TYPES = [None, "1.0", b"1", np.array([1.0, 2.0]), [1.0], complex(1, 1), True]

@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from toolkit import metrics
+from toolkit.analysis import metrics
 from toolkit.errors import SynergyInputError
 
 

@@ -5,11 +5,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from toolkit.arm.human_description import human_description_arm
+from toolkit.arm.model import ArmModel
+from toolkit.arm.prosthesis import Prosthesis
+from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
 from toolkit.errors import ModelError, SynergyInputError
-from toolkit.human_description import human_description_arm
-from toolkit.model import ArmModel
-from toolkit.prosthesis import Prosthesis
-from toolkit.subject import DEFAULT_SUBJECT, Subject
 
 MODEL = ArmModel.from_subject(DEFAULT_SUBJECT, Prosthesis(wrist=True))
 
@@ -290,7 +290,7 @@ def test_human_description_bad_choices_name_the_field(tmp_path):
 
 def test_trajectory_placements_about_tilted_axes_equal_pinocchio(tmp_path):
     """Joints about axes that are not frame axes (Rodrigues branch of placements)."""
-    from toolkit.urdf import build_urdf
+    from toolkit.arm.urdf import build_urdf
 
     text = build_urdf(DEFAULT_SUBJECT, Prosthesis())
     text = text.replace('<axis xyz="0 1 0"/>', '<axis xyz="0 0.6 0.8"/>', 1)

@@ -8,11 +8,11 @@ import pytest
 from planners.optimal import SymbolicChain, optimal_reach, resimulate
 from planners.targets import target_position
 from planners.users import ts_reach
+from toolkit.arm.model import ArmModel
+from toolkit.arm.prosthesis import PAPER_ELBOW
+from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
 from toolkit.errors import PlannerError
-from toolkit.interfaces import TaskSpaceSynergy
-from toolkit.model import ArmModel
-from toolkit.prosthesis import PAPER_ELBOW
-from toolkit.subject import DEFAULT_SUBJECT, Subject
+from toolkit.synergy.interfaces import TaskSpaceSynergy
 
 
 @pytest.fixture(scope="module")

@@ -32,12 +32,12 @@ def test_import_toolkit_loads_no_heavy_library():
 
 
 def test_toolkit_replay_is_the_module_in_any_import_order():
-    for code in ("import toolkit; from toolkit import replay; import toolkit.replay",
-                 "import toolkit.replay; from toolkit import replay",
+    for code in ("import toolkit; from toolkit import replay; import toolkit.recordings.replay",
+                 "import toolkit.recordings.replay; from toolkit import replay",
                  "from toolkit import agreement, replay; import toolkit"):
         out = _python(code + "; import toolkit as t; print(t.replay is replay, replay.__name__, "
                              "callable(replay.replay), replay.agreement is t.agreement)")
-        assert out == "True toolkit.replay True True", code
+        assert out == "True toolkit.recordings.replay True True", code
 
 
 def test_unknown_names_are_attribute_errors():

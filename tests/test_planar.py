@@ -10,11 +10,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from toolkit.arm.frames import direction_frame, planar_angles
+from toolkit.arm.model import ArmModel
+from toolkit.arm.prosthesis import PAPER_ELBOW
+from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
 from toolkit.errors import SynergyInputError
-from toolkit.frames import direction_frame, planar_angles
-from toolkit.model import ArmModel
-from toolkit.prosthesis import PAPER_ELBOW
-from toolkit.subject import DEFAULT_SUBJECT, Subject
 from toolkit.synergy.planar import (
     elbow_velocity,
     elbow_velocity_scalar,

@@ -19,11 +19,11 @@ from planners.reach import (
 )
 from planners.targets import TARGET_NAMES, target_position
 from tests.conftest import require_shared
+from toolkit.arm.model import ArmModel
+from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
 from toolkit.errors import PlannerError
-from toolkit.io.vrproep import find_trials, read_subject, read_trial
-from toolkit.model import ArmModel
-from toolkit.reconstruct import reconstruct
-from toolkit.subject import DEFAULT_SUBJECT, Subject
+from toolkit.recordings.reconstruct import reconstruct
+from toolkit.recordings.vrproep import find_trials, read_subject, read_trial
 
 
 @pytest.fixture(scope="module")

@@ -18,9 +18,9 @@ from planners.experiment import (
     reach,
     resolve_model,
 )
-from toolkit.model import ArmModel
-from toolkit.prosthesis import PAPER_ELBOW
-from toolkit.subject import Subject
+from toolkit.arm.model import ArmModel
+from toolkit.arm.prosthesis import PAPER_ELBOW
+from toolkit.arm.subject import Subject
 
 MODALITIES = ("AB", "TS", "JS", "EP")
 SUBJECT = Subject.from_height(1.75, sex="male", name="H")

@@ -12,11 +12,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import toolkit.io.vrproep as vrproep
+import toolkit.recordings.vrproep as vrproep
 from tests.conftest import require_shared
 from toolkit.errors import LogFormatError
-from toolkit.io.vrproep import find_trials, iter_trials, read_trial, read_trials
-from toolkit.trial import Tracker, Trial
+from toolkit.recordings.trial import Tracker, Trial
+from toolkit.recordings.vrproep import find_trials, iter_trials, read_trial, read_trials
 
 S1 = Path(__file__).resolve().parent / "data" / "vrproep" / "Raw" / "S1"
 LOGS = sorted(S1.glob("Data/*/Motion/session_*/i_*.csv"))

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from conftest import DATA, require_shared
 
+from toolkit.arm.prosthesis import VRPROEP_ELBOW
 from toolkit.errors import LogFormatError, SynergyInputError
-from toolkit.interfaces import EMGProportional, JointSpaceSynergy, TaskSpaceSynergy
-from toolkit.io.vrproep import find_trials, read_subject, read_trial
-from toolkit.prosthesis import VRPROEP_ELBOW
-from toolkit.replay import DT, agreement, replay
+from toolkit.recordings.replay import DT, agreement, replay
+from toolkit.recordings.vrproep import find_trials, read_subject, read_trial
+from toolkit.synergy.interfaces import EMGProportional, JointSpaceSynergy, TaskSpaceSynergy
 
 S1_DATA = DATA / "vrproep" / "Raw" / "S1"
 SESSION = "Motion/session_3"
@@ -241,7 +241,7 @@ def test_cli_replay_prints_agreement_and_refuses_to_clobber(tmp_path, capsys):
 
 def test_cli_replay_of_a_trial_never_switched_on_says_so(tmp_path, capsys):
     from toolkit.cli import main
-    from toolkit.io.vrproep import write_trial
+    from toolkit.recordings.vrproep import write_trial
 
     trial = read_trial(S1_DATA / "Data" / "Lin" / SESSION / "i_2.csv")
     off = dataclasses.replace(trial, enable=np.zeros(trial.n, dtype=bool))

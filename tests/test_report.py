@@ -17,14 +17,14 @@ import pandas as pd
 import pytest
 
 from tests.conftest import require_shared
-from toolkit import definitions as defs
-from toolkit.analysis import analyze
+from toolkit.analysis import definitions as defs
+from toolkit.analysis.dataset import analyze
+from toolkit.analysis.stats import glm_tests
 from toolkit.cli import main
 from toolkit.errors import LogFormatError, OutputExistsError, SynergyInputError
-from toolkit.report import CLAIM_COLUMNS, VERDICTS, build_report, evaluate_claims, load_claims
-from toolkit.report_figures import FIGURES
-from toolkit.stats import glm_tests
-from toolkit.trial import MODALITIES, TARGETS
+from toolkit.protocol import MODALITIES, TARGETS
+from toolkit.report.document import CLAIM_COLUMNS, VERDICTS, build_report, evaluate_claims, load_claims
+from toolkit.viz.figures import FIGURES
 
 HERE = Path(__file__).resolve().parent
 SMALL = HERE / "data" / "vrproep"

@@ -9,10 +9,10 @@ import shutil
 import pytest
 from conftest import DATA
 
-from toolkit.analysis import analyze
+from toolkit.analysis.dataset import analyze
 from toolkit.cli import main
 from toolkit.errors import LogFormatError
-from toolkit.io.vrproep import find_trials, read_trial
+from toolkit.recordings.vrproep import find_trials, read_trial
 
 S1 = DATA / "vrproep" / "Raw" / "S1"
 

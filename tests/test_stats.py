@@ -10,8 +10,8 @@ import pytest
 from scipy import stats as sps
 from statsmodels.stats.multicomp import pairwise_tukeyhsd
 
+from toolkit.analysis.stats import STAT_METRICS, STATS_COLUMNS, glm_tests
 from toolkit.errors import SynergyInputError
-from toolkit.stats import STAT_METRICS, STATS_COLUMNS, glm_tests
 
 MODS = ("AB", "EP", "TS", "JS")
 
@@ -184,7 +184,7 @@ def test_unknown_metric_and_bad_alpha_are_errors():
 def test_fast_studentized_range_tail_equals_scipy(k, df):
     from scipy.stats import studentized_range
 
-    from toolkit.stats import studentized_range_sf
+    from toolkit.analysis.stats import studentized_range_sf
 
     q = np.array([0.01, 0.3, 1.0, 2.2, 3.6, 4.1, 6.0, 9.0])
     np.testing.assert_allclose(studentized_range_sf(q, k, df), studentized_range.sf(q, k, df), rtol=0, atol=1e-11)

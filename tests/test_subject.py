@@ -7,10 +7,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from tests.conftest import require_shared
-from toolkit import anthropometry
+from toolkit.arm import anthropometry
+from toolkit.arm.prosthesis import Prosthesis
+from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
 from toolkit.errors import LogFormatError, ProsthesisError, SubjectError
-from toolkit.prosthesis import Prosthesis
-from toolkit.subject import DEFAULT_SUBJECT, Subject
 
 
 # Below 0.52 m the female hand (0.098 h) is shorter than the 0.05 m segment minimum.
@@ -237,10 +237,10 @@ def test_every_shared_subject_reads_with_its_folder_name_and_a_vrproep_type():
 
 def test_none_subject_is_a_toolkit_error_at_the_entry_points(tmp_path):
     from planners.experiment import run_experiment, simulate_reach
+    from toolkit.arm.model import ArmModel
     from toolkit.errors import SynergyError
-    from toolkit.io.vrproep import write_subject
-    from toolkit.model import ArmModel
-    from toolkit.replay import replay
+    from toolkit.recordings.replay import replay
+    from toolkit.recordings.vrproep import write_subject
 
     for call in (lambda: ArmModel.from_subject(None), lambda: run_experiment(None),
                  lambda: simulate_reach(None, "ts", "far"), lambda: write_subject(None, tmp_path / "u.json"),

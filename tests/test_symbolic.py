@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from toolkit.arm.human_description import human_description_arm
+from toolkit.arm.model import ArmModel
+from toolkit.arm.prosthesis import Prosthesis
+from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
 from toolkit.errors import ModelError
-from toolkit.human_description import human_description_arm
-from toolkit.model import ArmModel
-from toolkit.prosthesis import Prosthesis
-from toolkit.subject import DEFAULT_SUBJECT, Subject
 from toolkit.synergy.general import GeneralSynergy
 from toolkit.synergy.symbolic import ACTIVE_CODES, SymbolicArm, SymbolicSynergy
 

@@ -9,8 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planners.targets import TABLE, arm_length, in_reference, parse_targets, target_position, targets
+from toolkit.arm.subject import Subject
 from toolkit.errors import PlannerError
-from toolkit.subject import Subject
 
 
 @settings(max_examples=30, deadline=None)
@@ -60,7 +60,7 @@ def test_s1_release_positions_fit_arm_length_l_u_plus_l_l_and_a_midline_origin()
     """Fit x_log = X0 - a_target * l over S1's AB releases (log: subject faces -x): the fitted l
     is l_u + l_l (shoulder to grasp point) within 5 mm, and the other candidate lengths are far
     off; z of Close/Mid is +-0.12 m about Far/High, +z_log being the subject's right."""
-    from toolkit.io.vrproep import find_trials, read_trial
+    from toolkit.recordings.vrproep import find_trials, read_trial
 
     root = require_shared("data", "vrproep")
     subject = Subject.from_vrproep(root / "Raw" / "S1" / "userInfo.json")
@@ -92,7 +92,7 @@ def test_s1_release_positions_fit_arm_length_l_u_plus_l_l_and_a_midline_origin()
 
 
 def test_in_reference_matches_the_model_frame_relative_to_the_shoulder():
-    from toolkit.model import ArmModel
+    from toolkit.arm.model import ArmModel
 
     model = ArmModel.from_subject()
     rng = np.random.default_rng(0)

@@ -6,12 +6,12 @@ import pytest
 import yourdfpy
 
 from tests.conftest import ROOT, require_shared
-from toolkit import anthropometry
+from toolkit.arm import anthropometry
+from toolkit.arm.model import ArmModel
+from toolkit.arm.prosthesis import Prosthesis
+from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
+from toolkit.arm.urdf import build_urdf, validate_urdf, write_urdf
 from toolkit.errors import ModelError
-from toolkit.model import ArmModel
-from toolkit.prosthesis import Prosthesis
-from toolkit.subject import DEFAULT_SUBJECT, Subject
-from toolkit.urdf import build_urdf, validate_urdf, write_urdf
 
 RNG_SEED = 20240611
 

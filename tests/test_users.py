@@ -8,11 +8,11 @@ import pytest
 from planners.reach import geometry
 from planners.targets import TARGET_NAMES, target_position
 from planners.users import InterfaceDriver, ep_reach, js_reach, ts_reach
-from toolkit import interfaces
+from toolkit.arm.model import ArmModel
+from toolkit.arm.prosthesis import PAPER_ELBOW
+from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
 from toolkit.errors import PlannerError
-from toolkit.model import ArmModel
-from toolkit.prosthesis import PAPER_ELBOW
-from toolkit.subject import DEFAULT_SUBJECT, Subject
+from toolkit.synergy import interfaces
 
 DT = 1 / 90
 USERS = {

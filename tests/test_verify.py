@@ -6,12 +6,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from toolkit import verify
+from toolkit.arm.model import ArmModel
+from toolkit.arm.prosthesis import Prosthesis
+from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
+from toolkit.arm.urdf import build_urdf
 from toolkit.cli import main
-from toolkit.model import ArmModel
-from toolkit.prosthesis import Prosthesis
-from toolkit.subject import DEFAULT_SUBJECT, Subject
-from toolkit.urdf import build_urdf
+from toolkit.synergy import verify
 
 
 def statuses(checks) -> dict[str, str]:

@@ -8,11 +8,12 @@ import pytest
 from matplotlib import image as mpimg
 
 from tests.conftest import require_shared
-from toolkit import metrics
+from toolkit.analysis import metrics
+from toolkit.arm.subject import DEFAULT_SUBJECT
 from toolkit.cli import main
 from toolkit.errors import OutputExistsError, SynergyInputError
-from toolkit.subject import DEFAULT_SUBJECT
-from toolkit.trial import MODALITIES, Tracker, Trial
+from toolkit.protocol import MODALITIES
+from toolkit.recordings.trial import Tracker, Trial
 from toolkit.viz import plots
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"

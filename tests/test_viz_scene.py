@@ -14,12 +14,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests.conftest import DATA
+from toolkit.arm.model import ArmModel, example_robot_data_dir, load_urdf_geometry
+from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
+from toolkit.arm.urdf import build_urdf
 from toolkit.cli import main
 from toolkit.errors import OutputExistsError, SynergyInputError
-from toolkit.io.vrproep import read_subject, read_trial
-from toolkit.model import ArmModel, example_robot_data_dir, load_urdf_geometry
-from toolkit.subject import DEFAULT_SUBJECT, Subject
-from toolkit.urdf import build_urdf
+from toolkit.recordings.vrproep import read_subject, read_trial
 from toolkit.viz import scene
 
 S1 = DATA / "vrproep" / "Raw" / "S1"

@@ -3,10 +3,13 @@
 The public API (``__all__``) is importable from here, ``from toolkit import ArmModel``; see the
 README for the data flow. Names are imported on first use (PEP 562), so ``import toolkit`` and a
 command that needs a few modules do not load Pinocchio, SciPy's optimisers or CasADi. Submodules
-are reached as attributes too (``toolkit.analysis``), also loaded on first use.
+are reached as attributes too (``toolkit.analysis.dataset``), also loaded on first use.
 
-``toolkit.replay`` is the module :mod:`toolkit.replay`, whichever way it is imported; its
-function is ``toolkit.replay.replay`` (``from toolkit.replay import replay``).
+``toolkit.replay`` is the function :func:`toolkit.recordings.replay.replay`.
+
+The stages, in the order data flows (each package's docstring says what it owns and may import):
+``errors``/``protocol`` -> ``runtime`` -> ``io`` -> ``arm`` -> ``synergy`` -> ``recordings`` ->
+``analysis`` -> ``viz`` -> ``report`` -> ``cli``. Only ``toolkit.cli`` imports :mod:`planners`.
 """
 
 from __future__ import annotations
@@ -14,20 +17,20 @@ from __future__ import annotations
 import importlib
 
 _EXPORTS = {
-    "toolkit.counterfactual": ("Counterfactual", "CounterfactualError"),
+    "toolkit.recordings.counterfactual": ("Counterfactual", "CounterfactualError"),
     "toolkit.errors": ("FrameError", "LogFormatError", "ModelError", "OutputExistsError", "PlannerError",
                        "ProsthesisError", "SubjectError", "SynergyError", "SynergyInputError"),
-    "toolkit.frames": ("direction_frame", "planar_angles"),
-    "toolkit.interfaces": ("ElbowInterface", "EMGProportional", "JointSpaceSynergy", "Measurement",
-                           "TaskSpaceSynergy"),
-    "toolkit.model": ("ArmModel",),
-    "toolkit.prosthesis": ("PAPER_ELBOW", "VRPROEP_ELBOW", "Prosthesis"),
-    "toolkit.reconstruct": ("Reconstruction",),
-    "toolkit.replay": ("Agreement", "agreement"),
-    "toolkit.subject": ("DEFAULT_SUBJECT", "Subject"),
+    "toolkit.arm.frames": ("direction_frame", "planar_angles"),
+    "toolkit.synergy.interfaces": ("ElbowInterface", "EMGProportional", "JointSpaceSynergy", "Measurement",
+                                   "TaskSpaceSynergy"),
+    "toolkit.arm.model": ("ArmModel",),
+    "toolkit.arm.prosthesis": ("PAPER_ELBOW", "VRPROEP_ELBOW", "Prosthesis"),
+    "toolkit.recordings.reconstruct": ("Reconstruction",),
+    "toolkit.recordings.replay": ("Agreement", "agreement", "replay"),
+    "toolkit.arm.subject": ("DEFAULT_SUBJECT", "Subject"),
     "toolkit.synergy.general": ("GeneralSynergy",),
-    "toolkit.trial": ("Tracker", "Trial"),
-    "toolkit.urdf": ("build_urdf", "validate_urdf", "write_urdf"),
+    "toolkit.recordings.trial": ("Tracker", "Trial"),
+    "toolkit.arm.urdf": ("build_urdf", "validate_urdf", "write_urdf"),
 }
 _MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
 
@@ -50,7 +53,7 @@ def __getattr__(name: str):
         return value
     if not name.startswith("_"):
         try:
-            # Importing a submodule binds it here as an attribute (``toolkit.replay`` included).
+            # Importing a submodule binds it here as an attribute (``toolkit.recordings.replay`` included).
             return importlib.import_module(f"{__name__}.{name}")
         except ModuleNotFoundError as exc:
             if exc.name != f"{__name__}.{name}":

@@ -7,7 +7,7 @@ gives two reaches per modality and target, and every logged trial is one of them
 a factor in [0.85, 1.2] (linear interpolation onto the 90 Hz grid) with smooth positional noise
 of a few millimetres on the hand and the trackers (and a 6 mm scatter of the hand's end point),
 so no two logs are equal. Columns, order and
-formats are those of ``toolkit.io.vrproep.write_trial`` (numbers with 7 significant digits here,
+formats are those of ``toolkit.recordings.vrproep.write_trial`` (numbers with 7 significant digits here,
 to write 7,680 files quickly).
 """
 
@@ -18,8 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from toolkit.io.vrproep import COLUMNS, _trial_columns, trial_path
-from toolkit.trial import MODALITIES, TARGETS, Tracker, Trial
+from toolkit.protocol import MODALITIES, TARGETS
+from toolkit.recordings.trial import Tracker, Trial
+from toolkit.recordings.vrproep import COLUMNS, _trial_columns, trial_path
 
 SUBJECTS, SESSIONS, PER_TARGET = 16, 3, 10
 DT = 1 / 90

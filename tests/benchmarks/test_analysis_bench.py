@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from tests.conftest import require_shared
-from toolkit.analysis import analyze
-from toolkit.stats import glm_tests
+from toolkit.analysis.dataset import analyze
+from toolkit.analysis.stats import glm_tests
 
 SUBJECTS, SESSIONS, TRIALS = 16, 3, 40
 

@@ -9,9 +9,9 @@ import pinocchio as pin
 
 from tests.benchmarks.timing import best_time
 from tests.conftest import DATA
-from toolkit.counterfactual import SYNERGIES, counterfactual
-from toolkit.io.vrproep import read_subject, read_trial
-from toolkit.reconstruct import reconstruct
+from toolkit.recordings.counterfactual import SYNERGIES, counterfactual
+from toolkit.recordings.reconstruct import reconstruct
+from toolkit.recordings.vrproep import read_subject, read_trial
 
 TRIAL = DATA / "vrproep/Raw/S1/Data/Jac/Motion/session_3/i_1.csv"
 USER = DATA / "vrproep/Raw/S1/userInfo.json"

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from tests.benchmarks.timing import best_time, jacobian_call_us, line, min_time
-from toolkit.human_description import human_description_arm
-from toolkit.model import ArmModel
-from toolkit.prosthesis import Prosthesis
+from toolkit.arm.human_description import human_description_arm
+from toolkit.arm.model import ArmModel
+from toolkit.arm.prosthesis import Prosthesis
 from toolkit.synergy.codegen import generate_c, io_offsets
 from toolkit.synergy.general import GeneralSynergy
 from toolkit.synergy.symbolic import SymbolicSynergy

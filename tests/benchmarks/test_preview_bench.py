@@ -9,7 +9,7 @@ import numpy as np
 import pinocchio as pin
 
 from tests.benchmarks.timing import best_time
-from toolkit.model import ArmModel
+from toolkit.arm.model import ArmModel
 from toolkit.viz import scene
 
 

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 
 from tests.benchmarks.timing import best_time
-from toolkit.interfaces import EMGProportional, JointSpaceSynergy, Measurement, TaskSpaceSynergy
-from toolkit.io.vrproep import read_subject, read_trial
-from toolkit.prosthesis import VRPROEP_ELBOW
-from toolkit.replay import DT, replay
+from toolkit.arm.prosthesis import VRPROEP_ELBOW
+from toolkit.recordings.replay import DT, replay
+from toolkit.recordings.vrproep import read_subject, read_trial
+from toolkit.synergy.interfaces import EMGProportional, JointSpaceSynergy, Measurement, TaskSpaceSynergy
 from toolkit.synergy.planar import elbow_velocity, elbow_velocity_scalar
 
 S1 = Path(__file__).resolve().parents[1] / "data/vrproep/Raw/S1"

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from tests.benchmarks.timing import best_time
 from tests.test_urdf import _chain
-from toolkit.urdf import validate_urdf
+from toolkit.arm.urdf import validate_urdf
 
 
 def test_validation_of_a_30000_joint_chain():

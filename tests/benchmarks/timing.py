@@ -41,7 +41,7 @@ def jacobian_call_us() -> float:
     default arm, hand frame, LOCAL_WORLD_ALIGNED, at a bent posture."""
     import pinocchio as pin
 
-    from toolkit.model import ArmModel
+    from toolkit.arm.model import ArmModel
 
     arm = ArmModel.from_subject()
     model, data = arm.model, arm.model.createData()

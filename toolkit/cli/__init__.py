@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import errno
-import gc
 import importlib
 import os
 import signal
@@ -25,18 +24,6 @@ SUBCOMMANDS = ["urdf", "demo", "analyze", "replay", "codegen", "simulate", "prev
 EXIT_INPUT = 2
 EXIT_INTERRUPTED = 130
 EXIT_PIPE = 141  # 128 + SIGPIPE, what a C tool killed by the closed pipe reports
-
-
-_PROGRAM = False  # main() sets it while synergy runs as the program (argv None), not as a Python call
-
-
-def freeze_heap() -> None:
-    """``gc.freeze()`` the objects made so far (modules, mostly, which live to the end), so that
-    no garbage collection scans them again, in this process or in forked workers: it saves a
-    tenth of the figures' time in ``analyze``. Only when synergy runs as the program: in a Python
-    session (the tests) the garbage not yet collected would stay for ever."""
-    if _PROGRAM:
-        gc.freeze()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -83,14 +70,14 @@ def _on_interrupt(signum, frame) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``synergy ARGV``; returns the exit status (module docstring)."""
-    global _PROGRAM
+    from toolkit.runtime.heap import as_program
+
     in_main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGINT, _on_interrupt) if in_main else None
-    program, _PROGRAM = _PROGRAM, argv is None
     try:
-        code = _main(argv)
+        with as_program(argv is None):
+            code = _main(argv)
     finally:
-        _PROGRAM = program
         if in_main:
             signal.signal(signal.SIGINT, previous)
     if code == EXIT_INTERRUPTED and argv is None:
@@ -107,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(argv: list[str] | None) -> int:
-    from toolkit.executor import sigint_held
+    from toolkit.runtime.executor import sigint_held
 
     try:
         # Held while the subcommand modules (numpy...) and the option checks (casadi, for codegen's

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 from toolkit.cli import checks
 
 OUTPUTS = ("trials.csv", "summary.csv", "stats.csv", "subjects.csv")
-_LATER = ("pandas", "toolkit.stats", "matplotlib.figure", "matplotlib.backends.backend_agg")
+_LATER = ("pandas", "toolkit.analysis.stats", "matplotlib.figure", "matplotlib.backends.backend_agg")
 """What the tables, statistics and figures import (about a second and a half), imported while the
 workers compute: the workers are forked before any of it, which they do not need."""
 
@@ -34,7 +34,7 @@ def add_selection_options(p) -> None:
 def progress_bar():
     """The progress callback of ``analyze`` and ``report``: the text bar on a terminal's stderr,
     none when stderr is a file or a pipe (a log should not fill with ``\\r`` redraws)."""
-    from toolkit.analysis import print_progress
+    from toolkit.analysis.dataset import print_progress
 
     return print_progress if sys.stderr.isatty() else None
 
@@ -44,7 +44,7 @@ def importing_meanwhile(modules: Sequence[str], progress):
     table, statistics and figure libraries, a second or two) when the first trials arrive: the
     worker processes are running then and go on computing, so the import overlaps their work
     instead of following it."""
-    from toolkit.executor import sigint_held
+    from toolkit.runtime.executor import sigint_held
 
     pending = list(modules)
 
@@ -72,12 +72,12 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from toolkit.analysis import analyze
-    from toolkit.cli import freeze_heap
-    from toolkit.definitions import check, describe
+    from toolkit.analysis.dataset import analyze
+    from toolkit.analysis.definitions import check, describe
     from toolkit.errors import OutputExistsError
     from toolkit.io.atomic import publish_files, staged_output, write_atomic
-    from toolkit.report_figures import FIGURES
+    from toolkit.runtime.heap import freeze_heap
+    from toolkit.viz.figures import FIGURES
 
     check(args.definitions)
     checks.input_folder(args.dataset_root, "DATASET_ROOT")
@@ -92,9 +92,9 @@ def run(args: argparse.Namespace) -> int:
                      progress=importing_meanwhile(_LATER, progress_bar()),
                      subjects=args.subjects, exclude=args.exclude, pool_case_studies=args.pool_case_studies,
                      workers=args.processes)
-    from toolkit.executor import forked_workers
-    from toolkit.report_figures import plot_summary
-    from toolkit.stats import glm_tests
+    from toolkit.analysis.stats import glm_tests
+    from toolkit.runtime.executor import forked_workers
+    from toolkit.viz.figures import plot_summary
 
     freeze_heap()  # and the libraries imported meanwhile, and the analysis result
     # The statistics per target and the figures in worker processes too, forked now with the

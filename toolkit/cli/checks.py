@@ -52,7 +52,7 @@ def port(text: str) -> int:
 
 def add_processes_option(p) -> None:
     """``--processes P`` of the data-set commands (``analyze``, ``report``, ``counterfactual``) and
-    ``simulate``: the local worker processes, default :func:`toolkit.executor.default_workers` (2,
+    ``simulate``: the local worker processes, default :func:`toolkit.runtime.executor.default_workers` (2,
     or fewer CPUs). The results do not depend on it."""
     p.add_argument("--processes", type=count, default=None, metavar="P",
                    help="local worker processes (default 2, or the number of CPUs if fewer); same results")

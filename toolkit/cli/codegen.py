@@ -30,7 +30,7 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from toolkit.model import ArmModel
+    from toolkit.arm.model import ArmModel
     from toolkit.synergy.codegen import generate_c
 
     checks.output_folder(args.output)

@@ -10,11 +10,11 @@ import sys
 from pathlib import Path
 
 from toolkit.cli import checks
-from toolkit.trial import MODALITIES
+from toolkit.protocol import MODALITIES
 
 OUTPUTS = ("stretches.csv", "summary.csv")
 PROSTHETIC = tuple(m for m in MODALITIES if m != "AB")
-"""The modalities with a prosthetic interface (EP, TS, JS), in ``trial.MODALITIES`` order."""
+"""The modalities with a prosthetic interface (EP, TS, JS), in ``toolkit.protocol.MODALITIES`` order."""
 SELECTION = ("subjects", "modalities", "sessions")
 """The options that choose trial logs within a data set folder."""
 
@@ -60,10 +60,10 @@ def select_trials(root: Path, subjects: list[str] | None, modalities: list[str] 
     as in ``synergy analyze`` (``analysis.select_subjects``), and so is a modality or session with no
     log among the subjects (and modalities) chosen, or a named subject left without a log; each
     error names the option and the value and lists what there is."""
-    from toolkit.analysis import select_subjects
-    from toolkit.counterfactual import CounterfactualError
+    from toolkit.analysis.dataset import select_subjects
     from toolkit.errors import LogFormatError
-    from toolkit.io.vrproep import find_trials
+    from toolkit.recordings.counterfactual import CounterfactualError
+    from toolkit.recordings.vrproep import find_trials
 
     files = select_subjects(find_trials(root), subjects, None)
     of = f" of subject(s) {', '.join(subjects)}" if subjects is not None else " in the data set"
@@ -108,7 +108,10 @@ def run(args: argparse.Namespace) -> int:
 
     from planners.targets import target_position
     from toolkit.cli.analyze import progress_bar
-    from toolkit.counterfactual import (
+    from toolkit.errors import LogFormatError, OutputExistsError
+    from toolkit.io.atomic import publish_files, staged_output, write_atomic
+    from toolkit.protocol import TARGETS
+    from toolkit.recordings.counterfactual import (
         SYNERGIES,
         CounterfactualError,
         plot_paths,
@@ -116,10 +119,7 @@ def run(args: argparse.Namespace) -> int:
         subject_summary,
         summary_table,
     )
-    from toolkit.errors import LogFormatError, OutputExistsError
-    from toolkit.io.atomic import publish_files, staged_output, write_atomic
-    from toolkit.io.vrproep import parse_trial_path, read_subject
-    from toolkit.trial import TARGETS
+    from toolkit.recordings.vrproep import parse_trial_path, read_subject
 
     synergies = args.synergy
     for s in synergies:
@@ -144,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         raise LogFormatError(f"{src}: no such file or folder")
     # Targets from the subject's table (planners.targets), in the standing frame: the reconstruction's
-    # model world, placed at the trial's first sample (toolkit.reconstruct).
+    # model world, placed at the trial's first sample (toolkit.recordings.reconstruct).
     tables = {}
     for _, user in files:
         if user not in tables:

@@ -38,7 +38,7 @@ def _refuse_existing(paths) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from toolkit.executor import sigint_held
+    from toolkit.runtime.executor import sigint_held
 
     out = checks.output_folder(args.output)
     # The imports (pinocchio, casadi, meshcat, trimesh, matplotlib: a second or two) run with Ctrl-C
@@ -46,11 +46,11 @@ def run(args: argparse.Namespace) -> int:
     # optional imports swallow it; held, it interrupts right after the import.
     with sigint_held():
         from planners.experiment import run_experiment, simulate_reach, summary_row, summary_table
+        from toolkit.arm.model import ArmModel
+        from toolkit.arm.subject import DEFAULT_SUBJECT
+        from toolkit.arm.urdf import write_urdf
         from toolkit.io.atomic import publish_files, publish_tree, staged_output
-        from toolkit.io.vrproep import trial_path, write_subject, write_trial
-        from toolkit.model import ArmModel
-        from toolkit.subject import DEFAULT_SUBJECT
-        from toolkit.urdf import write_urdf
+        from toolkit.recordings.vrproep import trial_path, write_subject, write_trial
         from toolkit.viz import export_preview, plot_trials
         from toolkit.viz.plots import FIGURE_FILES
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 
 from toolkit.cli import checks
-from toolkit.trial import TARGETS
+from toolkit.protocol import TARGETS
 
 
 def add_parser(sub) -> None:

@@ -11,11 +11,11 @@ import argparse
 import time
 from pathlib import Path
 
+from toolkit.arm.prosthesis import PAPER_ELBOW, VRPROEP_ELBOW
 from toolkit.cli import checks
 from toolkit.cli.urdf import add_subject_arguments, subject_from_args
 from toolkit.errors import LogFormatError, SynergyInputError
-from toolkit.prosthesis import PAPER_ELBOW, VRPROEP_ELBOW
-from toolkit.trial import MODALITIES, TARGETS
+from toolkit.protocol import MODALITIES, TARGETS
 
 PROSTHESES = {"paper": PAPER_ELBOW, "vrproep": VRPROEP_ELBOW}
 
@@ -55,7 +55,7 @@ def _trial_subject(args: argparse.Namespace, trial_path: Path):
     """The subject for a recorded trial: from the options, else the trial's own userInfo.json."""
     if _subject_given(args):
         return subject_from_args(args), "options"
-    from toolkit.io.vrproep import find_user_info, read_subject
+    from toolkit.recordings.vrproep import find_user_info, read_subject
 
     # <Subject>/{Data|Jacobian}/<Folder>/Motion/session_k/i_n.csv: the subject folder is 4 up.
     parents = trial_path.resolve().parents
@@ -71,7 +71,7 @@ def _trial_subject(args: argparse.Namespace, trial_path: Path):
 
 
 def run(args: argparse.Namespace) -> int:
-    from toolkit.executor import sigint_held
+    from toolkit.runtime.executor import sigint_held
 
     out = checks.output_file(args.output)
     # The imports (meshcat, trimesh, pinocchio, casadi: seconds) run with Ctrl-C held: inside a C
@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     if args.urdf is not None:
         with sigint_held():
-            from toolkit.model import load_urdf_geometry
+            from toolkit.arm.model import load_urdf_geometry
 
         if not 0.5 <= args.duration <= 600:
             raise SynergyInputError(f"--duration: {args.duration:g} s is outside 0.5..600 s")
@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
         what = f"URDF {args.urdf}: {visual.ngeoms} visual objects, {model.nq} joints swept over {args.duration:g} s"
     elif args.trial is not None:
         with sigint_held():
-            from toolkit.io.vrproep import read_trial
+            from toolkit.recordings.vrproep import read_trial
 
         trial_path = checks.input_file(args.trial, "--trial")
         trial = read_trial(trial_path, modality=args.modality)

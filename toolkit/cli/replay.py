@@ -11,7 +11,7 @@ import numpy as np
 from toolkit.cli import checks
 from toolkit.errors import LogFormatError, OutputExistsError, SynergyInputError
 from toolkit.io.atomic import write_atomic
-from toolkit.io.vrproep import read_subject, read_trial
+from toolkit.recordings.vrproep import read_subject, read_trial
 
 _DEFAULT_INTERFACE = {"TS": "ts", "JS": "js", "EP": "ep"}
 
@@ -42,7 +42,7 @@ def _user_path(args: argparse.Namespace, trial_path: Path) -> Path:
 
 
 def run(args: argparse.Namespace) -> int:
-    from toolkit.replay import agreement, replay
+    from toolkit.recordings.replay import agreement, replay
 
     path = checks.input_file(args.trial, "TRIAL.csv")
     if args.output is not None:

@@ -28,9 +28,9 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from toolkit.cli import freeze_heap
-    from toolkit.definitions import describe
-    from toolkit.report import REPORT_LIBRARIES, VERDICTS, build_report
+    from toolkit.analysis.definitions import describe
+    from toolkit.report.document import REPORT_LIBRARIES, VERDICTS, build_report
+    from toolkit.runtime.heap import freeze_heap
 
     freeze_heap()
     # The libraries the report needs after the trials are imported while the workers compute them.

@@ -29,10 +29,10 @@ from toolkit.cli import checks
 from toolkit.cli.analyze import progress_bar
 from toolkit.cli.urdf import add_subject_arguments, subject_from_args
 from toolkit.errors import OutputExistsError, SynergyError, SynergyInputError
-from toolkit.executor import default_workers
 from toolkit.io.atomic import publish_tree, staged_output, write_atomic
-from toolkit.io.vrproep import trial_path, write_subject
-from toolkit.trial import SIMULATED
+from toolkit.protocol import SIMULATED
+from toolkit.recordings.vrproep import trial_path, write_subject
+from toolkit.runtime.executor import default_workers
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:

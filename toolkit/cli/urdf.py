@@ -6,10 +6,10 @@ import argparse
 import dataclasses
 import math
 
+from toolkit.arm.prosthesis import PAPER_ELBOW, VRPROEP_ELBOW
+from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
+from toolkit.arm.urdf import write_urdf
 from toolkit.cli import checks
-from toolkit.prosthesis import PAPER_ELBOW, VRPROEP_ELBOW
-from toolkit.subject import DEFAULT_SUBJECT, Subject
-from toolkit.urdf import write_urdf
 
 PROSTHESES = {"paper": PAPER_ELBOW, "vrproep": VRPROEP_ELBOW}
 

@@ -31,7 +31,7 @@ def add_parser(sub) -> None:
     p.add_argument("--wrist", action="store_true", help="elbow + wrist rotator prosthesis (subject)")
     p.add_argument("--urdf", metavar="PATH", help="verify this URDF instead of a subject's model "
                    "(the word human_description: example-robot-data's human, left elbow prosthesis, "
-                   "toolkit.human_description)")
+                   "toolkit.arm.human_description)")
     p.add_argument("--groups", metavar="SPEC", help="with --urdf: joint groups, "
                    "'trunk=j1,j2;shoulder=j3,j4,j5;prosthesis=j6' (default: the toolkit's joint names)")
     p.add_argument("--frames", metavar="SPEC", help="with --urdf: 'shoulder=F;elbow=F;hand=F' (default: same names)")
@@ -41,8 +41,8 @@ def add_parser(sub) -> None:
 
 
 def _model(args: argparse.Namespace):
-    from toolkit.model import ArmModel
-    from toolkit.prosthesis import Prosthesis
+    from toolkit.arm.model import ArmModel
+    from toolkit.arm.prosthesis import Prosthesis
 
     if args.urdf is None:
         if args.groups or args.frames:
@@ -53,7 +53,7 @@ def _model(args: argparse.Namespace):
         what = f"subject {subject.name!r} ({subject.side}), {prosthesis.name}" + (" + wrist" if args.wrist else "")
         return ArmModel.from_subject(subject, prosthesis), what
     if args.urdf == "human_description" and not (args.groups or args.frames):
-        from toolkit.human_description import HUMAN_URDF, human_description_arm
+        from toolkit.arm.human_description import HUMAN_URDF, human_description_arm
 
         return human_description_arm(), f"example-robot-data human_description, left elbow ({HUMAN_URDF})"
     path = args.urdf
@@ -63,7 +63,7 @@ def _model(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from toolkit import verify
+    from toolkit.synergy import verify
 
     arm, what = _model(args)
     print(f"verifying {what}: {arm.nq} joints, prosthesis {', '.join(arm.groups['prosthesis'])}")

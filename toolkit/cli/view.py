@@ -16,7 +16,7 @@ from toolkit.cli import checks
 from toolkit.cli.preview import PROSTHESES, _trial_subject
 from toolkit.cli.urdf import add_subject_arguments, subject_from_args
 from toolkit.errors import SynergyInputError
-from toolkit.trial import MODALITIES, TARGETS
+from toolkit.protocol import MODALITIES, TARGETS
 
 
 def add_parser(sub) -> None:
@@ -57,14 +57,14 @@ def _scene(args: argparse.Namespace):
     from toolkit.viz import scene
 
     if args.urdf is not None:
-        from toolkit.model import load_urdf_geometry
+        from toolkit.arm.model import load_urdf_geometry
 
         model, visual = load_urdf_geometry(args.urdf, args.package_dir)
         return scene.urdf_skeleton(model, visual, up=args.up, label=Path(args.urdf).name), None, f"URDF {args.urdf}"
     if args.counterfactual is not None:
-        from toolkit.counterfactual import counterfactual
-        from toolkit.io.vrproep import read_trial
-        from toolkit.reconstruct import reconstruct
+        from toolkit.recordings.counterfactual import counterfactual
+        from toolkit.recordings.reconstruct import reconstruct
+        from toolkit.recordings.vrproep import read_trial
 
         path = Path(args.counterfactual)
         trial = read_trial(path, modality=args.modality)
@@ -87,7 +87,7 @@ def _scene(args: argparse.Namespace):
                 f"min clearance {min(clear) * 1e3:.1f} mm")
         return sk, None, what
     if args.trial is not None:
-        from toolkit.io.vrproep import read_trial
+        from toolkit.recordings.vrproep import read_trial
 
         trial = read_trial(Path(args.trial), modality=args.modality)
         subject, _ = _trial_subject(args, Path(args.trial))

@@ -14,7 +14,7 @@ import tempfile
 from pathlib import Path
 
 from toolkit.errors import OutputExistsError
-from toolkit.executor import sigint_held
+from toolkit.runtime.executor import sigint_held
 
 
 def write_atomic(path: str | Path, data: str | bytes, force: bool = False) -> Path:

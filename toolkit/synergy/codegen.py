@@ -29,9 +29,9 @@ from pathlib import Path
 
 import casadi as ca
 
+from toolkit.arm.model import ArmModel
 from toolkit.errors import OutputExistsError, SynergyInputError
 from toolkit.io.atomic import write_atomic
-from toolkit.model import ArmModel
 from toolkit.synergy.symbolic import ACTIVE_CODES, SymbolicSynergy
 
 _C_NAME = re.compile(r"[A-Za-z](?:[A-Za-z0-9]|_(?!_)){0,62}")

@@ -1,4 +1,4 @@
-"""General task-space synergy on any :class:`~toolkit.model.ArmModel` (frame Jacobians).
+"""General task-space synergy on any :class:`~toolkit.arm.model.ArmModel` (frame Jacobians).
 
 Joints are split into measured user joints ``u`` (default: the ``trunk`` and ``shoulder``
 groups) and commanded prosthetic joints ``p`` (default: the ``prosthesis`` group). With
@@ -36,8 +36,8 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from toolkit.arm.model import ArmModel
 from toolkit.errors import FrameError, ModelError, SynergyInputError
-from toolkit.model import ArmModel
 
 SECONDARY = (None, "neutral", "palm")
 LIMIT_KINDS = ("lower", "upper", "velocity_min", "velocity_max")

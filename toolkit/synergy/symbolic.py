@@ -3,7 +3,7 @@ and the closed-form step used for C code generation.
 
 Kinematics: an SX chain built from the model's joint placements and revolute axes, from {R}
 (the ``shoulder`` frame) to the hand frame, so the hand position is relative to {R} in {R}
-axes exactly as :meth:`toolkit.model.ArmModel.frame_jacobian` with ``reference="shoulder"``
+axes exactly as :meth:`toolkit.arm.model.ArmModel.frame_jacobian` with ``reference="shoulder"``
 (joints supporting {R}, the trunk, do not appear: their columns are zero).
 
 The step problem is the one of :mod:`toolkit.synergy.general`:
@@ -25,8 +25,8 @@ from collections.abc import Sequence
 import casadi as ca
 import numpy as np
 
+from toolkit.arm.model import ArmModel, joint_axis
 from toolkit.errors import ModelError
-from toolkit.model import ArmModel, joint_axis
 from toolkit.synergy.general import DAMPING_FLOOR, GeneralSynergy
 
 QP_SOLVERS = ("qrqp", "qpoases", "osqp")

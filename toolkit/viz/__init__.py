@@ -1,6 +1,9 @@
-"""Previews and figures: meshcat scenes exported as one offline HTML file (:mod:`toolkit.viz.scene`),
-a live meshcat viewer on the loopback interface (:mod:`toolkit.viz.live`) and paper-style
-matplotlib figures (:mod:`toolkit.viz.plots`).
+"""Every scene and figure: meshcat scenes exported as one offline HTML file (:mod:`toolkit.viz.scene`),
+a live meshcat viewer on the loopback interface (:mod:`toolkit.viz.live`), trial figures
+(:mod:`toolkit.viz.plots`) and the analysis' metric, learning and case-study figures
+(:mod:`toolkit.viz.figures`).
+
+May import: :mod:`toolkit.analysis`, :mod:`toolkit.recordings` and the layers below them.
 
 The names below are imported on first use, so loading one half (e.g. the CLI's ``preview``)
 does not pay for the other's dependencies (matplotlib, scipy).

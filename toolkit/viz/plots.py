@@ -14,7 +14,7 @@ Each ``plot_*`` function writes one PNG atomically and returns the arrays it dre
   (m) as boxplots per modality, and per modality the path variability ``sigma_mu`` and the path
   difference ``Delta_mu`` from the mean AB path (normalised units) as bars.
 
-Trials are grouped by modality in the order of ``trial.MODALITIES``; only those reaching the
+Trials are grouped by modality in the order of ``toolkit.protocol.MODALITIES``; only those reaching the
 requested target are used. No pyplot: figures are built with ``matplotlib.figure.Figure`` and
 rendered by the Agg canvas, so nothing global is changed.
 """
@@ -31,12 +31,13 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
-from toolkit import metrics
-from toolkit.analysis import LAST_TRIALS, POPULATION, joint_angles, select_subjects, subject_groups
+from toolkit.analysis import metrics
+from toolkit.analysis.dataset import LAST_TRIALS, POPULATION, joint_angles, select_subjects, subject_groups
 from toolkit.errors import LogFormatError, OutputExistsError, SynergyInputError
 from toolkit.io.atomic import write_atomic
-from toolkit.io.vrproep import find_trials, iter_trials
-from toolkit.trial import MODALITIES, TARGETS, Trial
+from toolkit.protocol import MODALITIES, TARGETS
+from toolkit.recordings.trial import Trial
+from toolkit.recordings.vrproep import find_trials, iter_trials
 
 COLORS = {"AB": "#4d4d4d", "EP": "#d95f02", "TS": "#1b9e77", "JS": "#7570b3"}
 """One colour per modality (the same in every figure)."""

@@ -13,7 +13,7 @@ them over its websocket) and embedded, base64-encoded, next to meshcat's bundled
 nothing from the network.
 
 Frames. Skeleton points are given in the *standing frame* (x forward, y up, z to the subject's
-right; the world frame of :class:`toolkit.model.ArmModel`). meshcat's viewer is z up, so the
+right; the world frame of :class:`toolkit.arm.model.ArmModel`). meshcat's viewer is z up, so the
 display frame is ``(x, -z, y)`` of the standing frame. VRProEP logs (y up, subject faces -x) are
 recorded by Unity in a left-handed frame: on the published data the prosthetic (right) side has
 the larger z, so the standing frame is ``(-x, y, z)`` of the log frame (a mirror, which turns the
@@ -38,11 +38,11 @@ import numpy as np
 import pinocchio as pin
 import umsgpack
 
+from toolkit.arm.model import ArmModel
+from toolkit.arm.subject import Subject
 from toolkit.errors import SynergyInputError
 from toolkit.io.atomic import write_atomic
-from toolkit.model import ArmModel
-from toolkit.subject import Subject
-from toolkit.trial import Trial
+from toolkit.recordings.trial import Trial
 
 with warnings.catch_warnings():
     # meshcat's package import loads its (unused) ZMQ server module, which warns about pyzmq.

@@ -34,8 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from toolkit.arm.model import ArmModel
 from toolkit.errors import ModelError, SynergyError
-from toolkit.model import ArmModel
 
 SEED = 0
 

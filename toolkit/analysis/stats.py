@@ -22,7 +22,7 @@ What is computed, exactly:
 - Subjects: rows whose ``group`` is ``population`` (``analysis``: the able-bodied subjects by
   default; case studies are reported apart). The ``subjects`` column lists the subjects of each test.
 - Definitions: ``definitions="paper"`` (default) or ``"scripts"`` picks, for the four switched
-  metrics of ``toolkit.definitions``, which column is tested (``stat_metrics``); the ``metric``
+  metrics of ``toolkit.analysis.definitions``, which column is tested (``stat_metrics``); the ``metric``
   column names the column used.
 """
 
@@ -41,10 +41,10 @@ from scipy.stats import chi
 from statsmodels.stats.anova import anova_lm
 from threadpoolctl import threadpool_limits
 
-from toolkit import definitions as defs
+from toolkit.analysis import definitions as defs
 from toolkit.errors import SynergyInputError
-from toolkit.executor import check_workers, map_tasks
-from toolkit.trial import MODALITIES, TARGETS
+from toolkit.protocol import MODALITIES, TARGETS
+from toolkit.runtime.executor import check_workers, map_tasks
 
 STAT_METRICS: dict[str, tuple[str, bool]] = {
     "completion_time_s": ("trials", True),
@@ -67,7 +67,7 @@ SCRIPTS_METRICS: dict[str, tuple[str, bool]] = {
     "joint_path_variability_xy_rad": ("summary", True),
     "hand_path_difference_iter": ("trials", True),  # one value per iteration, as the scripts
 }
-"""The scripts' variants of the switched metrics (``toolkit.definitions``)."""
+"""The scripts' variants of the switched metrics (``toolkit.analysis.definitions``)."""
 VERSUS_AB = ("hand_path_difference", "joint_path_difference_rad", "hand_path_difference_iter")
 """Metrics defined against AB: AB rows are not applicable and left out of their tests."""
 

@@ -29,11 +29,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from toolkit import definitions as defs
+from toolkit.analysis import definitions as defs
 from toolkit.errors import SynergyInputError
-from toolkit.executor import check_workers, map_tasks
 from toolkit.io.atomic import write_atomic
-from toolkit.trial import MODALITIES, TARGETS
+from toolkit.protocol import MODALITIES, TARGETS
+from toolkit.runtime.executor import check_workers, map_tasks
 
 if TYPE_CHECKING:
     import pandas as pd

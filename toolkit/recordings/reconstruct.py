@@ -19,7 +19,7 @@ the body rates about the tracker's z, y, x axes of that rotation (correlation >=
 logged prosthetic hand, in the upper-arm tracker's frame, is a circle about the elbow axis
 parametrised by ``qE`` to 1.0 mm RMS (with the tracker pose :data:`HAND_LAG` samples earlier).
 The planners' simulated logs (``planners.experiment.to_log``) write *other* angles (segment
-elevations) and carry the column ``simulated`` (:data:`toolkit.trial.SIMULATED`), which makes
+elevations) and carry the column ``simulated`` (:data:`toolkit.protocol.SIMULATED`), which makes
 the reconstruction refuse them; the tests reconstruct simulated motion with the orientation
 channels replaced by :func:`tracker_angles` of tracker poses and that column dropped.
 
@@ -65,11 +65,12 @@ import numpy as np
 import pinocchio as pin
 from scipy.optimize import least_squares
 
+from toolkit.arm.model import ArmModel
+from toolkit.arm.prosthesis import VRPROEP_ELBOW, Prosthesis
+from toolkit.arm.subject import Subject
 from toolkit.errors import LogFormatError, SynergyInputError
-from toolkit.model import ArmModel
-from toolkit.prosthesis import VRPROEP_ELBOW, Prosthesis
-from toolkit.subject import Subject
-from toolkit.trial import SIMULATED, Trial
+from toolkit.protocol import SIMULATED
+from toolkit.recordings.trial import Trial
 
 MIRROR = np.array([-1.0, 1.0, 1.0])
 """Axis signs of the log world -> right-handed ``L`` map (module docstring)."""
@@ -295,8 +296,8 @@ def reconstruction_model(subject: Subject, prosthesis: Prosthesis = VRPROEP_ELBO
     """``subject``'s model with ``prosthesis`` on ``subject.side``, its base carried by
     :data:`PELVIS_JOINTS` (in no joint group: they move {R} and the hand together, so the
     synergies ignore them)."""
-    from toolkit import urdf as _urdf
-    from toolkit.model import _default_groups
+    from toolkit.arm import urdf as _urdf
+    from toolkit.arm.model import _default_groups
     text = _with_pelvis(_urdf.build_urdf(subject, prosthesis))
     model = ArmModel._load(text, source=f"subject {subject.name!r} (reconstruction)")
     return ArmModel(model, _default_groups(list(model.names)[1:]), subject=subject, prosthesis=prosthesis,

@@ -16,12 +16,12 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from toolkit import anthropometry
-from toolkit._validate import finite_in_range, one_of
+from toolkit.arm import anthropometry
+from toolkit.arm.validation import finite_in_range, one_of
 from toolkit.errors import LogFormatError, SubjectError
 from toolkit.io import json_text
 from toolkit.io.json_text import JSONLimitError
-from toolkit.trial import MODALITIES
+from toolkit.protocol import MODALITIES
 
 HEIGHT_RANGE = (0.5, 2.5)
 SEGMENT_RANGE = (0.05, 0.8)
@@ -46,7 +46,7 @@ class Subject:
     able-bodied). The arm (upper arm + forearm + hand) must not exceed ``MAX_ARM_TO_HEIGHT``
     of the height. ``upper_arm_width`` and ``forearm_width`` (m, VRProEP's
     ``upperArmWidth``/``forearmWidth``) are segment diameters; they only size the model's
-    geometry (``None``: anthropometric ratios, :mod:`toolkit.urdf`).
+    geometry (``None``: anthropometric ratios, :mod:`toolkit.arm.urdf`).
     """
 
     height: float

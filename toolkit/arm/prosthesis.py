@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from toolkit._validate import finite_in_range
+from toolkit.arm.validation import finite_in_range
 from toolkit.errors import ProsthesisError
 
 _DEG = math.pi / 180.0

@@ -38,9 +38,9 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from toolkit.arm.prosthesis import Prosthesis
+from toolkit.arm.subject import Subject
 from toolkit.errors import SynergyInputError
-from toolkit.prosthesis import Prosthesis
-from toolkit.subject import Subject
 from toolkit.synergy.planar import elbow_velocity_scalar
 
 _isfinite = math.isfinite

@@ -2,7 +2,7 @@
 and joint ids.
 
 World frame: the model's root (for the toolkit's own URDF, the standing frame of
-:mod:`toolkit.urdf`: x forward, y up, z right; gravity is set along -y). Jacobians are
+:mod:`toolkit.arm.urdf`: x forward, y up, z right; gravity is set along -y). Jacobians are
 6 x nv, rows 0:3 linear and 3:6 angular velocity; the ``reference`` argument says in which
 frame they are expressed:
 
@@ -28,11 +28,11 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from toolkit import native_stderr
-from toolkit import urdf as _urdf
+from toolkit.arm import urdf as _urdf
+from toolkit.arm.prosthesis import PAPER_ELBOW, Prosthesis
+from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
 from toolkit.errors import ModelError, SynergyInputError
-from toolkit.prosthesis import PAPER_ELBOW, Prosthesis
-from toolkit.subject import DEFAULT_SUBJECT, Subject
+from toolkit.runtime import native_stderr
 
 GROUPS = ("trunk", "shoulder", "prosthesis")
 ROLES = ("shoulder", "elbow", "hand")
@@ -122,7 +122,7 @@ class ArmModel:
     # --- construction -----------------------------------------------------------------------
     @classmethod
     def from_subject(cls, subject: Subject = DEFAULT_SUBJECT, prosthesis: Prosthesis = PAPER_ELBOW) -> ArmModel:
-        """Model of ``subject`` with ``prosthesis``, from :func:`toolkit.urdf.build_urdf`."""
+        """Model of ``subject`` with ``prosthesis``, from :func:`toolkit.arm.urdf.build_urdf`."""
         text = _urdf.build_urdf(subject, prosthesis)
         model = cls._load(text, source=f"subject {subject.name!r}")
         return cls(model, _default_groups(list(model.names)[1:]), subject=subject, prosthesis=prosthesis, urdf=text)
@@ -131,7 +131,7 @@ class ArmModel:
     def from_urdf(cls, path: str | Path, groups: Mapping[str, Sequence[str]] | None = None,
                   frames: Mapping[str, str] | None = None,
                   package_dirs: Sequence[str | Path] = ()) -> ArmModel:
-        """Model from a URDF file, validated by :func:`toolkit.urdf.validate_urdf` first.
+        """Model from a URDF file, validated by :func:`toolkit.arm.urdf.validate_urdf` first.
 
         ``groups`` maps ``trunk``/``shoulder``/``prosthesis`` to joint names (default: the
         toolkit's joint names); ``frames`` maps the roles ``shoulder`` ({R}), ``elbow`` and
@@ -921,7 +921,7 @@ class _NativeError(ModelError):
 
 def _native(source: str, what: str, build: Callable, *args, **kwargs):
     """``build(*args, **kwargs)`` (a Pinocchio URDF parse) with fd 2 captured
-    (:mod:`toolkit.native_stderr`): a failure, or an ``Error:`` urdfdom printed while going on
+    (:mod:`toolkit.runtime.native_stderr`): a failure, or an ``Error:`` urdfdom printed while going on
     (it drops what it cannot parse, e.g. a ``<visual>`` with a NaN size), is one
     :class:`ModelError` naming ``source`` with urdfdom's and Pinocchio's messages on one line;
     anything else captured is passed on to stderr."""
@@ -946,7 +946,7 @@ def _native(source: str, what: str, build: Callable, *args, **kwargs):
 def load_urdf_geometry(path: str | Path, package_dirs: Sequence[str | Path] = ()
                        ) -> tuple[pin.Model, pin.GeometryModel]:
     """Any URDF (no joint groups needed, e.g. a robot arm): its Pinocchio model and visual
-    ``GeometryModel``. Only parsed (XML, then Pinocchio), not held to :func:`toolkit.urdf.validate_urdf`:
+    ``GeometryModel``. Only parsed (XML, then Pinocchio), not held to :func:`toolkit.arm.urdf.validate_urdf`:
     drawing needs no dynamics (a UR5's massless ``ee_link`` is fine here)."""
     path = Path(path)
     text = read_urdf(path)

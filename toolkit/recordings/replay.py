@@ -31,12 +31,12 @@ from pathlib import Path
 
 import numpy as np
 
+from toolkit.arm.prosthesis import VRPROEP_ELBOW, Prosthesis
+from toolkit.arm.subject import Subject
 from toolkit.errors import LogFormatError, SynergyInputError
-from toolkit.interfaces import INTERFACES, EMGProportional, JointSpaceSynergy, Measurement, TaskSpaceSynergy
-from toolkit.io.vrproep import read_subject, read_trial
-from toolkit.prosthesis import VRPROEP_ELBOW, Prosthesis
-from toolkit.subject import Subject
-from toolkit.trial import Trial
+from toolkit.recordings.trial import Trial
+from toolkit.recordings.vrproep import read_subject, read_trial
+from toolkit.synergy.interfaces import INTERFACES, EMGProportional, JointSpaceSynergy, Measurement, TaskSpaceSynergy
 
 DT = 1.0 / 90.0
 """The platform's physics step, s."""

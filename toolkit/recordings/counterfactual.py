@@ -1,7 +1,7 @@
 """Counterfactual replay: what a synergy would have done with a recorded person's motion.
 
 From each switch-on of a recorded TS, JS or EP trial, a synergy is driven with the
-*reconstructed* trunk and shoulder motion (:mod:`toolkit.reconstruct`) and its prosthetic joints
+*reconstructed* trunk and shoulder motion (:mod:`toolkit.recordings.reconstruct`) and its prosthetic joints
 are integrated explicitly at the platform's 90 Hz within the prosthesis limits. The person's
 motion is replayed as recorded: this is an **open-loop replay** -- the person would have adapted
 to a different elbow -- and every table and figure says so.
@@ -10,7 +10,7 @@ Synergies (:data:`SYNERGIES`):
 
 - ``planar``: the platform's closed form as it ran (data README): ``q_s = g + pi/2`` and
   ``qd_s = -aDot`` of the upper-arm tracker (here the tracker as the reconstruction places it,
-  :func:`toolkit.reconstruct.tracker_angles` / :func:`~toolkit.reconstruct.body_rates`, the rate
+  :func:`toolkit.recordings.reconstruct.tracker_angles` / :func:`~toolkit.recordings.reconstruct.body_rates`, the rate
   :data:`RATE_LAG` samples late as the platform's was), line
   angle frozen at switch-on from the planar shoulder -> hand vector, the elbow fed back from the
   hinge (the reference :data:`HINGE_DELAY` samples late), reference saturated to the elbow range.
@@ -26,7 +26,7 @@ Synergies (:data:`SYNERGIES`):
 
 Per enabled stretch and synergy, measured on the grasp point in {R} against the aim line through
 the hand at switch-on with direction shoulder centre -> hand (the ``general`` line): the deviation
-split into the component in the arm's plane (``y_D`` of :func:`toolkit.frames.direction_frame` at
+split into the component in the arm's plane (``y_D`` of :func:`toolkit.arm.frames.direction_frame` at
 switch-on) and out of it (``z_D``), max and RMS; travel along the line; the final distance to the
 target; time at a limit; and the same numbers for the recorded motion (``synergy = recorded``:
 the reconstructed arm with the logged elbow).
@@ -42,10 +42,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
+from toolkit.arm.frames import direction_frame
+from toolkit.arm.model import ArmModel
 from toolkit.errors import ModelError, SynergyInputError
-from toolkit.frames import direction_frame
-from toolkit.model import ArmModel
-from toolkit.reconstruct import PELVIS_JOINTS, TRACKER_FRAMES, Reconstruction, body_rates, tracker_angles
+from toolkit.recordings.reconstruct import PELVIS_JOINTS, TRACKER_FRAMES, Reconstruction, body_rates, tracker_angles
 from toolkit.synergy.general import GeneralSynergy
 from toolkit.synergy.planar import elbow_velocity_scalar
 
@@ -142,7 +142,7 @@ class Counterfactual:
 
 def enabled_stretches(trial) -> tuple[list[tuple[int, int]], list[tuple[int, str]]]:
     """Enabled stretches ``[start, stop)`` of the interface's own state (``enable`` advanced by one
-    sample, as :mod:`toolkit.replay`), and the ones that cannot be replayed with the reason.
+    sample, as :mod:`toolkit.recordings.replay`), and the ones that cannot be replayed with the reason.
 
     A TS trial that starts enabled had its line frozen before the log: that stretch is left out
     (listed). JS and EP interfaces have no line: a stretch that starts at the first sample (EP is
@@ -260,7 +260,7 @@ class _Context:
 
     def start_elbow(self, a: int) -> float:
         """The elbow at switch-on: the reconstructed (logged) one, within the range (the hinge
-        overshoots it by < 0.2 deg), as :mod:`toolkit.replay` starts its reference."""
+        overshoots it by < 0.2 deg), as :mod:`toolkit.recordings.replay` starts its reference."""
         return min(max(float(self.rec.q[a, self.elbow]), self.lo), self.hi)
 
     def ua_inputs(self):
@@ -458,8 +458,8 @@ def _resample(x: np.ndarray, n: int = PATH_POINTS) -> list[float]:
 
 def trial_result(path: str, user: str, synergies: Sequence[str], target_W=None) -> dict:
     """Worker: rows and resampled paths of one trial file (``{"rows": [...], "paths": [...]}``)."""
-    from toolkit.io.vrproep import read_subject, read_trial
-    from toolkit.reconstruct import reconstruct
+    from toolkit.recordings.reconstruct import reconstruct
+    from toolkit.recordings.vrproep import read_subject, read_trial
     trial = read_trial(path)
     if trial.modality == "AB":  # before the reconstruction: the same error, sooner
         raise CounterfactualError(f"{path}: the AB trial has no prosthetic interface (no enable/qE); a "
@@ -490,7 +490,7 @@ def run_dataset(files: Sequence[tuple[str, str]], synergies: Sequence[str],
                 workers: int | None = None, progress=None,
                 executor=None) -> tuple[list[dict], list[dict], list[tuple[str, str]]]:
     """Counterfactual of every ``(trial_csv, userInfo_json)`` in ``files`` on the executor layer
-    (:func:`toolkit.executor.map_tasks`, as :mod:`toolkit.analysis`: a local pool of ``workers``
+    (:func:`toolkit.runtime.executor.map_tasks`, as :mod:`toolkit.analysis.dataset`: a local pool of ``workers``
     processes from 8 trials to compute, or ``executor``), with a per-file cache in ``cache_dir``
     (key: absolute path, size, mtime, synergies, cache version). ``targets[subject][target]``:
     target positions in the model world (m). Returns rows, resampled paths and ``(file,
@@ -501,11 +501,11 @@ def run_dataset(files: Sequence[tuple[str, str]], synergies: Sequence[str],
     from hashlib import sha1
     from pathlib import Path
 
-    from toolkit.analysis import _key
-    from toolkit.executor import check_executor, check_workers, default_workers, map_tasks
     from toolkit.io import json_text
     from toolkit.io.atomic import write_atomic
-    from toolkit.io.vrproep import parse_trial_path
+    from toolkit.recordings.log_key import log_key
+    from toolkit.recordings.vrproep import parse_trial_path
+    from toolkit.runtime.executor import check_executor, check_workers, default_workers, map_tasks
 
     workers = check_workers(workers if workers is not None else default_workers())
     check_executor(executor)
@@ -523,7 +523,7 @@ def run_dataset(files: Sequence[tuple[str, str]], synergies: Sequence[str],
         tgt = None
         if targets is not None and subject in targets:
             tgt = {k: np.asarray(v, dtype=float).tolist() for k, v in targets[subject].items()}
-        keys.append(_key(Path(path)) + "|" + json.dumps(tgt))
+        keys.append(log_key(Path(path)) + "|" + json.dumps(tgt))
         jobs.append((str(path), str(user), tuple(synergies), tgt))
     todo = [i for i, k in enumerate(keys) if k not in cache]
     results: dict[int, tuple[str, object]] = {}

@@ -37,7 +37,7 @@ Definitions (method.md section 6), as applied to logs in which targets are not r
   prosthetic paths are compared with, and averaged like, right-arm AB paths. Path variability and
   difference are computed per subject x modality x target over the last 10 trials; the path
   difference compares the mean prosthetic path with the same subject's mean AB path at the target.
-- The authors' scripts' variants of four metrics are extra columns (``toolkit.definitions``):
+- The authors' scripts' variants of four metrics are extra columns (``toolkit.analysis.definitions``):
   ``acromion_minus_c7_m``, ``terminal_error_norm`` (end point vs ``p_d`` in the sagittal plane,
   normalised by the start-to-``p_d`` distance), ``hand_path_difference_iter`` (per trial: against
   the AB trial of the same rank at that target in the same set, first two normalised
@@ -69,14 +69,23 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from toolkit import metrics
+from toolkit.analysis import metrics
 from toolkit.errors import LogFormatError, SynergyError, SynergyInputError
-from toolkit.executor import check_executor, check_workers, default_workers, in_local_pool, map_tasks, sigint_held
 from toolkit.io import json_text
 from toolkit.io.atomic import write_atomic
 from toolkit.io.json_text import JSONLimitError
-from toolkit.io.vrproep import find_trials, read_trials
-from toolkit.trial import MODALITIES, TARGETS, Trial
+from toolkit.protocol import MODALITIES, TARGETS
+from toolkit.recordings.log_key import log_key
+from toolkit.recordings.trial import Trial
+from toolkit.recordings.vrproep import find_trials, read_trials
+from toolkit.runtime.executor import (
+    check_executor,
+    check_workers,
+    default_workers,
+    in_local_pool,
+    map_tasks,
+    sigint_held,
+)
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -287,28 +296,6 @@ def _measure(paths: list[str]) -> list[tuple[str, object]]:
 
 # --- cache -------------------------------------------------------------------------------
 
-def _key(path: Path, infos: dict[str, int] | None = None) -> str:
-    """Cache key of a log. ``infos``: userInfo.json mtimes by subject folder, filled as met (one
-    ``stat`` per subject rather than per log)."""
-    # Absolute path as found (not symlink-resolved: two links are two trials), size, mtime.
-    name = os.path.abspath(path)
-    try:
-        st = os.stat(name)
-    except OSError:  # a broken link: never cached, reading it reports the file
-        return f"{name}|unreadable"
-    # The arm of a trial comes from its subject's userInfo.json: a changed file is a new trial.
-    subject_dir = name
-    for _ in range(5):  # Raw/<S>/{Data|Jacobian}/<Folder>/Motion/session_<k>/i_<n>.csv -> Raw/<S>
-        subject_dir = os.path.dirname(subject_dir)
-    infos = {} if infos is None else infos
-    if subject_dir not in infos:
-        try:
-            infos[subject_dir] = os.stat(os.path.join(subject_dir, "userInfo.json")).st_mtime_ns
-        except OSError:
-            infos[subject_dir] = 0
-    return f"{name}|{st.st_size}|{st.st_mtime_ns}|{infos[subject_dir]}"
-
-
 def _cache_file(cache_dir: Path) -> Path:
     tag = sha1(f"{ANALYSIS_VERSION}|{metrics.N_SAMPLES}|{'|'.join(_SCALARS)}".encode()).hexdigest()[:10]
     return Path(cache_dir) / f"trial-metrics-{tag}.npz"
@@ -410,7 +397,7 @@ def analyze(dataset_root: str | Path, skip_bad: bool = False, cache_dir: str | P
     cache_dir = Path(cache_dir) if cache_dir is not None else None
     cached = _load_cache(cache_dir)
     infos: dict[str, int] = {}
-    keys = [_key(f.path, infos) for f in files]
+    keys = [log_key(f.path, infos) for f in files]
     results: dict[str, tuple[dict[str, float], TrialPaths]] = {}
     todo = []
     for f, key in zip(files, keys, strict=True):

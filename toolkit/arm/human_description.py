@@ -1,4 +1,4 @@
-"""example-robot-data's ``human_description`` as an :class:`~toolkit.model.ArmModel`: where the
+"""example-robot-data's ``human_description`` as an :class:`~toolkit.arm.model.ArmModel`: where the
 URDF is, which of its joints are trunk, shoulder and prosthesis, and which frames play {R}, elbow
 and hand. One description for the tests, benchmarks and examples that run the toolkit on a model
 it did not build.
@@ -16,8 +16,8 @@ import sysconfig
 from collections.abc import Sequence
 from pathlib import Path
 
+from toolkit.arm.model import ArmModel
 from toolkit.errors import ModelError
-from toolkit.model import ArmModel
 
 HUMAN_URDF = Path(sysconfig.get_paths()["purelib"]) / (
     "cmeel.prefix/share/example-robot-data/robots/human_description/robots/human.urdf")

@@ -7,8 +7,8 @@ only with ``force``): ``trials.csv``, ``summary.csv``, ``stats.csv``, ``subjects
 ``claims.csv``, ``case_study_<S>.csv``, ``figures/*.png``, ``report.md``, ``report.html``. The
 per-trial cache lives in ``out_dir/.cache`` and is carried over when the set is replaced.
 
-Claims (``toolkit/data/claims.json``, shipped with the package) are data: the quoted claim, its
-metric (a column under the paper's definitions, mapped by ``toolkit.definitions`` under the
+Claims (``toolkit/report/claims.json``, shipped with the package) are data: the quoted claim, its
+metric (a column under the paper's definitions, mapped by ``toolkit.analysis.definitions`` under the
 scripts'), targets, kind and expected direction or size. :func:`evaluate_claims` computes each
 verdict from the population statistics:
 
@@ -47,21 +47,21 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from toolkit import definitions as defs
-from toolkit import report_figures as rf
-from toolkit.analysis import AnalysisResult, analyze
+from toolkit.analysis import definitions as defs
+from toolkit.analysis.dataset import AnalysisResult, analyze
 from toolkit.errors import OutputExistsError, SynergyInputError
-from toolkit.executor import forked_workers, map_tasks
 from toolkit.io import json_text
 from toolkit.io.json_text import JSONLimitError
-from toolkit.trial import MODALITIES, TARGETS
+from toolkit.protocol import MODALITIES, TARGETS
+from toolkit.runtime.executor import forked_workers, map_tasks
+from toolkit.viz import figures as rf
 
 if TYPE_CHECKING:
     import pandas as pd
-# pandas, SciPy's statistics, statsmodels (toolkit.stats) and matplotlib (toolkit.viz.plots), about
+# pandas, SciPy's statistics, statsmodels (toolkit.analysis.stats) and matplotlib (toolkit.viz.plots), about
 # a second and a half to import, are imported where they are used: after the trials, so that the
 # analysis's worker processes are forked without them (``synergy report`` imports them meanwhile).
-REPORT_LIBRARIES = ("pandas", "scipy.stats", "toolkit.stats", "toolkit.viz.plots")
+REPORT_LIBRARIES = ("pandas", "scipy.stats", "toolkit.analysis.stats", "toolkit.viz.plots")
 """The modules the report needs after the trials, for a caller to import while the workers compute."""
 
 CLAIM_COLUMNS = ("claim_id", "claim", "metric", "target", "comparison", "paper_value", "measured_value",
@@ -74,19 +74,19 @@ PATH_TARGETS = TARGETS
 
 
 def load_claims(path: str | Path | None = None) -> list[dict]:
-    """The claims shipped with the package (``toolkit/data/claims.json``), or those of ``path``
+    """The claims shipped with the package (``toolkit/report/claims.json``), or those of ``path``
     (same format); each is checked for the fields its kind needs."""
     try:
         if path is None:
-            text = resources.files("toolkit").joinpath("data/claims.json").read_text(encoding="utf-8")
-            name = "toolkit/data/claims.json"
+            text = resources.files("toolkit").joinpath("report/claims.json").read_text(encoding="utf-8")
+            name = "toolkit/report/claims.json"
         else:
             text, name = Path(path).read_text(encoding="utf-8"), str(path)
         claims = json_text.loads(text)["claims"]
     except JSONLimitError as exc:
         raise SynergyInputError(f"{name}: {exc}") from None
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise SynergyInputError(f"{path or 'toolkit/data/claims.json'}: cannot read the claims ({exc})") from None
+        raise SynergyInputError(f"{path or 'toolkit/report/claims.json'}: cannot read the claims ({exc})") from None
     for c in claims:
         if not isinstance(c, dict) or c.get("kind") not in KINDS:
             raise SynergyInputError(f"{name}: claim {c!r}: kind must be one of {', '.join(KINDS)}")
@@ -145,7 +145,7 @@ def _evaluate(claim: dict, result: AnalysisResult, stats: dict, definitions: str
               alpha: float) -> dict:
     from scipy.stats import spearmanr
 
-    from toolkit.stats import population_rows
+    from toolkit.analysis.stats import population_rows
 
     column = defs.column_for(claim["metric"], definitions)
     kind = claim["kind"]
@@ -296,7 +296,7 @@ def evaluate_claims(claims: list[dict], result: AnalysisResult, stats: pd.DataFr
 
 def untestable(result: AnalysisResult, stats: pd.DataFrame, claims: pd.DataFrame) -> list[str]:
     """Plain sentences: every part of the paper's analysis this data set cannot test, and why."""
-    from toolkit.stats import population_rows
+    from toolkit.analysis.stats import population_rows
 
     out = []
     pop = population_rows(result.trials)
@@ -463,7 +463,7 @@ def _path_figures(result: AnalysisResult, fig_dir: Path) -> dict[str, tuple]:
 
 def _figures(result: AnalysisResult, stats: pd.DataFrame, definitions, fig_dir: Path,
              cache: _FigureCache, workers: int = 1) -> dict[str, dict]:
-    from toolkit.stats import population_rows
+    from toolkit.analysis.stats import population_rows
 
     fig_dir.mkdir(parents=True, exist_ok=True)
     jobs = _path_figures(result, fig_dir)
@@ -533,7 +533,7 @@ def _sections(report: Report, dataset_root: str) -> list[tuple[str, str, object]
               f"Skipped files: {len(r.skipped)}; files and folders the scan did not read: {len(r.ignored)}.", None),
         ("p", "Claims: " + ", ".join(f"{counts.get(v, 0)} {v}" for v in VERDICTS)
               + f" of {len(report.claims)}. Verdicts are computed from `stats.csv` and `summary.csv` of this data "
-              "set; the claims and their expected outcomes are in `toolkit/data/claims.json`.", None),
+              "set; the claims and their expected outcomes are in `toolkit/report/claims.json`.", None),
         ("ul", "", [f"skipped {p}: {m}" for p, m in r.skipped] + [f"ignored {p}: {m}" for p, m in r.ignored]),
         ("h2", "What this data set cannot test", None),
         ("ul", "", report.untestable or ["Nothing: every claim and figure could be evaluated."]),
@@ -650,7 +650,7 @@ def build_report(dataset_root: str | Path, out_dir: str | Path, *, force: bool =
             cache = out_dir / ".cache" if (out_dir / ".cache").is_dir() else tmp / ".cache"
         result = analyze(dataset_root, skip_bad=skip_bad, cache_dir=cache, progress=progress, workers=workers,
                          subjects=subjects, exclude=exclude, pool_case_studies=pool_case_studies)
-        from toolkit.stats import glm_tests
+        from toolkit.analysis.stats import glm_tests
 
         forked = forked_workers(workers)  # the statistics and the figures, after the trials
         stats = glm_tests(result.trials, result.summary, alpha=alpha, definitions=definitions, workers=forked)

@@ -43,10 +43,11 @@ from pathlib import Path
 
 import numpy as np
 
+from toolkit.arm.subject import Subject
 from toolkit.errors import LogFormatError
 from toolkit.io.atomic import write_atomic
-from toolkit.subject import Subject
-from toolkit.trial import MODALITIES, MODALITY_FOLDERS, SIDES, TARGETS, TRACKER_SUFFIX, Tracker, Trial
+from toolkit.protocol import MODALITIES, MODALITY_FOLDERS, SIDES, TARGETS, TRACKER_SUFFIX
+from toolkit.recordings.trial import Tracker, Trial
 
 PLATFORM_DT = 1.0 / 90.0
 """The platform's physics step, s: one log row each."""

@@ -1,0 +1,12 @@
+"""The arm: a subject's measurements, the prosthesis, the URDF and the Pinocchio model.
+
+Owns :mod:`~toolkit.arm.anthropometry` (de Leva's segment tables), :mod:`~toolkit.arm.subject`
+(a person's measurements, from height or a VRProEP ``userInfo.json``), :mod:`~toolkit.arm.prosthesis`
+(elbow and wrist limits and masses), :mod:`~toolkit.arm.urdf` (the per-subject URDF),
+:mod:`~toolkit.arm.model` (:class:`ArmModel`, kinematics on Pinocchio), :mod:`~toolkit.arm.frames`
+(the direction-of-motion frame {D}), :mod:`~toolkit.arm.human_description` (a published human
+model as a second source) and :mod:`~toolkit.arm.validation` (the value objects' range checks).
+
+May import: :mod:`toolkit.errors`, :mod:`toolkit.protocol`, :mod:`toolkit.runtime`, :mod:`toolkit.io`.
+Inside, data flows anthropometry -> subject -> prosthesis -> urdf -> model.
+"""
