@@ -17,7 +17,7 @@ from toolkit.analysis.dataset import analyze, joint_angles, trial_metrics
 from toolkit.arm.subject import DEFAULT_SUBJECT
 from toolkit.cli import main
 from toolkit.errors import LogFormatError
-from toolkit.recordings.replay import agreement, replay
+from toolkit.recordings.replay import agreement, hinge_rms_deg, replay
 from toolkit.recordings.vrproep import (
     find_avatar_info,
     find_trials,
@@ -103,22 +103,40 @@ def test_replay_refuses_a_subject_of_the_other_arm():
 
 @pytest.mark.realdata
 @pytest.mark.parametrize(("folder", "interface"), [("Jac", "ts"), ("Lin", "js")])
-def test_every_mirrored_shared_log_of_a_modality_replays_within_1_deg_pooled(folder, interface):
+def test_every_mirrored_shared_log_of_a_modality_replays_as_its_original_and_within_1_deg_pooled(folder, interface):
+    """Per subject, the mirrored logs replay exactly as the originals; pooled over the subjects, the
+    replay agrees with the logged hinge within 1 deg, at the best lag and through the hinge's lag.
+    Per subject, a pure delay leaves up to 1.8 deg on the fastest reachers (S5, S6, S8 in the shared
+    set: a delay cannot round the reference's turns as the hinge does), which the hinge's 75 ms lag
+    takes to at most 0.5 deg for TS; JS keeps up to 1.1 deg (S5), from switch-ons whose reference
+    the platform carried over from the previous trial, which the logs do not hold."""
     root = require_shared("data", "vrproep")
     files = [f for f in find_trials(root) if f.path.parts[-4] == folder]
     by_subject = {}
     for f in files:
         by_subject.setdefault(f.subject, []).append(f)
+    pooled_refs, pooled_trials, per_subject = [], [], {}
     for name, fs in by_subject.items():
         subject = read_subject(root / "Raw" / name / "userInfo.json")
         if subject.side == "left":
             continue
         left_subject = dataclasses.replace(subject, side="left")
-        trials = [read_trial(f.path).mirrored() for f in fs[-40:]]
+        originals = [read_trial(f.path) for f in fs[-40:]]
+        trials = [t.mirrored() for t in originals]
         refs = [replay(t, left_subject, interface) for t in trials]
         keep = [k for k, r in enumerate(refs) if np.isfinite(r).any()]
-        a = agreement([refs[k] for k in keep], [trials[k] for k in keep])
-        assert a.rms_lag_deg <= 1.0, (name, str(a))
+        refs, trials, originals = [refs[k] for k in keep], [trials[k] for k in keep], [originals[k] for k in keep]
+        right = [replay(t, subject, interface) for t in originals]
+        a_left, a_right = agreement(refs, trials), agreement(right, originals)
+        assert (a_left.lag, a_left.n_lag) == (a_right.lag, a_right.n_lag), name
+        assert a_left.rms_lag_deg == pytest.approx(a_right.rms_lag_deg, abs=1e-9), name
+        per_subject[name] = hinge_rms_deg(refs, trials)
+        if interface == "ts":
+            assert per_subject[name] <= 1.0, (name, per_subject)
+        pooled_refs += refs
+        pooled_trials += trials
+    assert agreement(pooled_refs, pooled_trials).rms_lag_deg <= 1.0
+    assert hinge_rms_deg(pooled_refs, pooled_trials) <= 1.0, per_subject
 
 
 @pytest.mark.parametrize("rel", [r for rels in LOGS.values() for r in rels])

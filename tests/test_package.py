@@ -31,13 +31,13 @@ def test_import_toolkit_loads_no_heavy_library():
     assert loaded == ""
 
 
-def test_toolkit_replay_is_the_module_in_any_import_order():
+def test_toolkit_replay_is_the_replay_function_in_any_import_order():
     for code in ("import toolkit; from toolkit import replay; import toolkit.recordings.replay",
                  "import toolkit.recordings.replay; from toolkit import replay",
                  "from toolkit import agreement, replay; import toolkit"):
-        out = _python(code + "; import toolkit as t; print(t.replay is replay, replay.__name__, "
-                             "callable(replay.replay), replay.agreement is t.agreement)")
-        assert out == "True toolkit.recordings.replay True True", code
+        out = _python(code + "; import toolkit as t, toolkit.recordings.replay as m; print(t.replay is replay, "
+                             "replay is m.replay, replay.__module__, t.agreement is m.agreement)")
+        assert out == "True True toolkit.recordings.replay True", code
 
 
 def test_unknown_names_are_attribute_errors():

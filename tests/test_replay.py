@@ -14,7 +14,7 @@ from conftest import DATA, require_shared
 
 from toolkit.arm.prosthesis import VRPROEP_ELBOW
 from toolkit.errors import LogFormatError, SynergyInputError
-from toolkit.recordings.replay import DT, agreement, replay
+from toolkit.recordings.replay import DT, HINGE_DELAY, agreement, hinge_response, hinge_rms_deg, replay
 from toolkit.recordings.vrproep import find_trials, read_subject, read_trial
 from toolkit.synergy.interfaces import EMGProportional, JointSpaceSynergy, TaskSpaceSynergy
 
@@ -249,3 +249,38 @@ def test_cli_replay_of_a_trial_never_switched_on_says_so(tmp_path, capsys):
     assert main(["replay", str(path), "--user", str(S1_DATA / "userInfo.json")]) == 0
     assert "nothing to compare" in capsys.readouterr().out
     assert np.isnan(replay(path, S1_DATA / "userInfo.json", "js")).all()
+
+
+def test_hinge_response_is_a_first_order_lag_restarted_from_the_logged_elbow_at_each_switch_on(jac):
+    _, trials = jac
+    t = trials[0]
+    qE = np.asarray(t.elbow_angle)
+    ref = np.full(t.n, np.nan)
+    ref[10:40] = -1.0
+    ref[60:] = -0.5
+    y = hinge_response(ref, t)
+    a = math.exp(-DT / HINGE_DELAY)
+    k = np.arange(30)
+    np.testing.assert_allclose(y[10:40], -1.0 + (qE[10] + 1.0) * a ** k, rtol=0, atol=1e-12)
+    assert y[60] == qE[60]  # restarted, not carried over the switched-off stretch
+    assert np.all(np.isnan(y[:10])) and np.all(np.isnan(y[40:60]))
+    np.testing.assert_allclose(y[60:], -0.5 + (qE[60] + 0.5) * a ** np.arange(t.n - 60), rtol=0, atol=1e-12)
+
+
+def test_ts_replay_through_the_hinge_lag_is_closer_than_at_the_best_pure_delay(jac):
+    subject, trials = jac
+    refs = [replay(t, subject, "ts") for t in trials]
+    keep = [k for k, r in enumerate(refs) if np.isfinite(r).any()]
+    refs, trials = [refs[k] for k in keep], [trials[k] for k in keep]
+    through_hinge = hinge_rms_deg(refs, trials)
+    assert through_hinge < 0.5 * agreement(refs, trials).rms_lag_deg
+    # The lag is the platform's: much shorter or longer ones explain the hinge worse.
+    assert through_hinge < hinge_rms_deg(refs, trials, delay=HINGE_DELAY / 3)
+    assert through_hinge < hinge_rms_deg(refs, trials, delay=HINGE_DELAY * 3)
+
+
+@pytest.mark.parametrize("delay", [0.0, -0.1, math.nan, math.inf, "75 ms"])
+def test_hinge_response_refuses_a_delay_that_is_not_a_positive_time(jac, delay):
+    _, trials = jac
+    with pytest.raises(SynergyInputError, match="delay"):
+        hinge_response(np.zeros(trials[0].n), trials[0], delay)

@@ -227,3 +227,53 @@ def agreement(replayed: np.ndarray | Sequence[np.ndarray], trial: Trial | Sequen
     best = min(range(len(stats)), key=lambda k: stats[k][0])
     return Agreement(n=stats[0][2], rms_deg=stats[0][0], max_deg=stats[0][1], lag=best, n_lag=stats[best][2],
                      rms_lag_deg=stats[best][0], max_lag_deg=stats[best][1])
+
+
+HINGE_DELAY = 0.075
+"""The platform's hinge as a first-order lag, s: ``planners.calibrate`` fits the logged ``qE`` as a
+second-order follower of the replayed reference and finds it strongly overdamped, a lag of
+``2 zeta / wn`` = 75 ms (+/- 1 ms on the S1-S3 logs)."""
+
+
+def hinge_response(replayed: np.ndarray, trial: Trial, delay: float = HINGE_DELAY) -> np.ndarray:
+    """The logged hinge predicted from a replayed reference: a first-order lag of ``delay`` s
+    (exact discretisation at the platform's step), restarted from the logged ``qE`` at each
+    switch-on; NaN where ``replayed`` is. A pure delay (:func:`agreement`'s best lag) misreports a
+    fast reach, where a lag rounds the reference's turns: on S5's fastest TS reaches the best lag
+    leaves 3.5-3.9 deg RMS that the lag explains to 0.7 deg."""
+    r = np.asarray(replayed, dtype=float)
+    if trial.elbow_angle is None or r.shape != (trial.n,):
+        raise SynergyInputError(f"hinge_response: replayed shape {r.shape} does not match the trial's {trial.n} "
+                                f"samples with qE {'absent' if trial.elbow_angle is None else 'present'}")
+    if not (isinstance(delay, (int, float)) and math.isfinite(delay) and delay > 0):
+        raise SynergyInputError(f"delay: expected a finite time > 0 s, got {delay!r}")
+    a = math.exp(-DT / delay)
+    qE = np.asarray(trial.elbow_angle, dtype=float).tolist()
+    out = np.full(trial.n, np.nan)
+    x = math.nan
+    for k, ref in enumerate(r.tolist()):
+        if not math.isfinite(ref):
+            x = math.nan
+            continue
+        if not math.isfinite(x):
+            x = qE[k]
+        out[k] = x
+        x = a * x + (1.0 - a) * ref
+    return out
+
+
+def hinge_rms_deg(replayed: np.ndarray | Sequence[np.ndarray], trial: Trial | Sequence[Trial],
+                  delay: float = HINGE_DELAY) -> float:
+    """RMS (deg) of the logged ``qE`` against :func:`hinge_response` over the replayed samples,
+    pooled over the trials when lists are given."""
+    if isinstance(trial, Trial):
+        trial, replayed = [trial], [replayed]
+    errors = []
+    for r, t in zip(replayed, trial, strict=True):
+        y = hinge_response(r, t, delay)
+        ok = np.isfinite(y)
+        errors.append(y[ok] - np.asarray(t.elbow_angle, dtype=float)[ok])
+    e = np.concatenate(errors) if errors else np.empty(0)
+    if e.size == 0:
+        raise SynergyInputError("hinge_rms_deg: no enabled (replayed) samples to compare")
+    return math.degrees(math.sqrt(float(np.mean(e * e))))
