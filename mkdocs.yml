@@ -4,6 +4,10 @@ site_description: Task-space synergies for upper-limb prostheses
 docs_dir: docs
 site_dir: site
 strict: true
+exclude_docs: |
+  roles.py
+extra:
+  generator: false  # no "Made with Material" link
 theme:
   name: material
   font: false  # no Google fonts: the build and the pages fetch nothing
@@ -18,6 +22,7 @@ plugins:
         python:
           paths: [.]  # the sources of this checkout, read statically (griffe), not the installed copy
           options:
+            extensions: [docs/roles.py:RolesToMarkdown]  # reST roles as links
             docstring_style: sphinx
             show_submodules: true
             show_root_heading: true
@@ -25,6 +30,7 @@ plugins:
             show_signature_annotations: true
             separate_signature: true
             members_order: source
+            show_if_no_docstring: true  # every public name, documented or not
             heading_level: 2
 markdown_extensions:
   - admonition
