@@ -73,7 +73,9 @@ def _resolves(dotted: str) -> bool:
     path = _module_file(module)
     if path is None:
         return False
-    body = _tree(path).body
+    if not attrs or _defined_by_text(path, attrs):
+        return True
+    body = _tree(path).body  # the exact answer, for what the quick look does not find
     for depth, attr in enumerate(attrs):
         if attr in _bound_names(body):
             inner = _class_body(body, attr)
@@ -85,6 +87,21 @@ def _resolves(dotted: str) -> bool:
             return attr in _lazy_all(module, body)
         return False
     return True
+
+
+def _defined_by_text(path: Path, attrs: list[str]) -> bool:
+    """A quick look that spares most ``ast.parse`` calls: ``attrs[0]`` defined or assigned at
+    column 0 (and ``attrs[1]`` at the class body's indent of four spaces)."""
+    text = path.read_text(encoding="utf-8")
+    name = re.escape(attrs[0])
+    head = re.search(rf"^(?:(?:async\s+)?def|class)\s+{name}\b|^{name}\s*[:=]", text, re.M)
+    if head is None or len(attrs) > 2:
+        return False
+    if len(attrs) == 1:
+        return True
+    body = re.match(r".*?\n(?=\S)|.*", text[head.end():], re.S)
+    member = re.escape(attrs[1])
+    return re.search(rf"^    (?:(?:async\s+)?def\s+{member}\b|{member}\s*[:=])", body.group(0), re.M) is not None
 
 
 def _lazy_all(module: str, body: list[ast.stmt]) -> set[str]:
@@ -140,6 +157,22 @@ def test_every_module_path_a_page_names_exists(page):
         assert dotted, "the README names no module path: the pattern is broken"
     assert sorted(d for d in dotted if not _resolves(d)) == []
     assert sorted(s for s in slashed if not (ROOT / s).exists()) == []
+
+
+@pytest.mark.parametrize("page", [README, *DOCS], ids=lambda p: str(p.relative_to(ROOT)))
+def test_python_blocks_parse_and_import_real_names(page):
+    # The blocks are run by hand (the README's prints what it says); here: they are Python, and
+    # what they import from the packages exists where they import it from.
+    blocks = re.findall(r"^```python\n(.*?)^```", page.read_text(encoding="utf-8"), re.M | re.S)
+    missing = []
+    for block in blocks:
+        for node in ast.walk(ast.parse(block)):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] in ("toolkit", "planners"):
+                missing += [f"{node.module}.{a.name}" for a in node.names if not _resolves(f"{node.module}.{a.name}")]
+            elif isinstance(node, ast.Import):
+                missing += [a.name for a in node.names
+                            if a.name.split(".")[0] in ("toolkit", "planners") and not _resolves(a.name)]
+    assert missing == []
 
 
 def test_layout_names_every_package_with_its_docstring():
