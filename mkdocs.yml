@@ -25,7 +25,7 @@ plugins:
             extensions: [docs/roles.py:RolesToMarkdown]  # reST roles as links
             docstring_style: sphinx
             show_submodules: true
-            show_root_heading: true
+            show_root_heading: false  # the page title names the package
             show_source: false
             show_signature_annotations: true
             separate_signature: true
