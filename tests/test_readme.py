@@ -1,6 +1,6 @@
 """The README is the newcomer's page: at most 250 lines, the two set-up commands first, every module
 path it names real, and a Layout section that names every package with its docstring. The pages
-under docs/ are held to the same paths.
+under docs/ are held to the same paths, and every package has an API page (`make docs` builds them).
 
 Paths are resolved from the source (files and ``ast``), not by importing: ``import planners`` alone
 loads CasADi and Pinocchio, and this test stays well under two seconds. A package with a
@@ -194,3 +194,12 @@ def test_resolution_rejects_what_does_not_exist():
     assert not _resolves("toolkit.NoSuchName") and not _resolves("planners.no_such_module")
     assert _names("`toolkit.arm.model`, `toolkit/report/claims.json`.") == (
         {"toolkit.arm.model"}, {"toolkit/report/claims.json"})
+
+
+def test_every_package_has_an_api_page():
+    # mkdocstrings renders each package with its submodules (show_submodules), so a new module
+    # appears by itself; a new package needs its `::: name` line under docs/api/.
+    directives = set(re.findall(r"^::: ([\w.]+)", "\n".join(
+        p.read_text(encoding="utf-8") for p in (ROOT / "docs/api").glob("*.md")), re.M))
+    packages = {package.relative_to(ROOT).as_posix().replace("/", ".") for package in PACKAGES}
+    assert sorted(packages - directives) == []
