@@ -6,10 +6,12 @@ Run: .venv/bin/python examples/simulate_far_reach.py
 
 import numpy as np
 
+from planners.ep_user import ep_reach
+from planners.js_user import js_reach
 from planners.optimal import optimal_reach, resimulate
 from planners.reach import HUMAN_ELBOW, able_bodied_reach, geometry
 from planners.targets import target_position
-from planners.users import ep_reach, js_reach, ts_reach
+from planners.ts_user import ts_reach
 from toolkit.arm.model import ArmModel
 from toolkit.arm.prosthesis import PAPER_ELBOW
 from toolkit.arm.subject import DEFAULT_SUBJECT

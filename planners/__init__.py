@@ -1,24 +1,36 @@
 """Planners: the paper's targets, able-bodied and simulated prosthesis-user reaches, an optimal
 reach, and a simulated experiment producing trials in the VRProEP log layout.
 
-Modules: :mod:`planners.targets` (table of method.md section 5), :mod:`planners.reach`
-(minimum-jerk AB reach by differential IK on :class:`toolkit.arm.model.ArmModel`, and ``Motion``),
-:mod:`planners.users` (TS/JS/EP users driving :mod:`toolkit.synergy.interfaces`),
-:mod:`planners.experiment` (protocol, standing -> log frame, ``Trial`` output) and
-:mod:`planners.optimal` (CasADi/ipopt best case under the task-space synergy).
-:mod:`planners.calibrate` fits the virtual users on recorded logs (the shipped population model,
-``population_model.json``, is the default of the simulated experiment) and
-:mod:`planners.behaviour` turns a fitted user into one reach's plan and the platform's hinge.
+Modules, each importing only those before it: :mod:`planners.targets` (table of method.md
+section 5); :mod:`planners.population` (the fitted population model and one user's parameters; the
+shipped model, ``population_model.json``, is the default of the simulated experiment);
+:mod:`planners.hinge` (the platform's elbow hinge, fitted); :mod:`planners.behaviour` (a fitted
+user turned into one reach's plan); :mod:`planners.reach` (minimum-jerk AB reach by differential
+IK on :class:`toolkit.arm.model.ArmModel`, and ``Motion``); the simulated prosthesis users, driving
+:mod:`toolkit.synergy.interfaces`: :mod:`planners.interface_driver` (measurement and button),
+:mod:`planners.users` (what the users share: assumptions, timing, recording, elbow, plan),
+:mod:`planners.posture` (the JS/EP final posture), :mod:`planners.corrective` (the corrective
+phase), :mod:`planners.ts_user`, :mod:`planners.js_user`, :mod:`planners.ep_user`;
+:mod:`planners.optimal` (CasADi/ipopt best case under the task-space synergy);
+:mod:`planners.log_frame` (standing -> log frame, ``Motion`` -> ``Trial``), :mod:`planners.subjects`
+(sampled or population subjects), :mod:`planners.experiment` (the protocol, its tasks and seeds),
+:mod:`planners.summary` (a run's per-trial figures and table); :mod:`planners.features` and
+:mod:`planners.calibrate` (fit the virtual users on recorded logs) and :mod:`planners.crossval`
+(leave-one-subject-out check of the fit).
 """
 
 from planners.calibrate import calibrate
 from planners.crossval import leave_one_out
-from planners.experiment import motion_to_trial, run_experiment, sample_subjects, to_log
+from planners.ep_user import ep_reach
+from planners.experiment import run_experiment
+from planners.js_user import js_reach
+from planners.log_frame import motion_to_trial, to_log
 from planners.optimal import optimal_reach, resimulate
 from planners.population import PopulationModel, default_model
 from planners.reach import Motion, able_bodied_reach, start_posture
+from planners.subjects import sample_subjects
 from planners.targets import arm_length, target_position, targets
-from planners.users import ep_reach, js_reach, ts_reach
+from planners.ts_user import ts_reach
 
 __all__ = [
     "Motion",

@@ -38,8 +38,8 @@ import casadi as ca
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from planners.interface_driver import InterfaceDriver
 from planners.reach import DT, Motion, geometry, start_posture
-from planners.users import InterfaceDriver
 from toolkit.arm.model import ArmModel, joint_axis
 from toolkit.errors import PlannerError
 from toolkit.synergy.symbolic import rotation_about

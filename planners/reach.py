@@ -135,11 +135,11 @@ class ArmGeometry:
     l_u: float
     l_l: float
     reach: float
+    v_min: np.ndarray
+    """Minus the joint speed limits (rad/s)."""
     gaps: dict = field(default_factory=dict)
     start: np.ndarray | None = None
     """:func:`start_posture`, once computed."""
-    v_min: np.ndarray | None = None
-    """Minus the joint speed limits (rad/s)."""
     limits: tuple = ()
     """The joint limits and speed limits as lists of floats: lower, upper (rad), -max, max (rad/s)."""
     per_joint: list = field(default_factory=list)
@@ -169,7 +169,11 @@ def geometry(arm: ArmModel) -> ArmGeometry:
     g.limits = (arm.lower.tolist(), arm.upper.tolist(), g.v_min.tolist(), arm.velocity_limit.tolist())
     g.per_joint = list(zip(*g.limits, strict=True))
     key = id(arm)
-    _GEOMETRY[key] = (weakref.ref(arm, lambda _ref, key=key: _GEOMETRY.pop(key, None)), g)
+
+    def forget(_ref: weakref.ref) -> None:
+        _GEOMETRY.pop(key, None)
+
+    _GEOMETRY[key] = (weakref.ref(arm, forget), g)
     return g
 
 
@@ -213,33 +217,17 @@ def dls_step(
     dt: float = DT,
     lower: np.ndarray | None = None,
     upper: np.ndarray | None = None,
+    advance: bool = False,
+    feed: tuple[int, float] | None = None,
 ) -> np.ndarray:
     """Weighted damped least-squares joint velocity for task velocity ``v`` (m), with joints of
     zero weight fixed and joints that would leave their limits (``lower``/``upper``, default the
     model's) or exceed their speed in one step stopped at the limit and removed before
-    re-solving (at most nq passes)."""
-    return _dls(arm, q, jac, v, w, damping, dt, lower, upper, False)
+    re-solving (at most nq passes).
 
-
-def dls_advance(
-    arm: ArmModel,
-    q: np.ndarray,
-    jac: np.ndarray,
-    v: np.ndarray,
-    w: np.ndarray,
-    damping: float = DAMPING,
-    dt: float = DT,
-    lower: np.ndarray | None = None,
-    upper: np.ndarray | None = None,
-    feed: tuple[int, float] | None = None,
-) -> np.ndarray:
-    """``q + dls_step(...) * dt``, the next joint positions (the same floats, without the array
-    arithmetic when no limit is reached); ``feed = (i, f)``: joint ``i`` also moves at ``f``
-    rad/s, on top of the solution (``q + (dls_step(...) + f e_i) * dt``)."""
-    return _dls(arm, q, jac, v, w, damping, dt, lower, upper, True, feed)
-
-
-def _dls(arm, q, jac, v, w, damping, dt, lower, upper, advance: bool, feed=None) -> np.ndarray:
+    ``advance``: return ``q + qd * dt`` instead, the next joint positions (the same floats,
+    without the array arithmetic when no limit is reached); ``feed = (i, f)`` (with ``advance``):
+    joint ``i`` also moves at ``f`` rad/s, on top of the solution (``q + (qd + f e_i) * dt``)."""
     g = geometry(arm)
     vmax, vmin = arm.velocity_limit, g.v_min
     if lower is None and upper is None:
@@ -251,16 +239,18 @@ def _dls(arm, q, jac, v, w, damping, dt, lower, upper, advance: bool, feed=None)
         per_joint = list(zip(*limits, strict=True))
     lam2 = damping**2
     if np.count_nonzero(w) == 1 and w[k := int(w.argmax())] > 0:
-        out = np.zeros(q.shape[0])
-        out[k] = dls_joint(jac[:, k].tolist(), v.tolist(), float(w[k]), lam2, dt, float(q[k]), limits[0][k],
+        one = np.zeros(q.shape[0])
+        one[k] = dls_joint(jac[:, k].tolist(), v.tolist(), float(w[k]), lam2, dt, float(q[k]), limits[0][k],
                            limits[1][k], limits[2][k], limits[3][k])
-        return _advanced(q, out, dt, feed) if advance else out
+        return _advanced(q, one, dt, feed) if advance else one
     # First pass without fixed joints (the common case: no limit reached), in as few numpy calls
     # as possible (ndarray.dot: half the call cost of @ at this size), speeds clipped and limits
     # checked in floats (the same comparisons); the loop below handles the rest.
     jw = jac * w
     qd = _solve3(jw.dot(jac.T), v, lam2).dot(jw)
-    out, ahead, ql = [], [], q.tolist()
+    out: list[float] = []
+    ahead: list[float] = []
+    ql = q.tolist()
     keep, keep_ahead = out.append, ahead.append
     for x, (lo, hi, vlo, vhi), qk in zip(qd.tolist(), per_joint, ql, strict=True):
         x = vlo if x < vlo else x
@@ -300,7 +290,7 @@ def _dls(arm, q, jac, v, w, damping, dt, lower, upper, advance: bool, feed=None)
     return _advanced(q, qd, dt, feed) if advance else qd
 
 
-def _advanced(q: np.ndarray, qd: np.ndarray, dt: float, feed) -> np.ndarray:
+def _advanced(q: np.ndarray, qd: np.ndarray, dt: float, feed: tuple[int, float] | None) -> np.ndarray:
     if feed is not None:
         qd[feed[0]] += feed[1]
     return q + qd * dt
@@ -452,9 +442,9 @@ def track_path(arm: ArmModel, q0: np.ndarray, p_path: np.ndarray, v_path: np.nda
         jac = kinematics(q)[:3]
         v = clik_velocity(v_d, p_d, arm.position(hand).tolist())
         if f:  # the fed joint's share of the hand velocity: its Jacobian column times its rate
-            q = dls_advance(arm, q, jac, v - jac[:, i_ff] * f, weights(arm, p_d), dt=dt, feed=(i_ff, f))
+            q = dls_step(arm, q, jac, v - jac[:, i_ff] * f, weights(arm, p_d), dt=dt, advance=True, feed=(i_ff, f))
         else:
-            q = dls_advance(arm, q, jac, v, weights(arm, p_d), dt=dt)
+            q = dls_step(arm, q, jac, v, weights(arm, p_d), dt=dt, advance=True)
         out[k] = q
     return out
 
@@ -505,7 +495,7 @@ def able_bodied_reach(
         aim = target + rng.normal(0.0, 0.004, 3)
         d = aim - p0
         side = np.cross(d, rng.normal(size=3))
-        bump = side / max(np.linalg.norm(side), 1e-9) * rng.normal(0.0, 0.012)
+        bump = side / max(float(np.linalg.norm(side)), 1e-9) * rng.normal(0.0, 0.012)
         timing = float(np.exp(rng.normal(0.0, 0.1)))
     dist = float(np.linalg.norm(aim - p0))
     duration = (AB_TIME[0] + AB_TIME[1] * dist) * timing

@@ -11,8 +11,10 @@ import pytest
 
 from planners.behaviour import Hinge, plan_reach, trunk_flexion
 from planners.calibrate import reach_geometry
-from planners.experiment import motion_to_trial, population_subjects, run_experiment, simulate_reach
+from planners.experiment import run_experiment, simulate_reach
+from planners.log_frame import motion_to_trial
 from planners.population import default_model
+from planners.subjects import population_subjects
 from toolkit.analysis import metrics
 from toolkit.arm.prosthesis import VRPROEP_ELBOW
 from toolkit.arm.subject import DEFAULT_SUBJECT

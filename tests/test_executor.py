@@ -144,7 +144,7 @@ def test_the_log_of_a_trial_is_formatted_where_it_ran(serial_trials):
     summary row of each trial, made in the workers."""
     import functools
 
-    from planners.experiment import summary_row, trial_log
+    from planners.summary import summary_row, trial_log
     from toolkit.recordings.vrproep import format_trial
 
     by_name = {s.name: s for s in SUBJECTS}

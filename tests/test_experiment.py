@@ -7,15 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from planners.experiment import (
-    from_log,
-    motion_to_trial,
-    parse_modalities,
-    run_experiment,
-    sample_subjects,
-    to_log,
-)
+from planners.experiment import parse_modalities, run_experiment
+from planners.log_frame import from_log, motion_to_trial, to_log
 from planners.reach import HUMAN_ELBOW, START_UPPER_ARM_FLEXION, able_bodied_reach, geometry
+from planners.subjects import sample_subjects
 from planners.targets import target_position
 from toolkit.analysis import metrics
 from toolkit.arm.model import ArmModel
@@ -194,7 +189,7 @@ def test_cli_simulate_streams_the_logs_run_experiment_makes(tmp_path, capsys, mo
     files are write_trial of run_experiment's trials, the table theirs in the run's order, and
     the progress (a bar on a terminal) counts the trials written."""
     import toolkit.cli.simulate as simulate_cli
-    from planners.experiment import summary_row, summary_table
+    from planners.summary import summary_row, summary_table
 
     calls = []
     monkeypatch.setattr(simulate_cli, "progress_bar", lambda: lambda done, total: calls.append((done, total)))
@@ -220,7 +215,7 @@ def test_cli_simulate_streams_the_logs_run_experiment_makes(tmp_path, capsys, mo
 def test_tracker_rates_and_hand_orientation_match_pinocchio_log_and_rpy():
     import pinocchio as pin
 
-    from planners.experiment import _angular_velocity
+    from planners.log_frame import _angular_velocity
 
     kin = ArmModel.from_subject(DEFAULT_SUBJECT, HUMAN_ELBOW)
     m = able_bodied_reach(kin, target_position(DEFAULT_SUBJECT, "mid"), "mid", np.random.default_rng(0))

@@ -278,7 +278,8 @@ def test_min_clearance_of_a_simulated_reach_is_the_smallest_of_every_sample(moda
 
 
 def test_simulated_trials_report_min_clearance_and_whether_the_hand_entered_the_body():
-    from planners.experiment import CLEARANCE_COLUMNS, motion_to_trial, simulate_reach
+    from planners.experiment import simulate_reach
+    from planners.log_frame import CLEARANCE_COLUMNS, motion_to_trial
 
     model, motion = simulate_reach(DEFAULT_SUBJECT, "TS", "far")
     _, c = model.min_clearance(motion.q)

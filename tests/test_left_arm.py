@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from conftest import DATA, require_shared
 
-from planners.experiment import motion_to_trial, run_experiment, simulate_reach
+from planners.experiment import run_experiment, simulate_reach
+from planners.log_frame import motion_to_trial
 from planners.reach import START_UPPER_ARM_FLEXION
 from toolkit.analysis.dataset import analyze, joint_angles, trial_metrics
 from toolkit.arm.subject import DEFAULT_SUBJECT

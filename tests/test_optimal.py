@@ -7,7 +7,7 @@ import pytest
 
 from planners.optimal import SymbolicChain, optimal_reach, resimulate
 from planners.targets import target_position
-from planners.users import ts_reach
+from planners.ts_user import ts_reach
 from toolkit.arm.model import ArmModel
 from toolkit.arm.prosthesis import PAPER_ELBOW
 from toolkit.arm.subject import DEFAULT_SUBJECT, Subject

@@ -9,15 +9,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from planners.experiment import (
-    DT,
-    _seed_for,
-    _SubjectSetup,
-    default_prosthesis,
-    motion_to_trial,
-    reach,
-    resolve_model,
-)
+from planners.experiment import _seed_for, _SubjectSetup, default_prosthesis, reach
+from planners.log_frame import motion_to_trial
+from planners.reach import DT
+from planners.subjects import resolve_model
 from toolkit.arm.model import ArmModel
 from toolkit.arm.prosthesis import PAPER_ELBOW
 from toolkit.arm.subject import Subject

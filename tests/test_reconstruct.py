@@ -9,7 +9,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from planners.experiment import motion_to_trial, simulate_reach
+from planners.experiment import simulate_reach
+from planners.log_frame import motion_to_trial
 from tests.conftest import require_shared
 from toolkit.arm.prosthesis import PAPER_ELBOW
 from toolkit.arm.subject import DEFAULT_SUBJECT, Subject

@@ -5,9 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from planners.ep_user import ep_reach
+from planners.interface_driver import InterfaceDriver
+from planners.js_user import js_reach
 from planners.reach import geometry
 from planners.targets import TARGET_NAMES, target_position
-from planners.users import InterfaceDriver, ep_reach, js_reach, ts_reach
+from planners.ts_user import ts_reach
 from toolkit.arm.model import ArmModel
 from toolkit.arm.prosthesis import PAPER_ELBOW
 from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
@@ -194,7 +197,8 @@ def test_js_and_ep_drivers_read_the_arm_only_for_other_interfaces(model, modalit
 def test_gyro_of_a_known_path_equals_the_tracker_reading_sample_by_sample():
     """The JS user's gyro comes for the whole movement at once (_gyro_path); it must be the
     reading tracker_gyro gives after a forward pass at each sample."""
-    from planners.users import _gyro_path, tracker_gyro
+    from planners.interface_driver import tracker_gyro
+    from planners.js_user import _gyro_path
 
     arm = ArmModel.from_subject(DEFAULT_SUBJECT, PAPER_ELBOW)
     rng = np.random.default_rng(2)
@@ -223,8 +227,8 @@ def test_calibrated_ts_users_gyro_is_the_tracker_reading_of_the_last_step(model)
     """The calibrated TS user computes the platform's gyro inline, in floats from the Jacobian's
     angular rows (ts_reach); it must be tracker_gyro of the step before each sample: the pass at
     that step's start and its trunk and shoulder velocities (the recorded path's differences)."""
-    from planners.experiment import resolve_model
-    from planners.users import tracker_gyro
+    from planners.interface_driver import tracker_gyro
+    from planners.subjects import resolve_model
 
     iface = RecordingInterface(interfaces.TaskSpaceSynergy(DEFAULT_SUBJECT, PAPER_ELBOW, DT))
     motion = ts_reach(model, iface, target_position(DEFAULT_SUBJECT, "far"), "far", np.random.default_rng(3),

@@ -18,5 +18,5 @@ SIDES = ("right", "left")
 SIMULATED = "simulated"
 """``Trial.extra`` column (1.0 at every sample) of a trial simulated by :mod:`planners`, written to
 its log: its tracker angle channels are segment elevations, not the Unity Euler angles the
-platform logged (``planners.experiment``), so :mod:`toolkit.recordings.reconstruct` refuses it. The
+platform logged (``planners.log_frame``), so :mod:`toolkit.recordings.reconstruct` refuses it. The
 platform never wrote this column."""

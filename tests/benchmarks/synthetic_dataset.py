@@ -2,7 +2,7 @@
 
 16 subjects (S1-S15 able-bodied, ``type`` 2; S16 a case study, ``type`` 0) x 4 modalities x 3
 sessions x 40 trials (10 per target) = 7,680 logs in the published layout. Each subject is a
-simulated user (``planners.experiment.sample_subjects``); ``planners.experiment.run_experiment``
+simulated user (``planners.subjects.sample_subjects``); ``planners.experiment.run_experiment``
 gives two reaches per modality and target, and every logged trial is one of them, time-scaled by
 a factor in [0.85, 1.2] (linear interpolation onto the 90 Hz grid) with smooth positional noise
 of a few millimetres on the hand and the trackers (and a 6 mm scatter of the hand's end point),
@@ -72,7 +72,8 @@ def _write(trial: Trial, path: Path) -> None:
 
 def write_dataset(root: str | Path, subjects: int = SUBJECTS, sessions: int = SESSIONS, seed: int = 0) -> int:
     """Write the data set under ``root/Raw``; returns the number of logs written."""
-    from planners.experiment import run_experiment, sample_subjects
+    from planners.experiment import run_experiment
+    from planners.subjects import sample_subjects
 
     root = Path(root)
     rng = np.random.default_rng(seed)

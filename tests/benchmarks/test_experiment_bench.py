@@ -10,7 +10,8 @@ import time
 
 import numpy as np
 
-from planners.experiment import run_experiment, sample_subjects
+from planners.experiment import run_experiment
+from planners.subjects import sample_subjects
 from tests.benchmarks.timing import jacobian_call_us, python_reference
 
 

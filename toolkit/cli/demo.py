@@ -45,7 +45,8 @@ def run(args: argparse.Namespace) -> int:
     # held: inside a C extension's initialisation it would be an ImportError, and trimesh's guarded
     # optional imports swallow it; held, it interrupts right after the import.
     with sigint_held():
-        from planners.experiment import run_experiment, simulate_reach, summary_row, summary_table
+        from planners.experiment import run_experiment, simulate_reach
+        from planners.summary import summary_row, summary_table
         from toolkit.arm.model import ArmModel
         from toolkit.arm.subject import DEFAULT_SUBJECT
         from toolkit.arm.urdf import write_urdf

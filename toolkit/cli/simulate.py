@@ -127,14 +127,9 @@ def _check_simulated(dest: Path) -> None:
 
 
 def run(args) -> int:
-    from planners.experiment import (
-        parse_modalities,
-        population_subjects,
-        resolve_model,
-        run_experiment,
-        summary_table,
-        trial_log,
-    )
+    from planners.experiment import parse_modalities, run_experiment
+    from planners.subjects import population_subjects, resolve_model
+    from planners.summary import summary_table, trial_log
     from planners.targets import parse_targets
     from toolkit.errors import PlannerError
 

@@ -18,7 +18,7 @@ R_z(eulerZ)`` (log axes), which is ``M R M`` in ``L`` (:func:`tracker_rotation`,
 the body rates about the tracker's z, y, x axes of that rotation (correlation >= 0.95), and the
 logged prosthetic hand, in the upper-arm tracker's frame, is a circle about the elbow axis
 parametrised by ``qE`` to 1.0 mm RMS (with the tracker pose :data:`HAND_LAG` samples earlier).
-The planners' simulated logs (``planners.experiment.to_log``) write *other* angles (segment
+The planners' simulated logs (``planners.log_frame.to_log``) write *other* angles (segment
 elevations) and carry the column ``simulated`` (:data:`toolkit.protocol.SIMULATED`), which makes
 the reconstruction refuse them; the tests reconstruct simulated motion with the orientation
 channels replaced by :func:`tracker_angles` of tracker poses and that column dropped.

@@ -2,7 +2,7 @@
 
 Positions are in metres in the *log world frame* of VRProEP, Unity's left-handed world: y up,
 the subject faces -x and +z is the subject's right (a right arm's acromion logs at larger z than
-C7). Simulated trials are written in the same frame: ``planners.experiment.to_log`` maps the
+C7). Simulated trials are written in the same frame: ``planners.log_frame.to_log`` maps the
 toolkit's right-handed standing frame by ``(x, y, z) -> (-x, y, z)``. Angles are radians:
 the reader converts the log's degree columns (hand orientation) at the edge. One row per
 sample; VRProEP logs every physics step, ``dt = 1/90 s``.

@@ -119,7 +119,7 @@ class Measurement:
     - ``q_s``: upper-arm angle in the arm's plane of elbow motion, from the forward horizontal,
       positive upwards about the elbow axis: arm hanging = -pi/2. The VR platform measured it in
       the sagittal (x-y) plane of {R}, which is the same plane only when the arm moves sagittally;
-      the planar synergy is exact in the arm's own plane (``planners.users`` feeds that one).
+      the planar synergy is exact in the arm's own plane (``planners.ts_user`` feeds that one).
     - ``qd_s``: its rate, rad/s (positive = shoulder flexion, arm moving forward/up).
     - ``q_e``: measured prosthetic elbow angle (0 straight, positive flexion).
     - ``emg_a``, ``emg_b``: processed sEMG (0..100) at the flexor (A) and extensor (B) sites.
