@@ -177,14 +177,10 @@ def geometry(arm: ArmModel) -> ArmGeometry:
     return g
 
 
-def _solve3(a: np.ndarray, b: np.ndarray, lam2: float) -> np.ndarray:
-    """Solve ``(a + lam2 I) x = b`` for a symmetric positive semi-definite 3x3 ``a`` (Cramer's
-    rule on floats: numpy.linalg.solve costs ~15 us per call at this size)."""
-    (a00, a01, a02), (_, a11, a12), (_, _, a22) = a.tolist()
-    a00 += lam2
-    a11 += lam2
-    a22 += lam2
-    b0, b1, b2 = b.tolist()
+def _cramer3(a00: float, a01: float, a02: float, a11: float, a12: float, a22: float, b0: float, b1: float,
+             b2: float) -> tuple[float, float, float]:
+    """``x`` with ``a x = b`` for the symmetric 3x3 ``a`` of upper triangle ``a00..a22`` (Cramer's
+    rule on floats)."""
     c00 = a11 * a22 - a12 * a12
     c01 = a02 * a12 - a01 * a22
     c02 = a01 * a12 - a02 * a11
@@ -192,13 +188,16 @@ def _solve3(a: np.ndarray, b: np.ndarray, lam2: float) -> np.ndarray:
     c11 = a00 * a22 - a02 * a02
     c12 = a01 * a02 - a00 * a12
     c22 = a00 * a11 - a01 * a01
-    return np.array(
-        (
-            (c00 * b0 + c01 * b1 + c02 * b2) * inv,
-            (c01 * b0 + c11 * b1 + c12 * b2) * inv,
-            (c02 * b0 + c12 * b1 + c22 * b2) * inv,
-        )
-    )
+    return ((c00 * b0 + c01 * b1 + c02 * b2) * inv, (c01 * b0 + c11 * b1 + c12 * b2) * inv,
+            (c02 * b0 + c12 * b1 + c22 * b2) * inv)
+
+
+def _solve3(a: np.ndarray, b: np.ndarray, lam2: float) -> np.ndarray:
+    """Solve ``(a + lam2 I) x = b`` for a symmetric positive semi-definite 3x3 ``a`` (Cramer's
+    rule on floats: numpy.linalg.solve costs ~15 us per call at this size)."""
+    (a00, a01, a02), (_, a11, a12), (_, _, a22) = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array(_cramer3(a00 + lam2, a01, a02, a11 + lam2, a12, a22 + lam2, b0, b1, b2))
 
 
 def clik_velocity(v_d, p_d, p) -> np.ndarray:
@@ -306,17 +305,7 @@ def dls_joint(col, b, wk: float, lam2: float, dt: float, qk: float, lo: float, h
     j0, j1, j2 = col
     c0, c1, c2 = j0 * wk, j1 * wk, j2 * wk  # the one column of jac * w
     a00, a01, a02, a11, a12, a22 = c0 * j0 + lam2, c0 * j1, c0 * j2, c1 * j1 + lam2, c1 * j2, c2 * j2 + lam2
-    b0, b1, b2 = b
-    m00 = a11 * a22 - a12 * a12  # _solve3's cofactors, in its order
-    m01 = a02 * a12 - a01 * a22
-    m02 = a01 * a12 - a02 * a11
-    inv = 1.0 / (a00 * m00 + a01 * m01 + a02 * m02)
-    m11 = a00 * a22 - a02 * a02
-    m12 = a01 * a02 - a00 * a12
-    m22 = a00 * a11 - a01 * a01
-    x0 = (m00 * b0 + m01 * b1 + m02 * b2) * inv
-    x1 = (m01 * b0 + m11 * b1 + m12 * b2) * inv
-    x2 = (m02 * b0 + m12 * b1 + m22 * b2) * inv
+    x0, x1, x2 = _cramer3(a00, a01, a02, a11, a12, a22, *b)  # as _solve3 does
     qd = x0 * c0 + x1 * c1 + x2 * c2
     qd = vlo if qd < vlo else qd
     qd = vhi if qd > vhi else qd
