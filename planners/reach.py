@@ -135,11 +135,11 @@ class ArmGeometry:
     l_u: float
     l_l: float
     reach: float
+    v_min: np.ndarray
+    """Minus the joint speed limits (rad/s)."""
     gaps: dict = field(default_factory=dict)
     start: np.ndarray | None = None
     """:func:`start_posture`, once computed."""
-    v_min: np.ndarray | None = None
-    """Minus the joint speed limits (rad/s)."""
     limits: tuple = ()
     """The joint limits and speed limits as lists of floats: lower, upper (rad), -max, max (rad/s)."""
     per_joint: list = field(default_factory=list)
@@ -169,18 +169,18 @@ def geometry(arm: ArmModel) -> ArmGeometry:
     g.limits = (arm.lower.tolist(), arm.upper.tolist(), g.v_min.tolist(), arm.velocity_limit.tolist())
     g.per_joint = list(zip(*g.limits, strict=True))
     key = id(arm)
-    _GEOMETRY[key] = (weakref.ref(arm, lambda _ref, key=key: _GEOMETRY.pop(key, None)), g)
+
+    def forget(_ref: weakref.ref) -> None:
+        _GEOMETRY.pop(key, None)
+
+    _GEOMETRY[key] = (weakref.ref(arm, forget), g)
     return g
 
 
-def _solve3(a: np.ndarray, b: np.ndarray, lam2: float) -> np.ndarray:
-    """Solve ``(a + lam2 I) x = b`` for a symmetric positive semi-definite 3x3 ``a`` (Cramer's
-    rule on floats: numpy.linalg.solve costs ~15 us per call at this size)."""
-    (a00, a01, a02), (_, a11, a12), (_, _, a22) = a.tolist()
-    a00 += lam2
-    a11 += lam2
-    a22 += lam2
-    b0, b1, b2 = b.tolist()
+def _cramer3(a00: float, a01: float, a02: float, a11: float, a12: float, a22: float, b0: float, b1: float,
+             b2: float) -> tuple[float, float, float]:
+    """``x`` with ``a x = b`` for the symmetric 3x3 ``a`` of upper triangle ``a00..a22`` (Cramer's
+    rule on floats)."""
     c00 = a11 * a22 - a12 * a12
     c01 = a02 * a12 - a01 * a22
     c02 = a01 * a12 - a02 * a11
@@ -188,13 +188,16 @@ def _solve3(a: np.ndarray, b: np.ndarray, lam2: float) -> np.ndarray:
     c11 = a00 * a22 - a02 * a02
     c12 = a01 * a02 - a00 * a12
     c22 = a00 * a11 - a01 * a01
-    return np.array(
-        (
-            (c00 * b0 + c01 * b1 + c02 * b2) * inv,
-            (c01 * b0 + c11 * b1 + c12 * b2) * inv,
-            (c02 * b0 + c12 * b1 + c22 * b2) * inv,
-        )
-    )
+    return ((c00 * b0 + c01 * b1 + c02 * b2) * inv, (c01 * b0 + c11 * b1 + c12 * b2) * inv,
+            (c02 * b0 + c12 * b1 + c22 * b2) * inv)
+
+
+def _solve3(a: np.ndarray, b: np.ndarray, lam2: float) -> np.ndarray:
+    """Solve ``(a + lam2 I) x = b`` for a symmetric positive semi-definite 3x3 ``a`` (Cramer's
+    rule on floats: numpy.linalg.solve costs ~15 us per call at this size)."""
+    (a00, a01, a02), (_, a11, a12), (_, _, a22) = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array(_cramer3(a00 + lam2, a01, a02, a11 + lam2, a12, a22 + lam2, b0, b1, b2))
 
 
 def clik_velocity(v_d, p_d, p) -> np.ndarray:
@@ -213,33 +216,17 @@ def dls_step(
     dt: float = DT,
     lower: np.ndarray | None = None,
     upper: np.ndarray | None = None,
+    advance: bool = False,
+    feed: tuple[int, float] | None = None,
 ) -> np.ndarray:
     """Weighted damped least-squares joint velocity for task velocity ``v`` (m), with joints of
     zero weight fixed and joints that would leave their limits (``lower``/``upper``, default the
     model's) or exceed their speed in one step stopped at the limit and removed before
-    re-solving (at most nq passes)."""
-    return _dls(arm, q, jac, v, w, damping, dt, lower, upper, False)
+    re-solving (at most nq passes).
 
-
-def dls_advance(
-    arm: ArmModel,
-    q: np.ndarray,
-    jac: np.ndarray,
-    v: np.ndarray,
-    w: np.ndarray,
-    damping: float = DAMPING,
-    dt: float = DT,
-    lower: np.ndarray | None = None,
-    upper: np.ndarray | None = None,
-    feed: tuple[int, float] | None = None,
-) -> np.ndarray:
-    """``q + dls_step(...) * dt``, the next joint positions (the same floats, without the array
-    arithmetic when no limit is reached); ``feed = (i, f)``: joint ``i`` also moves at ``f``
-    rad/s, on top of the solution (``q + (dls_step(...) + f e_i) * dt``)."""
-    return _dls(arm, q, jac, v, w, damping, dt, lower, upper, True, feed)
-
-
-def _dls(arm, q, jac, v, w, damping, dt, lower, upper, advance: bool, feed=None) -> np.ndarray:
+    ``advance``: return ``q + qd * dt`` instead, the next joint positions (the same floats,
+    without the array arithmetic when no limit is reached); ``feed = (i, f)`` (with ``advance``):
+    joint ``i`` also moves at ``f`` rad/s, on top of the solution (``q + (qd + f e_i) * dt``)."""
     g = geometry(arm)
     vmax, vmin = arm.velocity_limit, g.v_min
     if lower is None and upper is None:
@@ -251,16 +238,18 @@ def _dls(arm, q, jac, v, w, damping, dt, lower, upper, advance: bool, feed=None)
         per_joint = list(zip(*limits, strict=True))
     lam2 = damping**2
     if np.count_nonzero(w) == 1 and w[k := int(w.argmax())] > 0:
-        out = np.zeros(q.shape[0])
-        out[k] = dls_joint(jac[:, k].tolist(), v.tolist(), float(w[k]), lam2, dt, float(q[k]), limits[0][k],
+        one = np.zeros(q.shape[0])
+        one[k] = dls_joint(jac[:, k].tolist(), v.tolist(), float(w[k]), lam2, dt, float(q[k]), limits[0][k],
                            limits[1][k], limits[2][k], limits[3][k])
-        return _advanced(q, out, dt, feed) if advance else out
+        return _advanced(q, one, dt, feed) if advance else one
     # First pass without fixed joints (the common case: no limit reached), in as few numpy calls
     # as possible (ndarray.dot: half the call cost of @ at this size), speeds clipped and limits
     # checked in floats (the same comparisons); the loop below handles the rest.
     jw = jac * w
     qd = _solve3(jw.dot(jac.T), v, lam2).dot(jw)
-    out, ahead, ql = [], [], q.tolist()
+    out: list[float] = []
+    ahead: list[float] = []
+    ql = q.tolist()
     keep, keep_ahead = out.append, ahead.append
     for x, (lo, hi, vlo, vhi), qk in zip(qd.tolist(), per_joint, ql, strict=True):
         x = vlo if x < vlo else x
@@ -300,7 +289,7 @@ def _dls(arm, q, jac, v, w, damping, dt, lower, upper, advance: bool, feed=None)
     return _advanced(q, qd, dt, feed) if advance else qd
 
 
-def _advanced(q: np.ndarray, qd: np.ndarray, dt: float, feed) -> np.ndarray:
+def _advanced(q: np.ndarray, qd: np.ndarray, dt: float, feed: tuple[int, float] | None) -> np.ndarray:
     if feed is not None:
         qd[feed[0]] += feed[1]
     return q + qd * dt
@@ -316,17 +305,7 @@ def dls_joint(col, b, wk: float, lam2: float, dt: float, qk: float, lo: float, h
     j0, j1, j2 = col
     c0, c1, c2 = j0 * wk, j1 * wk, j2 * wk  # the one column of jac * w
     a00, a01, a02, a11, a12, a22 = c0 * j0 + lam2, c0 * j1, c0 * j2, c1 * j1 + lam2, c1 * j2, c2 * j2 + lam2
-    b0, b1, b2 = b
-    m00 = a11 * a22 - a12 * a12  # _solve3's cofactors, in its order
-    m01 = a02 * a12 - a01 * a22
-    m02 = a01 * a12 - a02 * a11
-    inv = 1.0 / (a00 * m00 + a01 * m01 + a02 * m02)
-    m11 = a00 * a22 - a02 * a02
-    m12 = a01 * a02 - a00 * a12
-    m22 = a00 * a11 - a01 * a01
-    x0 = (m00 * b0 + m01 * b1 + m02 * b2) * inv
-    x1 = (m01 * b0 + m11 * b1 + m12 * b2) * inv
-    x2 = (m02 * b0 + m12 * b1 + m22 * b2) * inv
+    x0, x1, x2 = _cramer3(a00, a01, a02, a11, a12, a22, *b)  # as _solve3 does
     qd = x0 * c0 + x1 * c1 + x2 * c2
     qd = vlo if qd < vlo else qd
     qd = vhi if qd > vhi else qd
@@ -452,9 +431,9 @@ def track_path(arm: ArmModel, q0: np.ndarray, p_path: np.ndarray, v_path: np.nda
         jac = kinematics(q)[:3]
         v = clik_velocity(v_d, p_d, arm.position(hand).tolist())
         if f:  # the fed joint's share of the hand velocity: its Jacobian column times its rate
-            q = dls_advance(arm, q, jac, v - jac[:, i_ff] * f, weights(arm, p_d), dt=dt, feed=(i_ff, f))
+            q = dls_step(arm, q, jac, v - jac[:, i_ff] * f, weights(arm, p_d), dt=dt, advance=True, feed=(i_ff, f))
         else:
-            q = dls_advance(arm, q, jac, v, weights(arm, p_d), dt=dt)
+            q = dls_step(arm, q, jac, v, weights(arm, p_d), dt=dt, advance=True)
         out[k] = q
     return out
 
@@ -505,7 +484,7 @@ def able_bodied_reach(
         aim = target + rng.normal(0.0, 0.004, 3)
         d = aim - p0
         side = np.cross(d, rng.normal(size=3))
-        bump = side / max(np.linalg.norm(side), 1e-9) * rng.normal(0.0, 0.012)
+        bump = side / max(float(np.linalg.norm(side)), 1e-9) * rng.normal(0.0, 0.012)
         timing = float(np.exp(rng.normal(0.0, 0.1)))
     dist = float(np.linalg.norm(aim - p0))
     duration = (AB_TIME[0] + AB_TIME[1] * dist) * timing
