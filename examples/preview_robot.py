@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from toolkit.arm.human_description import HUMAN_URDF, human_description_arm
-from toolkit.arm.model import example_robot_data_dir, load_urdf_geometry
+from toolkit.arm.loading import example_robot_data_dir, load_urdf_geometry
 from toolkit.viz import scene
 
 args = [a for a in sys.argv[1:] if not a.startswith("--")]

@@ -40,7 +40,8 @@ from scipy.interpolate import CubicSpline
 
 from planners.reach import DT, Motion, geometry, start_posture
 from planners.users import InterfaceDriver
-from toolkit.arm.model import ArmModel, joint_axis
+from toolkit.arm.kinematic_tree import joint_axis
+from toolkit.arm.model import ArmModel
 from toolkit.errors import PlannerError
 from toolkit.synergy.symbolic import rotation_about
 

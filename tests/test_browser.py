@@ -25,7 +25,8 @@ import umsgpack
 from PIL import Image
 
 from tests.conftest import DATA
-from toolkit.arm.model import ArmModel, example_robot_data_dir, load_urdf_geometry
+from toolkit.arm.loading import example_robot_data_dir, load_urdf_geometry
+from toolkit.arm.model import ArmModel
 from toolkit.arm.subject import DEFAULT_SUBJECT
 from toolkit.recordings.vrproep import read_subject, read_trial
 from toolkit.viz import scene

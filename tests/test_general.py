@@ -14,7 +14,8 @@ from toolkit.arm.model import ArmModel
 from toolkit.arm.prosthesis import PAPER_ELBOW, Prosthesis
 from toolkit.arm.subject import DEFAULT_SUBJECT
 from toolkit.errors import FrameError, ModelError, SynergyInputError
-from toolkit.synergy.general import GeneralSynergy, box_least_squares
+from toolkit.synergy.bounded_qp import box_least_squares
+from toolkit.synergy.general import GeneralSynergy
 from toolkit.synergy.planar import elbow_velocity_scalar
 
 FAST = Prosthesis(elbow_velocity_limit=100.0)  # planar checks: keep the velocity bound inactive

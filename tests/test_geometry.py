@@ -16,7 +16,8 @@ import yourdfpy
 from scipy.optimize import brentq
 
 from tests.conftest import DATA
-from toolkit.arm.model import ArmModel, example_robot_data_dir, load_urdf_geometry
+from toolkit.arm.loading import example_robot_data_dir, load_urdf_geometry
+from toolkit.arm.model import ArmModel
 from toolkit.arm.prosthesis import Prosthesis
 from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
 from toolkit.arm.urdf import GEOMETRY_RATIOS, build_urdf

@@ -14,7 +14,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tests.conftest import DATA
-from toolkit.arm.model import ArmModel, example_robot_data_dir, load_urdf_geometry
+from toolkit.arm.loading import example_robot_data_dir, load_urdf_geometry
+from toolkit.arm.model import ArmModel
 from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
 from toolkit.arm.urdf import build_urdf
 from toolkit.cli import main

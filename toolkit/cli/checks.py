@@ -85,7 +85,7 @@ RATE_HZ = (10.0, 10_000.0)
 motor loops up to a few kHz). Below 10 Hz the elbow (3 rad/s) would move over 17 deg per step, which
 the step's position-limit bound and the straight-line model do not describe."""
 DAMPING_M2 = (1e-15, 1e-2)
-"""``codegen --damping``, m^2: from the synergy's floor (``toolkit.synergy.general.DAMPING_FLOOR``:
+"""``codegen --damping``, m^2: from the synergy's floor (``toolkit.synergy.bounded_qp.DAMPING_FLOOR``:
 a smaller value would be raised to it, silently) to 1e-2, i.e. a damping length of 0.1 m; the
 elbow's lever |P J_p|^2 is at most (l_l)^2, 0.13 m^2 for the default subject, and a larger damping
 would distort the synergy instead of regularising it near a singularity."""

@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     if args.urdf is not None:
         with sigint_held():
-            from toolkit.arm.model import load_urdf_geometry
+            from toolkit.arm.loading import load_urdf_geometry
 
         if not 0.5 <= args.duration <= 600:
             raise SynergyInputError(f"--duration: {args.duration:g} s is outside 0.5..600 s")

@@ -57,7 +57,7 @@ def _scene(args: argparse.Namespace):
     from toolkit.viz import scene
 
     if args.urdf is not None:
-        from toolkit.arm.model import load_urdf_geometry
+        from toolkit.arm.loading import load_urdf_geometry
 
         model, visual = load_urdf_geometry(args.urdf, args.package_dir)
         return scene.urdf_skeleton(model, visual, up=args.up, label=Path(args.urdf).name), None, f"URDF {args.urdf}"

@@ -297,10 +297,10 @@ def reconstruction_model(subject: Subject, prosthesis: Prosthesis = VRPROEP_ELBO
     :data:`PELVIS_JOINTS` (in no joint group: they move {R} and the hand together, so the
     synergies ignore them)."""
     from toolkit.arm import urdf as _urdf
-    from toolkit.arm.model import _default_groups
+    from toolkit.arm.joints import default_groups
     text = _with_pelvis(_urdf.build_urdf(subject, prosthesis))
     model = ArmModel._load(text, source=f"subject {subject.name!r} (reconstruction)")
-    return ArmModel(model, _default_groups(list(model.names)[1:]), subject=subject, prosthesis=prosthesis,
+    return ArmModel(model, default_groups(list(model.names)[1:]), subject=subject, prosthesis=prosthesis,
                     urdf=text)
 
 

@@ -25,9 +25,11 @@ from collections.abc import Sequence
 import casadi as ca
 import numpy as np
 
-from toolkit.arm.model import ArmModel, joint_axis
+from toolkit.arm.kinematic_tree import joint_axis
+from toolkit.arm.model import ArmModel
 from toolkit.errors import ModelError
-from toolkit.synergy.general import DAMPING_FLOOR, GeneralSynergy
+from toolkit.synergy.bounded_qp import DAMPING_FLOOR
+from toolkit.synergy.general import GeneralSynergy
 
 QP_SOLVERS = ("qrqp", "qpoases", "osqp")
 # Codes of the ``active`` output of the closed-form step (also in the generated header).
