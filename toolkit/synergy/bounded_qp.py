@@ -64,7 +64,7 @@ def solve_qp(H: np.ndarray, f: np.ndarray, G: np.ndarray, h: np.ndarray,
 
 
 def box2(h00: float, h01: float, h11: float, f0: float, f1: float, lo0: float, lo1: float, hi0: float,
-          hi1: float, tol: float = 1e-12) -> tuple[float, float, tuple[int, ...]]:
+         hi1: float, tol: float = 1e-12) -> tuple[float, float, tuple[int, ...]]:
     """Exact minimiser of ``0.5 x^T H x - f^T x`` over the box ``lo <= x <= hi`` for two variables
     (H positive definite), in scalar arithmetic, with the active rows numbered as in
     :func:`solve_qp` on ``[I; -I] x <= [hi; -lo]``: the unconstrained minimiser if it is in the
@@ -98,7 +98,7 @@ def box2(h00: float, h01: float, h11: float, f0: float, f1: float, lo0: float, l
 
 
 def along_null_line(t: float, g0: float, g1: float, x0: float, x1: float,
-                     lo0: float, hi0: float, lo1: float, hi1: float) -> tuple[float, float]:
+                    lo0: float, hi0: float, lo1: float, hi1: float) -> tuple[float, float]:
     """Move ``(x0, x1)`` by ``t`` along the null line ``g`` of a two-joint step, ``t`` first limited to
     the stretch of the line inside the velocity bounds (scalars, for the per-sample step)."""
     t_lo, t_hi = -math.inf, math.inf

@@ -80,7 +80,7 @@ def step_two(syn: GeneralSynergy, q: np.ndarray, qd_u: np.ndarray) -> SynergySte
                                               syn._upper.tolist(), syn._vmax.tolist())
     if not (l0 - LIMIT_TOL <= q0 <= u0 + LIMIT_TOL and l1 - LIMIT_TOL <= q1 <= u1 + LIMIT_TOL):
         velocity_bounds(q[syn.p_idx], syn._lower, syn._upper, syn._vmax, syn._inv_dt,
-                    syn.prosthetic_joints)  # raises, naming the joint
+                        syn.prosthetic_joints)  # raises, naming the joint
     inv_dt = syn._inv_dt
     lo_pos0, lo_pos1 = (l0 - q0) * inv_dt, (l1 - q1) * inv_dt
     hi_pos0, hi_pos1 = (u0 - q0) * inv_dt, (u1 - q1) * inv_dt
@@ -88,8 +88,8 @@ def step_two(syn: GeneralSynergy, q: np.ndarray, qd_u: np.ndarray) -> SynergySte
     hi0, hi1 = max(min(m0, hi_pos0), lo0), max(min(m1, hi_pos1), lo1)  # as in velocity_bounds
     lam = syn._lam
     x0, x1, rows = box2(pax * pax + pay * pay + paz * paz + lam, pax * pbx + pay * pby + paz * pbz,
-                         pbx * pbx + pby * pby + pbz * pbz + lam, pax * cx + pay * cy + paz * cz,
-                         pbx * cx + pby * cy + pbz * cz, lo0, lo1, hi0, hi1)
+                        pbx * pbx + pby * pby + pbz * pbz + lam, pax * cx + pay * cy + paz * cz,
+                        pbx * cx + pby * cy + pbz * cz, lo0, lo1, hi0, hi1)
     kinds = []
     for row in rows:  # as active_bounds
         i = row % 2
@@ -105,7 +105,7 @@ def step_two(syn: GeneralSynergy, q: np.ndarray, qd_u: np.ndarray) -> SynergySte
         if g is None:  # P J_p = 0: a 2-D null space, the general solver
             jh, rt, _, _ = syn._kinematics(q)
             x = secondary(syn, q, np.array((x0, x1)), np.array(((pax, pbx), (pay, pby), (paz, pbz))), jh,
-                                rt, qd_u, np.array((lo0, lo1)), np.array((hi0, hi1)))
+                          rt, qd_u, np.array((lo0, lo1)), np.array((hi0, hi1)))
             x0, x1 = x.tolist()
         elif g and syn.secondary == "palm":
             # hand angular velocity in {R}: from qd_u (w) and per prosthetic joint (columns of B)
