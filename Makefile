@@ -18,8 +18,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 demo: $(STAMP)
 	$(BIN)/synergy demo -o out --force
 
-test: $(STAMP)
-	$(BIN)/ruff check toolkit planners tests examples
+test: lint
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)
@@ -27,6 +26,7 @@ bench: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check toolkit planners tests examples
+	$(BIN)/mypy
 
 clean:
 	rm -rf $(VENV) out build *.egg-info

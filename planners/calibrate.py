@@ -107,14 +107,14 @@ _GEOMETRY: dict[tuple, tuple[float, float]] = {}
 
 def _line_fit(x: Sequence[float], y: Sequence[float]) -> tuple[float, float]:
     """Least-squares ``y = a + b x``; with fewer than two distinct x, ``b = 0`` and ``a`` the mean."""
-    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-    ok = np.isfinite(x) & np.isfinite(y)
-    x, y = x[ok], y[ok]
-    if y.size == 0:
+    xs, ys = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    ok = np.isfinite(xs) & np.isfinite(ys)
+    xs, ys = xs[ok], ys[ok]
+    if ys.size == 0:
         return math.nan, math.nan
-    if np.unique(np.round(x, 9)).size < 2:
-        return float(y.mean()), 0.0
-    b, a = np.polyfit(x, y, 1)
+    if np.unique(np.round(xs, 9)).size < 2:
+        return float(ys.mean()), 0.0
+    b, a = np.polyfit(xs, ys, 1)
     return float(a), float(b)
 
 
@@ -147,7 +147,7 @@ def fit_subject(subject, trials: Sequence[Trial], ab_ends: dict[str, np.ndarray]
         if ab_ends is not None and tr.target in ab_ends:
             f["terminal_error"] = float(np.linalg.norm(tr.hand[-1] - ab_ends[tr.target]))
         feats.setdefault((tr.modality, tr.target), []).append(f)
-    mods: dict[str, dict[str, float]] = {}
+    mods: dict[str, dict[str, float | None]] = {}
     notes: list[str] = []
     for m in MODALITIES:
         cells = {t: feats[(m, t)] for t in TARGETS if (m, t) in feats}
@@ -237,7 +237,7 @@ def calibrate(
     from toolkit.recordings.vrproep import find_trials, find_user_info, read_subject
 
     root = Path(dataset_root)
-    files = find_trials(root)
+    files: list = find_trials(root)  # a TrialFiles; the subjects filter leaves a plain list
     if subjects is not None:
         wanted = set(subjects)
         unknown = wanted - {f.subject for f in files}

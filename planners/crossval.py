@@ -64,6 +64,7 @@ def leave_one_out(dataset_root: str | Path, iterations: int = 10, seed: int = 0,
         subject = read_subject(find_user_info(root / "Raw" / held))
         trials = run_experiment([subject], "all", "all", iterations, seed=seed, prosthesis=VRPROEP_ELBOW,
                                 model=None if idealised else sub, processes=processes)
+        assert trials is not None  # no sink: the trials are returned
         for m in MODALITIES:
             for t in TARGETS:
                 group = [tr for tr in trials if tr.modality == m and tr.target == t]

@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import TypeGuard
 
 import numpy as np
 
@@ -77,7 +78,7 @@ class PopulationModel:
     population: dict[str, dict] = field(default_factory=dict)
     fallbacks: list[str] = field(default_factory=list)
     source: str = ""
-    covariance: dict[str, list] = field(default_factory=dict)
+    covariance: dict[str, dict] = field(default_factory=dict)
 
     # -- statistics --
 
@@ -182,8 +183,10 @@ class PopulationModel:
         out = []
         for i in range(int(n)):
             h = draw("anthropometry.height")
-            lengths = {f"{k}_length": draw(f"anthropometry.{k}_ratio") * h for k in ("upper_arm", "forearm", "hand")}
-            subj = Subject(height=h, name=f"SIM{i + 1}", **lengths)
+            subj = Subject(height=h, name=f"SIM{i + 1}",
+                           upper_arm_length=draw("anthropometry.upper_arm_ratio") * h,
+                           forearm_length=draw("anthropometry.forearm_ratio") * h,
+                           hand_length=draw("anthropometry.hand_ratio") * h)
             mods = {m: {p: draw(f"{m}.{p}") for p in PARAMETERS if f"{m}.{p}" in self.population}
                     for m in MODALITIES}
             for m in MODALITIES:  # the laws jointly, where the model knows their covariance
@@ -280,7 +283,7 @@ def parameter_unit(key: str) -> str | None:
     return None
 
 
-def _is_number(x) -> bool:
+def _is_number(x) -> TypeGuard[int | float]:
     """A JSON number (not a boolean) that is finite as a float (a 400-digit integer is not)."""
     if isinstance(x, bool) or not isinstance(x, (int, float)):
         return False
@@ -310,9 +313,9 @@ def _check_entry(key, e, where: str) -> None:
         value = e.get(stat)
         if value is None and stat != "mean":
             continue
-        low = 0.0 if stat == "sd" else -limit
-        if not _is_number(value) or not low <= value <= limit:
-            accepted = f"a finite number in [{low:g}, {limit:g}] {unit_text}"
+        lowest = 0.0 if stat == "sd" else -limit
+        if not _is_number(value) or not lowest <= value <= limit:
+            accepted = f"a finite number in [{lowest:g}, {limit:g}] {unit_text}"
             accepted = {"mean": accepted, "sd": f"null (no spread) or {accepted}"}.get(stat, f"null or {accepted}")
             raise CalibrationError(f"{where}: population[{key!r}].{stat}: {value!r}; accepted: {accepted}")
     mean, low, high = e["mean"], e.get("min"), e.get("max")

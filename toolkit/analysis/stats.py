@@ -147,13 +147,13 @@ def tukey_glm(fit, modalities: list[str], alpha: float = 0.05) -> list[dict]:
         pairs.append((a, b))
         diffs.append(diff)
         qs.append(abs(diff) / se * math.sqrt(2.0) if se > 0 else math.inf)
-    ps = studentized_range_sf(qs, k, df) if pairs else []
+    ps: np.ndarray | list[float] = studentized_range_sf(qs, k, df) if pairs else []
     return [{"group1": a, "group2": b, "statistic": d, "p_value": float(p), "significant": bool(p < alpha), "df": df}
             for (a, b), d, p in zip(pairs, diffs, ps, strict=True)]
 
 
 def _test_one(data: pd.DataFrame, metric: str, log: bool, target: str, alpha: float) -> list[dict]:
-    base = {"target": target, "metric": metric, "transform": "log" if log else "none"}
+    base: dict[str, object] = {"target": target, "metric": metric, "transform": "log" if log else "none"}
     if metric in VERSUS_AB:
         data = data[data["modality"] != "AB"]
     d = data[["subject", "modality", metric]].dropna()

@@ -375,31 +375,33 @@ def validate_urdf(text: str, source: str = "URDF") -> ET.Element:
         raise ModelError(f"{source}: not well-formed XML ({exc})") from None
     if root.tag != "robot":
         raise ModelError(f"{source}: root element is <{root.tag}>, expected <robot>")
-    links = [link.get("name") for link in root.findall("link")]
-    joints = [joint.get("name") for joint in root.findall("joint")]
-    for kind, names in (("link", links), ("joint", joints)):
+    links = [link.get("name") or "" for link in root.findall("link")]  # "": no name, rejected next
+    joints = [joint.get("name") or "" for joint in root.findall("joint")]
+    for tag, names in (("link", links), ("joint", joints)):
         if any(not n for n in names):
-            raise ModelError(f"{source}: a <{kind}> has no name")
+            raise ModelError(f"{source}: a <{tag}> has no name")
         seen: set[str] = set()
         for n in names:
             if n in seen:
-                raise ModelError(f"{source}: duplicate {kind} name {n!r}")
+                raise ModelError(f"{source}: duplicate {tag} name {n!r}")
             seen.add(n)
     link_set = set(links)
-    for link in root.findall("link"):
-        _check_inertial(link, source)
+    for link_el in root.findall("link"):
+        _check_inertial(link_el, source)
     parent_of: dict[str, str] = {}
     for joint in root.findall("joint"):
         name, kind = joint.get("name"), joint.get("type")
         where = f"{source}: joint {name!r}"
         if kind not in _KINDS:
             raise ModelError(f"{where}: type {kind!r} is not one of {', '.join(_KINDS)}")
-        parent, child = joint.find("parent"), joint.find("child")
-        p = parent.get("link") if parent is not None else None
-        c = child.get("link") if child is not None else None
-        for role, ln in (("parent", p), ("child", c)):
-            if ln not in link_set:
+        ends = {}
+        for role in ("parent", "child"):
+            end = joint.find(role)
+            ln = end.get("link") if end is not None else None
+            if ln is None or ln not in link_set:
                 raise ModelError(f"{where}: {role} link {ln!r} does not exist")
+            ends[role] = ln
+        p, c = ends["parent"], ends["child"]
         if c in parent_of:
             raise ModelError(f"{where}: link {c!r} already has parent joint to {parent_of[c]!r}")
         parent_of[c] = p

@@ -40,13 +40,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def os_error_message(exc: OSError) -> str:
     """One line for a file-system error: the path(s), then what went wrong in plain words."""
-    reason = {
+    reasons: dict[int | None, str] = {  # errno is None for an OSError raised without one
         errno.EACCES: "permission denied", errno.EPERM: "operation not permitted",
         errno.ENOENT: "no such file or folder", errno.ENOTDIR: "a file is in the way where a folder is needed",
         errno.EISDIR: "is a folder, expected a file", errno.ENOSPC: "no space left on the device",
         errno.EROFS: "read-only file system", errno.EEXIST: "exists",
         errno.ENAMETOOLONG: "file name too long", errno.ELOOP: "too many levels of symbolic links",
-    }.get(exc.errno, (exc.strerror or str(exc)).lower())
+    }
+    reason = reasons.get(exc.errno, (exc.strerror or str(exc)).lower())
     paths = [str(p) for p in (exc.filename, exc.filename2) if p is not None]
     return f"{' -> '.join(paths)}: {reason}" if paths else reason
 

@@ -19,12 +19,8 @@ workers compute: the workers are forked before any of it, which they do not need
 
 def add_selection_options(p) -> None:
     """``--subjects``, ``--exclude``, ``--pool-case-studies``, ``--definitions`` (shared with ``report``)."""
-    p.add_argument("--subjects", type=checks.comma_list, metavar="S1,S2,...",
-                   help="analyse only these subjects (comma-separated)")
-    p.add_argument("--exclude", type=checks.comma_list, metavar="S1,S2,...",
-                   help="leave these subjects out (comma-separated)")
-    p.add_argument("--pool-case-studies", action="store_true",
-                   help="count case-study subjects (userInfo type 0) in the population statistics")
+    checks.add_subject_options(p, "count case-study subjects (userInfo type 0) in the population statistics",
+                               subjects_help="analyse only these subjects (comma-separated)")
     p.add_argument("--definitions", default="paper", metavar="paper|scripts|NAME=VALUE,...",
                    help="the paper's text or the authors' scripts for shoulder_displacement, path_variability, "
                         "path_difference and terminal_error: all at once (paper, scripts) or per metric, e.g. "
@@ -101,6 +97,7 @@ def run(args: argparse.Namespace) -> int:
     # libraries already imported: they would otherwise leave all but one core idle.
     workers = forked_workers(args.processes)
     stats = glm_tests(result.trials, result.summary, definitions=args.definitions, workers=workers)
+    assert result.subjects is not None  # analyze() always sets it
     tables = (result.trials, result.summary, stats, result.subjects)
     with staged_output(out) as stage:  # the outputs appear together, or (error, Ctrl-C) not at all
         for name, table in zip(OUTPUTS, tables, strict=True):

@@ -58,6 +58,16 @@ def add_processes_option(p) -> None:
                    help="local worker processes (default 2, or the number of CPUs if fewer); same results")
 
 
+def add_subject_options(p, pool_help: str, subjects_help: str = "only these subjects (comma-separated)") -> None:
+    """``--subjects``, ``--exclude`` and ``--pool-case-studies`` of the commands that read a data set
+    (``analyze``, ``report``, ``plot``), which choose the subjects as the analysis does;
+    ``pool_help`` says what pooling the case studies does in the command."""
+    p.add_argument("--subjects", type=comma_list, metavar="S1,S2,...", help=subjects_help)
+    p.add_argument("--exclude", type=comma_list, metavar="S1,S2,...",
+                   help="leave these subjects out (comma-separated)")
+    p.add_argument("--pool-case-studies", action="store_true", help=pool_help)
+
+
 def samples(text: str) -> int:
     """A number of samples (a lag): an integer >= 0."""
     value = _int(text)

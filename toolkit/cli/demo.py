@@ -68,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
         write_urdf(subject, files / URDF)
         trials = run_experiment([subject], ["far"], ["AB", "TS", "JS", "EP"], args.iterations, seed=args.seed,
                                 processes=2)
+        assert trials is not None  # no sink: the trials are returned
         print(f"\nFar target, {args.iterations} simulated reaches per modality (seed {args.seed}):")
         print(summary_table([summary_row(t, subject) for t in trials]))
         write_subject(subject, staged_tree / "userInfo.json")

@@ -18,12 +18,7 @@ def add_parser(sub) -> None:
                    help="trials per subject x modality, the last ones (default: the analysis's 10)")
     p.add_argument("-o", "--output", type=checks.path, required=True, help="output folder for the PNG files")
     p.add_argument("--force", action="store_true", help="overwrite existing figures")
-    p.add_argument("--subjects", type=checks.comma_list, metavar="S1,S2,...",
-                   help="only these subjects (comma-separated)")
-    p.add_argument("--exclude", type=checks.comma_list, metavar="S1,S2,...",
-                   help="leave these subjects out (comma-separated)")
-    p.add_argument("--pool-case-studies", action="store_true",
-                   help="include case-study subjects (userInfo type 0; left out by default)")
+    checks.add_subject_options(p, "include case-study subjects (userInfo type 0; left out by default)")
     p.set_defaults(run=run)
 
 
@@ -35,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
     last = plots.LAST_TRIALS if args.last is None else args.last
     trials = plots.last_trials(args.dataset, args.target, last=last, subjects=args.subjects, exclude=args.exclude,
                                pool_case_studies=args.pool_case_studies)
-    counts = {}
+    counts: dict[str, int] = {}
     for tr in trials:
         counts[tr.modality] = counts.get(tr.modality, 0) + 1
     who = " ".join(sorted({tr.subject for tr in trials}, key=lambda s: (len(s), s)))

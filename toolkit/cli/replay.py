@@ -73,8 +73,10 @@ def run(args: argparse.Namespace) -> int:
               f"max {a.max_lag_deg:.3f} deg")
     if args.output is not None:
         on = np.isfinite(ref)
+        logged = trial.elbow_angle
+        assert logged is not None  # replay() refuses a trial without qE
         rows = "".join(f"{t!r},{q!r},{'' if not e else repr(r)},{e}\n"
-                       for t, q, r, e in zip(trial.t.tolist(), trial.elbow_angle.tolist(), ref.tolist(),
+                       for t, q, r, e in zip(trial.t.tolist(), logged.tolist(), ref.tolist(),
                                              on.tolist(), strict=True))
         out = write_atomic(args.output, "t,qE,ref,enabled\n" + rows, force=args.force)
         print(f"wrote {out}")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+from typing import Any
 
 from toolkit.arm.prosthesis import PAPER_ELBOW, VRPROEP_ELBOW
 from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
@@ -62,7 +63,8 @@ def _subject(args: argparse.Namespace, measured: list, sources: list) -> Subject
         missing = [n for n, v in zip(names, measured, strict=True) if v is None]
         if missing:
             raise SubjectError(f"missing {', '.join(missing)} (all four measurements are needed)")
-        return Subject(*measured, side=args.side or "right", name=args.name or "subject")
+        height, upper_arm, forearm, hand = measured
+        return Subject(height, upper_arm, forearm, hand, side=args.side or "right", name=args.name or "subject")
     if args.side is not None and args.side != DEFAULT_SUBJECT.side:
         return Subject.from_height(DEFAULT_SUBJECT.height, side=args.side, name=DEFAULT_SUBJECT.name)
     return DEFAULT_SUBJECT
@@ -84,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
     checks.output_file(args.output)
     subject = subject_from_args(args)
     base = PROSTHESES[args.prosthesis]
-    changes = {}
+    changes: dict[str, Any] = {}  # Prosthesis fields to replace
     if args.elbow_range is not None:
         changes.update(elbow_min=math.radians(args.elbow_range[0]), elbow_max=math.radians(args.elbow_range[1]))
     if args.wrist:

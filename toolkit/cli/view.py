@@ -73,18 +73,18 @@ def _scene(args: argparse.Namespace):
         cf = counterfactual(rec, [args.synergy])
         q = rec.q.copy()
         elbow = int(rec.model.idx_q("prosthesis")[0])
-        starts, clear = [], []
+        starts, clearances = [], []
         for (_, name), stretch in cf.paths.items():
             if name == args.synergy:
                 q[stretch.start:stretch.stop, elbow] = stretch.q_p[:, 0]
                 starts.append(stretch.start)
-                clear.append(stretch.min_clearance)
+                clearances.append(stretch.min_clearance)
         if not starts:
             raise SynergyInputError(f"--counterfactual {path}: no stretch could be replayed "
                                     f"({'; '.join(why for _, why in cf.skipped) or 'the interface is never on'})")
         sk = scene.model_skeleton(rec.model, trial.t, q, aim_index=min(starts) if args.synergy != "planar" else None)
         what = (f"counterfactual {args.synergy} on {path} ({trial.modality}, {len(starts)} stretch(es), open loop); "
-                f"min clearance {min(clear) * 1e3:.1f} mm")
+                f"min clearance {min(clearances) * 1e3:.1f} mm")
         return sk, None, what
     if args.trial is not None:
         from toolkit.recordings.vrproep import read_trial

@@ -95,7 +95,8 @@ def replay(trial: Trial | str | Path, subject: Subject | str | Path, interface="
         raise LogFormatError(f"{where}: modality {trial.modality} has no qE/enable columns; replay needs a "
                              "prosthetic trial (EP, TS or JS)")
     is_ep = isinstance(iface, EMGProportional)
-    if is_ep and trial.emg is None:
+    emg = trial.emg if is_ep else None
+    if is_ep and emg is None:
         raise LogFormatError(f"{where}: no emgA/emgB columns; the EP interface needs an EMG trial")
     n = trial.n
     if n == 0:
@@ -104,9 +105,9 @@ def replay(trial: Trial | str | Path, subject: Subject | str | Path, interface="
         raise LogFormatError(f"{where}: no upper-arm tracker (UA columns); the interfaces need the shoulder input")
     qE = np.asarray(trial.elbow_angle, dtype=float)
     ua = trial.upper_arm
-    inputs = (qE, ua.angles[:, 2], ua.angular_velocity[:, 0])
-    if is_ep:
-        inputs += (trial.emg[:, 0], trial.emg[:, 1])
+    inputs: tuple[np.ndarray, ...] = (qE, ua.angles[:, 2], ua.angular_velocity[:, 0])
+    if emg is not None:
+        inputs += (emg[:, 0], emg[:, 1])
     for arr in inputs:
         if arr.shape != (n,) or not np.all(np.isfinite(arr)):
             raise LogFormatError(f"{where}: replay inputs (qE, gUA, aDotUA, emg) must be finite, one per sample")
@@ -134,8 +135,8 @@ def replay(trial: Trial | str | Path, subject: Subject | str | Path, interface="
     else:
         q_s = (ua.angles[:, 2] + HALF_PI).tolist()
         qd_s = (-ua.angular_velocity[:, 0]).tolist()
-    if is_ep:
-        emg_a, emg_b = trial.emg[:, 0].tolist(), trial.emg[:, 1].tolist()
+    if emg is not None:
+        emg_a, emg_b = emg[:, 0].tolist(), emg[:, 1].tolist()
         iface.reset(start[0], enabled=bool(desired[0]), v0=emg_b[0] - emg_a[0] if desired[0] else None)
     else:
         emg_a = emg_b = [0.0] * n
@@ -195,20 +196,24 @@ def agreement(replayed: np.ndarray | Sequence[np.ndarray], trial: Trial | Sequen
               max_lag: int = 15) -> Agreement:
     """Agreement (:class:`Agreement`) of replayed references with the logged ``qE``; pass lists
     to pool several trials (one common lag for the pool)."""
+    trials: Sequence[Trial]
+    arrays: Sequence | np.ndarray
     if isinstance(trial, Trial):
-        trial, replayed = [trial], [replayed]
-    if not all(isinstance(t, Trial) for t in trial):
+        trials, arrays = [trial], [replayed]
+    else:
+        trials, arrays = trial, replayed
+    if not all(isinstance(t, Trial) for t in trials):
         raise SynergyInputError("agreement: trial must be a Trial or a sequence of Trials")
-    if len(trial) != len(replayed) or not trial:
-        raise SynergyInputError(f"agreement: {len(replayed)} replayed arrays for {len(trial)} trials")
+    if len(trials) != len(arrays) or not trials:
+        raise SynergyInputError(f"agreement: {len(arrays)} replayed arrays for {len(trials)} trials")
     if isinstance(max_lag, bool) or not isinstance(max_lag, (int, np.integer)) or max_lag < 0:
         raise SynergyInputError(f"max_lag: expected an integer >= 0, got {max_lag!r}")
-    shortest = min(t.n for t in trial)
+    shortest = min(t.n for t in trials)
     if max_lag >= shortest:
         raise SynergyInputError(f"max_lag: {max_lag} samples is not shorter than the trial ({shortest} samples); "
                                 f"accepted: 0..{shortest - 1}")
     pairs = []
-    for r, t in zip(replayed, trial, strict=True):
+    for r, t in zip(arrays, trials, strict=True):
         r = np.asarray(r, dtype=float)
         if t.elbow_angle is None or r.shape != (t.n,):
             raise SynergyInputError(f"agreement: replayed shape {r.shape} does not match trial with "

@@ -18,8 +18,9 @@ import multiprocessing
 import os
 import signal
 import threading
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
+from typing import Any, Literal, overload
 
 from toolkit.errors import SynergyInputError
 
@@ -74,7 +75,7 @@ def _init_worker() -> None:
 
 
 @contextlib.contextmanager
-def sigint_held():
+def sigint_held() -> Iterator[None]:
     """SIGINT held pending in the main thread for the block: while a local pool forks its workers
     (on its first submit), or a module with C extensions is imported. A Ctrl-C handled during a
     fork runs its KeyboardInterrupt inside Python's at-fork callbacks (logging's lock release),
@@ -138,8 +139,16 @@ def _apply(fn: Callable, chunk: Sequence) -> list:
     return [fn(x) for x in chunk]
 
 
+@overload
 def map_tasks(fn: Callable, items: Iterable, executor: Executor | None = None, workers: int | None = None,
-              chunksize: int | None = None, on_result: Callable[[int, object], None] | None = None,
+              chunksize: int | None = None, on_result: Callable[[int, Any], None] | None = None,
+              min_parallel: int = 2, keep: Literal[True] = True) -> list: ...
+@overload
+def map_tasks(fn: Callable, items: Iterable, executor: Executor | None = None, workers: int | None = None,
+              chunksize: int | None = None, on_result: Callable[[int, Any], None] | None = None,
+              min_parallel: int = 2, *, keep: bool) -> list | None: ...
+def map_tasks(fn: Callable, items: Iterable, executor: Executor | None = None, workers: int | None = None,
+              chunksize: int | None = None, on_result: Callable[[int, Any], None] | None = None,
               min_parallel: int = 2, keep: bool = True) -> list | None:
     """``[fn(x) for x in items]``, computed on ``executor`` in chunks of ``chunksize`` items.
 
@@ -154,30 +163,35 @@ def map_tasks(fn: Callable, items: Iterable, executor: Executor | None = None, w
     """
     items = list(items)
     check_executor(executor)
-    own = executor is None
-    if own:
-        workers = check_workers(default_workers() if workers is None else workers)
-        if workers == 1 or len(items) < max(min_parallel, 2):
-            out = []
+    if executor is None:
+        n_slots = check_workers(default_workers() if workers is None else workers)
+        if n_slots == 1 or len(items) < max(min_parallel, 2):
+            here: list = []
             for k, x in enumerate(items):
                 r = fn(x)
                 if keep:
-                    out.append(r)
+                    here.append(r)
                 if on_result is not None:
                     on_result(k, r)
                 del r
-            return out if keep else None
-    n_slots = workers if workers is not None else default_workers()
+            return here if keep else None
+    else:
+        n_slots = workers if workers is not None else default_workers()
     if chunksize is None:
         chunksize = max(1, len(items) // (n_slots * 8))
     chunksize = check_workers(chunksize, "chunksize")
     starts = range(0, len(items), chunksize)
-    pool = local_pool(min(workers, len(starts))) if own else executor
+    local: ProcessPoolExecutor | None = None  # the pool made (and ended) here
+    pool: Executor
+    if executor is None:
+        pool = local = local_pool(min(n_slots, len(starts)))
+    else:
+        pool = executor
     out: list | None = [None] * len(items) if keep else None
     futures = {}
     try:
         task = functools.partial(_apply, fn)
-        with sigint_held() if own else contextlib.nullcontext():
+        with sigint_held() if local is not None else contextlib.nullcontext():
             for s in starts:
                 futures[pool.submit(task, items[s:s + chunksize])] = s
         pending = set(futures)
@@ -193,8 +207,8 @@ def map_tasks(fn: Callable, items: Iterable, executor: Executor | None = None, w
                 if out is None:  # the future holds the chunk's results: let it go
                     del futures[fut]
     except BaseException as exc:
-        if own:
-            terminate(pool)  # cancels the rest itself (cancelling here would race its manager thread)
+        if local is not None:
+            terminate(local)  # cancels the rest itself (cancelling here would race its manager thread)
         elif not isinstance(exc, Exception) or not any(f.done() and f.exception() is exc for f in futures):
             # Interrupted (or failed here): the tasks not yet started are not needed. A task that
             # failed on the executor is left alone: its siblings fail the same way, and a Dask
@@ -202,6 +216,6 @@ def map_tasks(fn: Callable, items: Iterable, executor: Executor | None = None, w
             for fut in futures:
                 fut.cancel()
         raise
-    if own:
-        pool.shutdown(wait=True)
+    if local is not None:
+        local.shutdown(wait=True)
     return out

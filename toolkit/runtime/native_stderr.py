@@ -89,7 +89,7 @@ def capture() -> Iterator[Captured]:
             except OSError:  # no writable temporary folder: run uncaptured
                 os.close(saved)
                 saved = None
-        if sink is None:
+        if saved is None or sink is None:
             yield captured
             return
         _saved.append(saved)

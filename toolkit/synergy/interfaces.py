@@ -59,7 +59,7 @@ EMG_RANGE = (0.0, 100.0)
 _NUMBER_FIELDS = ("q_s", "qd_s", "q_e", "emg_a", "emg_b")
 
 
-def _bad_value(name: str, value, low: float | None = None, high: float | None = None,
+def _bad_value(name: str, value, limits: tuple[float, float] | None = None,
                unit: str = "rad") -> SynergyInputError | None:
     """The error for one measurement field, or None when ``value`` is acceptable."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) and not _is_real_scalar(value):
@@ -68,9 +68,11 @@ def _bad_value(name: str, value, low: float | None = None, high: float | None = 
     x = float(value)
     if not _isfinite(x):
         return SynergyInputError(f"Measurement.{name}: {value!r} is not finite")
-    if low is not None and not low <= x <= high:
-        return SynergyInputError(f"Measurement.{name}: {x:g} {unit} is outside the accepted range "
-                                 f"[{low:g}, {high:g}] {unit}")
+    if limits is not None:
+        low, high = limits
+        if not low <= x <= high:
+            return SynergyInputError(f"Measurement.{name}: {x:g} {unit} is outside the accepted range "
+                                     f"[{low:g}, {high:g}] {unit}")
     return None
 
 
@@ -94,11 +96,11 @@ def _measurement_error(m, elbow: tuple[float, float] | None = None,
     err = _bad_button(m.button)
     if err is not None:
         return err
-    limits = {"q_s": (-ANGLE_LIMIT, ANGLE_LIMIT), "q_e": (-ANGLE_LIMIT, ANGLE_LIMIT),
-              "qd_s": (None, None), "emg_a": EMG_RANGE, "emg_b": EMG_RANGE}
+    limits: dict[str, tuple[float, float] | None] = {
+        "q_s": (-ANGLE_LIMIT, ANGLE_LIMIT), "q_e": (-ANGLE_LIMIT, ANGLE_LIMIT),
+        "qd_s": None, "emg_a": EMG_RANGE, "emg_b": EMG_RANGE}
     for name in fields:
-        lo, hi = limits[name]
-        err = _bad_value(name, getattr(m, name), lo, hi, "" if name.startswith("emg") else "rad")
+        err = _bad_value(name, getattr(m, name), limits[name], "" if name.startswith("emg") else "rad")
         if err is not None:
             return err
     if elbow is not None and "q_e" in fields:
@@ -324,6 +326,7 @@ class TaskSpaceSynergy(_Interface):
 
     def _velocity(self, m: Measurement) -> float:
         q_s, q_e, qd_s = m.q_s, m.q_e, m.qd_s
+        assert self.alpha is not None  # enabled: frozen at switch-on or given to reset
         qd_e, self.limited = elbow_velocity_scalar(q_s - self.alpha, q_e, qd_s, self._l_u, self._l_l, self._vmax)
         return qd_e
 
@@ -381,7 +384,7 @@ class EMGProportional(_Interface):
         super().reset(q_e0, enabled)
         if v0 is None:
             self._y = 0.0
-            self._buf = deque(maxlen=self.window)
+            self._buf: deque[float] = deque(maxlen=self.window)
         else:
             self._y = _finite("v0", v0)
             self._buf = deque([self._y] * self.window, maxlen=self.window)

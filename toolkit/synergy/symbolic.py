@@ -21,6 +21,7 @@ solver library in C.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -145,10 +146,12 @@ class SymbolicSynergy:
         # No polishing for OSQP 1.0: its "Polishing not needed" line is printed on every solve with
         # no active bound, whatever "verbose" says (osqp/osqp#785). Without it the solution is
         # within 1e-9 rad/s of the exact one at these tolerances (measured on 400 limit-heavy cases).
-        opts = {"qpoases": {"printLevel": "none", "error_on_fail": True},
-                "qrqp": {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": True},
-                "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10, "polish": False,
-                                  "max_iter": 10000}, "error_on_fail": True}}[solver]
+        solver_opts: dict[str, dict[str, Any]] = {
+            "qpoases": {"printLevel": "none", "error_on_fail": True},
+            "qrqp": {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": True},
+            "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10, "polish": False,
+                              "max_iter": 10000}, "error_on_fail": True}}
+        opts = solver_opts[solver]
         # qpOASES through casadi 3.8 ignores lbx/ubx for a single variable without constraint
         # rows (measured: h=2, g=-10, ubx=3 returns 5), so for it the bounds are also passed as
         # rows A = I.

@@ -31,12 +31,16 @@ import time
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 
 from toolkit.errors import SynergyInputError, ViewerError
 from toolkit.viz import scene
+
+if TYPE_CHECKING:
+    from pinocchio.visualize import MeshcatVisualizer
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", DeprecationWarning)
@@ -80,8 +84,8 @@ class LiveViewer:
             stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, stdin=subprocess.DEVNULL, bufsize=0,
             start_new_session=True,  # Ctrl-C reaches us only; close() stops the server in order
         )
-        self._pin_viz = None
-        self.visualizer = None
+        self._pin_viz: MeshcatVisualizer | None = None
+        self.visualizer: meshcat.Visualizer | None = None
         try:
             lines = self._read_urls()
             self.zmq_url, self.url = lines["zmq_url"], lines["web_url"]
@@ -99,7 +103,9 @@ class LiveViewer:
         lines already read from ``select``)."""
         out: dict[str, str] = {}
         deadline = time.monotonic() + self.timeout
-        fd = self.process.stdout.fileno()
+        stdout = self.process.stdout
+        assert stdout is not None  # opened with stdout=PIPE
+        fd = stdout.fileno()
         sel = selectors.DefaultSelector()
         sel.register(fd, selectors.EVENT_READ)
         pending = b""
@@ -188,9 +194,11 @@ class LiveViewer:
         """Draw ``model`` at ``q`` through Pinocchio's ``MeshcatVisualizer`` (loaded on first call;
         ``up``: the model's vertical axis, ``"y"`` for the toolkit's models, ``"z"`` for ROS).
         It sends DAE files as they are, which meshcat's viewer misdraws for some (the UR5's);
-        :meth:`play` draws meshes from coal's triangles instead."""
+        :meth:`play` draws meshes from coal's triangles instead. :class:`ViewerError` once closed."""
         from pinocchio.visualize import MeshcatVisualizer
 
+        if self.visualizer is None:  # else pinocchio would start a meshcat server of its own
+            raise ViewerError("the live viewer is closed")
         if self._pin_viz is None or self._pin_viz.model is not model:
             viz = MeshcatVisualizer(model, visual_model, visual_model)
             viz.initViewer(viewer=self.visualizer)
