@@ -143,10 +143,14 @@ def _apply(fn: Callable, chunk: Sequence) -> list:
 def map_tasks(fn: Callable, items: Iterable, executor: Executor | None = None, workers: int | None = None,
               chunksize: int | None = None, on_result: Callable[[int, Any], None] | None = None,
               min_parallel: int = 2, keep: Literal[True] = True) -> list: ...
+
+
 @overload
 def map_tasks(fn: Callable, items: Iterable, executor: Executor | None = None, workers: int | None = None,
               chunksize: int | None = None, on_result: Callable[[int, Any], None] | None = None,
               min_parallel: int = 2, *, keep: bool) -> list | None: ...
+
+
 def map_tasks(fn: Callable, items: Iterable, executor: Executor | None = None, workers: int | None = None,
               chunksize: int | None = None, on_result: Callable[[int, Any], None] | None = None,
               min_parallel: int = 2, keep: bool = True) -> list | None:
