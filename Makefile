@@ -19,8 +19,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 demo: $(STAMP)
 	$(BIN)/synergy demo -o out --force
 
-test: $(STAMP)
-	$(BIN)/ruff check toolkit planners tests examples
+test: lint
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)
@@ -37,6 +36,7 @@ docs: $(DOCS_STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check toolkit planners tests examples
+	$(BIN)/mypy
 
 clean:
 	rm -rf $(VENV) out build site *.egg-info
