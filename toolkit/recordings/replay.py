@@ -271,10 +271,10 @@ def hinge_rms_deg(replayed: np.ndarray | Sequence[np.ndarray], trial: Trial | Se
                   delay: float = HINGE_DELAY) -> float:
     """RMS (deg) of the logged ``qE`` against :func:`hinge_response` over the replayed samples,
     pooled over the trials when lists are given."""
-    if isinstance(trial, Trial):
-        trial, replayed = [trial], [replayed]
+    trials: Sequence[Trial] = [trial] if isinstance(trial, Trial) else trial
+    arrays = [replayed] if isinstance(trial, Trial) else list(replayed)
     errors = []
-    for r, t in zip(replayed, trial, strict=True):
+    for r, t in zip(arrays, trials, strict=True):
         y = hinge_response(r, t, delay)
         ok = np.isfinite(y)
         errors.append(y[ok] - np.asarray(t.elbow_angle, dtype=float)[ok])
