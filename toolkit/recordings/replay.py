@@ -272,7 +272,7 @@ def hinge_rms_deg(replayed: np.ndarray | Sequence[np.ndarray], trial: Trial | Se
     """RMS (deg) of the logged ``qE`` against :func:`hinge_response` over the replayed samples,
     pooled over the trials when lists are given."""
     trials: Sequence[Trial] = [trial] if isinstance(trial, Trial) else trial
-    arrays: Sequence = [replayed] if isinstance(trial, Trial) else replayed
+    arrays: Sequence | np.ndarray = [replayed] if isinstance(trial, Trial) else replayed
     errors = []
     for r, t in zip(arrays, trials, strict=True):
         y = hinge_response(r, t, delay)
