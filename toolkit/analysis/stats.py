@@ -9,9 +9,20 @@ What is computed, exactly:
 - Transform: natural log of every metric except smoothness (``hand_sparc``, ``joint_sparc``)
   and shoulder (acromion) displacement, as the paper did. A metric with a value <= 0 where a log
   is needed is not tested (note).
-- Model: OLS ``y ~ C(modality) + C(subject)`` (main effects, no interaction, as a two-factor
-  GLM). With one subject the subject factor has one level and is dropped: the model is
-  ``y ~ C(modality)`` (one-way), said in the ``note`` and ``model`` columns.
+- Model (``model``, ``MODELS``): OLS ``y ~ C(modality) + C(subject)`` (main effects, no
+  interaction, as a two-factor GLM).
+
+  * ``"means"`` (default, the paper's): fitted on each subject's cell mean, the mean over the
+    subject's trials of that modality and target of the (transformed) value, so each subject
+    counts once per modality: residual df (modalities - 1) x (subjects - 1) in a full layout. It
+    needs at least 2 subjects (else not testable, ``note``).
+  * ``"trials"`` (not the paper's): fitted on every trial, so each subject counts once per trial
+    and the residual df (and the significance) grow with the trials. With one subject the
+    subject factor has one level and is dropped: the model is ``y ~ C(modality)`` (one-way),
+    said in the ``note`` and ``model`` columns.
+
+  A fit with (numerically) zero residual variance, where F and the Tukey p-values are undefined,
+  is reported as not testable with that reason instead of an infinite F.
 - ANOVA: Type II sums of squares (``statsmodels.stats.anova.anova_lm(typ=2)``); one row per term.
 - Pairwise comparisons: Tukey-Kramer on the model's adjusted (least-squares) modality means:
   each difference of modality coefficients, its standard error from the fitted covariance
@@ -24,6 +35,11 @@ What is computed, exactly:
 - Definitions: ``definitions="paper"`` (default) or ``"scripts"`` picks, for the four switched
   metrics of ``toolkit.analysis.definitions``, which column is tested (``stat_metrics``); the ``metric``
   column names the column used.
+- Exports: ``pairs_table`` (``pairs.csv``: one row per tested metric, target and pair, the
+  authors' metric names ``AUTHORS_NAMES`` where the metric is one of theirs) and
+  ``anova_table`` (the ANOVA rows and the reasons of what was not testable). ``table_tests`` runs
+  the same tests on any long tables (``subject, modality, target, <metric>``), e.g. the authors'
+  published ones (``toolkit.analysis.tables``).
 """
 
 from __future__ import annotations
@@ -78,6 +94,44 @@ STATS_COLUMNS = (
 """Schema of ``stats.csv``: ``test`` is ``anova`` (``term`` = modality/subject/Residual,
 ``statistic`` = F) or ``tukey`` (``group1``/``group2``, ``statistic`` = adjusted mean of group2
 minus group1, transformed scale), or ``none`` when the metric could not be tested (``note``)."""
+
+
+MODELS: dict[str, str] = {
+    "means": "the paper's model: per target and metric, the general linear model y ~ subject + modality "
+             "(additive) on each subject's cell mean (the mean of the log where the metric is logged: every "
+             "metric but smoothness and shoulder displacement), a two-way ANOVA and Tukey-adjusted pairwise "
+             "comparisons of the modalities with that model's residual degrees of freedom",
+    "trials": "not the paper's model: the same y ~ subject + modality fitted on every one of the last 10 trials, "
+              "so each subject counts once per trial and the residual degrees of freedom, and with them the "
+              "significance, are inflated",
+}
+"""``model`` choices of the statistics -> what they fit, in one sentence (``describe_model``)."""
+AUTHORS_NAMES: dict[str, str] = {
+    "completion_time_s": "time", "c7_displacement_m": "d_c7", "acromion_displacement_m": "d_sh",
+    "hand_sparc": "s_h", "joint_sparc": "s_j", "hand_path_variability": "v_h",
+    "joint_path_variability_rad": "v_j", "hand_path_difference": "h_diff",
+}
+"""Paper-definition column -> the metric's name in the authors' tables (``StatsAnalysis/`` of
+``Rigaro/TaskSpaceSynergyData2019``); a switched metric's scripts column takes the same name."""
+PAIRS_COLUMNS = ("metric", "target", "a", "b", "estimate", "p_adj", "significant")
+"""Schema of ``pairs.csv``: ``estimate`` = adjusted mean of ``b`` minus ``a`` on the transformed
+scale (a log ratio for a logged metric), ``p_adj`` its Tukey-adjusted p-value, ``target`` spelt as
+in the authors' tables (``Close``...)."""
+ANOVA_COLUMNS = ("metric", "target", "term", "df", "F", "p_value", "n_obs", "n_subjects", "model", "note")
+"""Schema of ``anova_table``: the ANOVA rows; a metric and target that could not be tested has one
+row with an empty ``term`` and the reason in ``note``."""
+
+
+def check_model(model: str) -> str:
+    """``model`` if it is one of ``MODELS``, else ``SynergyInputError``."""
+    if model not in MODELS:
+        raise SynergyInputError(f"model: {model!r} is not one of {', '.join(MODELS)}")
+    return model
+
+
+def describe_model(model: str) -> str:
+    """One sentence saying which model the statistics fitted."""
+    return f"Statistics (model {check_model(model)}): {MODELS[model]}."
 
 
 def stat_metrics(definitions: str = "paper") -> dict[str, tuple[str, bool]]:
@@ -152,7 +206,8 @@ def tukey_glm(fit, modalities: list[str], alpha: float = 0.05) -> list[dict]:
             for (a, b), d, p in zip(pairs, diffs, ps, strict=True)]
 
 
-def _test_one(data: pd.DataFrame, metric: str, log: bool, target: str, alpha: float) -> list[dict]:
+def _test_one(data: pd.DataFrame, metric: str, log: bool, target: str, alpha: float,
+              model: str = "means") -> list[dict]:
     base = {"target": target, "metric": metric, "transform": "log" if log else "none"}
     if metric in VERSUS_AB:
         data = data[data["modality"] != "AB"]
@@ -173,17 +228,30 @@ def _test_one(data: pd.DataFrame, metric: str, log: bool, target: str, alpha: fl
                           "subject": d["subject"].astype(str).to_numpy()})
     use_subject = len(subjects) > 1
     formula = "y ~ C(modality) + C(subject)" if use_subject else "y ~ C(modality)"
-    n_params = len(modalities) + (len(subjects) - 1 if use_subject else 0)
-    if not use_subject:
+    if model == "means":
+        formula = "cell means: y ~ C(modality) + C(subject)"
+        if not use_subject:
+            note.append("one subject: the model on cell means needs at least 2 subjects; not testable")
+            return [_row(**base, test="none", model=formula, note="; ".join(note))]
+        frame = frame.groupby(["subject", "modality"], observed=True, as_index=False)["y"].mean()
+        base["n_obs"] = len(frame)
+    elif not use_subject:
         note.append("one subject: subject factor dropped (one-way model)")
+    n_params = len(modalities) + (len(subjects) - 1 if use_subject else 0)
     if len(frame) - n_params < 1:
         note.append("no residual degrees of freedom (one value per cell): not testable")
         return [_row(**base, test="none", model=formula, note="; ".join(note))]
-    base.update(model=formula, note="; ".join(note))
+    base.update(model=formula)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # exact fits: F = inf/nan handled below
-        fit = smf.ols(formula, data=frame).fit()
+        warnings.simplefilter("ignore", RuntimeWarning)
+        fit = smf.ols(formula.removeprefix("cell means: "), data=frame).fit()
+        # Zero residual variance to rounding: F and the Tukey p-values are undefined, not huge.
+        if not fit.ssr > 1e-20 * float(frame["y"] @ frame["y"]):
+            note.append("zero residual variance (the model fits every value exactly): F and Tukey p-values "
+                        "undefined; not testable")
+            return [_row(**base, test="none", note="; ".join(note))]
         table = anova_lm(fit, typ=2)
+    base.update(note="; ".join(note))
     rows = []
     for term, rec in table.iterrows():
         name = {"C(modality)": "modality", "C(subject)": "subject"}.get(str(term), str(term))
@@ -206,14 +274,12 @@ def population_rows(table: pd.DataFrame) -> pd.DataFrame:
 
 def glm_tests(trials: pd.DataFrame, summary: pd.DataFrame, alpha: float = 0.05,
               metrics: dict[str, tuple[str, bool]] | None = None, definitions: str = "paper",
-              workers: int = 1) -> pd.DataFrame:
+              workers: int = 1, model: str = "means") -> pd.DataFrame:
     """The paper's tests for every target and metric (``stat_metrics(definitions)`` by default) on
-    the population rows of the tables of ``analysis.analyze``; returns a table with
-    ``STATS_COLUMNS`` (see the module notes). ``workers`` > 1: the targets are tested in that many
-    local processes (the same table, row for row)."""
-    if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) or not (0 < alpha < 1):
-        raise SynergyInputError(f"alpha: expected a significance level in (0, 1), got {alpha!r}")
-    workers = check_workers(workers)
+    the population rows of the tables of ``analysis.analyze``, fitting ``model`` (``MODELS``);
+    returns a table with ``STATS_COLUMNS`` (see the module notes). ``workers`` > 1: the targets are
+    tested in that many local processes (the same table, row for row)."""
+    _check_alpha(alpha)
     metrics = stat_metrics(definitions) if metrics is None else metrics
     trials, summary = population_rows(trials), population_rows(summary)
     tables = {"trials": trials[trials["in_last_10"]] if "in_last_10" in trials else trials,
@@ -221,26 +287,77 @@ def glm_tests(trials: pd.DataFrame, summary: pd.DataFrame, alpha: float = 0.05,
     for source, metric in ((s, m) for m, (s, _) in metrics.items()):
         if metric not in tables[source]:
             raise SynergyInputError(f"metric: {metric!r} is not a column of the {source} table")
+    return table_tests({metric: (tables[source], log) for metric, (source, log) in metrics.items()},
+                       alpha=alpha, workers=workers, model=model)
+
+
+def table_tests(tables: dict[str, tuple[pd.DataFrame, bool]], alpha: float = 0.05, workers: int = 1,
+                model: str = "means") -> pd.DataFrame:
+    """The tests of ``glm_tests`` on ``tables``: metric -> (a table with the columns ``subject,
+    modality, target, <metric>``, log-transform?), every target of ``TARGETS`` found in it."""
+    _check_alpha(alpha)
+    check_model(model)
+    workers = check_workers(workers)
     # One task per target, each with only its rows and columns (cheap to send to a process).
     tasks = []
     for target in TARGETS:
         cases = []
-        for metric, (source, log) in metrics.items():
-            table = tables[source]
+        for metric, (table, log) in tables.items():
             data = table.loc[table["target"] == target, ["subject", "modality", metric]]
             if not data.empty:
                 cases.append((data, metric, log))
-        tasks.append((target, cases, alpha))
+        tasks.append((target, cases, alpha, model))
     rows = [row for part in map_tasks(_tests_of_target, tasks, workers=workers, chunksize=1) for row in part]
     return pd.DataFrame(rows, columns=list(STATS_COLUMNS))
 
 
+def _check_alpha(alpha) -> None:
+    if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) or not (0 < alpha < 1):
+        raise SynergyInputError(f"alpha: expected a significance level in (0, 1), got {alpha!r}")
+
+
 def _tests_of_target(task: tuple) -> list[dict]:
-    target, cases, alpha = task
+    target, cases, alpha, model = task
     rows = []
     # One BLAS thread: the fits are small, and BLAS threads contending for 2 cores made the
     # statistics of the published set 6 times slower.
     with threadpool_limits(limits=1, user_api="blas"):
         for data, metric, log in cases:
-            rows += _test_one(data, metric, log, target, alpha)
+            rows += _test_one(data, metric, log, target, alpha, model)
     return rows
+
+
+def authors_name(column: str) -> str:
+    """The authors' name of a metric column (``AUTHORS_NAMES``; a switched metric's scripts column
+    by its paper column); ``column`` itself for the metrics the authors' tables do not have."""
+    for d in defs.SWITCHED.values():
+        if column in d.scripts_columns:
+            column = d.paper_columns[d.scripts_columns.index(column)]
+    return AUTHORS_NAMES.get(column, column)
+
+
+def pairs_table(stats: pd.DataFrame) -> pd.DataFrame:
+    """``pairs.csv`` (``PAIRS_COLUMNS``) from a table of ``glm_tests`` or ``table_tests``: its Tukey
+    rows. A metric and target that could not be tested has no rows (``anova_table`` says why)."""
+    tukey = stats[stats["test"] == "tukey"]
+    return pd.DataFrame({
+        "metric": [authors_name(m) for m in tukey["metric"]],
+        "target": [str(t).capitalize() for t in tukey["target"]],
+        "a": tukey["group1"].to_numpy(), "b": tukey["group2"].to_numpy(),
+        "estimate": tukey["statistic"].to_numpy(dtype=float), "p_adj": tukey["p_value"].to_numpy(dtype=float),
+        "significant": tukey["significant"].astype(bool).to_numpy(),
+    }, columns=list(PAIRS_COLUMNS))
+
+
+def anova_table(stats: pd.DataFrame) -> pd.DataFrame:
+    """The ANOVA rows of a table of ``glm_tests`` or ``table_tests`` (``ANOVA_COLUMNS``), and one row
+    per metric and target that could not be tested, with the reason."""
+    rows = stats[stats["test"].isin(["anova", "none"])]
+    return pd.DataFrame({
+        "metric": [authors_name(m) for m in rows["metric"]],
+        "target": [str(t).capitalize() for t in rows["target"]],
+        "term": rows["term"].to_numpy(), "df": rows["df"].to_numpy(dtype=float),
+        "F": rows["statistic"].to_numpy(dtype=float), "p_value": rows["p_value"].to_numpy(dtype=float),
+        "n_obs": rows["n_obs"].to_numpy(), "n_subjects": rows["n_subjects"].to_numpy(),
+        "model": rows["model"].to_numpy(), "note": rows["note"].to_numpy(),
+    }, columns=list(ANOVA_COLUMNS))

@@ -1,6 +1,7 @@
 """``synergy analyze``: the paper's analysis of a folder of VRProEP logs -> trials.csv, summary.csv,
-subjects.csv, stats.csv and PNG figures. Statistics use the population (able-bodied subjects by
-default); case-study subjects keep their own summary rows."""
+subjects.csv, stats.csv, pairs.csv (the Tukey comparisons, the authors' metric names) and PNG
+figures. Statistics use the population (able-bodied subjects by default; --model means, the paper's
+model on each subject's cell means); case-study subjects keep their own summary rows."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from collections.abc import Sequence
 
 from toolkit.cli import checks
 
-OUTPUTS = ("trials.csv", "summary.csv", "stats.csv", "subjects.csv")
+OUTPUTS = ("trials.csv", "summary.csv", "stats.csv", "pairs.csv", "subjects.csv")
 _LATER = ("pandas", "toolkit.analysis.stats", "matplotlib.figure", "matplotlib.backends.backend_agg")
 """What the tables, statistics and figures import (about a second and a half), imported while the
 workers compute: the workers are forked before any of it, which they do not need."""
@@ -29,6 +30,15 @@ def add_selection_options(p) -> None:
                    help="the paper's text or the authors' scripts for shoulder_displacement, path_variability, "
                         "path_difference and terminal_error: all at once (paper, scripts) or per metric, e.g. "
                         "terminal_error=scripts (default: paper)")
+
+
+def add_model_option(p) -> None:
+    """``--model means|trials`` of ``analyze``, ``report`` and ``stats``; the choices are
+    ``toolkit.analysis.stats.MODELS``, not imported here (pandas, statsmodels)."""
+    p.add_argument("--model", choices=("means", "trials"), default="means",
+                   help="means (default, the paper's): y ~ subject + modality per target on each subject's cell "
+                        "mean (of the log where the paper logs); trials: the same model on every trial, NOT the "
+                        "paper's (each subject counts once per trial, which inflates the significance)")
 
 
 def progress_bar():
@@ -67,6 +77,7 @@ def add_parser(sub) -> None:
     p.add_argument("--no-cache", action="store_true",
                    help="do not read or write the per-trial cache (DIR/.cache)")
     add_selection_options(p)
+    add_model_option(p)
     checks.add_processes_option(p)
     p.set_defaults(run=run)
 
@@ -92,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
                      progress=importing_meanwhile(_LATER, progress_bar()),
                      subjects=args.subjects, exclude=args.exclude, pool_case_studies=args.pool_case_studies,
                      workers=args.processes)
-    from toolkit.analysis.stats import glm_tests
+    from toolkit.analysis.stats import glm_tests, pairs_table
     from toolkit.runtime.executor import forked_workers
     from toolkit.viz.figures import plot_summary
 
@@ -100,8 +111,9 @@ def run(args: argparse.Namespace) -> int:
     # The statistics per target and the figures in worker processes too, forked now with the
     # libraries already imported: they would otherwise leave all but one core idle.
     workers = forked_workers(args.processes)
-    stats = glm_tests(result.trials, result.summary, definitions=args.definitions, workers=workers)
-    tables = (result.trials, result.summary, stats, result.subjects)
+    stats = glm_tests(result.trials, result.summary, definitions=args.definitions, workers=workers,
+                      model=args.model)
+    tables = (result.trials, result.summary, stats, pairs_table(stats), result.subjects)
     with staged_output(out) as stage:  # the outputs appear together, or (error, Ctrl-C) not at all
         for name, table in zip(OUTPUTS, tables, strict=True):
             write_atomic(stage / name, table.to_csv(index=False, float_format="%.10g"))
@@ -114,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"skipped {path}: {message}", file=sys.stderr)
     print(f"{len(result.trials)} trials ({result.cache_hits} from cache), {len(result.population)} subject(s) "
           f"in the population statistics ({' '.join(result.population)}), case studies: "
-          f"{' '.join(result.case_studies) or 'none'}; definitions {describe(args.definitions)}; "
+          f"{' '.join(result.case_studies) or 'none'}; definitions {describe(args.definitions)}; model {args.model}; "
           f"{len(result.skipped)} skipped")
     for path in [out / name for name in OUTPUTS] + [out / f["path"].name for f in figures.values()]:
         print(f"wrote {path}")

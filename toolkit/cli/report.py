@@ -8,7 +8,7 @@ import argparse
 from pathlib import Path
 
 from toolkit.cli import checks
-from toolkit.cli.analyze import add_selection_options, importing_meanwhile, progress_bar
+from toolkit.cli.analyze import add_model_option, add_selection_options, importing_meanwhile, progress_bar
 
 
 def add_parser(sub) -> None:
@@ -23,6 +23,7 @@ def add_parser(sub) -> None:
     p.add_argument("--claims", type=checks.path, metavar="JSON",
                    help="claims file (default: the paper's, shipped with the toolkit)")
     add_selection_options(p)
+    add_model_option(p)
     checks.add_processes_option(p)
     p.set_defaults(run=run)
 
@@ -38,11 +39,12 @@ def run(args: argparse.Namespace) -> int:
                           subjects=args.subjects, exclude=args.exclude, pool_case_studies=args.pool_case_studies,
                           use_cache=not args.no_cache, skip_bad=args.skip_bad,
                           progress=importing_meanwhile(REPORT_LIBRARIES, progress_bar()),
-                          claims_file=args.claims, workers=args.processes)
+                          claims_file=args.claims, workers=args.processes, model=args.model)
     r = report.result
     counts = report.claims["verdict"].value_counts()
     print(f"{len(r.trials)} trials ({r.cache_hits} from cache); population {' '.join(r.population) or 'none'}; "
-          f"case studies {' '.join(r.case_studies) or 'none'}; definitions {describe(report.definitions)}")
+          f"case studies {' '.join(r.case_studies) or 'none'}; definitions {describe(report.definitions)}; "
+          f"model {report.model}")
     print("claims: " + ", ".join(f"{counts.get(v, 0)} {v}" for v in VERDICTS))
     for line in report.untestable:
         print(f"cannot test: {line}")

@@ -1,7 +1,8 @@
 """The paper's Results section reproduced from raw VRProEP logs: figures, a claims table with
 verdicts computed from the data's statistics, ``report.md`` and an offline ``report.html``.
 
-``build_report(dataset_root, out_dir)`` runs ``analysis.analyze`` and ``stats.glm_tests`` and
+``build_report(dataset_root, out_dir)`` runs ``analysis.analyze`` and ``stats.glm_tests`` (``model``,
+the paper's cell-means model by default; the report states it) and
 writes, as one set (a temporary folder renamed into place; an existing ``out_dir`` is replaced
 only with ``force``): ``trials.csv``, ``summary.csv``, ``stats.csv``, ``subjects.csv``,
 ``claims.csv``, ``case_study_<S>.csv``, ``figures/*.png``, ``report.md``, ``report.html``. The
@@ -308,8 +309,9 @@ def untestable(result: AnalysisResult, stats: pd.DataFrame, claims: pd.DataFrame
                 claims[claims["verdict"] == "not comparable"].itertuples()]
     if len(subjects) < 2:
         out.append(f"The population has {len(subjects)} subject(s) ({' '.join(subjects)}): no subject factor "
-                   "(one-way models), no spread across subjects, and the per-subject path metrics "
-                   "(variability, difference) have one value per cell, so they cannot be tested.")
+                   "(the cell-means model needs two; --model trials fits one-way models), no spread across "
+                   "subjects, and the per-subject path metrics (variability, difference) have one value per cell, "
+                   "so they cannot be tested.")
     for m in MODALITIES:
         if m not in set(pop["modality"]):
             out.append(f"Modality {m} is absent from the population's trials: comparisons with it cannot be made.")
@@ -342,6 +344,7 @@ class Report:
     untestable: list[str] = field(default_factory=list)
     definitions: str | dict = "paper"
     figure_cache_hits: int = 0
+    model: str = "means"
 
 
 FIGURE_VERSION = "1"
@@ -521,6 +524,8 @@ def _md_table(frame: pd.DataFrame) -> str:
 
 def _sections(report: Report, dataset_root: str) -> list[tuple[str, str, object]]:
     """(kind, heading or text, payload) blocks shared by the Markdown and the HTML."""
+    from toolkit.analysis.stats import describe_model
+
     r = report.result
     pop, cases = r.population, r.case_studies
     n_trials = int((r.trials["group"] == "population").sum())
@@ -534,6 +539,7 @@ def _sections(report: Report, dataset_root: str) -> list[tuple[str, str, object]
         ("p", "Claims: " + ", ".join(f"{counts.get(v, 0)} {v}" for v in VERDICTS)
               + f" of {len(report.claims)}. Verdicts are computed from `stats.csv` and `summary.csv` of this data "
               "set; the claims and their expected outcomes are in `toolkit/report/claims.json`.", None),
+        ("p", describe_model(report.model), None),
         ("ul", "", [f"skipped {p}: {m}" for p, m in r.skipped] + [f"ignored {p}: {m}" for p, m in r.ignored]),
         ("h2", "What this data set cannot test", None),
         ("ul", "", report.untestable or ["Nothing: every claim and figure could be evaluated."]),
@@ -624,7 +630,7 @@ def build_report(dataset_root: str | Path, out_dir: str | Path, *, force: bool =
                  subjects: list[str] | None = None, exclude: list[str] | None = None,
                  pool_case_studies: bool = False, use_cache: bool = True, skip_bad: bool = False,
                  progress=None, workers: int | None = None, alpha: float = 0.05,
-                 claims_file: str | Path | None = None) -> Report:
+                 claims_file: str | Path | None = None, model: str = "means") -> Report:
     """Analyse ``dataset_root`` and write the report set into ``out_dir`` (module notes). An existing
     ``out_dir`` is an ``OutputExistsError`` unless ``force``, checked before any work."""
     defs.check(definitions)
@@ -653,9 +659,10 @@ def build_report(dataset_root: str | Path, out_dir: str | Path, *, force: bool =
         from toolkit.analysis.stats import glm_tests
 
         forked = forked_workers(workers)  # the statistics and the figures, after the trials
-        stats = glm_tests(result.trials, result.summary, alpha=alpha, definitions=definitions, workers=forked)
+        stats = glm_tests(result.trials, result.summary, alpha=alpha, definitions=definitions, workers=forked,
+                          model=model)
         claims = evaluate_claims(claims_data, result, stats, definitions, alpha)
-        report = Report(out_dir, result, stats, claims, definitions=definitions)
+        report = Report(out_dir, result, stats, claims, definitions=definitions, model=model)
         figure_cache = _FigureCache(None if cache is None else cache / "figures")
         report.figures = _figures(result, stats, definitions, tmp / "figures", figure_cache, workers=forked)
         report.figure_cache_hits = figure_cache.hits
