@@ -1,4 +1,6 @@
-"""The paper's GLM statistics against closed-form sums of squares and statsmodels' one-way Tukey."""
+"""The GLM statistics against closed-form sums of squares and statsmodels' one-way Tukey, on the
+trial-level model (``model="trials"``, not the paper's; the paper's cell-means model, the default,
+is tested in test_paper_stats.py): both share the fit, the ANOVA and the Tukey comparisons."""
 
 from __future__ import annotations
 
@@ -65,7 +67,7 @@ def test_tests_in_worker_processes_give_the_same_table():
 
 def test_two_way_anova_matches_closed_form_sums_of_squares_on_log_data():
     trials, summary = make_tables(n_subjects=5)
-    out = glm_tests(trials, summary, metrics=METRICS)
+    out = glm_tests(trials, summary, metrics=METRICS, model="trials")
     assert tuple(out.columns) == STATS_COLUMNS
     row = out[(out.metric == "completion_time_s") & (out.test == "anova") & (out.term == "modality")].iloc[0]
     f, p, df_res = two_way_f(np.log(trials["completion_time_s"].to_numpy()), trials["modality"].to_numpy(),
@@ -79,7 +81,7 @@ def test_two_way_anova_matches_closed_form_sums_of_squares_on_log_data():
 
 def test_smoothness_is_not_log_transformed():
     trials, summary = make_tables(n_subjects=4)
-    out = glm_tests(trials, summary, metrics=METRICS)
+    out = glm_tests(trials, summary, metrics=METRICS, model="trials")
     row = out[(out.metric == "hand_sparc") & (out.term == "modality")].iloc[0]
     f, _, _ = two_way_f(trials["hand_sparc"].to_numpy(), trials["modality"].to_numpy(),
                         trials["subject"].to_numpy())
@@ -94,7 +96,7 @@ def test_paper_transform_choice_is_log_except_smoothness_and_shoulder_displaceme
 
 def test_one_subject_drops_the_factor_and_tukey_equals_statsmodels_pairwise_tukeyhsd():
     trials, summary = make_tables(n_subjects=1)
-    out = glm_tests(trials, summary, metrics=METRICS)
+    out = glm_tests(trials, summary, metrics=METRICS, model="trials")
     sub = out[out.metric == "completion_time_s"]
     assert (sub["model"] == "y ~ C(modality)").all()
     assert sub["note"].str.contains("one subject: subject factor dropped").all()
@@ -126,7 +128,7 @@ def test_tukey_finds_the_large_effect_and_not_the_small_one():
 
 def test_tukey_with_subject_factor_uses_the_glm_residual_df():
     trials, summary = make_tables(n_subjects=3)
-    out = glm_tests(trials, summary, metrics=METRICS)
+    out = glm_tests(trials, summary, metrics=METRICS, model="trials")
     tukey = out[(out.metric == "completion_time_s") & (out.test == "tukey")]
     n = len(trials)
     assert (tukey["df"] == n - 4 - 2).all()
@@ -139,7 +141,7 @@ def test_tukey_with_subject_factor_uses_the_glm_residual_df():
 
 def test_group_metric_with_one_subject_is_reported_untestable_not_crashing():
     trials, summary = make_tables(n_subjects=1)
-    out = glm_tests(trials, summary, metrics=METRICS)
+    out = glm_tests(trials, summary, metrics=METRICS, model="trials")
     row = out[out.metric == "hand_path_variability"]
     assert len(row) == 1 and row.iloc[0]["test"] == "none"
     assert "no residual degrees of freedom" in row.iloc[0]["note"]
