@@ -152,8 +152,16 @@ def test_normalised_mean_hand_paths_run_from_origin_to_unit_x(shared_result):
 def test_cli_analyze_on_shared_data_writes_tables_and_figures(tmp_path):
     out = tmp_path / "results"
     assert main(["analyze", str(shared_root()), "-o", str(out)]) == 0
-    for name in ("trials.csv", "summary.csv", "stats.csv", *(f"{n}.png" for n in FIGURES)):
+    for name in ("trials.csv", "summary.csv", "stats.csv", "pairs.csv", *(f"{n}.png" for n in FIGURES)):
         assert (out / name).stat().st_size > 0
+    # the paper's model on S1-S9: cell means, (4 - 1) x (9 - 1) residual df; pairs.csv in the authors' names
+    stats = pd.read_csv(out / "stats.csv")
+    tukey = stats[(stats["test"] == "tukey") & (stats["metric"] == "c7_displacement_m")]
+    assert len(tukey) == 24 and (tukey["df"] == 24).all() and tukey["model"].str.startswith("cell means").all()
+    pairs = pd.read_csv(out / "pairs.csv")
+    assert list(pairs.columns) == ["metric", "target", "a", "b", "estimate", "p_adj", "significant"]
+    assert {"time", "d_c7", "d_sh", "s_h", "s_j", "v_h", "v_j", "h_diff", "terminal_error_m"} <= set(pairs["metric"])
+    assert len(pairs) == (stats["test"] == "tukey").sum()
     summary = pd.read_csv(out / "summary.csv")
     for subject, rows in summary[summary["target"] == "far"].groupby("subject"):
         far = rows.set_index("modality")
@@ -380,7 +388,8 @@ def test_cli_processes_option_gives_the_same_tables(tmp_path):
         assert main(["analyze", str(root), "-o", str(out), "--no-cache", "--processes", p]) == 0
         outs[p] = {path.name: path.read_bytes() for path in sorted(out.iterdir()) if path.is_file()}
     # tables, and figures drawn in worker processes with P = 3: the same bytes
-    assert {*outs["1"]} == {"trials.csv", "summary.csv", "stats.csv", "subjects.csv", *(f"{f}.png" for f in FIGURES)}
+    assert {*outs["1"]} == {"trials.csv", "summary.csv", "stats.csv", "pairs.csv", "subjects.csv",
+                            *(f"{f}.png" for f in FIGURES)}
     assert outs["1"] == outs["3"]
     assert outs["1"]["trials.csv"].count(b"\n") == 72 + 1
 

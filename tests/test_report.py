@@ -199,7 +199,13 @@ def test_case_study_subject_is_reported_apart_from_the_population(tmp_path):
     r = report.result
     assert r.population == ["S1", "S2"] and r.case_studies == ["S9"]
     assert set(r.summary.loc[r.summary["subject"] == "S9", "group"]) == {"case study"}
-    tested = report.stats[report.stats["test"] != "none"]
+    # S1 and S2 are copies of one subject: on their cell means the model fits exactly (not testable,
+    # said in the note); on the trials it is tested. Either way S9 is not among the subjects.
+    counted = report.stats[report.stats["n_subjects"] > 0]
+    assert len(counted) and set(counted["subjects"]) == {"S1 S2"}
+    assert report.stats["note"].str.contains("zero residual variance").any()
+    tested = glm_tests(r.trials, r.summary, model="trials")
+    tested = tested[tested["test"] != "none"]
     assert len(tested) and set(tested["subjects"]) == {"S1 S2"}
     info = report.figures["case_study_S9"]
     own = r.summary[r.summary["subject"] == "S9"]
@@ -334,7 +340,8 @@ def test_analyze_and_plot_leave_the_case_study_out_of_the_population(tmp_path, c
     subjects = pd.read_csv(out / "subjects.csv").set_index("subject")
     assert subjects.loc["S9", "group"] == "case study" and subjects.loc["S1", "group"] == "population"
     stats = pd.read_csv(out / "stats.csv")
-    assert set(stats.loc[stats["test"] != "none", "subjects"]) == {"S1 S2"}
+    counted = stats[stats["n_subjects"] > 0]  # tested or not (S1 and S2 are copies)
+    assert len(counted) and set(counted["subjects"]) == {"S1 S2"}
     summary = pd.read_csv(out / "summary.csv")
     assert set(summary.loc[summary["subject"] == "S9", "group"]) == {"case study"}
     target = analyze(root).trials["target"].iloc[0]
