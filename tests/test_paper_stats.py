@@ -277,3 +277,12 @@ def test_every_pair_of_modalities_appears_once_per_metric_and_target(tmp_path):
     for target in TARGETS:
         mine = pairs[pairs["target"] == target]
         assert sorted(zip(mine["a"], mine["b"], strict=True)) == sorted(itertools.combinations(MODS, 2))
+
+
+def test_a_byte_order_mark_is_read_and_a_file_csv_cannot_parse_is_one_line(tmp_path, capsys):
+    table = write_table(tmp_path / "d_c7_table_cat.csv", "d_c7", synthetic_rows(n_subjects=3, reps=2))
+    table.write_bytes(b"\xef\xbb\xbf" + table.read_bytes())  # as a spreadsheet saves UTF-8
+    assert read_tables([table])["d_c7"][0]["subject"].nunique() == 3
+    table.write_bytes(table.read_bytes().replace(b"AB,Far", b"AB" + b"x" * 200_000 + b",Far", 1))
+    assert run_stats(tmp_path, table)[0] == 2
+    assert "d_c7_table_cat.csv: line 2: not a CSV table (field larger than field limit" in one_error(capsys, "stats")

@@ -61,30 +61,38 @@ def read_table(path: str | Path) -> tuple[str, pd.DataFrame]:
     """The metric name of one table and its rows as ``subject, modality, target, <metric>``
     (subject ``S<n>``, target as in ``TARGETS``), in the file's order; checked (module notes)."""
     path = Path(path)
-    with path.open(newline="", encoding="utf-8") as fh:
+    with path.open(newline="", encoding="utf-8-sig") as fh:  # -sig: a spreadsheet's byte-order mark
         reader = csv.reader(fh)
-        header = [h.strip() for h in next(reader, [])]
-        if not any(header):
-            raise SynergyInputError(f"{path}: empty; expected the header {', '.join(KEYS)}, <metric>")
-        for key in KEYS:
-            if key not in header:
-                raise SynergyInputError(f"{path}: row 0 (line 1, the header), column {key!r} missing; expected "
-                                        f"{', '.join(KEYS)} and one metric column")
-        others = [h for h in header if h not in KEYS]
-        if len(others) != 1:
-            raise SynergyInputError(f"{path}: row 0 (line 1, the header): expected one metric column after "
-                                    f"{', '.join(KEYS)}, found {len(others)} ({', '.join(others) or 'none'})")
-        metric = others[0]
-        if metric not in LOGGED:
-            raise SynergyInputError(f"{path}: row 0 (line 1, the header), column {metric!r}: not one of the authors' "
-                                    f"metrics ({', '.join(LOGGED)})")
-        at = {name: header.index(name) for name in (*KEYS, metric)}
-        rows, lines = [], []
-        for row, fields in enumerate(reader, start=1):
-            if not fields:
-                continue
-            rows.append(_parse(path, row, reader.line_num, fields, header, at, metric))
-            lines.append((row, reader.line_num))
+        try:
+            return _read(path, reader)
+        except csv.Error as exc:
+            raise SynergyInputError(f"{path}: line {reader.line_num}: not a CSV table ({exc})") from None
+
+
+def _read(path: Path, reader) -> tuple[str, pd.DataFrame]:
+    """``read_table`` on an open ``csv.reader``."""
+    header = [h.strip() for h in next(reader, [])]
+    if not any(header):
+        raise SynergyInputError(f"{path}: empty; expected the header {', '.join(KEYS)}, <metric>")
+    for key in KEYS:
+        if key not in header:
+            raise SynergyInputError(f"{path}: row 0 (line 1, the header), column {key!r} missing; expected "
+                                    f"{', '.join(KEYS)} and one metric column")
+    others = [h for h in header if h not in KEYS]
+    if len(others) != 1:
+        raise SynergyInputError(f"{path}: row 0 (line 1, the header): expected one metric column after "
+                                f"{', '.join(KEYS)}, found {len(others)} ({', '.join(others) or 'none'})")
+    metric = others[0]
+    if metric not in LOGGED:
+        raise SynergyInputError(f"{path}: row 0 (line 1, the header), column {metric!r}: not one of the authors' "
+                                f"metrics ({', '.join(LOGGED)})")
+    at = {name: header.index(name) for name in (*KEYS, metric)}
+    rows, lines = [], []
+    for row, fields in enumerate(reader, start=1):
+        if not fields:
+            continue
+        rows.append(_parse(path, row, reader.line_num, fields, header, at, metric))
+        lines.append((row, reader.line_num))
     if not rows:
         raise SynergyInputError(f"{path}: no data rows below the header")
     table = pd.DataFrame(rows, columns=["subject", "modality", "target", metric])
