@@ -286,3 +286,18 @@ def test_a_byte_order_mark_is_read_and_a_file_csv_cannot_parse_is_one_line(tmp_p
     table.write_bytes(table.read_bytes().replace(b"AB,Far", b"AB" + b"x" * 200_000 + b",Far", 1))
     assert run_stats(tmp_path, table)[0] == 2
     assert "d_c7_table_cat.csv: line 2: not a CSV table (field larger than field limit" in one_error(capsys, "stats")
+
+
+def test_analyze_takes_the_model_by_name(tmp_path, capsys):
+    data = Path(__file__).resolve().parent / "data" / "vrproep"  # one subject
+    stats = {}
+    for model in ("means", "trials"):
+        out = tmp_path / model
+        assert main(["analyze", str(data), "-o", str(out), "--no-cache", "--model", model]) == 0
+        assert f"model {model};" in capsys.readouterr().out
+        stats[model] = pd.read_csv(out / "stats.csv", keep_default_na=False)
+        assert tuple(pd.read_csv(out / "pairs.csv").columns) == PAIRS_COLUMNS
+    assert (stats["means"]["test"] == "none").all()  # one subject: no cell-means model
+    assert stats["means"]["note"].str.contains("at least 2 subjects").any()
+    one_way = stats["trials"][stats["trials"]["test"] != "none"]
+    assert len(one_way) and (one_way["model"] == "y ~ C(modality)").all()
