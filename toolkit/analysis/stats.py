@@ -208,7 +208,7 @@ def tukey_glm(fit, modalities: list[str], alpha: float = 0.05) -> list[dict]:
 
 def _test_one(data: pd.DataFrame, metric: str, log: bool, target: str, alpha: float,
               model: str = "means") -> list[dict]:
-    base = {"target": target, "metric": metric, "transform": "log" if log else "none"}
+    base: dict[str, object] = {"target": target, "metric": metric, "transform": "log" if log else "none"}
     if metric in VERSUS_AB:
         data = data[data["modality"] != "AB"]
     d = data[["subject", "modality", metric]].dropna()

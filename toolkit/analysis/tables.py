@@ -131,7 +131,7 @@ def _check_layout(path: Path, table: pd.DataFrame, metric: str, lines: list[tupl
         cells[key].append(i)
     modalities = [m for m in MODALITIES if m in set(table["modality"])]
     targets = [t for t in TARGETS if t in set(table["target"])]
-    first = {}
+    first: dict[str, int] = {}
     for i, subject in enumerate(table["subject"]):
         first.setdefault(subject, i)
     for subject, i in first.items():
