@@ -15,8 +15,8 @@ import pytest
 from scipy import stats as sps
 
 from tests.conftest import one_error, require_shared
+from toolkit.analysis.paper_tables import LOGGED, read_tables
 from toolkit.analysis.stats import ANOVA_COLUMNS, MODELS, PAIRS_COLUMNS, glm_tests, pairs_table, table_tests
-from toolkit.analysis.tables import LOGGED, read_tables
 from toolkit.cli import main
 from toolkit.cli.analyze import add_model_option
 from toolkit.errors import SynergyInputError

@@ -4,7 +4,7 @@ Owns :mod:`~toolkit.analysis.metrics` (SPARC, path variability, path difference,
 :mod:`~toolkit.analysis.definitions` (the paper's and the authors' scripts' variants),
 :mod:`~toolkit.analysis.dataset` (``analyze``: every log of a data set to trial and summary tables),
 :mod:`~toolkit.analysis.stats` (GLM, ANOVA and Tukey comparisons; ``pairs.csv``) and
-:mod:`~toolkit.analysis.tables` (tables in the authors' format, read and checked for ``synergy stats``).
+:mod:`~toolkit.analysis.paper_tables` (tables in the authors' format, read and checked for ``synergy stats``).
 
 May import: :mod:`toolkit.recordings` and the layers below it.
 """

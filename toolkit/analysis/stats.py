@@ -39,7 +39,7 @@ What is computed, exactly:
   authors' metric names ``AUTHORS_NAMES`` where the metric is one of theirs) and
   ``anova_table`` (the ANOVA rows and the reasons of what was not testable). ``table_tests`` runs
   the same tests on any long tables (``subject, modality, target, <metric>``), e.g. the authors'
-  published ones (``toolkit.analysis.tables``).
+  published ones (``toolkit.analysis.paper_tables``).
 """
 
 from __future__ import annotations

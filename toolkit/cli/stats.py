@@ -27,8 +27,8 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from toolkit.analysis.paper_tables import read_tables
     from toolkit.analysis.stats import anova_table, pairs_table, table_tests
-    from toolkit.analysis.tables import read_tables
     from toolkit.errors import OutputExistsError
     from toolkit.io.atomic import publish_files, staged_output, write_atomic
 
