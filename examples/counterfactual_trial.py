@@ -16,7 +16,8 @@ from planners.targets import target_position
 from toolkit.recordings.counterfactual import counterfactual, plot_paths, summary_table
 from toolkit.recordings.reconstruct import reconstruct
 from toolkit.recordings.replay import agreement
-from toolkit.recordings.vrproep import read_subject, read_trial
+from toolkit.recordings.subject_files import read_subject
+from toolkit.recordings.vrproep import read_trial
 
 data = Path(__file__).resolve().parents[1] / "tests/data/vrproep/Raw/S1"
 trial_path = Path(sys.argv[1]) if len(sys.argv) > 2 else data / "Data/Jac/Motion/session_3/i_1.csv"

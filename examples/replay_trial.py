@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from toolkit.recordings.replay import agreement, replay
-from toolkit.recordings.vrproep import read_subject, read_trial
+from toolkit.recordings.subject_files import read_subject
+from toolkit.recordings.vrproep import read_trial
 
 repo = Path(__file__).resolve().parents[1]
 relative = "vrproep/Raw/S1/Data/Jac/Motion/session_3/i_1.csv"

@@ -234,7 +234,8 @@ def calibrate(
     subject: no spread) is taken from ``fallback`` (``"default"``: the shipped model; ``None``:
     left out, then ``CalibrationError`` if a required parameter is missing) and listed in
     ``fallbacks``. ``CalibrationError`` / ``LogFormatError`` name what is wrong."""
-    from toolkit.recordings.vrproep import find_trials, find_user_info, read_subject
+    from toolkit.recordings.subject_files import find_user_info, read_subject
+    from toolkit.recordings.trial_files import find_trials
 
     root = Path(dataset_root)
     files = find_trials(root)

@@ -50,7 +50,7 @@ def leave_one_out(dataset_root: str | Path, iterations: int = 10, seed: int = 0,
     from planners.experiment import run_experiment
     from toolkit.analysis import metrics
     from toolkit.arm.prosthesis import VRPROEP_ELBOW
-    from toolkit.recordings.vrproep import find_user_info, read_subject
+    from toolkit.recordings.subject_files import find_user_info, read_subject
 
     root = Path(dataset_root)
     full = model if model is not None else calibrate(root, fallback=None)
@@ -83,7 +83,7 @@ def leave_one_out(dataset_root: str | Path, iterations: int = 10, seed: int = 0,
 
 def _recorded_cells(root: Path) -> dict[tuple[str, str, str], tuple[float, float]]:
     """(subject, modality, target) -> (median t_f, mean C7) of the last LAST_TRIALS trials."""
-    from toolkit.recordings.vrproep import find_trials
+    from toolkit.recordings.trial_files import find_trials
 
     groups: dict[tuple, list] = {}
     for key, trial in last_per_cell(find_trials(root)):

@@ -405,8 +405,8 @@ class TrialLog:
 def trial_log(trial: Trial, subjects: Mapping[str, Subject]) -> TrialLog:
     """``trial``'s :class:`TrialLog` (``subjects``: the run's subjects by name). A ``measure`` of
     :func:`run_experiment`: the log is formatted where the reach ran (most of a log write's cost,
-    :func:`toolkit.recordings.vrproep.format_trial`), and only its text comes back."""
-    from toolkit.recordings.vrproep import format_trial
+    :func:`toolkit.recordings.log_writer.format_trial`), and only its text comes back."""
+    from toolkit.recordings.log_writer import format_trial
 
     return TrialLog(trial.subject, trial.modality, trial.session, trial.iteration, format_trial(trial),
                     summary_row(trial, subjects[trial.subject]))

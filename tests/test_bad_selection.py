@@ -16,7 +16,8 @@ from tests.conftest import DATA, one_error
 from toolkit.cli import main
 from toolkit.errors import LogFormatError
 from toolkit.recordings.reconstruct import min_samples, reconstruct
-from toolkit.recordings.vrproep import read_subject, read_trial, read_trials
+from toolkit.recordings.subject_files import read_subject
+from toolkit.recordings.vrproep import read_trial, read_trials
 
 RAW = DATA / "vrproep/Raw/S1"
 USER = RAW / "userInfo.json"

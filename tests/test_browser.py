@@ -27,7 +27,8 @@ from PIL import Image
 from tests.conftest import DATA
 from toolkit.arm.model import ArmModel, example_robot_data_dir, load_urdf_geometry
 from toolkit.arm.subject import DEFAULT_SUBJECT
-from toolkit.recordings.vrproep import read_subject, read_trial
+from toolkit.recordings.subject_files import read_subject
+from toolkit.recordings.vrproep import read_trial
 from toolkit.viz import scene
 from toolkit.viz.live import LiveViewer
 

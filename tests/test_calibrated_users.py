@@ -18,7 +18,7 @@ from toolkit.arm.prosthesis import VRPROEP_ELBOW
 from toolkit.arm.subject import DEFAULT_SUBJECT
 from toolkit.cli import main
 from toolkit.recordings.replay import agreement, replay
-from toolkit.recordings.vrproep import read_subject
+from toolkit.recordings.subject_files import read_subject
 
 
 @pytest.fixture(scope="module")

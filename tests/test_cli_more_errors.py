@@ -119,7 +119,7 @@ def test_an_interrupted_demo_exits_130_and_leaves_none_of_its_files(tmp_path):
 
 
 def test_demo_refuses_an_earlier_run_s_outputs_and_force_replaces_them_as_a_set(tmp_path, capsys):
-    from toolkit.recordings.vrproep import find_trials
+    from toolkit.recordings.trial_files import find_trials
 
     out = tmp_path / "dm"
     assert main(["demo", "-o", str(out), "--iterations", "3"]) == 0

@@ -17,8 +17,10 @@ from toolkit.arm.subject import DEFAULT_SUBJECT
 from toolkit.recordings.counterfactual import CounterfactualError, counterfactual, subject_summary
 from toolkit.recordings.reconstruct import reconstruct, reconstruction_from_q, tracker_angles
 from toolkit.recordings.replay import agreement
+from toolkit.recordings.subject_files import read_subject
 from toolkit.recordings.trial import Tracker, Trial
-from toolkit.recordings.vrproep import find_trials, read_subject, read_trial
+from toolkit.recordings.trial_files import find_trials
+from toolkit.recordings.vrproep import read_trial
 
 
 def sagittal_reconstruction(n: int = 120, on: int = 10, amplitude: float = 0.9):

@@ -6,7 +6,8 @@ from toolkit.arm.model import ArmModel
 from toolkit.arm.subject import DEFAULT_SUBJECT
 from toolkit.arm.urdf import build_urdf
 from toolkit.cli import main
-from toolkit.recordings.vrproep import find_trials, read_trial
+from toolkit.recordings.trial_files import find_trials
+from toolkit.recordings.vrproep import read_trial
 
 
 def test_demo_writes_model_trials_preview_and_figures(tmp_path, capsys):

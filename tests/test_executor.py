@@ -145,7 +145,7 @@ def test_the_log_of_a_trial_is_formatted_where_it_ran(serial_trials):
     import functools
 
     from planners.experiment import summary_row, trial_log
-    from toolkit.recordings.vrproep import format_trial
+    from toolkit.recordings.log_writer import format_trial
 
     by_name = {s.name: s for s in SUBJECTS}
     logs = run_experiment(SUBJECTS, "far", "ab,ts,ep", 1, seed=11, processes=2,

@@ -22,7 +22,10 @@ from toolkit.arm.model import ArmModel
 from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
 from toolkit.cli import main
 from toolkit.errors import PlannerError
-from toolkit.recordings.vrproep import find_trials, read_subject, read_trial, trial_path, write_trial
+from toolkit.recordings.log_writer import write_trial
+from toolkit.recordings.subject_files import read_subject
+from toolkit.recordings.trial_files import find_trials, trial_path
+from toolkit.recordings.vrproep import read_trial
 
 
 @pytest.fixture(scope="module")

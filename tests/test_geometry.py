@@ -21,7 +21,7 @@ from toolkit.arm.prosthesis import Prosthesis
 from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
 from toolkit.arm.urdf import GEOMETRY_RATIOS, build_urdf
 from toolkit.errors import ModelError
-from toolkit.recordings.vrproep import read_subject
+from toolkit.recordings.subject_files import read_subject
 
 ROBOTS = example_robot_data_dir() / "example-robot-data" / "robots"
 HUMAN_RGBA = (79 / 255, 124 / 255, 192 / 255)

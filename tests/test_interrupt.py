@@ -21,7 +21,7 @@ import pytest
 
 from tests.conftest import DATA, ROOT
 from toolkit.cli import main
-from toolkit.recordings.vrproep import find_trials
+from toolkit.recordings.trial_files import find_trials
 
 TRIAL = DATA / "vrproep/Raw/S1/Data/Jac/Motion/session_3/i_1.csv"
 

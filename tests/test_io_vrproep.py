@@ -18,19 +18,11 @@ from tests.conftest import require_shared
 from toolkit.arm.subject import Subject
 from toolkit.errors import LogFormatError, OutputExistsError
 from toolkit.protocol import MODALITIES, MODALITY_FOLDERS, TARGETS
-from toolkit.recordings.vrproep import (
-    COLUMNS,
-    TrialFile,
-    find_avatar_info,
-    find_trials,
-    find_user_info,
-    parse_trial_path,
-    read_subject,
-    read_trial,
-    trial_path,
-    write_subject,
-    write_trial,
-)
+from toolkit.recordings.log_format import COLUMNS
+from toolkit.recordings.log_writer import write_trial
+from toolkit.recordings.subject_files import find_avatar_info, find_user_info, read_subject, write_subject
+from toolkit.recordings.trial_files import TrialFile, find_trials, parse_trial_path, trial_path
+from toolkit.recordings.vrproep import read_trial
 
 DATA = Path(__file__).resolve().parent / "data" / "vrproep"
 S1 = DATA / "Raw" / "S1"

@@ -17,15 +17,11 @@ from toolkit.analysis.dataset import analyze, joint_angles, trial_metrics
 from toolkit.arm.subject import DEFAULT_SUBJECT
 from toolkit.cli import main
 from toolkit.errors import LogFormatError
+from toolkit.recordings.log_writer import write_trial
 from toolkit.recordings.replay import agreement, replay
-from toolkit.recordings.vrproep import (
-    find_avatar_info,
-    find_trials,
-    read_subject,
-    read_trial,
-    write_subject,
-    write_trial,
-)
+from toolkit.recordings.subject_files import find_avatar_info, read_subject, write_subject
+from toolkit.recordings.trial_files import find_trials
+from toolkit.recordings.vrproep import read_trial
 from toolkit.viz.scene import trial_skeleton
 
 S1_DIR = DATA / "vrproep" / "Raw" / "S1"

@@ -23,7 +23,9 @@ from toolkit.arm.model import ArmModel
 from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
 from toolkit.errors import PlannerError
 from toolkit.recordings.reconstruct import reconstruct
-from toolkit.recordings.vrproep import find_trials, read_subject, read_trial
+from toolkit.recordings.subject_files import read_subject
+from toolkit.recordings.trial_files import find_trials
+from toolkit.recordings.vrproep import read_trial
 
 
 @pytest.fixture(scope="module")

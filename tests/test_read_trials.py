@@ -16,7 +16,8 @@ import toolkit.recordings.vrproep as vrproep
 from tests.conftest import require_shared
 from toolkit.errors import LogFormatError
 from toolkit.recordings.trial import Tracker, Trial
-from toolkit.recordings.vrproep import find_trials, iter_trials, read_trial, read_trials
+from toolkit.recordings.trial_files import find_trials
+from toolkit.recordings.vrproep import iter_trials, read_trial, read_trials
 
 S1 = Path(__file__).resolve().parent / "data" / "vrproep" / "Raw" / "S1"
 LOGS = sorted(S1.glob("Data/*/Motion/session_*/i_*.csv"))

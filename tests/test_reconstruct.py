@@ -16,8 +16,10 @@ from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
 from toolkit.errors import LogFormatError
 from toolkit.protocol import SIMULATED
 from toolkit.recordings.reconstruct import PELVIS_JOINTS, TRACKER_FRAMES, reconstruct, tracker_angles, tracker_rotation
+from toolkit.recordings.subject_files import read_subject
 from toolkit.recordings.trial import Tracker
-from toolkit.recordings.vrproep import find_trials, read_subject, read_trial
+from toolkit.recordings.trial_files import find_trials
+from toolkit.recordings.vrproep import read_trial
 
 MOUNT = {"c7": (0.3, -0.2, 0.1), "acromion": (-0.4, 0.1, 0.2), "upper_arm": (0.5, 1.2, -0.3),
          "forearm": (-0.2, 0.4, 2.0)}
@@ -109,7 +111,7 @@ def test_a_simulated_log_is_refused_not_reconstructed(tmp_path):
     # The planners' tracker angles are segment elevations: a reconstruction of them would be
     # silently meaningless (metres off), so the marker column stops it, also after a round trip
     # through the log file.
-    from toolkit.recordings.vrproep import write_trial
+    from toolkit.recordings.log_writer import write_trial
 
     model, motion = simulate_reach(DEFAULT_SUBJECT, "TS", "far", seed=3)
     trial = motion_to_trial(model, motion, DEFAULT_SUBJECT.name, 1)

@@ -15,7 +15,9 @@ from conftest import DATA, require_shared
 from toolkit.arm.prosthesis import VRPROEP_ELBOW
 from toolkit.errors import LogFormatError, SynergyInputError
 from toolkit.recordings.replay import DT, agreement, replay
-from toolkit.recordings.vrproep import find_trials, read_subject, read_trial
+from toolkit.recordings.subject_files import read_subject
+from toolkit.recordings.trial_files import find_trials
+from toolkit.recordings.vrproep import read_trial
 from toolkit.synergy.interfaces import EMGProportional, JointSpaceSynergy, TaskSpaceSynergy
 
 S1_DATA = DATA / "vrproep" / "Raw" / "S1"
@@ -241,7 +243,7 @@ def test_cli_replay_prints_agreement_and_refuses_to_clobber(tmp_path, capsys):
 
 def test_cli_replay_of_a_trial_never_switched_on_says_so(tmp_path, capsys):
     from toolkit.cli import main
-    from toolkit.recordings.vrproep import write_trial
+    from toolkit.recordings.log_writer import write_trial
 
     trial = read_trial(S1_DATA / "Data" / "Lin" / SESSION / "i_2.csv")
     off = dataclasses.replace(trial, enable=np.zeros(trial.n, dtype=bool))

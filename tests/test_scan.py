@@ -12,7 +12,8 @@ from conftest import DATA
 from toolkit.analysis.dataset import analyze
 from toolkit.cli import main
 from toolkit.errors import LogFormatError
-from toolkit.recordings.vrproep import find_trials, read_trial
+from toolkit.recordings.trial_files import find_trials
+from toolkit.recordings.vrproep import read_trial
 
 S1 = DATA / "vrproep" / "Raw" / "S1"
 

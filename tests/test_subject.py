@@ -240,7 +240,7 @@ def test_none_subject_is_a_toolkit_error_at_the_entry_points(tmp_path):
     from toolkit.arm.model import ArmModel
     from toolkit.errors import SynergyError
     from toolkit.recordings.replay import replay
-    from toolkit.recordings.vrproep import write_subject
+    from toolkit.recordings.subject_files import write_subject
 
     for call in (lambda: ArmModel.from_subject(None), lambda: run_experiment(None),
                  lambda: simulate_reach(None, "ts", "far"), lambda: write_subject(None, tmp_path / "u.json"),

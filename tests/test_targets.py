@@ -60,7 +60,8 @@ def test_s1_release_positions_fit_arm_length_l_u_plus_l_l_and_a_midline_origin()
     """Fit x_log = X0 - a_target * l over S1's AB releases (log: subject faces -x): the fitted l
     is l_u + l_l (shoulder to grasp point) within 5 mm, and the other candidate lengths are far
     off; z of Close/Mid is +-0.12 m about Far/High, +z_log being the subject's right."""
-    from toolkit.recordings.vrproep import find_trials, read_trial
+    from toolkit.recordings.trial_files import find_trials
+    from toolkit.recordings.vrproep import read_trial
 
     root = require_shared("data", "vrproep")
     subject = Subject.from_vrproep(root / "Raw" / "S1" / "userInfo.json")

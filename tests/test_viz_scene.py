@@ -19,7 +19,8 @@ from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
 from toolkit.arm.urdf import build_urdf
 from toolkit.cli import main
 from toolkit.errors import OutputExistsError, SynergyInputError
-from toolkit.recordings.vrproep import read_subject, read_trial
+from toolkit.recordings.subject_files import read_subject
+from toolkit.recordings.vrproep import read_trial
 from toolkit.viz import scene
 
 S1 = DATA / "vrproep" / "Raw" / "S1"

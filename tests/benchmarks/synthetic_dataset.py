@@ -7,7 +7,7 @@ gives two reaches per modality and target, and every logged trial is one of them
 a factor in [0.85, 1.2] (linear interpolation onto the 90 Hz grid) with smooth positional noise
 of a few millimetres on the hand and the trackers (and a 6 mm scatter of the hand's end point),
 so no two logs are equal. Columns, order and
-formats are those of ``toolkit.recordings.vrproep.write_trial`` (numbers with 7 significant digits here,
+formats are those of ``toolkit.recordings.log_writer.write_trial`` (numbers with 7 significant digits here,
 to write 7,680 files quickly).
 """
 
@@ -19,8 +19,10 @@ from pathlib import Path
 import numpy as np
 
 from toolkit.protocol import MODALITIES, TARGETS
+from toolkit.recordings.log_format import COLUMNS
+from toolkit.recordings.log_writer import _trial_columns
 from toolkit.recordings.trial import Tracker, Trial
-from toolkit.recordings.vrproep import COLUMNS, _trial_columns, trial_path
+from toolkit.recordings.trial_files import trial_path
 
 SUBJECTS, SESSIONS, PER_TARGET = 16, 3, 10
 DT = 1 / 90

@@ -11,7 +11,8 @@ from tests.benchmarks.timing import best_time
 from tests.conftest import DATA
 from toolkit.recordings.counterfactual import SYNERGIES, counterfactual
 from toolkit.recordings.reconstruct import reconstruct
-from toolkit.recordings.vrproep import read_subject, read_trial
+from toolkit.recordings.subject_files import read_subject
+from toolkit.recordings.vrproep import read_trial
 
 TRIAL = DATA / "vrproep/Raw/S1/Data/Jac/Motion/session_3/i_1.csv"
 USER = DATA / "vrproep/Raw/S1/userInfo.json"

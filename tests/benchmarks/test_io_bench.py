@@ -5,7 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from tests.benchmarks.timing import best_time
-from toolkit.recordings.vrproep import read_trial, write_trial
+from toolkit.recordings.log_writer import write_trial
+from toolkit.recordings.vrproep import read_trial
 
 JAC = Path(__file__).resolve().parents[1] / "data/vrproep/Raw/S1/Data/Jac/Motion/session_3/i_1.csv"
 

@@ -9,7 +9,8 @@ import numpy as np
 from tests.benchmarks.timing import best_time
 from toolkit.arm.prosthesis import VRPROEP_ELBOW
 from toolkit.recordings.replay import DT, replay
-from toolkit.recordings.vrproep import read_subject, read_trial
+from toolkit.recordings.subject_files import read_subject
+from toolkit.recordings.vrproep import read_trial
 from toolkit.synergy.interfaces import EMGProportional, JointSpaceSynergy, Measurement, TaskSpaceSynergy
 from toolkit.synergy.planar import elbow_velocity, elbow_velocity_scalar
 

@@ -77,7 +77,8 @@ from toolkit.io.json_text import JSONLimitError
 from toolkit.protocol import MODALITIES, TARGETS
 from toolkit.recordings.log_key import log_key
 from toolkit.recordings.trial import Trial
-from toolkit.recordings.vrproep import find_trials, read_trials
+from toolkit.recordings.trial_files import find_trials
+from toolkit.recordings.vrproep import read_trials
 from toolkit.runtime.executor import (
     check_executor,
     check_workers,

@@ -63,7 +63,7 @@ def select_trials(root: Path, subjects: list[str] | None, modalities: list[str] 
     from toolkit.analysis.dataset import select_subjects
     from toolkit.errors import LogFormatError
     from toolkit.recordings.counterfactual import CounterfactualError
-    from toolkit.recordings.vrproep import find_trials
+    from toolkit.recordings.trial_files import find_trials
 
     files = select_subjects(find_trials(root), subjects, None)
     of = f" of subject(s) {', '.join(subjects)}" if subjects is not None else " in the data set"
@@ -119,7 +119,8 @@ def run(args: argparse.Namespace) -> int:
         subject_summary,
         summary_table,
     )
-    from toolkit.recordings.vrproep import parse_trial_path, read_subject
+    from toolkit.recordings.subject_files import read_subject
+    from toolkit.recordings.trial_files import parse_trial_path
 
     synergies = args.synergy
     for s in synergies:

@@ -50,7 +50,9 @@ def run(args: argparse.Namespace) -> int:
         from toolkit.arm.subject import DEFAULT_SUBJECT
         from toolkit.arm.urdf import write_urdf
         from toolkit.io.atomic import publish_files, publish_tree, staged_output
-        from toolkit.recordings.vrproep import trial_path, write_subject, write_trial
+        from toolkit.recordings.log_writer import write_trial
+        from toolkit.recordings.subject_files import write_subject
+        from toolkit.recordings.trial_files import trial_path
         from toolkit.viz import export_preview, plot_trials
         from toolkit.viz.plots import FIGURE_FILES
 

@@ -55,7 +55,7 @@ def _trial_subject(args: argparse.Namespace, trial_path: Path):
     """The subject for a recorded trial: from the options, else the trial's own userInfo.json."""
     if _subject_given(args):
         return subject_from_args(args), "options"
-    from toolkit.recordings.vrproep import find_user_info, read_subject
+    from toolkit.recordings.subject_files import find_user_info, read_subject
 
     # <Subject>/{Data|Jacobian}/<Folder>/Motion/session_k/i_n.csv: the subject folder is 4 up.
     parents = trial_path.resolve().parents

@@ -11,7 +11,8 @@ import numpy as np
 from toolkit.cli import checks
 from toolkit.errors import LogFormatError, OutputExistsError, SynergyInputError
 from toolkit.io.atomic import write_atomic
-from toolkit.recordings.vrproep import read_subject, read_trial
+from toolkit.recordings.subject_files import read_subject
+from toolkit.recordings.vrproep import read_trial
 
 _DEFAULT_INTERFACE = {"TS": "ts", "JS": "js", "EP": "ep"}
 

@@ -31,7 +31,8 @@ from toolkit.cli.urdf import add_subject_arguments, subject_from_args
 from toolkit.errors import OutputExistsError, SynergyError, SynergyInputError
 from toolkit.io.atomic import publish_tree, staged_output, write_atomic
 from toolkit.protocol import SIMULATED
-from toolkit.recordings.vrproep import trial_path, write_subject
+from toolkit.recordings.subject_files import write_subject
+from toolkit.recordings.trial_files import trial_path
 from toolkit.runtime.executor import default_workers
 
 

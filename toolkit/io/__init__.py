@@ -2,5 +2,5 @@
 (:mod:`~toolkit.io.atomic`).
 
 May import: :mod:`toolkit.errors` and :mod:`toolkit.runtime` only. The VRProEP log format, which
-builds trials and subjects, lives with the recordings (:mod:`toolkit.recordings.vrproep`).
+builds trials and subjects, lives with the recordings (:mod:`toolkit.recordings.log_format`).
 """

@@ -459,7 +459,8 @@ def _resample(x: np.ndarray, n: int = PATH_POINTS) -> list[float]:
 def trial_result(path: str, user: str, synergies: Sequence[str], target_W=None) -> dict:
     """Worker: rows and resampled paths of one trial file (``{"rows": [...], "paths": [...]}``)."""
     from toolkit.recordings.reconstruct import reconstruct
-    from toolkit.recordings.vrproep import read_subject, read_trial
+    from toolkit.recordings.subject_files import read_subject
+    from toolkit.recordings.vrproep import read_trial
     trial = read_trial(path)
     if trial.modality == "AB":  # before the reconstruction: the same error, sooner
         raise CounterfactualError(f"{path}: the AB trial has no prosthetic interface (no enable/qE); a "
@@ -504,7 +505,7 @@ def run_dataset(files: Sequence[tuple[str, str]], synergies: Sequence[str],
     from toolkit.io import json_text
     from toolkit.io.atomic import write_atomic
     from toolkit.recordings.log_key import log_key
-    from toolkit.recordings.vrproep import parse_trial_path
+    from toolkit.recordings.trial_files import parse_trial_path
     from toolkit.runtime.executor import check_executor, check_workers, default_workers, map_tasks
 
     workers = check_workers(workers if workers is not None else default_workers())

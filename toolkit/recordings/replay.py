@@ -34,8 +34,9 @@ import numpy as np
 from toolkit.arm.prosthesis import VRPROEP_ELBOW, Prosthesis
 from toolkit.arm.subject import Subject
 from toolkit.errors import LogFormatError, SynergyInputError
+from toolkit.recordings.subject_files import read_subject
 from toolkit.recordings.trial import Trial
-from toolkit.recordings.vrproep import read_subject, read_trial
+from toolkit.recordings.vrproep import read_trial
 from toolkit.synergy.interfaces import INTERFACES, EMGProportional, JointSpaceSynergy, Measurement, TaskSpaceSynergy
 
 DT = 1.0 / 90.0

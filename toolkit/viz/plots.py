@@ -37,7 +37,8 @@ from toolkit.errors import LogFormatError, OutputExistsError, SynergyInputError
 from toolkit.io.atomic import write_atomic
 from toolkit.protocol import MODALITIES, TARGETS
 from toolkit.recordings.trial import Trial
-from toolkit.recordings.vrproep import find_trials, iter_trials
+from toolkit.recordings.trial_files import find_trials
+from toolkit.recordings.vrproep import iter_trials
 
 COLORS = {"AB": "#4d4d4d", "EP": "#d95f02", "TS": "#1b9e77", "JS": "#7570b3"}
 """One colour per modality (the same in every figure)."""
