@@ -15,9 +15,10 @@ from toolkit.arm.model import ArmModel
 from toolkit.arm.prosthesis import PAPER_ELBOW
 from toolkit.arm.subject import DEFAULT_SUBJECT
 from toolkit.recordings.counterfactual import CounterfactualError, counterfactual, subject_summary
-from toolkit.recordings.reconstruct import reconstruct, reconstruction_from_q, tracker_angles
+from toolkit.recordings.reconstruct import reconstruct, reconstruction_from_q
 from toolkit.recordings.replay import agreement
 from toolkit.recordings.subject_files import read_subject
+from toolkit.recordings.tracker_geometry import tracker_angles
 from toolkit.recordings.trial import Tracker, Trial
 from toolkit.recordings.trial_files import find_trials
 from toolkit.recordings.vrproep import read_trial

@@ -15,8 +15,10 @@ from toolkit.arm.prosthesis import PAPER_ELBOW
 from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
 from toolkit.errors import LogFormatError
 from toolkit.protocol import SIMULATED
-from toolkit.recordings.reconstruct import PELVIS_JOINTS, TRACKER_FRAMES, reconstruct, tracker_angles, tracker_rotation
+from toolkit.recordings.reconstruct import reconstruct
+from toolkit.recordings.reconstruction_model import PELVIS_JOINTS
 from toolkit.recordings.subject_files import read_subject
+from toolkit.recordings.tracker_geometry import TRACKER_FRAMES, tracker_angles, tracker_rotation
 from toolkit.recordings.trial import Tracker
 from toolkit.recordings.trial_files import find_trials
 from toolkit.recordings.vrproep import read_trial

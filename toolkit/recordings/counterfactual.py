@@ -45,7 +45,9 @@ import pinocchio as pin
 from toolkit.arm.frames import direction_frame
 from toolkit.arm.model import ArmModel
 from toolkit.errors import ModelError, SynergyInputError
-from toolkit.recordings.reconstruct import PELVIS_JOINTS, TRACKER_FRAMES, Reconstruction, body_rates, tracker_angles
+from toolkit.recordings.reconstruct import Reconstruction
+from toolkit.recordings.reconstruction_model import PELVIS_JOINTS
+from toolkit.recordings.tracker_geometry import TRACKER_FRAMES, body_rates, tracker_angles
 from toolkit.synergy.general import GeneralSynergy
 from toolkit.synergy.planar import elbow_velocity_scalar
 
