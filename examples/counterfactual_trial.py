@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from planners.targets import target_position
-from toolkit.recordings.counterfactual import counterfactual, plot_paths, summary_table
+from toolkit.recordings.counterfactual import counterfactual
+from toolkit.recordings.counterfactual_summary import plot_paths, summary_table
 from toolkit.recordings.reconstruct import reconstruct
 from toolkit.recordings.replay import agreement
 from toolkit.recordings.subject_files import read_subject

@@ -14,7 +14,9 @@ from tests.test_reconstruct import simulated_trial
 from toolkit.arm.model import ArmModel
 from toolkit.arm.prosthesis import PAPER_ELBOW
 from toolkit.arm.subject import DEFAULT_SUBJECT
-from toolkit.recordings.counterfactual import CounterfactualError, counterfactual, subject_summary
+from toolkit.io import json_text
+from toolkit.recordings.counterfactual import CounterfactualError, counterfactual
+from toolkit.recordings.counterfactual_summary import subject_summary
 from toolkit.recordings.reconstruct import reconstruct, reconstruction_from_q
 from toolkit.recordings.replay import agreement
 from toolkit.recordings.subject_files import read_subject
@@ -164,3 +166,30 @@ def test_left_arm_log_gives_the_mirror_of_the_right_arm_result():
     for key, p in right.paths.items():
         np.testing.assert_allclose(left.paths[key].q_p, p.q_p, atol=1e-6)
         assert abs(left.paths[key].metrics()["max_in_plane_m"] - p.metrics()["max_in_plane_m"]) <= 1e-6
+
+
+def test_planar_on_a_model_without_a_subject_is_refused_naming_it(tmp_path):
+    """``planar`` needs the subject's segment lengths: a model from a URDF file has none."""
+    from toolkit.arm.urdf import write_urdf
+
+    rec = sagittal_reconstruction()
+    arm = ArmModel.from_urdf(write_urdf(DEFAULT_SUBJECT, tmp_path / "arm.urdf", PAPER_ELBOW))
+    assert arm.subject is None
+    bare = reconstruction_from_q(rec.trial, arm, rec.q)
+    with pytest.raises(CounterfactualError, match="synergy 'planar': needs a model built from a subject"):
+        counterfactual(bare, ["planar"], rate_lag=0, hinge_delay=0)
+    general = counterfactual(bare, ["general"], rate_lag=0, hinge_delay=0).paths[(0, "general")]
+    assert np.max(np.abs(general.out_of_plane)) <= 1e-12  # the other synergies need no subject
+
+
+def test_a_cache_file_that_is_not_a_json_object_is_recomputed_and_replaced(tmp_path):
+    from tests.conftest import DATA
+    from toolkit.recordings.counterfactual_dataset import run_dataset
+
+    root = DATA / "vrproep/Raw/S1"
+    files = [(str(root / "Data/Jac/Motion/session_3/i_1.csv"), str(root / "userInfo.json"))]
+    first = run_dataset(files, ["planar"], cache_dir=tmp_path, workers=1)
+    (cache,) = tmp_path.glob("counterfactual-*.json")
+    cache.write_text("[1, 2]")
+    assert run_dataset(files, ["planar"], cache_dir=tmp_path, workers=1) == first
+    assert isinstance(json_text.loads(cache.read_text()), dict) and first[0]

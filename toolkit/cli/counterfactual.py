@@ -111,14 +111,9 @@ def run(args: argparse.Namespace) -> int:
     from toolkit.errors import LogFormatError, OutputExistsError
     from toolkit.io.atomic import publish_files, staged_output, write_atomic
     from toolkit.protocol import TARGETS
-    from toolkit.recordings.counterfactual import (
-        SYNERGIES,
-        CounterfactualError,
-        plot_paths,
-        run_dataset,
-        subject_summary,
-        summary_table,
-    )
+    from toolkit.recordings.counterfactual import SYNERGIES, CounterfactualError
+    from toolkit.recordings.counterfactual_dataset import run_dataset
+    from toolkit.recordings.counterfactual_summary import plot_paths, subject_summary, summary_table
     from toolkit.recordings.subject_files import read_subject
     from toolkit.recordings.trial_files import parse_trial_path
 

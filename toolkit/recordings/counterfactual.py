@@ -10,10 +10,11 @@ Synergies (:data:`SYNERGIES`):
 
 - ``planar``: the platform's closed form as it ran (data README): ``q_s = g + pi/2`` and
   ``qd_s = -aDot`` of the upper-arm tracker (here the tracker as the reconstruction places it,
-  :func:`toolkit.recordings.reconstruct.tracker_angles` / :func:`~toolkit.recordings.reconstruct.body_rates`, the rate
-  :data:`RATE_LAG` samples late as the platform's was), line
-  angle frozen at switch-on from the planar shoulder -> hand vector, the elbow fed back from the
-  hinge (the reference :data:`HINGE_DELAY` samples late), reference saturated to the elbow range.
+  :func:`toolkit.recordings.tracker_geometry.tracker_angles` /
+  :func:`~toolkit.recordings.tracker_geometry.body_rates`, the rate :data:`RATE_LAG` samples late
+  as the platform's was), line angle frozen at switch-on from the planar shoulder -> hand vector,
+  the elbow fed back from the hinge (the reference :data:`HINGE_DELAY` samples late), reference
+  saturated to the elbow range.
   It measures the upper arm in the world's sagittal plane. A left-arm trial's inputs are mirrored
   as the platform did (``q_s = -(g + pi/2)``, rate ``+aDot``).
 - ``general``: :class:`~toolkit.synergy.general.GeneralSynergy`, open loop, line shoulder
@@ -30,13 +31,16 @@ split into the component in the arm's plane (``y_D`` of :func:`toolkit.arm.frame
 switch-on) and out of it (``z_D``), max and RMS; travel along the line; the final distance to the
 target; time at a limit; and the same numbers for the recorded motion (``synergy = recorded``:
 the reconstructed arm with the logged elbow).
+
+A data set's counterfactual runs in :mod:`~toolkit.recordings.counterfactual_dataset`; its tables
+and figure are :mod:`~toolkit.recordings.counterfactual_summary`'s.
 """
 
 from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -233,6 +237,8 @@ def counterfactual(rec: Reconstruction, synergies: Sequence[str] = ("planar", "g
 class _Context:
     """Per-trial kinematics shared by the synergies: {R} placements, tracker angles, limits."""
 
+    _wrist_arm: ArmModel  # the wrist synergy's model, set by its run (_make) before its paths are measured
+
     def __init__(self, rec: Reconstruction, target, rate_lag: int = RATE_LAG, hinge_delay: int = HINGE_DELAY):
         self.rec = rec
         self.rate_lag = rate_lag
@@ -356,6 +362,9 @@ def _make(name: str, arm: ArmModel, gain: float):
 def _planar(ctx: _Context, a: int, b: int):
     q_s, qd_s = ctx.ua_inputs()
     s = ctx.rec.model.subject
+    if s is None:
+        raise CounterfactualError("synergy 'planar': needs a model built from a subject (its upper arm and "
+                                  "forearm lengths; ArmModel.from_subject)")
     l_u, l_l = s.l_u, s.l_l
     n = b - a
     q_e = np.empty(n)
@@ -418,196 +427,3 @@ def _general(ctx: _Context, a: int, b: int, syn: GeneralSynergy, arm: ArmModel, 
         cur = np.minimum(np.maximum(cur + step.qd_p * DT, lo), hi)
         lim[j] = step.at_limit
     return q_p, lim
-
-
-def summary_table(rows: Sequence[Mapping]) -> str:
-    """Median over stretches per modality and synergy of the deviations (mm), as text; says that
-    the counterfactual rows are an open-loop replay."""
-    import pandas as pd
-    df = pd.DataFrame(list(rows))
-    if df.empty:
-        return "no enabled stretches"
-    order = ["recorded", *[s for s in SYNERGIES if s in set(df["synergy"])]]
-    lines = ["Counterfactual replay (open loop: the person's recorded motion, who would have adapted to "
-             "a different elbow). Medians over stretches, mm:",
-             f"{'modality':<9}{'synergy':<10}{'n':>5}{'max in-plane':>14}{'max out-of-plane':>18}"
-             f"{'rms in-plane':>14}{'travel':>9}{'final to target':>17}"]
-    for mod in sorted(set(df["modality"])):
-        for syn in order:
-            g = df[(df["modality"] == mod) & (df["synergy"] == syn)]
-            if g.empty:
-                continue
-            med = g.median(numeric_only=True) * 1e3
-            lines.append(f"{mod:<9}{syn:<10}{len(g):>5}{med['max_in_plane_m']:>14.1f}"
-                         f"{med['max_out_of_plane_m']:>18.1f}{med['rms_in_plane_m']:>14.1f}{med['travel_m']:>9.1f}"
-                         f"{med['final_target_distance_m']:>17.1f}")
-    return "\n".join(lines)
-
-
-# --- data sets ---------------------------------------------------------------------------------
-
-CACHE_VERSION = "3"
-PATH_POINTS = 60
-"""Samples kept per stretch path for the figures (linear resampling)."""
-
-
-def _resample(x: np.ndarray, n: int = PATH_POINTS) -> list[float]:
-    if x.shape[0] == 1:
-        return [float(x[0])] * n
-    s = np.linspace(0.0, x.shape[0] - 1.0, n)
-    return np.interp(s, np.arange(x.shape[0]), x).tolist()
-
-
-def trial_result(path: str, user: str, synergies: Sequence[str], target_W=None) -> dict:
-    """Worker: rows and resampled paths of one trial file (``{"rows": [...], "paths": [...]}``)."""
-    from toolkit.recordings.reconstruct import reconstruct
-    from toolkit.recordings.subject_files import read_subject
-    from toolkit.recordings.vrproep import read_trial
-    trial = read_trial(path)
-    if trial.modality == "AB":  # before the reconstruction: the same error, sooner
-        raise CounterfactualError(f"{path}: the AB trial has no prosthetic interface (no enable/qE); a "
-                                  "counterfactual needs a TS, JS or EP trial")
-    subject = read_subject(user)
-    target = None if target_W is None else np.asarray(target_W.get(trial.target), dtype=float)
-    cf = counterfactual(reconstruct(trial, subject), synergies, target=target)
-    paths = [{"stretch": i, "synergy": name, "target": trial.target, "modality": trial.modality,
-              "subject": trial.subject, "along": _resample(p.along - p.along[0]),
-              "in_plane": _resample(p.in_plane), "out_of_plane": _resample(p.out_of_plane)}
-             for (i, name), p in cf.paths.items()]
-    return {"rows": cf.rows(), "paths": paths,
-            "skipped": [(i, msg) for i, msg in cf.skipped]}
-
-
-def _job(args) -> tuple[str, object]:
-    try:
-        return "ok", trial_result(*args)
-    except Exception as exc:  # noqa: BLE001 - reported per file, as the analysis does
-        from toolkit.errors import SynergyError
-        if isinstance(exc, SynergyError):
-            return "bad", str(exc)
-        raise
-
-
-def run_dataset(files: Sequence[tuple[str, str]], synergies: Sequence[str],
-                targets: Mapping[str, Mapping[str, np.ndarray]] | None = None, cache_dir=None,
-                workers: int | None = None, progress=None,
-                executor=None) -> tuple[list[dict], list[dict], list[tuple[str, str]]]:
-    """Counterfactual of every ``(trial_csv, userInfo_json)`` in ``files`` on the executor layer
-    (:func:`toolkit.runtime.executor.map_tasks`, as :mod:`toolkit.analysis.dataset`: a local pool of ``workers``
-    processes from 8 trials to compute, or ``executor``), with a per-file cache in ``cache_dir``
-    (key: absolute path, size, mtime, synergies, cache version). ``targets[subject][target]``:
-    target positions in the model world (m). Returns rows, resampled paths and ``(file,
-    message)`` of the trials that failed. On an interrupt (``KeyboardInterrupt``) the pool's
-    workers are ended and the trials finished so far are saved to the cache before it
-    propagates, so the rerun only computes the rest."""
-    import json
-    from hashlib import sha1
-    from pathlib import Path
-
-    from toolkit.io import json_text
-    from toolkit.io.atomic import write_atomic
-    from toolkit.recordings.log_key import log_key
-    from toolkit.recordings.trial_files import parse_trial_path
-    from toolkit.runtime.executor import check_executor, check_workers, default_workers, map_tasks
-
-    workers = check_workers(workers if workers is not None else default_workers())
-    check_executor(executor)
-    tag = sha1(f"{CACHE_VERSION}|{','.join(synergies)}|{PATH_POINTS}".encode()).hexdigest()[:10]
-    cache_file = Path(cache_dir) / f"counterfactual-{tag}.json" if cache_dir is not None else None
-    cache: dict = {}
-    if cache_file is not None and cache_file.is_file():
-        try:
-            cache = json_text.loads(cache_file.read_text())
-        except (OSError, ValueError):
-            cache = {}
-    jobs, keys = [], []
-    for path, user in files:
-        subject = parse_trial_path(path).subject
-        tgt = None
-        if targets is not None and subject in targets:
-            tgt = {k: np.asarray(v, dtype=float).tolist() for k, v in targets[subject].items()}
-        keys.append(log_key(Path(path)) + "|" + json.dumps(tgt))
-        jobs.append((str(path), str(user), tuple(synergies), tgt))
-    todo = [i for i, k in enumerate(keys) if k not in cache]
-    results: dict[int, tuple[str, object]] = {}
-
-    def save() -> None:
-        if cache_file is not None and any(status == "ok" for status, _ in results.values()):
-            for i, (status, value) in results.items():
-                if status == "ok":
-                    cache[keys[i]] = value
-            cache_file.parent.mkdir(parents=True, exist_ok=True)
-            write_atomic(cache_file, json.dumps({k: cache[k] for k in keys if k in cache}), force=True)
-
-    def arrived(k: int, res: tuple[str, object]) -> None:
-        results[todo[k]] = res
-        if progress is not None:
-            progress(len(files) - len(todo) + len(results), len(files))
-
-    try:
-        map_tasks(_job, [jobs[i] for i in todo], executor=executor, workers=workers, chunksize=1,
-                  on_result=arrived, min_parallel=8)
-    except KeyboardInterrupt:
-        save()  # the finished trials: the rerun starts from them
-        raise
-    save()
-    rows, paths, bad = [], [], []
-    for i, key in enumerate(keys):
-        if i in results and results[i][0] != "ok":
-            bad.append((jobs[i][0], str(results[i][1])))
-            continue
-        value = results[i][1] if i in results else cache[key]
-        rows += value["rows"]
-        paths += value["paths"]
-    return rows, paths, bad
-
-
-def subject_summary(rows: Sequence[Mapping]):
-    """Per subject x modality x synergy: stretch count and medians of the stretch metrics, with the
-    ratio of the median max in-plane deviation to ``planar``'s (``in_plane_ratio_to_planar``)."""
-    import pandas as pd
-    df = pd.DataFrame(list(rows))
-    metrics = ["max_in_plane_m", "max_out_of_plane_m", "rms_in_plane_m", "rms_out_of_plane_m", "travel_m",
-               "final_target_distance_m", "time_at_limit_s", "hand_residual_median_m", "max_palm_rotation_rad"]
-    g = df.groupby(["subject", "modality", "synergy"], sort=True)
-    out = g[metrics].median().reset_index()
-    out.insert(3, "n_stretches", g.size().values)
-    planar = out[out["synergy"] == "planar"].set_index(["subject", "modality"])["max_in_plane_m"]
-    out["in_plane_ratio_to_planar"] = [
-        row.max_in_plane_m / planar.get((row.subject, row.modality), math.nan) for row in out.itertuples()]
-    out.insert(0, "note", "open-loop replay of recorded motion")
-    return out
-
-
-COLORS = {"recorded": "black", "planar": "tab:red", "general": "tab:blue", "closed": "tab:green",
-          "target": "tab:purple", "wrist": "tab:orange"}
-
-
-def plot_paths(paths: Sequence[Mapping], target: str):
-    """Figure: recorded vs counterfactual grasp-point paths of one target, deviation in the arm's
-    plane (top) and out of it (bottom) against travel along the aim line (mm)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
-    seen = set()
-    for p in paths:
-        if p["target"] != target:
-            continue
-        c = COLORS.get(p["synergy"], "gray")
-        label = p["synergy"] if p["synergy"] not in seen else None
-        seen.add(p["synergy"])
-        a = np.asarray(p["along"]) * 1e3
-        axes[0].plot(a, np.asarray(p["in_plane"]) * 1e3, color=c, lw=0.7, alpha=0.6, label=label)
-        axes[1].plot(a, np.asarray(p["out_of_plane"]) * 1e3, color=c, lw=0.7, alpha=0.6)
-    axes[0].set_ylabel("in the arm's plane (mm)")
-    axes[1].set_ylabel("out of the plane (mm)")
-    axes[1].set_xlabel("travel along the aim line (mm)")
-    axes[0].set_title(f"{target}: recorded vs counterfactual hand paths\n"
-                      "(open-loop replay: the person would have adapted)", fontsize=10)
-    if seen:
-        axes[0].legend(fontsize=8, ncol=3)
-    for ax in axes:
-        ax.axhline(0.0, color="gray", lw=0.5)
-    fig.tight_layout()
-    return fig
