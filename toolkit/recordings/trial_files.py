@@ -9,7 +9,7 @@ Layout on disk (as published in ``Rigaro/TaskSpaceSynergyData2019``)::
 ``<Folder>`` is ``Able``/``EMG``/``Jac``/``Lin`` for modality AB/EP/TS/JS (``MODALITY_FOLDERS``).
 
 :func:`find_trials` lists, in ``TrialFiles.ignored``, every folder or file under ``Raw/`` it does
-not read. Every malformed path raises ``LogFormatError`` naming it.
+not read. A path or folder outside the layout raises ``LogFormatError`` naming it.
 """
 
 from __future__ import annotations
