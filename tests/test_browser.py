@@ -28,7 +28,8 @@ from tests.conftest import DATA
 from toolkit.arm.loading import example_robot_data_dir, load_urdf_geometry
 from toolkit.arm.model import ArmModel
 from toolkit.arm.subject import DEFAULT_SUBJECT
-from toolkit.recordings.vrproep import read_subject, read_trial
+from toolkit.recordings.subject_files import read_subject
+from toolkit.recordings.vrproep import read_trial
 from toolkit.viz import scene
 from toolkit.viz.live import LiveViewer
 
