@@ -14,7 +14,7 @@ from pathlib import Path
 
 from toolkit.arm.human_description import HUMAN_URDF, human_description_arm
 from toolkit.arm.model import example_robot_data_dir, load_urdf_geometry
-from toolkit.viz import scene
+from toolkit.viz import scene, skeleton
 
 args = [a for a in sys.argv[1:] if not a.startswith("--")]
 out = Path(args[0]) if args else Path("out")
@@ -24,7 +24,7 @@ ur5_urdf = example_robot_data_dir() / "example-robot-data/robots/ur_description/
 for name, urdf, up in (("ur5", ur5_urdf, "z"), ("human", HUMAN_URDF, "y")):
     model, visual = load_urdf_geometry(urdf)  # meshes resolved through example-robot-data's package dir
     meshes = sorted({Path(o.meshPath).suffix for o in visual.geometryObjects})
-    sk = scene.urdf_skeleton(model, visual, up=up, duration=4.0)
+    sk = skeleton.urdf_skeleton(model, visual, up=up, duration=4.0)
     path = scene.export_skeleton(sk, out / f"preview_{name}.html", force=True)
     print(f"{name}: {model.nq} joints, {visual.ngeoms} visual objects ({', '.join(meshes)}) -> {path} "
           f"({path.stat().st_size / 1e6:.1f} MB)")
@@ -41,5 +41,5 @@ if live is not None:
     model, visual = load_urdf_geometry(ur5_urdf)
     with LiveViewer() as viewer:
         print(f"live viewer: open {viewer.url} (plays for {live:g} s)")
-        viewer.play(scene.urdf_skeleton(model, visual, up="z"), loop=True, duration=live)
+        viewer.play(skeleton.urdf_skeleton(model, visual, up="z"), loop=True, duration=live)
     print("live viewer stopped")

@@ -28,7 +28,7 @@ from tests.conftest import DATA
 from toolkit.arm.model import ArmModel, example_robot_data_dir, load_urdf_geometry
 from toolkit.arm.subject import DEFAULT_SUBJECT
 from toolkit.recordings.vrproep import read_subject, read_trial
-from toolkit.viz import scene
+from toolkit.viz import meshcat_commands, scene, skeleton
 from toolkit.viz.live import LiveViewer
 
 pytestmark = pytest.mark.browser
@@ -107,25 +107,25 @@ def test_arm_is_drawn_and_two_animation_frames_differ(chromium, simulated):
     last = screenshot(chromium, page, out / "t1.png", "#t=1.5&legend=0")
     assert first.shape == last.shape == (SIZE[1], SIZE[0], 3)
     for img in (first, last):
-        prosthesis = hue_mask(img, scene.PROSTHESIS_COLOR)
-        human = hue_mask(img, scene.HUMAN_COLOR)
+        prosthesis = hue_mask(img, skeleton.PROSTHESIS_COLOR)
+        human = hue_mask(img, skeleton.HUMAN_COLOR)
         assert prosthesis.sum() > 1500, f"prosthesis pixels: {prosthesis.sum()}"
         assert human.sum() > 10000, f"human pixels: {human.sum()}"
     # The prosthetic forearm swings from hanging at 90 deg to reaching forward: its pixels move up.
-    rows = [np.nonzero(hue_mask(img, scene.PROSTHESIS_COLOR))[0].mean() for img in (first, last)]
+    rows = [np.nonzero(hue_mask(img, skeleton.PROSTHESIS_COLOR))[0].mean() for img in (first, last)]
     assert rows[0] - rows[1] > 10, rows
     assert np.abs(first.astype(int) - last.astype(int)).sum(axis=2).astype(bool).sum() > 3000
     # Before switch-on the aim line is hidden; at the end it is drawn.
-    assert hue_mask(first, scene.AIM_COLOR, tol_deg=6, min_sat=0.6).sum() < 20
-    assert hue_mask(last, scene.AIM_COLOR, tol_deg=6, min_sat=0.6).sum() > 100
+    assert hue_mask(first, skeleton.AIM_COLOR, tol_deg=6, min_sat=0.6).sum() < 20
+    assert hue_mask(last, skeleton.AIM_COLOR, tol_deg=6, min_sat=0.6).sum() > 100
 
 
 def test_recorded_trial_shows_trackers_and_prosthesis(chromium, tmp_path):
     trial = read_trial(S1 / "Data" / "Jac" / "Motion" / "session_3" / "i_1.csv")
     page = scene.export_preview(read_subject(S1 / "userInfo.json"), trial, tmp_path / "rec.html")
     img = screenshot(chromium, page, tmp_path / "rec.png", "#t=3&legend=0")
-    assert hue_mask(img, scene.TRACKER_COLOR).sum() > 300
-    assert hue_mask(img, scene.PROSTHESIS_COLOR).sum() > 800
+    assert hue_mask(img, skeleton.TRACKER_COLOR).sum() > 300
+    assert hue_mask(img, skeleton.PROSTHESIS_COLOR).sum() > 800
 
 
 def test_exported_page_makes_no_network_request(chromium, simulated, tmp_path):
@@ -179,16 +179,16 @@ def test_toolkit_preview_draws_the_models_geometry_against_an_empty_twin(chromiu
              else screenshot(chromium, page, shot, "#t=0&legend=0")).astype(int)
     empty = screenshot(chromium, twin, out / "twin.png", "#t=0&legend=0").astype(int)
     assert (np.abs(drawn - empty).sum(axis=2) > 30).sum() > 10000
-    assert hue_mask(empty.astype(np.uint8), scene.PROSTHESIS_COLOR).sum() < 20
+    assert hue_mask(empty.astype(np.uint8), skeleton.PROSTHESIS_COLOR).sum() < 20
 
 
 def _urdf_page(model, geom, up: str, color: int | None = None) -> str:
     t = np.array([0.0, 1.0])
     q = np.tile(np.clip(pin.neutral(model), model.lowerPositionLimit, model.upperPositionLimit), (2, 1))
-    sk = scene.urdf_skeleton(model, geom, t, q, up=up)
+    sk = skeleton.urdf_skeleton(model, geom, t, q, up=up)
     for body in sk.bodies if color is not None else ():
         body.color = color
-    return scene.build_scene(sk).html(model.name)
+    return scene.page_html(meshcat_commands.build_scene(sk), model.name)
 
 
 def test_static_preview_of_human_description_draws_its_stl_meshes(chromium, tmp_path):
@@ -204,13 +204,13 @@ def test_static_preview_of_a_ur5_draws_its_dae_meshes_where_its_collision_meshes
     path = ROBOTS / "ur_description/urdf/ur5_robot.urdf"
     model, visual = load_urdf_geometry(path)
     collision = pin.buildGeomFromUrdf(model, str(path), pin.COLLISION, package_dirs=[str(example_robot_data_dir())])
-    drawn = drawn_mask(chromium, _urdf_page(model, visual, "z", scene.AIM_COLOR), tmp_path, "ur5", "#legend=0")
+    drawn = drawn_mask(chromium, _urdf_page(model, visual, "z", skeleton.AIM_COLOR), tmp_path, "ur5", "#legend=0")
     assert drawn.sum() > 3000, f"{drawn.sum()} pixels drawn by the model"
-    visual_mask = hue_mask(np.asarray(Image.open(tmp_path / "ur5.png").convert("RGB")), scene.AIM_COLOR, min_sat=0.3)
+    visual_mask = hue_mask(np.asarray(Image.open(tmp_path / "ur5.png").convert("RGB")), skeleton.AIM_COLOR, min_sat=0.3)
     page = tmp_path / "ur5_collision.html"
-    page.write_text(_urdf_page(model, collision, "z", scene.AIM_COLOR))
+    page.write_text(_urdf_page(model, collision, "z", skeleton.AIM_COLOR))
     collision_mask = hue_mask(screenshot(chromium, page, tmp_path / "ur5_collision.png", "#legend=0"),
-                              scene.AIM_COLOR, min_sat=0.3)
+                              skeleton.AIM_COLOR, min_sat=0.3)
     iou = (visual_mask & collision_mask).sum() / (visual_mask | collision_mask).sum()
     assert visual_mask.sum() > 3000 and iou > 0.8, f"visual vs collision silhouettes: IoU {iou:.2f}"
 
@@ -221,11 +221,11 @@ def test_live_viewer_page_from_its_loopback_url_shows_the_model(chromium, tmp_pa
     q = np.tile(model.neutral(), (t.size, 1))
     with LiveViewer() as viewer:
         assert viewer.url.startswith("http://127.0.0.1:")
-        viewer.show(scene.model_skeleton(model, t, q)).frame(0.0)
+        viewer.show(skeleton.model_skeleton(model, t, q)).frame(0.0)
         shown = live_screenshot(chromium, viewer.url, tmp_path / "live.png")
     # meshcat's empty page has no orange at all (grey grid, white-blue background).
-    assert hue_mask(shown, scene.PROSTHESIS_COLOR).sum() > 500
-    assert hue_mask(shown, scene.HUMAN_COLOR).sum() > 3000
+    assert hue_mask(shown, skeleton.PROSTHESIS_COLOR).sum() > 500
+    assert hue_mask(shown, skeleton.HUMAN_COLOR).sum() > 3000
 
 
 def live_screenshot(chromium: str, url: str, out: Path) -> np.ndarray:

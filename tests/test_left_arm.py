@@ -26,7 +26,7 @@ from toolkit.recordings.vrproep import (
     write_subject,
     write_trial,
 )
-from toolkit.viz.scene import trial_skeleton
+from toolkit.viz.skeleton import trial_skeleton
 
 S1_DIR = DATA / "vrproep" / "Raw" / "S1"
 S1 = read_subject(S1_DIR / "userInfo.json")

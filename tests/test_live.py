@@ -19,7 +19,7 @@ from tests.conftest import ROOT
 from toolkit.arm.model import ArmModel
 from toolkit.cli import main
 from toolkit.errors import ViewerError
-from toolkit.viz import scene
+from toolkit.viz import skeleton
 from toolkit.viz.live import LiveViewer
 
 
@@ -82,9 +82,9 @@ def test_play_runs_at_the_requested_speed_and_stops_by_itself():
     q = np.tile(arm.neutral(), (t.size, 1))
     q[:, arm.idx_q("shoulder_flexion")] = np.linspace(0.0, 1.0, t.size)[:, None]
     with LiveViewer() as viewer:
-        wall = viewer.play(scene.model_skeleton(arm, t, q), speed=2.0)
+        wall = viewer.play(skeleton.model_skeleton(arm, t, q), speed=2.0)
         assert 0.45 < wall < 1.5
-        looped = viewer.play(scene.model_skeleton(arm, t, q), speed=4.0, loop=True, duration=0.8)
+        looped = viewer.play(skeleton.model_skeleton(arm, t, q), speed=4.0, loop=True, duration=0.8)
         assert 0.75 < looped < 1.6  # bounded by duration, not by the loop
 
 

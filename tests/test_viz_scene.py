@@ -20,7 +20,7 @@ from toolkit.arm.urdf import build_urdf
 from toolkit.cli import main
 from toolkit.errors import OutputExistsError, SynergyInputError
 from toolkit.recordings.vrproep import read_subject, read_trial
-from toolkit.viz import scene
+from toolkit.viz import meshcat_commands, scene, skeleton
 
 S1 = DATA / "vrproep" / "Raw" / "S1"
 TS_TRIAL = S1 / "Data" / "Jac" / "Motion" / "session_3" / "i_1.csv"
@@ -150,8 +150,8 @@ def test_model_geometry_is_drawn_at_pinocchio_placements_in_its_materials(simula
     np.testing.assert_allclose(shown[:, :3, 3] - shown[0, :3, 3], moved - moved[0], atol=2e-6)
     # The forearm is the prosthesis (orange), the upper arm and trunk human (blue).
     color = {p.rsplit("/", 1)[-1]: o["materials"][0]["color"] for p, o in obj.items() if "/model/" in p}
-    assert color["forearm_0"] == color["prosthetic_hand_0"] == scene.PROSTHESIS_COLOR
-    assert color["upper_arm_0"] == color["trunk_0"] == color["head_1"] == scene.HUMAN_COLOR
+    assert color["forearm_0"] == color["prosthetic_hand_0"] == skeleton.PROSTHESIS_COLOR
+    assert color["upper_arm_0"] == color["trunk_0"] == color["head_1"] == skeleton.HUMAN_COLOR
     geo = obj["/meshcat/preview/model/forearm_0"]["geometries"][0]
     s = DEFAULT_SUBJECT
     assert geo["type"] == "CylinderGeometry"
@@ -187,14 +187,14 @@ def test_elbow_from_qe_recovers_the_triangle(q_e, ang_a, yaw):
     h = a + rot @ np.array([d, 0.0, 0.0])
     e = h + l_l * (rot @ np.array([-np.cos(ang_h), -np.sin(ang_h), 0.0]))
     u = a + 0.8 * (e - a)  # tracker on the upper arm
-    got = scene._elbow_from_qe(a[None], u[None], h[None], np.array([q_e]), l_l)[0]
+    got = skeleton._elbow_from_qe(a[None], u[None], h[None], np.array([q_e]), l_l)[0]
     np.testing.assert_allclose(got, e, atol=1e-9)
 
 
 def test_recorded_trial_elbow_is_l_l_from_hand_at_the_logged_angle():
     subject = read_subject(S1 / "userInfo.json")
     trial = read_trial(TS_TRIAL)
-    sk = scene.trial_skeleton(trial, subject)
+    sk = skeleton.trial_skeleton(trial, subject)
     e, h, a = sk.points["elbow"], sk.points["hand"], sk.points["acromion"]
     np.testing.assert_allclose(np.linalg.norm(h - e, axis=1), subject.l_l, atol=1e-9)
     cos_e = np.sum((a - e) * (h - e), axis=1) / (np.linalg.norm(a - e, axis=1) * np.linalg.norm(h - e, axis=1))
@@ -278,7 +278,7 @@ def test_cli_preview_simulates_a_reach_that_ends_at_the_target(tmp_path, modalit
     assert np.linalg.norm(hand[-1] - goal) < 0.03  # ...and ends there
     cmds = commands(out.read_text())
     color = objects(cmds)["/meshcat/preview/model/forearm_0"]["materials"][0]["color"]
-    assert color == (scene.HUMAN_COLOR if modality == "ab" else scene.PROSTHESIS_COLOR)
+    assert color == (skeleton.HUMAN_COLOR if modality == "ab" else skeleton.PROSTHESIS_COLOR)
     assert ("/meshcat/preview/segments/aim_line" in objects(cmds)) == (modality == "ts")
 
 
@@ -319,8 +319,8 @@ HUMAN = ROBOTS / "human_description" / "robots" / "human.urdf"
 @pytest.fixture(scope="module")
 def ur5_page():
     model, visual = load_urdf_geometry(UR5)
-    sk = scene.urdf_skeleton(model, visual, up="z", duration=1.0, rate=10.0)
-    return model, visual, sk, scene.build_scene(sk).html("ur5")
+    sk = skeleton.urdf_skeleton(model, visual, up="z", duration=1.0, rate=10.0)
+    return model, visual, sk, scene.page_html(meshcat_commands.build_scene(sk), "ur5")
 
 
 def shown_vertices(obj: dict, name: str) -> np.ndarray:
@@ -334,7 +334,8 @@ def test_urdf_preview_draws_every_visual_object_with_its_mesh(ur5_page):
     its file, scale applied once (the node then has unit scale)."""
     model, visual, _, page = ur5_page
     model_h, visual_h = load_urdf_geometry(HUMAN)
-    page_h = scene.build_scene(scene.urdf_skeleton(model_h, visual_h, up="y", duration=1.0, rate=5.0)).html("h")
+    page_h = scene.page_html(meshcat_commands.build_scene(
+        skeleton.urdf_skeleton(model_h, visual_h, up="y", duration=1.0, rate=5.0)), "h")
     for vis, text, suffix in ((visual, page, ".dae"), (visual_h, page_h, ".stl")):
         cmds = commands(text)
         obj = objects(cmds)
@@ -369,7 +370,7 @@ def test_urdf_preview_places_meshes_by_pinocchio_forward_kinematics(ur5_page):
 
 def sk_q(model, sk):
     """The joint sweep the scene was built from (the same function, the same times)."""
-    return scene._sweep(model, sk.t[-1] - sk.t[0], 1.0 / float(sk.t[1] - sk.t[0]))[1]
+    return skeleton._sweep(model, sk.t[-1] - sk.t[0], 1.0 / float(sk.t[1] - sk.t[0]))[1]
 
 
 def test_cli_preview_of_a_urdf_and_a_missing_mesh(tmp_path, capsys):

@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     # extension's initialisation it would be an ImportError, and trimesh's guarded optional imports
     # swallow it (the preview was written, exit 0); held, it interrupts right after the import.
     with sigint_held():
-        from toolkit.viz import scene
+        from toolkit.viz import scene, skeleton
     start = time.perf_counter()
     if args.urdf is not None:
         with sigint_held():
@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
         if not 0.5 <= args.duration <= 600:
             raise SynergyInputError(f"--duration: {args.duration:g} s is outside 0.5..600 s")
         model, visual = load_urdf_geometry(args.urdf, args.package_dir)
-        sk = scene.urdf_skeleton(model, visual, up=args.up, duration=args.duration,
+        sk = skeleton.urdf_skeleton(model, visual, up=args.up, duration=args.duration,
                                  label=f"{Path(args.urdf).name} ({model.name})")
         path = scene.export_skeleton(sk, out, force=args.force)
         what = f"URDF {args.urdf}: {visual.ngeoms} visual objects, {model.nq} joints swept over {args.duration:g} s"

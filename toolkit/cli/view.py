@@ -54,13 +54,13 @@ def add_parser(sub) -> None:
 
 
 def _scene(args: argparse.Namespace):
-    from toolkit.viz import scene
+    from toolkit.viz import skeleton
 
     if args.urdf is not None:
         from toolkit.arm.model import load_urdf_geometry
 
         model, visual = load_urdf_geometry(args.urdf, args.package_dir)
-        return scene.urdf_skeleton(model, visual, up=args.up, label=Path(args.urdf).name), None, f"URDF {args.urdf}"
+        return skeleton.urdf_skeleton(model, visual, up=args.up, label=Path(args.urdf).name), None, f"URDF {args.urdf}"
     if args.counterfactual is not None:
         from toolkit.recordings.counterfactual import counterfactual
         from toolkit.recordings.reconstruct import reconstruct
@@ -82,7 +82,7 @@ def _scene(args: argparse.Namespace):
         if not starts:
             raise SynergyInputError(f"--counterfactual {path}: no stretch could be replayed "
                                     f"({'; '.join(why for _, why in cf.skipped) or 'the interface is never on'})")
-        sk = scene.model_skeleton(rec.model, trial.t, q, aim_index=min(starts) if args.synergy != "planar" else None)
+        sk = skeleton.model_skeleton(rec.model, trial.t, q, aim_index=min(starts) if args.synergy != "planar" else None)
         what = (f"counterfactual {args.synergy} on {path} ({trial.modality}, {len(starts)} stretch(es), open loop); "
                 f"min clearance {min(clear) * 1e3:.1f} mm")
         return sk, None, what
@@ -91,14 +91,14 @@ def _scene(args: argparse.Namespace):
 
         trial = read_trial(Path(args.trial), modality=args.modality)
         subject, _ = _trial_subject(args, Path(args.trial))
-        return scene.trial_skeleton(trial, subject), None, f"trial {args.trial} ({trial.modality}, {trial.target})"
+        return skeleton.trial_skeleton(trial, subject), None, f"trial {args.trial} ({trial.modality}, {trial.target})"
     from planners.experiment import simulate_reach
 
     modality = args.modality or "TS"
     model, motion = simulate_reach(subject_from_args(args), modality, args.simulate, PROSTHESES[args.prosthesis],
                                    args.seed)
     aim = int(motion.switch_on[0]) if modality == "TS" and motion.switch_on else None
-    sk = scene.model_skeleton(model, motion.t, motion.q, aim_index=aim, prosthetic=modality != "AB")
+    sk = skeleton.model_skeleton(model, motion.t, motion.q, aim_index=aim, prosthetic=modality != "AB")
     info = motion.info
     clear = (f"; min clearance {info['min_clearance'] * 1e3:.0f} mm ({' vs '.join(info['clearance_pair'])})"
              f"{', HAND ENTERS THE BODY' if info['hand_enters_body'] else ''}") if "min_clearance" in info else ""

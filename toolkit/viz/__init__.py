@@ -1,6 +1,8 @@
-"""Every scene and figure: meshcat scenes exported as one offline HTML file (:mod:`toolkit.viz.scene`),
-a live meshcat viewer on the loopback interface (:mod:`toolkit.viz.live`), trial figures
-(:mod:`toolkit.viz.plots`) and the analysis' metric, learning and case-study figures
+"""Every scene and figure: what a scene shows (:mod:`toolkit.viz.skeleton`: a model's, a trial's or a
+URDF's moving points and geometry), that scene as meshcat commands
+(:mod:`toolkit.viz.meshcat_commands`), exported as one offline HTML file (:mod:`toolkit.viz.scene`)
+or played in a live meshcat viewer on the loopback interface (:mod:`toolkit.viz.live`), trial
+figures (:mod:`toolkit.viz.plots`) and the analysis' metric, learning and case-study figures
 (:mod:`toolkit.viz.figures`).
 
 May import: :mod:`toolkit.analysis`, :mod:`toolkit.recordings` and the layers below them.
@@ -14,8 +16,9 @@ from __future__ import annotations
 import importlib
 
 _EXPORTS = {
-    "export_preview": "scene", "preview_html": "scene", "model_skeleton": "scene", "trial_skeleton": "scene",
-    "export_skeleton": "scene", "urdf_skeleton": "scene", "geometry_bodies": "scene",
+    "export_preview": "scene", "preview_html": "scene", "export_skeleton": "scene",
+    "model_skeleton": "skeleton", "trial_skeleton": "skeleton", "urdf_skeleton": "skeleton",
+    "geometry_bodies": "skeleton",
     "LiveViewer": "live", "view_motion": "live",
     "last_trials": "plots", "plot_hand_paths": "plots", "plot_joint_paths": "plots", "plot_summary": "plots",
     "plot_trials": "plots",

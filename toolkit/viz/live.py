@@ -5,7 +5,7 @@ socket bound to 127.0.0.1 only (:mod:`toolkit.viz._meshcat_server`; meshcat's ow
 ``meshcat-server`` listens on every interface), connects a ``meshcat.Visualizer`` to it, and
 prints nothing: :attr:`LiveViewer.url` is the page to open. Two ways to draw:
 
-- :meth:`LiveViewer.play`: a motion's scene (:class:`toolkit.viz.scene.Skeleton`, the same scene
+- :meth:`LiveViewer.play`: a motion's scene (:class:`toolkit.viz.skeleton.Skeleton`, the same scene
   as the static preview: the model's geometry, aim line, target, hand trace, trackers) played in
   real time (``speed``, ``loop``), driven from Python frame by frame;
 - :meth:`LiveViewer.display`: Pinocchio's ``MeshcatVisualizer`` on a model and its visual
@@ -16,7 +16,7 @@ ports freed; the child also exits by itself when this process is gone.
 
     with LiveViewer() as viewer:
         print(viewer.url)
-        viewer.play(scene.model_skeleton(arm, t, q), speed=0.5, loop=True, duration=30)
+        viewer.play(model_skeleton(arm, t, q), speed=0.5, loop=True, duration=30)
 """
 
 from __future__ import annotations
@@ -36,7 +36,8 @@ import numpy as np
 import pinocchio as pin
 
 from toolkit.errors import SynergyInputError, ViewerError
-from toolkit.viz import scene
+from toolkit.viz.meshcat_commands import ROOT, build_scene
+from toolkit.viz.skeleton import _STANDING_TO_DISPLAY, Skeleton
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", DeprecationWarning)
@@ -164,16 +165,16 @@ class LiveViewer:
         except zmq.error.Again:
             raise ViewerError(f"meshcat server at {self.zmq_url} did not answer within {self.timeout:g} s") from None
 
-    def show(self, skeleton: scene.Skeleton, targets: Mapping[str, Sequence[float]] | None = None) -> _Player:
+    def show(self, skeleton: Skeleton, targets: Mapping[str, Sequence[float]] | None = None) -> _Player:
         """Replace the scene by ``skeleton`` (at its first sample); returns the player of its frames."""
-        self.send({"type": "delete", "path": scene._ROOT})
-        commands = scene.build_scene(skeleton, targets).commands
+        self.send({"type": "delete", "path": ROOT})
+        commands = build_scene(skeleton, targets).commands
         for c in commands:
             if c["type"] != "set_animation":
                 self.send(c)
         return _Player(self, commands)
 
-    def play(self, skeleton: scene.Skeleton, targets: Mapping[str, Sequence[float]] | None = None,
+    def play(self, skeleton: Skeleton, targets: Mapping[str, Sequence[float]] | None = None,
              speed: float = 1.0, loop: bool = False, duration: float | None = None) -> float:
         """Show ``skeleton`` and play it in real time at ``speed`` (2 = twice as fast), once or,
         with ``loop``, over and over, for at most ``duration`` s of wall time (None: once, or
@@ -197,7 +198,7 @@ class LiveViewer:
             viz.loadViewerModel(rootNodeName="pinocchio")
             turn = np.eye(4)
             if up == "y":
-                turn[:3, :3] = scene._STANDING_TO_DISPLAY
+                turn[:3, :3] = _STANDING_TO_DISPLAY
             self.visualizer["pinocchio"].set_transform(turn)
             self._pin_viz = viz
         self._pin_viz.display(np.asarray(q, dtype=float))
@@ -262,7 +263,7 @@ class _Player:
         return time.monotonic() - start
 
 
-def view_motion(skeleton: scene.Skeleton, targets=None, speed: float = 1.0, loop: bool = False,
+def view_motion(skeleton: Skeleton, targets=None, speed: float = 1.0, loop: bool = False,
                 duration: float | None = None, port: int | None = None) -> None:
     """Start a :class:`LiveViewer`, print its URL, play ``skeleton`` and stop (ports freed) when
     done, after ``duration`` s, or on Ctrl-C."""
