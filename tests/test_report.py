@@ -23,7 +23,8 @@ from toolkit.analysis.stats import glm_tests
 from toolkit.cli import main
 from toolkit.errors import LogFormatError, OutputExistsError, SynergyInputError
 from toolkit.protocol import MODALITIES, TARGETS
-from toolkit.report.document import CLAIM_COLUMNS, VERDICTS, build_report, evaluate_claims, load_claims
+from toolkit.report.claims import CLAIM_COLUMNS, VERDICTS, evaluate_claims, load_claims
+from toolkit.report.document import build_report
 from toolkit.viz.figures import FIGURES
 
 HERE = Path(__file__).resolve().parent

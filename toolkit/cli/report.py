@@ -29,7 +29,8 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from toolkit.analysis.definitions import describe
-    from toolkit.report.document import REPORT_LIBRARIES, VERDICTS, build_report
+    from toolkit.report.claims import VERDICTS
+    from toolkit.report.document import REPORT_LIBRARIES, build_report
     from toolkit.runtime.heap import freeze_heap
 
     freeze_heap()

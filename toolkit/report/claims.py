@@ -1,0 +1,319 @@
+"""The paper's claims and their verdicts on a data set.
+
+Claims (``toolkit/report/claims.json``, shipped with the package; :func:`load_claims`) are data:
+the quoted claim, its metric (a column under the paper's definitions, mapped by
+``toolkit.analysis.definitions`` under the scripts'), targets, kind and expected direction or size.
+:func:`evaluate_claims` computes each verdict from the population statistics:
+
+- ``tukey``: every listed pair at every listed target; ``expect`` ``lower``/``higher`` (first of
+  the pair lower/higher than the second, Tukey ``p < alpha``) or ``ns`` (``p >= alpha``). The
+  ``p_value`` column is the deciding one (the largest for a significance claim, the smallest for
+  an n.s. claim).
+- ``reduction``: ``1 - mean(a) / mean(b)``, means over the population subjects of the summary
+  values (the bars of the figures; for SPARC, both negative, the reduction of its magnitude),
+  reproduced when within ``tolerance`` (absolute, 0.10 = 10 points) of the paper's value.
+- ``lowest``: ``a`` has the lowest population mean among ``among`` at every listed target.
+- ``below``: every modality's population mean is below ``threshold`` (in ``unit``) at every target.
+- ``decreases``: the population median per cumulative iteration (``toolkit.viz.figures.iteration_table``),
+  averaged over the listed modalities and the targets, has a negative Spearman correlation with the
+  iteration at ``p < alpha``; needs more than one set per subject.
+- ``case_lowest`` / ``case_lower``: on a case-study subject's own values (no statistics).
+
+``not comparable`` says why: the metric could not be tested (stats note), a modality or target is
+absent, a unit differs under the chosen definitions, one set only, no case-study subject.
+:func:`untestable` says, in sentences, everything the data set cannot test.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from importlib import resources
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from toolkit.analysis import definitions as defs
+from toolkit.analysis.dataset import AnalysisResult
+from toolkit.errors import SynergyInputError
+from toolkit.io import json_text
+from toolkit.io.json_text import JSONLimitError
+from toolkit.protocol import MODALITIES, TARGETS
+from toolkit.viz import figures as rf
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+CLAIM_COLUMNS = ("claim_id", "claim", "metric", "target", "comparison", "paper_value", "measured_value",
+                 "p_value", "verdict", "reason")
+"""Schema of ``claims.csv``."""
+VERDICTS = ("reproduced", "not reproduced", "not comparable")
+KINDS = ("tukey", "reduction", "lowest", "below", "decreases", "case_lowest", "case_lower")
+
+
+def load_claims(path: str | Path | None = None) -> list[dict]:
+    """The claims shipped with the package (``toolkit/report/claims.json``), or those of ``path``
+    (same format); each is checked for the fields its kind needs."""
+    try:
+        if path is None:
+            text = resources.files("toolkit").joinpath("report/claims.json").read_text(encoding="utf-8")
+            name = "toolkit/report/claims.json"
+        else:
+            text, name = Path(path).read_text(encoding="utf-8"), str(path)
+        data: Any = json_text.loads(text)  # a JSON value: anything but an object is the TypeError below
+        claims = data["claims"]
+    except JSONLimitError as exc:
+        raise SynergyInputError(f"{name}: {exc}") from None
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise SynergyInputError(f"{path or 'toolkit/report/claims.json'}: cannot read the claims ({exc})") from None
+    if not isinstance(claims, list):
+        raise SynergyInputError(f"{name}: claims: expected a list of claims, got {type(claims).__name__}")
+    for c in claims:
+        if not isinstance(c, dict) or c.get("kind") not in KINDS:
+            raise SynergyInputError(f"{name}: claim {c!r}: kind must be one of {', '.join(KINDS)}")
+        need = {"tukey": ("pairs", "expect"), "reduction": ("a", "b", "value", "tolerance"),
+                "lowest": ("a", "among"), "below": ("threshold", "unit"), "decreases": ("modalities",),
+                "case_lowest": ("a", "among"), "case_lower": ("pairs",)}[c["kind"]]
+        missing = [k for k in ("claim_id", "claim", "metric", "targets", "paper_value", *need) if k not in c]
+        if missing:
+            raise SynergyInputError(f"{name}: claim {c.get('claim_id', '?')}: missing field(s) {', '.join(missing)}")
+        bad = [t for t in c["targets"] if t not in TARGETS]
+        if bad:
+            raise SynergyInputError(f"{name}: claim {c['claim_id']}: target(s) {bad} not in {TARGETS}")
+    return claims
+
+
+# --- claim evaluation ---------------------------------------------------------------------
+
+def _verdict(ok: bool) -> str:
+    return "reproduced" if ok else "not reproduced"
+
+
+def _index_stats(stats: pd.DataFrame) -> dict:
+    """(metric, target) -> {"none": note or None, (group1, group2): (statistic, p, transform)}."""
+    out: dict = {}
+    for r in stats.itertuples(index=False):
+        entry = out.setdefault((r.metric, r.target), {"none": None})
+        if r.test == "none":
+            entry["none"] = r.note
+        elif r.test == "tukey":
+            entry[(r.group1, r.group2)] = (float(r.statistic), float(r.p_value), r.transform)
+    return out
+
+
+def _tukey_row(stats: dict, column: str, target: str, a: str, b: str):
+    entry = stats.get((column, target))
+    if entry is None:
+        return None, f"{column} at {target}: no statistics (no population data)"
+    if entry["none"] is not None:
+        return None, f"{column} at {target} not tested: {entry['none']}"
+    if (b, a) in entry:
+        diff, p, transform = entry[(b, a)]  # statistic = a minus b
+    elif (a, b) in entry:
+        diff, p, transform = entry[(a, b)]
+        diff = -diff
+    else:
+        return None, f"no {a}-{b} comparison of {column} at {target} (a modality or the target is absent)"
+    return (diff, p, transform), None
+
+
+def _pop_means(summary: pd.DataFrame, column: str, target: str) -> dict[str, float]:
+    rows = summary[(summary["target"] == target)].dropna(subset=[column])
+    return rows.groupby("modality")[column].mean().to_dict()
+
+
+def _evaluate(claim: dict, result: AnalysisResult, stats: dict, definitions: str,
+              alpha: float) -> dict:
+    from scipy.stats import spearmanr
+
+    from toolkit.analysis.stats import population_rows
+
+    column = defs.column_for(claim["metric"], definitions)
+    kind = claim["kind"]
+    out = {"claim_id": claim["claim_id"], "claim": claim["claim"], "metric": column,
+           "target": " ".join(claim["targets"]), "paper_value": claim["paper_value"], "measured_value": "",
+           "p_value": math.nan, "verdict": "not comparable", "reason": ""}
+    pop_summary = population_rows(result.summary)
+    if kind == "tukey":
+        word = {"lower": "<", "higher": ">", "ns": "n.s. vs"}[claim["expect"]]
+        out["comparison"] = "; ".join(f"{a} {word} {b}" for a, b in claim["pairs"]) + f" (Tukey, alpha {alpha})"
+        measured, ps, oks = [], [], []
+        for target in claim["targets"]:
+            for a, b in claim["pairs"]:
+                got, why = _tukey_row(stats, column, target, a, b)
+                if got is None:
+                    out["reason"] = why
+                    return out
+                diff, p, transform = got
+                ps.append(p)
+                sig = p < alpha
+                if claim["expect"] == "ns":
+                    oks.append(not sig)
+                else:
+                    oks.append(sig and (diff < 0 if claim["expect"] == "lower" else diff > 0))
+                shown = f"{a}/{b} = {math.exp(diff):.3g}" if transform == "log" else f"{a}-{b} = {diff:.3g}"
+                measured.append(f"{target}: {shown}, p = {p:.3g}")
+        out["measured_value"] = "; ".join(measured)
+        out["p_value"] = min(ps) if claim["expect"] == "ns" else max(ps)
+        out["verdict"] = _verdict(all(oks))
+        return out
+    if kind == "reduction":
+        a, b = claim["a"], claim["b"]
+        out["comparison"] = (f"1 - mean({', '.join(a)}) / mean({b}) = {claim['value']:.0%} +- "
+                             f"{claim['tolerance']:.0%} (population means)")
+        (target,) = claim["targets"]
+        means = _pop_means(pop_summary, column, target)
+        missing = [m for m in [*a, b] if m not in means]
+        if missing:
+            out["reason"] = f"no population values of {column} at {target} for {', '.join(missing)}"
+            return out
+        value = 1.0 - float(np.mean([means[m] for m in a])) / means[b]
+        out["measured_value"] = f"{value:.1%}"
+        if len(a) == 1:
+            got, _ = _tukey_row(stats, column, target, a[0], b)
+            if got is not None:
+                out["p_value"] = got[1]
+        out["verdict"] = _verdict(abs(value - claim["value"]) <= claim["tolerance"])
+        return out
+    if kind == "lowest":
+        out["comparison"] = f"{claim['a']} lowest among {', '.join(claim['among'])} (population means)"
+        cells = ((target, _pop_means(pop_summary, column, target), f"no population values of {column} at {target}")
+                 for target in claim["targets"])
+        return _lowest(claim, cells, out, with_value=True)
+    if kind == "below":
+        out["comparison"] = f"every modality's population mean < {claim['threshold']} {claim['unit']}"
+        unit = rf.COLUMN_LABELS.get(column, ("", "", ""))[1]
+        if unit != claim["unit"]:
+            out["reason"] = (f"{column} is in {unit or 'other units'} under the definitions "
+                             f"{defs.describe(definitions)}, the claim in {claim['unit']}")
+            return out
+        worst = -math.inf
+        where = ""
+        for target in claim["targets"]:
+            for m, v in _pop_means(pop_summary, column, target).items():
+                if v > worst:
+                    worst, where = v, f"{m} at {target}"
+        if not math.isfinite(worst):
+            out["reason"] = f"no population values of {column}"
+            return out
+        out["measured_value"] = f"largest mean {worst:.3g} {unit} ({where})"
+        out["verdict"] = _verdict(worst < claim["threshold"])
+        return out
+    if kind == "decreases":
+        out["comparison"] = (f"Spearman correlation of the population median with the iteration < 0, p < {alpha} "
+                             f"({', '.join(claim['modalities'])}, mean over targets)")
+        pop = population_rows(result.trials)
+        if pop.groupby("subject")["session"].nunique().max() < 2:
+            out["reason"] = "one set per subject: learning over sets cannot be tested"
+            return out
+        table = rf.iteration_table(pop, column)
+        table = table[table["modality"].isin(claim["modalities"]) & table["target"].isin(claim["targets"])]
+        curve = table.groupby("iteration")["value"].mean()
+        if len(curve) < 3:
+            out["reason"] = f"fewer than 3 iterations of {column}"
+            return out
+        rho, p = spearmanr(curve.index.to_numpy(), curve.to_numpy())
+        out["measured_value"] = (f"rho = {rho:.3g} over iterations {curve.index.min()}-{curve.index.max()}; "
+                                 f"first {curve.iloc[:10].mean():.3g}, last {curve.iloc[-10:].mean():.3g}")
+        out["p_value"] = float(p)
+        out["verdict"] = _verdict(bool(rho < 0 and p < alpha))
+        return out
+    # case-study kinds
+    if kind == "case_lowest":
+        out["comparison"] = f"case study: {claim['a']} lowest among {', '.join(claim['among'])}"
+    else:
+        out["comparison"] = "case study: " + "; ".join(f"{a} < {b}" for a, b in claim["pairs"])
+    if not result.case_studies:
+        out["reason"] = "no case-study subject (userInfo type 0) in the data set"
+        return out
+    if kind == "case_lowest":
+        return _lowest(claim, _case_cells(result, column, claim["targets"]), out, with_value=False)
+    measured, oks = [], []
+    for where, values, absent in _case_cells(result, column, claim["targets"]):
+        for a, b in claim["pairs"]:
+            if a not in values or b not in values:
+                out["reason"] = f"{absent} for {a} or {b}"
+                return out
+            oks.append(values[a] < values[b])
+            measured.append(f"{where}: {a} {values[a]:.3g} vs {b} {values[b]:.3g}")
+    out["measured_value"] = "; ".join(measured)
+    out["verdict"] = _verdict(all(oks))
+    return out
+
+
+def _case_cells(result: AnalysisResult, column: str,
+                targets: list[str]) -> Iterable[tuple[str, dict[str, float], str]]:
+    """(where, a case-study subject's values of ``column`` by modality, what is absent if one is
+    missing) per case-study subject and target."""
+    for subject in result.case_studies:
+        own = result.summary[result.summary["subject"] == subject]
+        for target in targets:
+            values = own[own["target"] == target].set_index("modality")[column].dropna().to_dict()
+            yield f"{subject} {target}", values, f"{subject} has no {column} at {target}"
+
+
+def _lowest(claim: dict, cells: Iterable[tuple[str, dict[str, float], str]], out: dict, with_value: bool) -> dict:
+    """``lowest`` and ``case_lowest``: ``claim["a"]`` has the lowest value among ``claim["among"]``
+    in every cell (where, values by modality, what is absent if one is missing); ``with_value``:
+    the measured value shows the lowest value too."""
+    measured, oks = [], []
+    for where, values, absent in cells:
+        missing = [m for m in claim["among"] if m not in values]
+        if missing:
+            out["reason"] = f"{absent} for {', '.join(missing)}"
+            return out
+        lowest = min(claim["among"], key=lambda m: values[m])
+        oks.append(lowest == claim["a"])
+        measured.append(f"{where}: lowest {lowest}" + (f" ({values[lowest]:.3g})" if with_value else ""))
+    out["measured_value"] = "; ".join(measured)
+    out["verdict"] = _verdict(all(oks))
+    return out
+
+
+def evaluate_claims(claims: list[dict], result: AnalysisResult, stats: pd.DataFrame, definitions: str = "paper",
+                    alpha: float = 0.05) -> pd.DataFrame:
+    """One row per claim (``CLAIM_COLUMNS``), verdicts from ``result`` and ``stats`` (module notes)."""
+    defs.check(definitions)
+    by_test = _index_stats(stats)
+    rows = [_evaluate(c, result, by_test, definitions, alpha) for c in claims]
+    import pandas as pd
+
+    return pd.DataFrame(rows, columns=list(CLAIM_COLUMNS))
+
+
+# --- what could not be tested -------------------------------------------------------------
+
+def untestable(result: AnalysisResult, stats: pd.DataFrame, claims: pd.DataFrame) -> list[str]:
+    """Plain sentences: every part of the paper's analysis this data set cannot test, and why."""
+    from toolkit.analysis.stats import population_rows
+
+    out = []
+    pop = population_rows(result.trials)
+    subjects = result.population
+    if not subjects:
+        return ["The population is empty: every selected subject is a case study, so no statistics and no "
+                "population claims (--pool-case-studies counts them in the population)."] + [
+                f"Claim {r.claim_id} not comparable: {r.reason}." for r in
+                claims[claims["verdict"] == "not comparable"].itertuples()]
+    if len(subjects) < 2:
+        out.append(f"The population has {len(subjects)} subject(s) ({' '.join(subjects)}): no subject factor "
+                   "(one-way models), no spread across subjects, and the per-subject path metrics "
+                   "(variability, difference) have one value per cell, so they cannot be tested.")
+    for m in MODALITIES:
+        if m not in set(pop["modality"]):
+            out.append(f"Modality {m} is absent from the population's trials: comparisons with it cannot be made.")
+    for t in TARGETS:
+        if t not in set(pop["target"]):
+            out.append(f"Target {t} is absent from the population's trials.")
+    if pop.empty or pop.groupby("subject")["session"].nunique().max() < 2:
+        out.append("Every subject has one set: learning over sets (the paper's iteration figures) cannot be tested.")
+    if not result.case_studies:
+        out.append("No case-study subject (userInfo type 0): the case-study section and its claims cannot be tested.")
+    none = stats[stats["test"] == "none"]
+    for (metric, note), rows in none.groupby(["metric", "note"]):
+        out.append(f"{metric} not tested at {', '.join(rows['target'])}: {note}.")
+    for r in claims[claims["verdict"] == "not comparable"].itertuples():
+        out.append(f"Claim {r.claim_id} not comparable: {r.reason}.")
+    return out
+
