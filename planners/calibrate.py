@@ -193,7 +193,7 @@ def fit_subject(subject, trials: Sequence[Trial], ab_ends: dict[str, np.ndarray]
             p["starts_on"] = float(np.mean(starts))
         if len(cells) >= 1:
             from toolkit.analysis import metrics
-            from toolkit.analysis.dataset import trial_metrics
+            from toolkit.analysis.trial_metrics import trial_metrics
 
             var = []
             for t in cells:

@@ -556,7 +556,7 @@ def run_experiment(
     ``measure``: a picklable function of one :class:`Trial`, called where its reach ran (a worker
     process, a cluster node); its results come back, in the same order, instead of the trials.
     For sweeps of 10^5-10^6 reaches, whose trials (60-80 KB each, pickled) would not fit in the
-    caller's memory, e.g. ``toolkit.analysis.dataset.trial_metrics``.
+    caller's memory, e.g. ``toolkit.analysis.trial_metrics.trial_metrics``.
 
     ``sink``: a function called in this process with each task's trials (or measures), in the
     order the tasks finish, which is not the return order; they are not kept after it, and

@@ -14,7 +14,8 @@ import pandas as pd
 import pytest
 
 from tests.conftest import require_shared
-from toolkit.analysis.dataset import TRIAL_COLUMNS, analyze, print_progress
+from toolkit.analysis.dataset import analyze, print_progress
+from toolkit.analysis.tables import TRIAL_COLUMNS
 from toolkit.cli import main
 from toolkit.errors import LogFormatError
 from toolkit.viz.figures import FIGURES, figure_data, plot_summary

@@ -16,7 +16,8 @@ import pytest
 
 from planners.experiment import run_experiment
 from tests.conftest import DATA
-from toolkit.analysis.dataset import analyze, trial_metrics
+from toolkit.analysis.dataset import analyze
+from toolkit.analysis.trial_metrics import trial_metrics
 from toolkit.arm.subject import Subject
 from toolkit.errors import PlannerError, SynergyInputError
 from toolkit.recordings.trial import Trial

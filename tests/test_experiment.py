@@ -241,7 +241,7 @@ def test_analysis_reads_the_simulated_elbow_angle_back_from_the_trackers(trials)
     # (measured on S1's AB logs) is a sagittal-plane angle, so it must return the simulated elbow
     # exactly for sagittal motion, and the side view of the Start posture on real reaches.
     from planners.reach import Motion, minimum_jerk
-    from toolkit.analysis.dataset import joint_angles
+    from toolkit.analysis.trial_metrics import joint_angles
 
     kin = ArmModel.from_subject(DEFAULT_SUBJECT, HUMAN_ELBOW)
     t = np.arange(90) / 90

@@ -13,7 +13,8 @@ from conftest import DATA, require_shared
 
 from planners.experiment import motion_to_trial, run_experiment, simulate_reach
 from planners.reach import START_UPPER_ARM_FLEXION
-from toolkit.analysis.dataset import analyze, joint_angles, trial_metrics
+from toolkit.analysis.dataset import analyze
+from toolkit.analysis.trial_metrics import joint_angles, trial_metrics
 from toolkit.arm.subject import DEFAULT_SUBJECT
 from toolkit.cli import main
 from toolkit.errors import LogFormatError

@@ -2,8 +2,11 @@
 
 Owns :mod:`~toolkit.analysis.metrics` (SPARC, path variability, path difference, displacements),
 :mod:`~toolkit.analysis.definitions` (the paper's and the authors' scripts' variants),
-:mod:`~toolkit.analysis.dataset` (``analyze``: every log of a data set to trial and summary tables)
-and :mod:`~toolkit.analysis.stats` (GLM, ANOVA and Tukey comparisons).
+:mod:`~toolkit.analysis.trial_metrics` (``trial_metrics``: one trial's numbers and paths),
+:mod:`~toolkit.analysis.subjects` (which subjects, each in the population or a case study),
+:mod:`~toolkit.analysis.tables` (the trial and summary tables, with what needs other trials),
+:mod:`~toolkit.analysis.dataset` (``analyze``: every log of a data set on worker processes, with a
+per-trial cache, to those tables) and :mod:`~toolkit.analysis.stats` (GLM, ANOVA and Tukey comparisons).
 
 May import: :mod:`toolkit.recordings` and the layers below it.
 """

@@ -60,7 +60,7 @@ def select_trials(root: Path, subjects: list[str] | None, modalities: list[str] 
     as in ``synergy analyze`` (``analysis.select_subjects``), and so is a modality or session with no
     log among the subjects (and modalities) chosen, or a named subject left without a log; each
     error names the option and the value and lists what there is."""
-    from toolkit.analysis.dataset import select_subjects
+    from toolkit.analysis.subjects import select_subjects
     from toolkit.errors import LogFormatError
     from toolkit.recordings.counterfactual import CounterfactualError
     from toolkit.recordings.vrproep import find_trials

@@ -32,7 +32,9 @@ from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
 from toolkit.analysis import metrics
-from toolkit.analysis.dataset import LAST_TRIALS, POPULATION, joint_angles, select_subjects, subject_groups
+from toolkit.analysis.subjects import POPULATION, select_subjects, subject_groups
+from toolkit.analysis.tables import LAST_TRIALS
+from toolkit.analysis.trial_metrics import joint_angles
 from toolkit.errors import LogFormatError, OutputExistsError, SynergyInputError
 from toolkit.io.atomic import write_atomic
 from toolkit.protocol import MODALITIES, TARGETS

@@ -1,0 +1,137 @@
+"""One trial's motion-quality numbers and paths (:func:`trial_metrics`), the per-trial part of the
+paper's analysis (method.md section 6), as applied to logs in which targets are not recorded:
+
+- ``completion_time_s``: last log time minus the first (the log starts at grasp), what the
+  original analysis used. It includes the ~0.3 s the platform logged after the release.
+- ``release_time_s``: time of the release detected from the hand stopping near its final
+  position (``metrics.release_index``); empty when no stop is found (``release_detected``).
+  On S1 a release is found in 150 of 160 logs; the log then runs on for a median 0.32 s
+  (quartiles 0.30-0.36 s, matching the platform's ~0.3 s), but 10 % are found > 0.65 s early,
+  where the hand paused near the end before a final correction.
+- ``hand_sparc``: SPARC of the hand speed over the whole log (fs from the log's time step).
+- ``c7_displacement_m``, ``acromion_displacement_m``: distance between the first and last logged
+  positions of the C7 and acromion trackers.
+- Joint path: ``q_s = gUA + pi/2`` (upper arm horizontal = 0, the platform's own input) and the
+  elbow flexion ``q_e`` (0 straight, + flexion): ``-qE`` for prosthetic trials; for AB trials
+  ``q_e = gE - gUA - pi``, the sagittal angle of the forearm tracker relative to the upper-arm
+  tracker (the same ``g`` channel the platform used for ``q_s``; the offset makes the S1 start
+  posture, elbow at 90 deg by protocol, read 74-88 deg, and the far-target end 18-30 deg, within
+  the prosthetic trials' 0.5-61 deg). Angles are wrapped to [-pi, pi) then unwrapped in time:
+  the log's "unwrapped" ``g`` channels jump by 2 pi on some trials. Left-arm trials (``Trial.side``)
+  log ``g`` mirrored: ``q_s = pi/2 - gUA`` and ``q_e = gUA - gE - pi`` there (``joint_angles``).
+- Hand paths are normalised (``metrics.normalise_path``, start -> final logged hand position) and
+  resampled to 200 samples; joint paths (rad) are resampled only. Every subject's hand paths are
+  in one right-arm convention: the normalised path of a left-arm trial (``Trial.side``) is mirrored,
+  its lateral component (the third, ``e3`` of ``metrics.reach_frame``) negated, which is the
+  normalised path of the same reach done with the right arm (``Trial.mirrored``: the world is
+  mirrored, ``e1``, ``e2`` follow and ``e3 = e1 x e2`` turns). So a case study's left-arm
+  prosthetic paths are compared with, and averaged like, right-arm AB paths.
+
+The numbers that need other trials (terminal errors, path variability and difference) are
+computed over a data set's tables (:mod:`toolkit.analysis.tables`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from toolkit.analysis import metrics
+from toolkit.errors import LogFormatError, SynergyError
+from toolkit.protocol import TARGETS
+from toolkit.recordings.trial import Trial
+
+ANALYSIS_VERSION = "3"  # 2: left-arm joint angles, per-trial arm from userInfo.json; 3: left hand paths mirrored
+"""Bumped whenever a per-trial definition changes: invalidates caches."""
+
+TRIAL_SCALARS = (
+    "completion_time_s", "release_time_s", "hand_sparc", "c7_displacement_m", "acromion_displacement_m",
+    "joint_sparc", "hand_path_length_m", "reach_length_m", "peak_hand_speed_m_s", "n_samples",
+    "target_index", "hand_start_x", "hand_start_y", "hand_start_z",
+)
+"""Per-trial numbers that need no other trial (cached); terminal error needs the AB trials."""
+
+
+@dataclass
+class TrialPaths:
+    """Normalised hand path (n, 3), joint path (n, 2) rad [q_s, q_e], final and release hand
+    positions (3,) m in the log world frame, of one trial."""
+
+    hand: np.ndarray
+    joint: np.ndarray
+    end: np.ndarray
+    release: np.ndarray
+
+
+
+def joint_angles(trial: Trial) -> tuple[np.ndarray, np.ndarray]:
+    """Shoulder ``q_s`` and elbow ``q_e`` (rad) of a trial, see the module notes.
+
+    The same physical angles on either arm: ``q_s`` is the upper arm's sagittal angle (hanging =
+    -pi/2, positive forwards/up), ``q_e`` the elbow flexion. A left-arm trial (``trial.side``) logs
+    the tracker ``g`` channels mirrored, ``g -> -g`` (``Trial.mirrored``; the platform's
+    ``q_s = -(gUA + pi/2)``, which is this ``q_s`` less half a turn), so they are turned back
+    before the right-arm formulas.
+    """
+    g_sign = -1.0 if trial.side == "left" else 1.0
+    g_ua = g_sign * trial.upper_arm.angles[:, 2]
+    q_s = _continuous(g_ua + np.pi / 2)
+    if trial.is_prosthetic:
+        if trial.elbow_angle is None:
+            raise LogFormatError(f"{trial.source}: prosthetic trial without qE")
+        q_e = -np.asarray(trial.elbow_angle, dtype=np.float64)
+    else:
+        forearm = trial.trackers.get("forearm")
+        if forearm is None:
+            raise LogFormatError(f"{trial.source}: AB trial without the forearm (E) tracker")
+        q_e = _continuous(g_sign * forearm.angles[:, 2] - g_ua - np.pi)
+    return q_s, q_e
+
+
+def _continuous(angle: np.ndarray) -> np.ndarray:
+    """Wrapped to [-pi, pi) at the first sample, continuous afterwards."""
+    return np.unwrap(metrics.wrap_angle(angle))
+
+
+def trial_metrics(trial: Trial, n: int = metrics.N_SAMPLES) -> tuple[dict[str, float], TrialPaths]:
+    """The per-trial numbers of ``TRIAL_SCALARS`` and the paths of one trial (see the module notes)."""
+    t = trial.t
+    if trial.n < 3:
+        raise LogFormatError(f"{trial.source}: the log is too short: {trial.n} sample(s); a reach needs at least 3")
+    fs = 1.0 / float(np.median(np.diff(t)))
+    hand = trial.hand
+    joint = np.column_stack(joint_angles(trial))
+    try:
+        hand_speed = metrics.speed(hand, t)
+        k = metrics.release_index(hand, t)
+        # Hand and joint paths resampled together: the same filter and instants, one call.
+        hand_norm = metrics.normalise_path(hand)
+        if trial.side == "left":  # into the right-arm convention (module notes)
+            hand_norm[:, 2] = -hand_norm[:, 2]
+        both = metrics.resample(np.column_stack([hand_norm, joint]), n, t=t)
+        hand_path, joint_path = both[:, :3], both[:, 3:]
+        joint_speed = metrics.speed(joint, t)
+        joint_sparc = metrics.sparc(joint_speed, fs) if joint_speed.max() > 0 else 0.0
+        values = {
+            "completion_time_s": metrics.completion_time(t),
+            "release_time_s": float(t[k] - t[0]) if k is not None else math.nan,
+            "hand_sparc": metrics.sparc(hand_speed, fs),
+            "c7_displacement_m": metrics.displacement(trial.c7),
+            "acromion_displacement_m": metrics.displacement(trial.acromion),
+            "joint_sparc": joint_sparc,
+            "hand_path_length_m": float(np.linalg.norm(np.diff(hand, axis=0), axis=1).sum()),
+            "reach_length_m": float(np.linalg.norm(hand[-1] - hand[0])),
+            "peak_hand_speed_m_s": float(hand_speed.max()),
+            "n_samples": float(trial.n),
+            "target_index": float(TARGETS.index(trial.target)),
+            "hand_start_x": float(hand[0, 0]), "hand_start_y": float(hand[0, 1]),
+            "hand_start_z": float(hand[0, 2]),
+        }
+        paths = TrialPaths(np.ascontiguousarray(hand_path), np.ascontiguousarray(joint_path), hand[-1].copy(),
+                           hand[k if k is not None else -1].copy())
+    except SynergyError as exc:
+        raise LogFormatError(f"{trial.source}: {exc}") from None
+    return values, paths
+
