@@ -18,9 +18,10 @@ import math
 import os
 import shutil
 import tempfile
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from toolkit.analysis import definitions as defs
 from toolkit.analysis.dataset import AnalysisResult, analyze
@@ -112,22 +113,29 @@ def _sections(report: Report, dataset_root: str) -> list[tuple[str, str, object]
     return blocks
 
 
-def _markdown(blocks) -> str:
-    out = []
+def _render(blocks, rules: Mapping[str, Callable[[str, Any], list[str]]]) -> list[str]:
+    """The lines of ``blocks`` (kind, text, payload), each from its kind's rule (text, payload) ->
+    lines; a list (``ul``) without items is left out."""
+    out: list[str] = []
     for kind, text, payload in blocks:
-        if kind == "h1":
-            out.append(f"# {text}\n")
-        elif kind == "h2":
-            out.append(f"\n## {text}\n")
-        elif kind == "p":
-            out.append(text + "\n")
-        elif kind == "ul" and payload:
-            out += [f"- {item}" for item in payload] + [""]
-        elif kind == "table":
-            out.append(_md_table(payload) + "\n")
-        elif kind == "figure":
-            out.append(f"![{text}](figures/{Path(payload['path']).name})\n\n*{text}*: {caption_of(payload)}\n")
-    return "\n".join(out)
+        if kind != "ul" or payload:
+            out += rules[kind](text, payload)
+    return out
+
+
+def _figure_md(name: str, info: dict) -> list[str]:
+    return [f"![{name}](figures/{Path(info['path']).name})\n\n*{name}*: {caption_of(info)}\n"]
+
+
+def _markdown(blocks) -> str:
+    return "\n".join(_render(blocks, {
+        "h1": lambda text, _: [f"# {text}\n"],
+        "h2": lambda text, _: [f"\n## {text}\n"],
+        "p": lambda text, _: [text + "\n"],
+        "ul": lambda _, items: [*(f"- {item}" for item in items), ""],
+        "table": lambda _, frame: [_md_table(frame) + "\n"],
+        "figure": _figure_md,
+    }))
 
 
 def _inline(text: str) -> str:
@@ -139,24 +147,20 @@ def _inline(text: str) -> str:
 
 
 def _html(blocks, fig_dir: Path) -> str:
-    body = []
-    for kind, text, payload in blocks:
-        if kind == "h1":
-            body.append(f"<h1>{html.escape(text)}</h1>")
-        elif kind == "h2":
-            body.append(f"<h2>{html.escape(text)}</h2>")
-        elif kind == "p":
-            body.append(f"<p>{_inline(text)}</p>")
-        elif kind == "ul" and payload:
-            body.append("<ul>" + "".join(f"<li>{_inline(i)}</li>" for i in payload) + "</ul>")
-        elif kind == "table":
-            body.append(payload.to_html(index=False, na_rep="", float_format=lambda v: f"{v:.4g}",
-                                        classes="data", border=0))
-        elif kind == "figure":
-            data = base64.b64encode((fig_dir / Path(payload["path"]).name).read_bytes()).decode("ascii")
-            body.append(f'<figure><img alt="{html.escape(text)}" src="data:image/png;base64,{data}">'
-                        f"<figcaption><b>{html.escape(text)}</b>: {html.escape(caption_of(payload))}"
-                        "</figcaption></figure>")
+    def figure(name: str, info: dict) -> list[str]:
+        data = base64.b64encode((fig_dir / Path(info["path"]).name).read_bytes()).decode("ascii")
+        return [f'<figure><img alt="{html.escape(name)}" src="data:image/png;base64,{data}">'
+                f"<figcaption><b>{html.escape(name)}</b>: {html.escape(caption_of(info))}</figcaption></figure>"]
+
+    body = _render(blocks, {
+        "h1": lambda text, _: [f"<h1>{html.escape(text)}</h1>"],
+        "h2": lambda text, _: [f"<h2>{html.escape(text)}</h2>"],
+        "p": lambda text, _: [f"<p>{_inline(text)}</p>"],
+        "ul": lambda _, items: ["<ul>" + "".join(f"<li>{_inline(i)}</li>" for i in items) + "</ul>"],
+        "table": lambda _, frame: [frame.to_html(index=False, na_rep="", float_format=lambda v: f"{v:.4g}",
+                                                 classes="data", border=0)],
+        "figure": figure,
+    })
     style = ("body{font-family:sans-serif;max-width:1100px;margin:auto;padding:1em}"
              "table.data{border-collapse:collapse;font-size:12px}table.data td,table.data th"
              "{border:1px solid #ccc;padding:2px 4px;vertical-align:top}img{max-width:100%}"
