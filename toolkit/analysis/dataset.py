@@ -85,7 +85,6 @@ class AnalysisResult:
         return sorted(set(self.trials.loc[self.trials["group"] == CASE_STUDY, "subject"]), key=natural_key)
 
 
-
 def _pack(values: dict[str, float], paths: TrialPaths) -> np.ndarray:
     """One trial's result as one float64 row (``TRIAL_SCALARS``, hand, joint, end, release): a worker
     sends it back at a fifth of the pickling cost of the dict and the dataclass of arrays."""

@@ -65,7 +65,6 @@ class TrialPaths:
     release: np.ndarray
 
 
-
 def joint_angles(trial: Trial) -> tuple[np.ndarray, np.ndarray]:
     """Shoulder ``q_s`` and elbow ``q_e`` (rad) of a trial, see the module notes.
 

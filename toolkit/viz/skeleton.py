@@ -51,6 +51,7 @@ _STANDING_TO_DISPLAY = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0
 # VRProEP log frame -> standing frame: the left-handed Unity log mirrored on x (module docstring).
 LOG_TO_STANDING = np.diag([-1.0, 1.0, 1.0])
 
+
 @dataclass(frozen=True)
 class Segment:
     """A cylinder between two skeleton points (names), radius in m, colour 0xRRGGBB."""
