@@ -257,6 +257,19 @@ def test_subject_selection_and_its_errors(tmp_path):
         analyze(root)
 
 
+@pytest.mark.parametrize(("text", "message"), [
+    ('{"claims": 5}', r"bad.json: claims: expected a list of claims, got int"),
+    ("[1, 2]", r"bad.json: cannot read the claims \(list indices"),
+    ('{"claims": [{"kind": "best"}]}', r"bad.json: claim \{'kind': 'best'\}: kind must be one of tukey, "),
+    ('{"claims": [{"kind": "lowest", "claim_id": "X1"}]}', r"bad.json: claim X1: missing field\(s\) claim, metric"),
+])
+def test_a_bad_claims_file_is_one_error_naming_it(tmp_path, text, message):
+    path = tmp_path / "bad.json"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(SynergyInputError, match=message):
+        load_claims(path)
+
+
 def test_cli_report_is_written_as_a_set_and_never_clobbered(tmp_path, capsys):
     root = _tree(tmp_path, {"S1": 2, "S2": 2})
     out = tmp_path / "rep"
