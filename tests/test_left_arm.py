@@ -14,7 +14,8 @@ from conftest import DATA, require_shared
 from planners.experiment import run_experiment, simulate_reach
 from planners.log_frame import motion_to_trial
 from planners.reach import START_UPPER_ARM_FLEXION
-from toolkit.analysis.dataset import analyze, joint_angles, trial_metrics
+from toolkit.analysis.dataset import analyze
+from toolkit.analysis.trial_metrics import joint_angles, trial_metrics
 from toolkit.arm.subject import DEFAULT_SUBJECT
 from toolkit.cli import main
 from toolkit.errors import LogFormatError
@@ -23,7 +24,7 @@ from toolkit.recordings.replay import agreement, hinge_rms_deg, replay
 from toolkit.recordings.subject_files import find_avatar_info, read_subject, write_subject
 from toolkit.recordings.trial_files import find_trials
 from toolkit.recordings.vrproep import read_trial
-from toolkit.viz.scene import trial_skeleton
+from toolkit.viz.skeleton import trial_skeleton
 
 S1_DIR = DATA / "vrproep" / "Raw" / "S1"
 S1 = read_subject(S1_DIR / "userInfo.json")

@@ -23,7 +23,8 @@ from toolkit.analysis.stats import glm_tests
 from toolkit.cli import main
 from toolkit.errors import LogFormatError, OutputExistsError, SynergyInputError
 from toolkit.protocol import MODALITIES, TARGETS
-from toolkit.report.document import CLAIM_COLUMNS, VERDICTS, build_report, evaluate_claims, load_claims
+from toolkit.report.claims import CLAIM_COLUMNS, VERDICTS, evaluate_claims, load_claims
+from toolkit.report.document import build_report
 from toolkit.viz.figures import FIGURES
 
 HERE = Path(__file__).resolve().parent
@@ -261,6 +262,19 @@ def test_subject_selection_and_its_errors(tmp_path):
     (root / "Raw" / "S3" / "userInfo.json").write_text(json.dumps({"type": 5}))
     with pytest.raises(LogFormatError, match=r"S3/userInfo.json: field type is 5"):
         analyze(root)
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    ('{"claims": 5}', r"bad.json: claims: expected a list of claims, got int"),
+    ("[1, 2]", r"bad.json: cannot read the claims \(list indices"),
+    ('{"claims": [{"kind": "best"}]}', r"bad.json: claim \{'kind': 'best'\}: kind must be one of tukey, "),
+    ('{"claims": [{"kind": "lowest", "claim_id": "X1"}]}', r"bad.json: claim X1: missing field\(s\) claim, metric"),
+])
+def test_a_bad_claims_file_is_one_error_naming_it(tmp_path, text, message):
+    path = tmp_path / "bad.json"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(SynergyInputError, match=message):
+        load_claims(path)
 
 
 def test_cli_report_is_written_as_a_set_and_never_clobbered(tmp_path, capsys):
