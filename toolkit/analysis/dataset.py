@@ -87,10 +87,11 @@ class AnalysisResult:
 
 
 def _pack(values: dict[str, float], paths: TrialPaths) -> np.ndarray:
-    """One trial's result as one float64 row (``TRIAL_SCALARS``, hand, joint, end, release): a worker
-    sends it back at a fifth of the pickling cost of the dict and the dataclass of arrays."""
+    """One trial's result as one float64 row (``TRIAL_SCALARS``, hand, joint, end, release, then the
+    raw-length paths to the end of the row): a worker sends it back at a fifth of the pickling cost
+    of the dict and the dataclass of arrays."""
     return np.concatenate([[values[c] for c in TRIAL_SCALARS], paths.hand.ravel(), paths.joint.ravel(), paths.end,
-                           paths.release])
+                           paths.release, paths.raw.ravel()])
 
 
 def _unpack(row: np.ndarray) -> tuple[dict[str, float], TrialPaths]:
@@ -98,7 +99,12 @@ def _unpack(row: np.ndarray) -> tuple[dict[str, float], TrialPaths]:
     k, n = len(TRIAL_SCALARS), metrics.N_SAMPLES
     return (dict(zip(TRIAL_SCALARS, row[:k].tolist(), strict=True)),
             TrialPaths(row[k:k + 3 * n].reshape(n, 3), row[k + 3 * n:k + 5 * n].reshape(n, 2),
-                       row[k + 5 * n:k + 5 * n + 3], row[k + 5 * n + 3:]))
+                       row[k + 5 * n:k + 5 * n + 3], row[k + 5 * n + 3:k + 5 * n + 6],
+                       row[k + 5 * n + 6:].reshape(-1, RAW_COLUMNS)))
+
+
+RAW_COLUMNS = 4
+"""Columns of ``TrialPaths.raw``."""
 
 
 @functools.cache
@@ -152,10 +158,14 @@ def _load_cache(cache_dir: Path | None) -> dict[str, tuple[dict[str, float], Tri
         with np.load(path, allow_pickle=False) as z:
             keys = z["keys"].tolist()
             scalars, hand, joint, end, release = z["scalars"], z["hand"], z["joint"], z["end"], z["release"]
+            raw, raw_len = z["raw"], z["raw_len"]
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
         return {}  # unreadable cache: recompute everything, it is rewritten afterwards
+    starts = np.concatenate([[0], np.cumsum(raw_len)])
+    if len(raw_len) != len(keys) or starts[-1] != len(raw):
+        return {}
     return {key: (dict(zip(TRIAL_SCALARS, map(float, scalars[i]), strict=True)),
-                  TrialPaths(hand[i], joint[i], end[i], release[i]))
+                  TrialPaths(hand[i], joint[i], end[i], release[i], raw[starts[i]:starts[i + 1]]))
             for i, key in enumerate(keys)}
 
 
@@ -170,6 +180,9 @@ def _save_cache(cache_dir: Path, entries: dict[str, tuple[dict[str, float], Tria
         joint=np.array([entries[k][1].joint for k in keys]).reshape(len(keys), metrics.N_SAMPLES, 2),
         end=np.array([entries[k][1].end for k in keys]).reshape(len(keys), 3),
         release=np.array([entries[k][1].release for k in keys]).reshape(len(keys), 3),
+        raw=np.concatenate([entries[k][1].raw for k in keys]).reshape(-1, RAW_COLUMNS)
+        if keys else np.empty((0, RAW_COLUMNS)),
+        raw_len=np.array([len(entries[k][1].raw) for k in keys], dtype=np.int64),
     )
     write_atomic(_cache_file(cache_dir), buf.getvalue(), force=True)
 

@@ -1,29 +1,46 @@
-"""Two readings of four of the paper's metrics: the paper's text, and the authors' published
-analysis scripts (folder ``Scripts/`` of ``Rigaro/TaskSpaceSynergyData2019``).
+"""Two readings of five of the paper's metrics: the paper's text, and the authors' published
+analysis scripts (folder ``Scripts/`` and ``StatsAnalysis/GenerateTables.m`` of
+``Rigaro/TaskSpaceSynergyData2019``), whose output is the authors' tables.
 
 Every per-trial table carries both variants as separate columns (so nothing is recomputed when
-the switch changes); ``definitions="paper"`` or ``"scripts"`` chooses which column *is* the
-metric in the statistics, the figures and the claims. The other seven metrics (completion time,
-release time, hand and joint smoothness, C7 displacement, joint path difference) have one
-definition.
+the switch changes); ``definitions="paper"`` (the default: the definitions the paper's text gives
+and this toolkit's figures are made from) or ``"scripts"`` chooses which column *is* the metric
+in the statistics, the figures and the claims. The other metrics (completion time, release time,
+C7 displacement, joint path difference) have one definition.
 
 =====================  ==========================================  ==============================================
 metric                 paper (column)                              scripts (column)
 =====================  ==========================================  ==============================================
 shoulder displacement  |SH(t_end) - SH(t_0)|, m                    |SH(t_end) - SH(t_0)| - |C7(t_end) - C7(t_0)|, m
                        (``acromion_displacement_m``)               (``acromion_minus_c7_m``)
-path variability       mean_n sqrt(sum_d var_k x_kd(n)) (RMS        mean_n (sd_x(n) + sd_y(n)) / 2 in the 2-D reach
-                       distance from the mean path, all coords)    plane (``*_path_variability_xy``)
+smoothness             SPARC of the 3-D hand speed; of |(dq_s/dt,  SPARC of the hand speed in the reach's vertical
+                       dq_e/dt)| (``hand_sparc``, ``joint_sparc``)  plane; of |(aDotUA, qDotE)|, the logged rates
+                                                                   (``hand_sparc_scripts``, ``joint_sparc_scripts``)
+path variability       mean_n sqrt(sum_d var_k x_kd(n)) (RMS        hypot(mean_n sd_x(n), mean_n sd_y(n)) of the
+                       distance from the mean path, all coords)    raw-length paths padded with their last sample
+                                                                   (``*_path_variability_xy``)
 path difference        sum_n |mean AB(n) - mean PC(n)| of the      per iteration k of the last 10: hypot(sum_n
-                       mean paths (``hand_path_difference``)       |x_AB,k - x_PC,k|, sum_n |y_AB,k - y_PC,k|);
-                                                                   its mean (``hand_path_difference_iter``)
+                       mean paths (``hand_path_difference``)       |x_AB,k - x_PC,k|, sum_n |y_AB,k - y_PC,k|) over
+                                                                   the PC trial's raw samples
+                                                                   (``hand_path_difference_iter``)
 terminal error         |p(t_f) - p_d|, m (``terminal_error_m``)    |p(t_f) - p_d| / |p_d - p(0)| in the sagittal
                                                                    plane: normalised units (``terminal_error_norm``)
 =====================  ==========================================  ==============================================
 
 ``p_d`` is the target estimate of ``analysis`` (targets are not logged): the median end point of
-the subject's last 10 AB trials at that target. The scripts work on paths padded with their last
-sample to a common length; the toolkit applies their formulas to its 200-sample resampled paths.
+the subject's last 10 AB trials at that target. The scripts' paths are the raw logged samples
+(no resampling): the hand path of ``metrics.vertical_plane_path``, the joint path ``gS``, ``qE`` of
+``trial_metrics.scripts_joint_angles``.
+
+What the published scripts leave open, and how it was settled against the authors' tables
+(S1-S9, per trial; docs/analysis.md has the numbers): the planar hand path comes from
+``NormalizePaths``, which is not published. Of the frames tried (the log's x-y plane, the 3-D
+reach frame, shoulder- or C7-based directions, the direction-of-motion angle of
+``SetDirectionOfMotionFrameOffset.m`` at the start) the vertical plane through the start and end
+of the reach agrees best, but not exactly. The tables' smoothness (``CalculateSmoothnessPerIteration``,
+not published) is of rates, not of the coordinates that ``CalculateIndividualSmoothness.m``
+passes (coordinates: r = 0.41 hand, 0.19 joints); for the joints the logged rates agree better
+than differenced angles. The joint path variability reproduces the tables to 1e-5.
 """
 
 from __future__ import annotations
@@ -58,6 +75,16 @@ class Definition:
 
 SWITCHED: dict[str, Definition] = {d.name: d for d in (
     Definition(
+        "smoothness", "hand and joint smoothness (SPARC)",
+        ("hand_sparc", "joint_sparc"), ("hand_sparc_scripts", "joint_sparc_scripts"),
+        "SPARC of the 3-D hand speed and of the joint speed |(dq_s/dt, dq_e/dt)| over the whole log",
+        "SPARC of the hand speed in the vertical plane of the reach (start to end), and of |(aDotUA, qDotE)|, "
+        "the logged shoulder and elbow rates (AB: gDotE - gDotUA)",
+        "paper, Data Gathering and Analysis: spectral arc length of the hand and joint speed profiles",
+        "StatsAnalysis/GenerateTables.m: S_Hand_new_pi, S_qSE_new_pi of CalculateSmoothnessPerIteration (not "
+        "published); inputs settled against the tables",
+    ),
+    Definition(
         "shoulder_displacement", "shoulder (acromion) displacement",
         ("acromion_displacement_m",), ("acromion_minus_c7_m",),
         "|SH(t_end) - SH(t_0)| (m): distance between the initial and final acromion tracker positions",
@@ -72,19 +99,21 @@ SWITCHED: dict[str, Definition] = {d.name: d for d in (
         ("hand_path_variability_xy", "joint_path_variability_xy_rad"),
         "mean over samples of sqrt(sum over coordinates of the variance across iterations): the RMS "
         "distance of the last 10 paths from their mean path, all coordinates",
-        "mean over samples of (sd_x + sd_y) / 2, the standard deviations across iterations of the two "
-        "coordinates of the 2-D reach plane (hand) or of q_s and q_e (joint)",
+        "hypot(mean over samples of sd_x, mean over samples of sd_y): the standard deviations across the "
+        "last 10 iterations, raw samples padded with each path's last, of the planar hand path (hand) or of "
+        "gS and qE (joint)",
         "paper, Data Gathering and Analysis: 'the mean over time of the standard deviation' of the "
         "normalised paths",
-        "Scripts/Process/CalculateIndividualVariance.m: mean([xData_std'; yData_std']), then its mean",
+        "StatsAnalysis/GenerateTables.m: norm([mean(xData_std_Hand_new), mean(yData_std_Hand_new)])",
     ),
     Definition(
         "path_difference", "hand path difference from AB",
         ("hand_path_difference",), ("hand_path_difference_iter",),
         "sum over samples of |mean AB path - mean prosthetic path| (eq. handDiff), on the mean paths of "
         "the last 10 trials",
-        "per iteration k of the last 10: hypot(sum_n |x_AB,k - x_PC,k|, sum_n |y_AB,k - y_PC,k|), the "
-        "prosthetic trial against the AB trial of the same rank in the same set; the summary is their mean",
+        "per iteration k of the last 10: hypot(sum_n |x_AB,k - x_PC,k|, sum_n |y_AB,k - y_PC,k|) over the "
+        "prosthetic trial's raw samples (the AB path padded with its last), the prosthetic trial against the "
+        "AB trial of the same rank in the same set; the summary is their mean",
         "paper, eq. (handDiff)",
         "Scripts/Process/CalculateDifferencePerIteration.m: handPathDiffTotalNorm",
     ),
@@ -98,7 +127,7 @@ SWITCHED: dict[str, Definition] = {d.name: d for d in (
         "Scripts/Process/CalculateAccuracy.m: norm([|x_new(end) - 1|, |y_new(end) - 0|])",
     ),
 )}
-"""The four metrics whose definition the switch changes, by name."""
+"""The five metrics whose definition the switch changes, by name."""
 
 
 def resolve(definitions) -> dict[str, str]:

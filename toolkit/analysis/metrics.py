@@ -13,6 +13,8 @@ Definitions, and where they depart from the published MATLAB scripts:
 - ``resample``: anti-aliasing FIR low-pass, then linear interpolation onto ``n`` samples.
 - ``path_variability`` and ``path_difference`` work on any number of coordinates; the z
   component of the difference uses both paths' z (the scripts subtracted the AB x).
+- The ``*_xy`` variants, ``vertical_plane_path`` and ``pad_paths`` are the authors' scripts'
+  forms: raw samples, trials of different lengths padded with their last sample.
 """
 
 from __future__ import annotations
@@ -278,31 +280,67 @@ def path_difference(path_a, path_b) -> float:
     return float(np.abs(d).sum() if d.ndim == 1 else np.linalg.norm(d, axis=1).sum())
 
 
+def vertical_plane_path(path, up=UP) -> np.ndarray:
+    """The authors' planar hand path (``xData_Hand_new``, ``yData_Hand_new`` of ``Scripts/Process``;
+    made by their unpublished ``NormalizePaths``, see ``toolkit.analysis.definitions``) as
+    reconstructed here: the reach (N, 3) in the vertical plane through its start and end (first
+    axis the horizontal direction from the start to the end, second ``up``), then rotated and
+    scaled in that plane so the start is (0, 0) and the end (1, 0). (N, 2), dimensionless."""
+    p = _array("path", path, (2,), min_len=2)
+    if p.shape[1] != 3:
+        raise SynergyInputError(f"path: expected (N, 3) positions, got shape {p.shape}")
+    up = _array("up", up, (1,))
+    up = up / np.linalg.norm(up)
+    d = p - p[0]
+    across = d[-1] - (d[-1] @ up) * up
+    if np.linalg.norm(across) <= 1e-9 * max(float(np.abs(p).max()), 1.0):
+        raise SynergyInputError("path: the reach has no horizontal extent, its vertical plane is undefined")
+    across /= np.linalg.norm(across)
+    return normalise_path(np.column_stack([d @ across, d @ up]))
+
+
+def pad_paths(paths) -> np.ndarray:
+    """Paths of different lengths (a sequence of (n_k, d) arrays) on one sample axis, as the authors'
+    scripts put a cell's trials: each padded with its last sample to the longest. (K, n, d)."""
+    arrays = [_array("paths", p, (2,)) for p in paths]
+    if not arrays:
+        raise SynergyInputError("paths: no paths given")
+    if len({a.shape[1] for a in arrays}) > 1:
+        raise SynergyInputError(f"paths: coordinates differ: {sorted({a.shape[1] for a in arrays})}")
+    n = max(a.shape[0] for a in arrays)
+    return np.stack([np.concatenate([a, np.repeat(a[-1:], n - a.shape[0], axis=0)]) for a in arrays])
+
+
 def path_variability_xy(paths) -> float:
-    """``sigma_mu`` as the authors' scripts compute it (``Scripts/Process/CalculateIndividualVariance.m``):
-    per sample, the standard deviation across iterations (ddof=1) of each of the first two
-    coordinates (the 2-D reach plane of a normalised hand path; ``q_s`` and ``q_e`` of a joint
-    path), their mean, then the mean over samples: ``mean_n (sd_x(n) + sd_y(n)) / 2``. Paths
-    (K, n, d) with d >= 2; units of the paths."""
-    p = _paths("paths", paths)
+    """``sigma_mu`` as the authors compute it (``StatsAnalysis/GenerateTables.m`` on the standard
+    deviations of ``AnalyseNormalisedPaths.m`` / ``CalculateSEMeanRelationship.m``): the cell's
+    paths (a sequence of (n_k, d >= 2) arrays, raw samples, any lengths) padded with their last
+    sample (``pad_paths``), the standard deviation across paths (ddof=1) at each sample of each of
+    the first two coordinates, its mean over samples, and the norm of the two means:
+    ``hypot(mean_n sd_x(n), mean_n sd_y(n))``. Units of the paths."""
+    p = pad_paths(paths)
     if p.shape[0] < 2:
         raise SynergyInputError(f"paths: path variability needs at least 2 paths, got {p.shape[0]}")
     if p.shape[2] < 2:
         raise SynergyInputError(f"paths: the 2-D variability needs 2 coordinates, got {p.shape[2]}")
-    return float(p[:, :, :2].std(axis=0, ddof=1).mean())
+    sd = p[:, :, :2].std(axis=0, ddof=1).mean(axis=0)
+    return float(np.hypot(sd[0], sd[1]))
 
 
 def path_difference_xy(path_a, path_b) -> float:
-    """``Delta_mu`` of one iteration as the authors' scripts compute it
-    (``Scripts/Process/CalculateDifferencePerIteration.m``): the per-axis sums over samples of
-    the absolute differences of the first two coordinates, combined as a Euclidean norm,
-    ``hypot(sum_n |x_a - x_b|, sum_n |y_a - y_b|)``. Paths (n, d), d >= 2, equally sampled."""
+    """``Delta_mu`` of one iteration as the authors compute it
+    (``Scripts/Process/CalculateDifferencePerIteration.m``): over the samples of ``path_b`` (the
+    prosthetic trial), ``path_a`` (the AB trial) padded with its last sample or cut to that length,
+    the per-axis sums of the absolute differences of the first two coordinates, combined as a
+    Euclidean norm, ``hypot(sum_n |x_a - x_b|, sum_n |y_a - y_b|)``. Paths (n_a, d), (n_b, d), d >= 2."""
     a = _array("path_a", path_a, (2,))
     b = _array("path_b", path_b, (2,))
-    if a.shape != b.shape or a.shape[1] < 2:
+    if a.shape[1] != b.shape[1] or a.shape[1] < 2:
         raise SynergyInputError(
-            f"path_a, path_b: expected equal (n, d >= 2) shapes, got {a.shape} and {b.shape}"
+            f"path_a, path_b: expected (n, d >= 2) paths of the same d, got {a.shape} and {b.shape}"
         )
+    n = b.shape[0]
+    a = np.concatenate([a[:n], np.repeat(a[-1:], max(n - a.shape[0], 0), axis=0)])
     sums = np.abs(a[:, :2] - b[:, :2]).sum(axis=0)
     return float(np.hypot(sums[0], sums[1]))
 

@@ -6,7 +6,8 @@ What is computed, exactly:
 - Data: per-trial metrics from the last 10 trials of each subject x modality x target
   (``in_last_10``); per-group metrics (path variability, path difference) from the summary, one
   value per subject x modality x target.
-- Transform: natural log of every metric except smoothness (``hand_sparc``, ``joint_sparc``)
+- Transform: natural log of every metric except smoothness (``hand_sparc``, ``joint_sparc`` and
+  their scripts' forms)
   and shoulder (acromion) displacement, as the paper did. A metric with a value <= 0 where a log
   is needed is not tested (note).
 - Model (``model``, ``MODELS``): OLS ``y ~ C(modality) + C(subject)`` (main effects, no
@@ -32,7 +33,7 @@ What is computed, exactly:
   transformed scale (log ratios for logged metrics).
 - Subjects: rows whose ``group`` is ``population`` (``analysis``: the able-bodied subjects by
   default; case studies are reported apart). The ``subjects`` column lists the subjects of each test.
-- Definitions: ``definitions="paper"`` (default) or ``"scripts"`` picks, for the four switched
+- Definitions: ``definitions="paper"`` (default) or ``"scripts"`` picks, for the five switched
   metrics of ``toolkit.analysis.definitions``, which column is tested (``stat_metrics``); the ``metric``
   column names the column used.
 - Exports: ``pairs_table`` (``pairs.csv``: one row per tested metric, target and pair, the
@@ -82,6 +83,8 @@ SCRIPTS_METRICS: dict[str, tuple[str, bool]] = {
     "hand_path_variability_xy": ("summary", True),
     "joint_path_variability_xy_rad": ("summary", True),
     "hand_path_difference_iter": ("trials", True),  # one value per iteration, as the scripts
+    "hand_sparc_scripts": ("trials", False),
+    "joint_sparc_scripts": ("trials", False),
 }
 """The scripts' variants of the switched metrics (``toolkit.analysis.definitions``)."""
 VERSUS_AB = ("hand_path_difference", "joint_path_difference_rad", "hand_path_difference_iter")

@@ -12,7 +12,7 @@ last 10 trials of each target (:func:`summary_table`). What needs other trials:
 - Path variability and difference are computed per subject x modality x target over the last 10
   trials; the path difference compares the mean prosthetic path with the same subject's mean AB
   path at the target.
-- The authors' scripts' variants of four metrics are extra columns (``toolkit.analysis.definitions``):
+- The authors' scripts' variants of five metrics are extra columns (``toolkit.analysis.definitions``):
   ``acromion_minus_c7_m``, ``terminal_error_norm`` (end point vs ``p_d`` in the sagittal plane,
   normalised by the start-to-``p_d`` distance), ``hand_path_difference_iter`` (per trial: against
   the AB trial of the same rank at that target in the same set, first two normalised
@@ -43,6 +43,7 @@ TRIAL_COLUMNS = (
     "release_detected", "terminal_error_release_m", "terminal_error_reference", "joint_sparc",
     "hand_path_length_m", "reach_length_m", "peak_hand_speed_m_s", "n_samples", "in_last_10", "file",
     "acromion_minus_c7_m", "terminal_error_norm", "hand_path_difference_iter", "group",
+    "hand_sparc_scripts", "joint_sparc_scripts",
 )
 """Schema of ``AnalysisResult.trials`` (``trials.csv``); the first eleven columns are stable."""
 
@@ -53,7 +54,7 @@ SUMMARY_COLUMNS = (
     "hand_path_variability", "hand_path_difference", "joint_path_variability_rad",
     "joint_path_difference_rad",
     "acromion_minus_c7_m", "terminal_error_norm", "hand_path_variability_xy", "joint_path_variability_xy_rad",
-    "hand_path_difference_iter", "group",
+    "hand_path_difference_iter", "group", "hand_sparc_scripts", "joint_sparc_scripts",
 )
 """Schema of ``AnalysisResult.summary`` (``summary.csv``): medians of the times (the paper's
 median completion time), means of the other per-trial metrics; path variability (normalised
@@ -78,21 +79,18 @@ def trial_table(rows: list[dict], paths: list[TrialPaths], groups: pd.DataFrame)
 
 
 def _iteration_differences(trials: pd.DataFrame, paths: list[TrialPaths]) -> np.ndarray:
-    """The scripts' per-iteration hand path difference (``metrics.path_difference_xy``) of each
-    prosthetic trial against the AB trial of the same subject, target, set and rank within the
-    set (by iteration); NaN for AB trials and where no such AB trial exists."""
+    """The scripts' per-iteration hand path difference (``metrics.path_difference_xy`` of the
+    raw-length planar paths ``TrialPaths.raw``) of each prosthetic trial against the AB trial of
+    the same subject, target, set and rank within the set (by iteration); NaN for AB trials and
+    where no such AB trial exists."""
     out = np.full(len(trials), np.nan)
     rank = trials.groupby(["subject", "modality", "target", "session"])["iteration"].rank(method="first")
     key = list(zip(trials["subject"], trials["target"], trials["session"], rank.astype(int), strict=True))
     is_ab = (trials["modality"] == "AB").to_numpy()
     ab = {k: i for i, k in enumerate(key) if is_ab[i]}
-    pairs = [(i, ab[k]) for i, k in enumerate(key) if not is_ab[i] and k in ab]
-    if pairs:
-        rows, refs = (np.array(v) for v in zip(*pairs, strict=True))
-        hand = np.stack([p.hand[:, :2] for p in paths])
-        # metrics.path_difference_xy for every pair at once
-        sums = np.abs(hand[refs] - hand[rows]).sum(axis=1)
-        out[rows] = np.hypot(sums[:, 0], sums[:, 1])
+    for i, k in enumerate(key):
+        if not is_ab[i] and k in ab:
+            out[i] = metrics.path_difference_xy(paths[ab[k]].raw[:, :2], paths[i].raw[:, :2])
     return out
 
 
@@ -140,7 +138,8 @@ def summary_table(trials: pd.DataFrame, paths: list[TrialPaths]) -> tuple[
     last = trials[trials["in_last_10"]]
     keys = ["subject", "modality", "target"]
     means = ["terminal_error_m", "hand_sparc", "c7_displacement_m", "acromion_displacement_m", "joint_sparc",
-             "acromion_minus_c7_m", "terminal_error_norm", "hand_path_difference_iter"]
+             "acromion_minus_c7_m", "terminal_error_norm", "hand_path_difference_iter", "hand_sparc_scripts",
+             "joint_sparc_scripts"]
     grouped = last.groupby(keys, sort=False)
     agg = grouped[["completion_time_s", "release_time_s"]].median().join(grouped[means].mean())
     agg["n_trials"] = grouped.size()
@@ -160,8 +159,10 @@ def summary_table(trials: pd.DataFrame, paths: list[TrialPaths]) -> tuple[
             "subject": key[0], "modality": key[1], "target": key[2], **agg.loc[key].to_dict(),
             "hand_path_variability": metrics.path_variability(hand) if several else math.nan,
             "joint_path_variability_rad": metrics.path_variability(joint) if several else math.nan,
-            "hand_path_variability_xy": metrics.path_variability_xy(hand) if several else math.nan,
-            "joint_path_variability_xy_rad": metrics.path_variability_xy(joint) if several else math.nan,
+            "hand_path_variability_xy": metrics.path_variability_xy([paths[i].raw[:, :2] for i in idx])
+            if several else math.nan,
+            "joint_path_variability_xy_rad": metrics.path_variability_xy([paths[i].raw[:, 2:] for i in idx])
+            if several else math.nan,
             "group": last["group"].iloc[pos[0]],
         })
     for row in rows:

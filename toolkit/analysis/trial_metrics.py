@@ -27,6 +27,13 @@ paper's analysis (method.md section 6), as applied to logs in which targets are 
   mirrored, ``e1``, ``e2`` follow and ``e3 = e1 x e2`` turns). So a case study's left-arm
   prosthetic paths are compared with, and averaged like, right-arm AB paths.
 
+- The authors' scripts' forms (``toolkit.analysis.definitions``), on the raw samples:
+  ``hand_sparc_scripts``, SPARC of the hand speed in the vertical plane of the reach
+  (``metrics.vertical_plane_path``); ``joint_sparc_scripts``, SPARC of ``|(aDotUA, qDotE)|``, the
+  logged shoulder and elbow rates (AB: ``qDotE = gDotE - gDotUA``, as ``LoadSubjectData.m``); and
+  the raw-length paths ``TrialPaths.raw`` for their path variability and difference: the planar
+  hand path and the scripts' joint angles ``gS``, ``qE`` (``scripts_joint_angles``).
+
 The numbers that need other trials (terminal errors, path variability and difference) are
 computed over a data set's tables (:mod:`toolkit.analysis.tables`).
 """
@@ -43,13 +50,14 @@ from toolkit.errors import LogFormatError, SynergyError
 from toolkit.protocol import TARGETS
 from toolkit.recordings.trial import Trial
 
-ANALYSIS_VERSION = "3"  # 2: left-arm joint angles, per-trial arm from userInfo.json; 3: left hand paths mirrored
+ANALYSIS_VERSION = "4"  # 2: left-arm joint angles, per-trial arm from userInfo.json; 3: left hand paths mirrored;
+# 4: the scripts' smoothness and raw-length paths
 """Bumped whenever a per-trial definition changes: invalidates caches."""
 
 TRIAL_SCALARS = (
     "completion_time_s", "release_time_s", "hand_sparc", "c7_displacement_m", "acromion_displacement_m",
     "joint_sparc", "hand_path_length_m", "reach_length_m", "peak_hand_speed_m_s", "n_samples",
-    "target_index", "hand_start_x", "hand_start_y", "hand_start_z",
+    "target_index", "hand_start_x", "hand_start_y", "hand_start_z", "hand_sparc_scripts", "joint_sparc_scripts",
 )
 """Per-trial numbers that need no other trial (cached); terminal error needs the AB trials."""
 
@@ -57,12 +65,15 @@ TRIAL_SCALARS = (
 @dataclass
 class TrialPaths:
     """Normalised hand path (n, 3), joint path (n, 2) rad [q_s, q_e], final and release hand
-    positions (3,) m in the log world frame, of one trial."""
+    positions (3,) m in the log world frame, of one trial; ``raw`` (N, 4), one row per logged
+    sample, the authors' scripts' paths: planar hand path (``metrics.vertical_plane_path``) and
+    ``gS``, ``qE`` rad (``scripts_joint_angles``)."""
 
     hand: np.ndarray
     joint: np.ndarray
     end: np.ndarray
     release: np.ndarray
+    raw: np.ndarray
 
 
 def joint_angles(trial: Trial) -> tuple[np.ndarray, np.ndarray]:
@@ -89,6 +100,33 @@ def joint_angles(trial: Trial) -> tuple[np.ndarray, np.ndarray]:
     return q_s, q_e
 
 
+def scripts_joint_angles(trial: Trial) -> tuple[np.ndarray, np.ndarray]:
+    """The joint angles of the authors' scripts (``Scripts/Process/LoadSubjectData.m``), as logged
+    (no mirroring of left-arm trials): ``gS = gUA + pi/2`` after taking ``2 pi`` off every
+    positive ``gUA``; ``qE`` the logged hinge angle, or for AB ``-gE + gS + pi/2`` (rad)."""
+    g_ua = np.array(trial.upper_arm.angles[:, 2], dtype=np.float64)
+    g_ua[g_ua > 0] -= 2 * np.pi
+    g_s = g_ua + np.pi / 2
+    if trial.is_prosthetic:
+        if trial.elbow_angle is None:
+            raise LogFormatError(f"{trial.source}: prosthetic trial without qE")
+        return g_s, np.asarray(trial.elbow_angle, dtype=np.float64)
+    return g_s, -trial.trackers["forearm"].angles[:, 2] + g_s + np.pi / 2
+
+
+def _scripts_joint_rates(trial: Trial) -> np.ndarray:
+    """``|(aDotUA, qDotE)|`` (rad/s) per sample: the logged shoulder rate the platform used and the
+    logged elbow rate (AB: ``gDotE - gDotUA``, ``LoadSubjectData.m``)."""
+    w_ua = trial.upper_arm.angular_velocity
+    if trial.is_prosthetic:
+        if trial.elbow_velocity is None:
+            raise LogFormatError(f"{trial.source}: prosthetic trial without qDotE")
+        q_dot = np.asarray(trial.elbow_velocity, dtype=np.float64)
+    else:
+        q_dot = trial.trackers["forearm"].angular_velocity[:, 2] - w_ua[:, 2]
+    return np.hypot(w_ua[:, 0], q_dot)
+
+
 def _continuous(angle: np.ndarray) -> np.ndarray:
     """Wrapped to [-pi, pi) at the first sample, continuous afterwards."""
     return np.unwrap(metrics.wrap_angle(angle))
@@ -113,6 +151,8 @@ def trial_metrics(trial: Trial, n: int = metrics.N_SAMPLES) -> tuple[dict[str, f
         hand_path, joint_path = both[:, :3], both[:, 3:]
         joint_speed = metrics.speed(joint, t)
         joint_sparc = metrics.sparc(joint_speed, fs) if joint_speed.max() > 0 else 0.0
+        plane = metrics.vertical_plane_path(hand)
+        joint_rates = _scripts_joint_rates(trial)
         values = {
             "completion_time_s": metrics.completion_time(t),
             "release_time_s": float(t[k] - t[0]) if k is not None else math.nan,
@@ -127,9 +167,12 @@ def trial_metrics(trial: Trial, n: int = metrics.N_SAMPLES) -> tuple[dict[str, f
             "target_index": float(TARGETS.index(trial.target)),
             "hand_start_x": float(hand[0, 0]), "hand_start_y": float(hand[0, 1]),
             "hand_start_z": float(hand[0, 2]),
+            "hand_sparc_scripts": metrics.sparc(metrics.speed(plane, t), fs),
+            "joint_sparc_scripts": metrics.sparc(joint_rates, fs) if joint_rates.max() > 0 else 0.0,
         }
         paths = TrialPaths(np.ascontiguousarray(hand_path), np.ascontiguousarray(joint_path), hand[-1].copy(),
-                           hand[k if k is not None else -1].copy())
+                           hand[k if k is not None else -1].copy(),
+                           np.column_stack([plane, *scripts_joint_angles(trial)]))
     except SynergyError as exc:
         raise LogFormatError(f"{trial.source}: {exc}") from None
     return values, paths
