@@ -1,5 +1,6 @@
 """The ``scripts`` definitions against the authors' own tables, trial by trial, on the real logs
-of S1-S9 (``../shared``; skipped without it, failed under CI where it is always laid).
+of S1-S9 (``../shared``; skipped without it, failed under CI where it is always laid), and the
+tables ``synergy analyze`` exports in the authors' format (``paper_tables/``).
 
 Rows are matched by subject, modality, target and trial order (the authors' rows of a cell keep
 the order of the logs of ``session_3``, by file index; ours: the last 10 trials by session and
@@ -16,7 +17,8 @@ import pandas as pd
 import pytest
 
 from tests.conftest import require_shared
-from toolkit.analysis.dataset import analyze
+from toolkit.analysis.paper_tables import EXPORTS, paper_tables
+from toolkit.cli import main
 
 SUBJECTS = [f"S{n}" for n in range(1, 10)]
 # authors' file and metric -> (our column, table, exact?)
@@ -33,19 +35,31 @@ COLUMNS = {
 
 
 @pytest.fixture(scope="module")
-def matched(tmp_path_factory):
-    """Authors' file -> (their values, ours), row for row."""
+def analysed(tmp_path_factory):
+    """The output folder of ``synergy analyze`` on S1-S9 with the scripts' definitions."""
     raw = require_shared("data", "vrproep")
-    tables = require_shared("data", "authors-analysis", "Population")
-    result = analyze(raw, subjects=SUBJECTS, cache_dir=tmp_path_factory.mktemp("cache"))
+    out = tmp_path_factory.mktemp("s1-s9")
+    assert main(["analyze", str(raw), "-o", str(out), "--subjects", ",".join(SUBJECTS), "--no-cache",
+                 "--definitions", "scripts"]) == 0
+    return out
+
+
+def _authors(name: str) -> pd.DataFrame:
+    theirs = pd.read_csv(require_shared("data", "authors-analysis", "Population") / name)
+    return theirs[theirs["sub_num"] <= len(SUBJECTS)].reset_index(drop=True)
+
+
+@pytest.fixture(scope="module")
+def matched(analysed):
+    """Authors' file -> (their values, ours), row for row."""
     keys = ["subject", "modality", "target"]
-    trials = result.trials[result.trials["in_last_10"]].sort_values(["session", "iteration"], kind="stable")
+    trials = pd.read_csv(analysed / "trials.csv")
+    trials = trials[trials["in_last_10"]].sort_values(["session", "iteration"], kind="stable")
     trials = trials.assign(k=trials.groupby(keys).cumcount())
-    summary = result.summary.assign(k=0)
+    summary = pd.read_csv(analysed / "summary.csv").assign(k=0)
     out = {}
     for name, (metric, column, source) in COLUMNS.items():
-        theirs = pd.read_csv(tables / name)
-        theirs = theirs[theirs["sub_num"] <= len(SUBJECTS)]
+        theirs = _authors(name)
         theirs = theirs.assign(subject="S" + theirs["sub_num"].astype(str), modality=theirs["case_nm"],
                                target=theirs["target"].str.lower(),
                                k=theirs.groupby(["sub_num", "case_nm", "target"]).cumcount())
@@ -88,3 +102,70 @@ def test_reconstructed_metrics_agree_with_the_tables(matched, name):
     min_r, max_median = REACHED[name]
     assert r >= min_r, (name, r)
     assert (absolute if name.startswith("s_") else rel) <= max_median, (name, rel, absolute)
+
+
+def test_exported_tables_have_the_authors_files_columns_and_row_order(analysed, matched):
+    folder = analysed / "paper_tables" / "Population"
+    assert sorted(p.name for p in folder.iterdir()) == sorted(name for name, _ in EXPORTS)
+    assert not (analysed / "paper_tables" / "CaseStudy").exists()  # S1-S9 are all able-bodied
+    for name, _ in EXPORTS:
+        ours, theirs = pd.read_csv(folder / name), _authors(name)
+        assert list(ours.columns) == list(theirs.columns), name
+        # the same rows in the same order: a researcher's notebook indexing the authors' tables works
+        pd.testing.assert_frame_equal(ours.iloc[:, :3], theirs.iloc[:, :3], check_dtype=False)
+        np.testing.assert_allclose(ours.iloc[:, 3], matched[name][1], rtol=1e-9)
+
+
+def test_stats_on_the_exported_tables_gives_the_pairs_of_the_analysis(analysed, tmp_path, capsys):
+    assert main(["stats", str(analysed / "paper_tables" / "Population"), "-o", str(tmp_path)]) == 0
+    capsys.readouterr()
+    from_tables = pd.read_csv(tmp_path / "pairs.csv")
+    from_analysis = pd.read_csv(analysed / "pairs.csv")
+    from_analysis = from_analysis[from_analysis["metric"].isin(set(from_tables["metric"]))]
+    keys = ["metric", "target", "a", "b"]
+    both = from_tables.merge(from_analysis, on=keys, how="outer", suffixes=("_tables", "_analysis"),
+                             validate="one_to_one", indicator=True)
+    # 8 metrics x 4 targets x 6 pairs of modalities, but h_diff (no AB) has 3 pairs
+    assert (both["_merge"] == "both").all() and len(both) == 7 * 4 * 6 + 4 * 3
+    assert (both["significant_tables"] == both["significant_analysis"]).all()
+    np.testing.assert_allclose(both["estimate_tables"], both["estimate_analysis"], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(both["p_adj_tables"], both["p_adj_analysis"], rtol=1e-5, atol=1e-9)
+
+
+def _frames():
+    """A two-subject analysis (one able-bodied, one case study) with one trial too many per cell
+    and two sessions, as the summary and trial tables of ``analyze``."""
+    rows, cells = [], []
+    for subject, group in (("S10", "population"), ("S2", "case study")):
+        for modality in ("JS", "AB", "TS", "EP"):
+            for target in ("high", "close", "far", "mid"):
+                for session, iteration in ((2, 3), (1, 7), (2, 1)):
+                    rows.append({"subject": subject, "modality": modality, "target": target, "session": session,
+                                 "iteration": iteration, "in_last_10": (session, iteration) != (1, 7),
+                                 "group": group, "completion_time_s": 10 * session + iteration,
+                                 "hand_path_difference_iter": np.nan if modality == "AB" else 1.0})
+                cells.append({"subject": subject, "modality": modality, "target": target, "group": group,
+                              "hand_path_variability": 0.1, "hand_path_difference": np.nan if modality == "AB"
+                              else 2.0})
+    return pd.DataFrame(rows), pd.DataFrame(cells)
+
+
+def test_paper_tables_order_rows_as_the_authors_and_split_the_groups():
+    trials, summary = _frames()
+    for col in ("c7_displacement_m", "acromion_displacement_m", "hand_sparc", "joint_sparc"):
+        trials[col] = 1.0
+    summary["joint_path_variability_rad"] = 0.2
+    tables = paper_tables(trials, summary)
+    assert set(tables) == {f"{g}/{name}" for g in ("Population", "CaseStudy") for name, _ in EXPORTS}
+    time = tables["Population/time_full_table_cat.csv"]
+    assert list(time.columns) == ["sub_num", "case_nm", "target", "time"]
+    assert time["sub_num"].eq(10).all()
+    assert list(time["target"].drop_duplicates()) == ["Close", "Mid", "Far", "High"]
+    assert list(time["case_nm"].iloc[:8]) == ["AB", "AB", "EP", "EP", "TS", "TS", "JS", "JS"]
+    assert list(time["time"].iloc[:2]) == [21, 23]  # the last trials, by session and iteration
+    assert tables["CaseStudy/time_full_table_cat.csv"]["sub_num"].eq(2).all()
+    for name in ("hdiff_full_table_cat.csv",):  # per cell under the paper's definitions; no AB rows
+        h = tables[f"Population/{name}"]
+        assert list(h.columns)[-1] == "h_diff" and "AB" not in set(h["case_nm"]) and len(h) == 12
+    scripts = paper_tables(trials, summary, definitions="path_difference=scripts")
+    assert len(scripts["Population/hdiff_full_table_cat.csv"]) == 3 * 4 * 2  # per trial, EP/TS/JS only

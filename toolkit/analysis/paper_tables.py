@@ -1,5 +1,6 @@
 """Analysis tables in the authors' format (``StatsAnalysis/*_table_cat.csv`` of the data set
-``Rigaro/TaskSpaceSynergyData2019``), read and checked for ``synergy stats``.
+``Rigaro/TaskSpaceSynergyData2019``), read and checked for ``synergy stats``, and written from an
+analysis (``paper_tables``) so that the authors' notebook and ``synergy stats`` run on them.
 
 A table is a CSV file with the header ``sub_num, case_nm, target, <metric>``: ``sub_num`` the
 subject number (a positive integer; subject ``S<n>``), ``case_nm`` the modality (AB, EP, TS,
@@ -18,12 +19,15 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 from collections import defaultdict
 from pathlib import Path
 
 import pandas as pd
 
-from toolkit.analysis.stats import AUTHORS_NAMES, STAT_METRICS
+from toolkit.analysis import definitions as defs
+from toolkit.analysis.stats import AUTHORS_NAMES, SCRIPTS_METRICS, STAT_METRICS, VERSUS_AB
+from toolkit.analysis.subjects import CASE_STUDY, POPULATION, natural_key
 from toolkit.errors import SynergyInputError
 from toolkit.protocol import MODALITIES, TARGETS
 
@@ -163,4 +167,60 @@ def read_tables(paths: list[str | Path]) -> dict[str, tuple[pd.DataFrame, bool]]
         if metric in out:
             raise SynergyInputError(f"{path}: metric {metric!r} again (also in {source[metric]})")
         out[metric], source[metric] = (table, LOGGED[metric]), path
+    return out
+
+
+EXPORTS = (
+    ("time_full_table_cat.csv", "completion_time_s"), ("d_c7_table_cat.csv", "c7_displacement_m"),
+    ("d_sh_table_cat.csv", "acromion_displacement_m"), ("s_h_table_cat.csv", "hand_sparc"),
+    ("s_j_table_cat.csv", "joint_sparc"), ("v_h_table_cat.csv", "hand_path_variability"),
+    ("v_j_table_cat.csv", "joint_path_variability_rad"), ("hdiff_full_table_cat.csv", "hand_path_difference"),
+)
+"""The authors' table files (``StatsAnalysis/Population/``) -> the paper-definition column each holds."""
+GROUP_FOLDERS = {POPULATION: "Population", CASE_STUDY: "CaseStudy"}
+"""Subject group -> the authors' folder of its tables."""
+
+
+def subject_number(subject: str, subjects: list[str]) -> int:
+    """``sub_num`` of a subject: the number its name ends with (``S12`` -> 12), else its position
+    (from 1) in ``subjects`` in natural order."""
+    digits = re.search(r"(\d+)$", subject)
+    if digits and int(digits.group(1)) > 0:
+        return int(digits.group(1))
+    return sorted(subjects, key=natural_key).index(subject) + 1
+
+
+def paper_tables(trials: pd.DataFrame, summary: pd.DataFrame, definitions="paper") -> dict[str, pd.DataFrame]:
+    """The authors' tables of an analysis (``AnalysisResult.trials``, ``.summary``):
+    ``<Population|CaseStudy>/<file>`` (``EXPORTS``, ``GROUP_FOLDERS``) -> table with the columns
+    ``sub_num, case_nm, target, <metric>`` and the authors' row order: target (Close, Mid, Far,
+    High), then subject, then modality (AB, EP, TS, JS), then the last 10 trials in order (session,
+    iteration) or the cell's one value. Each metric is the column ``definitions`` chooses
+    (``definitions.column_for``), per trial or per cell as the statistics take it; AB rows are left
+    out of the path difference (as the authors'), and cells without a value (NaN) are left out."""
+    sources = {**STAT_METRICS, **SCRIPTS_METRICS}
+    last = trials[trials["in_last_10"]].sort_values(["session", "iteration"], kind="stable")
+    names = sorted(set(summary["subject"]), key=natural_key)
+    rank = {s: i for i, s in enumerate(names)}
+    out: dict[str, pd.DataFrame] = {}
+    for file, paper_column in EXPORTS:
+        column = defs.column_for(paper_column, definitions)
+        table = last if sources[column][0] == "trials" else summary
+        if column in VERSUS_AB:
+            table = table[table["modality"] != "AB"]
+        table = table[table[column].notna()]
+        order = (table["target"].map(TARGETS.index) * 10 ** 6
+                 + table["subject"].map(rank) * 10
+                 + table["modality"].map(MODALITIES.index))
+        table = table.assign(_order=order.to_numpy()).sort_values("_order", kind="stable")
+        for group, folder in GROUP_FOLDERS.items():
+            rows = table[table["group"] == group]
+            if rows.empty:
+                continue
+            out[f"{folder}/{file}"] = pd.DataFrame({
+                "sub_num": [subject_number(s, names) for s in rows["subject"]],
+                "case_nm": rows["modality"].to_numpy(),
+                "target": [t.capitalize() for t in rows["target"]],
+                AUTHORS_NAMES[paper_column]: rows[column].to_numpy(),
+            })
     return out

@@ -1,6 +1,7 @@
 """``synergy analyze``: the paper's analysis of a folder of VRProEP logs -> trials.csv, summary.csv,
-subjects.csv, stats.csv, pairs.csv (the Tukey comparisons, the authors' metric names) and PNG
-figures. Statistics use the population (able-bodied subjects by default; --model means, the paper's
+subjects.csv, stats.csv, pairs.csv (the Tukey comparisons, the authors' metric names), PNG
+figures and paper_tables/ (the authors' tables, ``Population/<name>_table_cat.csv`` and
+``CaseStudy/...``, for their notebook or ``synergy stats``). Statistics use the population (able-bodied subjects by default; --model means, the paper's
 model on each subject's cell means); case-study subjects keep their own summary rows."""
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from collections.abc import Sequence
 from toolkit.cli import checks
 
 OUTPUTS = ("trials.csv", "summary.csv", "stats.csv", "pairs.csv", "subjects.csv")
+PAPER_TABLES = "paper_tables"
+"""The folder of the authors' tables (``toolkit.analysis.paper_tables``) in the output folder."""
 _LATER = ("pandas", "toolkit.analysis.stats", "matplotlib.figure", "matplotlib.backends.backend_agg")
 """What the tables, statistics and figures import (about a second and a half), imported while the
 workers compute: the workers are forked before any of it, which they do not need."""
@@ -23,8 +26,8 @@ def add_selection_options(p) -> None:
     checks.add_subject_options(p, "count case-study subjects (userInfo type 0) in the population statistics",
                                subjects_help="analyse only these subjects (comma-separated)")
     p.add_argument("--definitions", default="paper", metavar="paper|scripts|NAME=VALUE,...",
-                   help="the paper's text or the authors' scripts for shoulder_displacement, path_variability, "
-                        "path_difference and terminal_error: all at once (paper, scripts) or per metric, e.g. "
+                   help="the paper's text or the authors' scripts for smoothness, shoulder_displacement, "
+                        "path_variability, path_difference and terminal_error: all at once (paper, scripts) or per metric, e.g. "
                         "terminal_error=scripts (default: paper)")
 
 
@@ -89,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     check(args.definitions)
     checks.input_folder(args.dataset_root, "DATASET_ROOT")
     out = checks.output_folder(args.output)
-    planned = [out / name for name in OUTPUTS] + [out / f"{name}.png" for name in FIGURES]
+    planned = [out / name for name in OUTPUTS] + [out / f"{name}.png" for name in FIGURES] + [out / PAPER_TABLES]
     existing = [p for p in planned if p.exists()]
     if existing and not args.force:  # fail before the work, not after
         raise OutputExistsError(f"{existing[0]}: exists; pass --force to overwrite")
@@ -99,7 +102,9 @@ def run(args: argparse.Namespace) -> int:
                      progress=importing_meanwhile(_LATER, progress_bar()),
                      subjects=args.subjects, exclude=args.exclude, pool_case_studies=args.pool_case_studies,
                      workers=args.processes)
+    from toolkit.analysis.paper_tables import paper_tables
     from toolkit.analysis.stats import glm_tests, pairs_table
+    from toolkit.io.atomic import publish_tree
     from toolkit.runtime.executor import forked_workers
     from toolkit.viz.figures import plot_summary
 
@@ -116,6 +121,12 @@ def run(args: argparse.Namespace) -> int:
             write_atomic(stage / name, table.to_csv(index=False, float_format="%.10g"))
         figures = plot_summary(result.summary, stage, stats=stats, definitions=args.definitions,
                                workers=workers)
+        exported = paper_tables(result.trials, result.summary, args.definitions)
+        for name, table in exported.items():
+            (stage / PAPER_TABLES / name).parent.mkdir(parents=True, exist_ok=True)
+            write_atomic(stage / PAPER_TABLES / name, table.to_csv(index=False, float_format="%.10g"))
+        (stage / PAPER_TABLES).mkdir(exist_ok=True)
+        publish_tree(stage / PAPER_TABLES, out / PAPER_TABLES, force=args.force)
         publish_files(stage, out, force=args.force)
     for path, reason in result.ignored:
         print(f"ignored {path}: {reason}", file=sys.stderr)
@@ -127,4 +138,5 @@ def run(args: argparse.Namespace) -> int:
           f"{len(result.skipped)} skipped")
     for path in [out / name for name in OUTPUTS] + [out / f["path"].name for f in figures.values()]:
         print(f"wrote {path}")
+    print(f"wrote {out / PAPER_TABLES}/ ({len(exported)} tables in the authors' format)")
     return 0
