@@ -1,8 +1,9 @@
 """``synergy analyze``: the paper's analysis of a folder of VRProEP logs -> trials.csv, summary.csv,
 subjects.csv, stats.csv, pairs.csv (the Tukey comparisons, the authors' metric names), PNG
 figures and paper_tables/ (the authors' tables, ``Population/<name>_table_cat.csv`` and
-``CaseStudy/...``, for their notebook or ``synergy stats``). Statistics use the population (able-bodied subjects by default; --model means, the paper's
-model on each subject's cell means); case-study subjects keep their own summary rows."""
+``CaseStudy/...``, for their notebook or ``synergy stats``). Statistics use the population
+(able-bodied subjects by default; --model means, the paper's model on each subject's cell means);
+case-study subjects keep their own summary rows."""
 
 from __future__ import annotations
 
@@ -27,8 +28,8 @@ def add_selection_options(p) -> None:
                                subjects_help="analyse only these subjects (comma-separated)")
     p.add_argument("--definitions", default="paper", metavar="paper|scripts|NAME=VALUE,...",
                    help="the paper's text or the authors' scripts for smoothness, shoulder_displacement, "
-                        "path_variability, path_difference and terminal_error: all at once (paper, scripts) or per metric, e.g. "
-                        "terminal_error=scripts (default: paper)")
+                        "path_variability, path_difference and terminal_error: all at once (paper, scripts) or "
+                        "per metric, e.g. terminal_error=scripts (default: paper)")
 
 
 def add_model_option(p) -> None:
