@@ -17,21 +17,16 @@ import pandas as pd
 import pytest
 
 from tests.conftest import require_shared
+from toolkit.analysis.definitions import column_for
 from toolkit.analysis.paper_tables import EXPORTS, paper_tables
+from toolkit.analysis.stats import AUTHORS_NAMES, SCRIPTS_METRICS, STAT_METRICS
 from toolkit.cli import main
 
 SUBJECTS = [f"S{n}" for n in range(1, 10)]
-# authors' file and metric -> (our column, table, exact?)
-COLUMNS = {
-    "time_full_table_cat.csv": ("time", "completion_time_s", "trials"),
-    "d_c7_table_cat.csv": ("d_c7", "c7_displacement_m", "trials"),
-    "d_sh_table_cat.csv": ("d_sh", "acromion_minus_c7_m", "trials"),
-    "s_h_table_cat.csv": ("s_h", "hand_sparc_scripts", "trials"),
-    "s_j_table_cat.csv": ("s_j", "joint_sparc_scripts", "trials"),
-    "v_h_table_cat.csv": ("v_h", "hand_path_variability_xy", "summary"),
-    "v_j_table_cat.csv": ("v_j", "joint_path_variability_xy_rad", "summary"),
-    "hdiff_full_table_cat.csv": ("h_diff", "hand_path_difference_iter", "trials"),
-}
+SOURCES = {**STAT_METRICS, **SCRIPTS_METRICS}
+# authors' file -> (their metric, our scripts column, the table it is in)
+COLUMNS = {name: (AUTHORS_NAMES[paper], column_for(paper, "scripts"), SOURCES[column_for(paper, "scripts")][0])
+           for name, paper in EXPORTS}
 
 
 @pytest.fixture(scope="module")
