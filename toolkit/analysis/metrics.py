@@ -34,6 +34,8 @@ KAISER_BETA = 20.0
 """Kaiser window parameter of the anti-aliasing filter (the paper: 20)."""
 UP = (0.0, 1.0, 0.0)
 """Vertical axis of the VRProEP log world frame: fixes the sign of the reach plane's second axis."""
+FORWARD = (-1.0, 0.0, 0.0)
+"""Where the subject faces in the VRProEP log world frame (``vertical_plane_path`` of a vertical reach)."""
 
 
 def _array(name: str, value, ndim: tuple[int, ...], min_len: int = 1) -> np.ndarray:
@@ -280,12 +282,13 @@ def path_difference(path_a, path_b) -> float:
     return float(np.abs(d).sum() if d.ndim == 1 else np.linalg.norm(d, axis=1).sum())
 
 
-def vertical_plane_path(path, up=UP) -> np.ndarray:
+def vertical_plane_path(path, up=UP, forward=FORWARD) -> np.ndarray:
     """The authors' planar hand path (``xData_Hand_new``, ``yData_Hand_new`` of ``Scripts/Process``;
     made by their unpublished ``NormalizePaths``, see ``toolkit.analysis.definitions``) as
     reconstructed here: the reach (N, 3) in the vertical plane through its start and end (first
-    axis the horizontal direction from the start to the end, second ``up``), then rotated and
-    scaled in that plane so the start is (0, 0) and the end (1, 0). (N, 2), dimensionless."""
+    axis the horizontal direction from the start to the end, or ``forward`` for a reach straight
+    up or down; second ``up``), then rotated and scaled in that plane so the start is (0, 0) and
+    the end (1, 0). (N, 2), dimensionless."""
     p = _array("path", path, (2,), min_len=2)
     if p.shape[1] != 3:
         raise SynergyInputError(f"path: expected (N, 3) positions, got shape {p.shape}")
@@ -294,7 +297,8 @@ def vertical_plane_path(path, up=UP) -> np.ndarray:
     d = p - p[0]
     across = d[-1] - (d[-1] @ up) * up
     if np.linalg.norm(across) <= 1e-9 * max(float(np.abs(p).max()), 1.0):
-        raise SynergyInputError("path: the reach has no horizontal extent, its vertical plane is undefined")
+        forward = _array("forward", forward, (1,))
+        across = forward - (forward @ up) * up
     across /= np.linalg.norm(across)
     return normalise_path(np.column_stack([d @ across, d @ up]))
 
