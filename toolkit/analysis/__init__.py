@@ -8,7 +8,7 @@ Owns :mod:`~toolkit.analysis.metrics` (SPARC, path variability, path difference,
 :mod:`~toolkit.analysis.dataset` (``analyze``: every log of a data set on worker processes, with a
 per-trial cache, to those tables), :mod:`~toolkit.analysis.stats` (GLM, ANOVA and Tukey comparisons;
 ``pairs.csv``) and :mod:`~toolkit.analysis.paper_tables` (tables in the authors' format, read and
-checked for ``synergy stats``).
+checked for ``synergy stats``, written from an analysis).
 
 May import: :mod:`toolkit.recordings` and the layers below it.
 """
