@@ -76,15 +76,16 @@ def test_neutral_is_within_limits_and_zero_where_allowed():
 def test_groups_and_frames():
     assert MODEL.groups == {
         "trunk": ["trunk_flexion", "trunk_lateral_bend", "trunk_rotation"],
+        "girdle": ["girdle_protraction", "girdle_elevation"],
         "shoulder": ["shoulder_rotation", "shoulder_abduction", "shoulder_flexion"],
         "prosthesis": ["elbow_flexion", "wrist_rotation"],
     }
-    np.testing.assert_array_equal(MODEL.idx_q("prosthesis"), [6, 7])
+    np.testing.assert_array_equal(MODEL.idx_q("prosthesis"), [8, 9])
     for frame in ("shoulder", "elbow", "hand", "c7", "acromion"):
         MODEL.frame_id(frame)
 
 
-@pytest.mark.parametrize("q", [np.zeros(3), np.full(8, np.nan), [0, 0, 0, 0, 0, 0, np.inf, 0]])
+@pytest.mark.parametrize("q", [np.zeros(3), np.full(10, np.nan), [0, 0, 0, 0, 0, 0, 0, 0, np.inf, 0]])
 def test_bad_configuration_is_a_toolkit_error(q):
     with pytest.raises(SynergyInputError, match="q:"):
         MODEL.hand_position(q)
@@ -130,7 +131,9 @@ def test_example_robot_data_human_loads_with_explicit_groups():
 def test_supporting_joints_are_the_chain_to_the_frame():
     names = [MODEL.joint_names[i] for i in MODEL.supporting_joints("hand")]
     assert names == MODEL.joint_names  # the hand sits on the wrist rotator, the last joint
-    assert [MODEL.joint_names[i] for i in MODEL.supporting_joints("shoulder")] == MODEL.groups["trunk"]
+    # {R} hangs on the girdle: the trunk and the girdle move it
+    assert [MODEL.joint_names[i] for i in MODEL.supporting_joints("shoulder")] == [*MODEL.groups["trunk"],
+                                                                                    *MODEL.groups["girdle"]]
     elbow_only = ArmModel.from_subject(DEFAULT_SUBJECT)
     assert [elbow_only.joint_names[i] for i in elbow_only.supporting_joints("hand")] == elbow_only.joint_names
 

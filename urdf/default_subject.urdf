@@ -95,24 +95,40 @@
       <geometry><cylinder radius="0.09625" length="0.55125"/></geometry>
     </collision>
   </link>
-  <joint name="shoulder_frame" type="fixed">
-    <parent link="trunk"/>
-    <child link="shoulder"/>
-    <origin xyz="0 0.462 0.226625" rpy="0 0 0"/>
-  </joint>
-  <link name="shoulder"/>
-  <joint name="acromion_frame" type="fixed">
-    <parent link="trunk"/>
-    <child link="acromion"/>
-    <origin xyz="0 0.504 0.226625" rpy="0 0 0"/>
-  </joint>
-  <link name="acromion"/>
   <joint name="c7_frame" type="fixed">
     <parent link="trunk"/>
     <child link="c7"/>
     <origin xyz="-0.105 0.55125 0" rpy="0 0 0"/>
   </joint>
   <link name="c7"/>
+  <joint name="girdle_protraction" type="revolute">
+    <parent link="trunk"/>
+    <child link="clavicle"/>
+    <origin xyz="0.0525 0.4865 0.02625" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="-0.523598775598299" upper="0.523598775598299" velocity="10" effort="120"/>
+  </joint>
+  <link name="clavicle"/>
+  <joint name="girdle_elevation" type="revolute">
+    <parent link="clavicle"/>
+    <child link="scapula"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/>
+    <axis xyz="-1 0 0"/>
+    <limit lower="-0.174532925199433" upper="0.785398163397448" velocity="10" effort="120"/>
+  </joint>
+  <link name="scapula"/>
+  <joint name="shoulder_frame" type="fixed">
+    <parent link="scapula"/>
+    <child link="shoulder"/>
+    <origin xyz="-0.0525 -0.0245 0.200375" rpy="0 0 0"/>
+  </joint>
+  <link name="shoulder"/>
+  <joint name="acromion_frame" type="fixed">
+    <parent link="scapula"/>
+    <child link="acromion"/>
+    <origin xyz="-0.0525 0.0175 0.200375" rpy="0 0 0"/>
+  </joint>
+  <link name="acromion"/>
   <joint name="head_frame" type="fixed">
     <parent link="trunk"/>
     <child link="head"/>
@@ -173,9 +189,9 @@
     </collision>
   </link>
   <joint name="shoulder_rotation" type="revolute">
-    <parent link="trunk"/>
+    <parent link="scapula"/>
     <child link="shoulder_rotation_link"/>
-    <origin xyz="0 0.462 0.226625" rpy="0 0 0"/>
+    <origin xyz="-0.0525 -0.0245 0.200375" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
     <limit lower="-1.5707963267949" upper="1.22173047639603" velocity="10" effort="120"/>
   </joint>

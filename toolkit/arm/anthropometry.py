@@ -55,3 +55,12 @@ C7_BEHIND_SHOULDER = 0.060
 
 # Default body mass when none is measured: body-mass index 22 kg/m^2 (mid normal range).
 DEFAULT_BMI = 22.0
+# Sternoclavicular (SC) joint centre, the pivot of the shoulder girdle, relative to the
+# glenohumeral centre (fractions of height): at the top of the sternum, 0.015 h from the mid-line,
+# 0.03 h in front of the glenohumeral centre and 0.01 h below the acromion. Approximations (no
+# table gives them): they make the SC-to-shoulder lever 0.12 h (21 cm at 1.75 m; clavicle ~15 cm
+# plus the scapula's glenoid offset) and put the clavicle ~15 deg behind the frontal plane,
+# as it lies (about 20 deg, Neumann 2010, Kinesiology of the Musculoskeletal System, ch. 5).
+SC_FROM_MIDLINE = 0.015
+SC_IN_FRONT_OF_SHOULDER = 0.03
+SC_BELOW_ACROMION = 0.01

@@ -1,5 +1,5 @@
-"""The joints of an arm model by name: their q indices, the groups ``trunk``, ``shoulder`` and
-``prosthesis``, the joint limits and the check of a configuration ``q``.
+"""The joints of an arm model by name: their q indices, the groups ``trunk``, ``girdle``,
+``shoulder`` and ``prosthesis``, the joint limits and the check of a configuration ``q``.
 
 :class:`JointTable` is the base of :class:`~toolkit.arm.model.ArmModel`, which adds the frames
 and the kinematics; :func:`default_groups` groups the toolkit's URDF joint names
@@ -14,15 +14,18 @@ import numpy as np
 import pinocchio as pin
 
 from toolkit.arm import urdf as _urdf
+from toolkit.arm.girdle import GIRDLE_JOINTS, LITERATURE, GirdleCoupling, glenohumeral_elevation
 from toolkit.errors import ModelError, SynergyInputError
 
-GROUPS = ("trunk", "shoulder", "prosthesis")
+GROUPS = ("trunk", "girdle", "shoulder", "prosthesis")
+"""Joint groups; ``girdle`` (the shoulder girdle, :mod:`toolkit.arm.girdle`) may be empty."""
 
 
 def default_groups(joint_names: Sequence[str]) -> dict[str, list[str]]:
     """The groups of the toolkit's joint names among ``joint_names`` (those of :mod:`toolkit.arm.urdf`)."""
     return {
         "trunk": [j for j in joint_names if j in _urdf.TRUNK_JOINTS],
+        "girdle": [j for j in joint_names if j in GIRDLE_JOINTS],
         "shoulder": [j for j in joint_names if j in _urdf.SHOULDER_JOINTS],
         "prosthesis": [j for j in joint_names if j in (_urdf.ELBOW_JOINT, _urdf.WRIST_JOINT)],
     }
@@ -30,10 +33,16 @@ def default_groups(joint_names: Sequence[str]) -> dict[str, list[str]]:
 
 class JointTable:
     """The joints of Pinocchio ``model`` (single-DOF only: nq == nv) with ``groups`` mapping
-    ``trunk``/``shoulder``/``prosthesis`` to joint names (``shoulder`` and ``prosthesis`` each need
-    one at least); position limits ``lower``/``upper`` (rad) and ``velocity_limit`` (rad/s) by q index."""
+    ``trunk``/``girdle``/``shoulder``/``prosthesis`` to joint names (``shoulder`` and ``prosthesis``
+    each need one at least); position limits ``lower``/``upper`` (rad) and ``velocity_limit`` (rad/s)
+    by q index.
 
-    def __init__(self, model: pin.Model, groups: Mapping[str, Sequence[str]]) -> None:
+    ``girdle``: the :class:`~toolkit.arm.girdle.GirdleCoupling` of the toolkit's girdle joints
+    (when the ``girdle`` group holds them and the shoulder is the toolkit's; default
+    :data:`~toolkit.arm.girdle.LITERATURE`); None for a model without them."""
+
+    def __init__(self, model: pin.Model, groups: Mapping[str, Sequence[str]],
+                 girdle: GirdleCoupling | None = None) -> None:
         if model.nq != model.nv:
             raise ModelError(f"model {model.name!r}: nq={model.nq} != nv={model.nv}; only 1-DOF joints are supported")
         self.model = model
@@ -60,6 +69,18 @@ class JointTable:
             idx = self.idx_q(g)
             idx.flags.writeable = False
             self._group_q[g] = idx
+        # q indices (protraction, elevation, abduction, flexion) of a coupled girdle, else None.
+        self.girdle_q: tuple[int, int, int, int] | None = None
+        arm_joints = (*GIRDLE_JOINTS, _urdf.SHOULDER_JOINTS[1], _urdf.SHOULDER_JOINTS[2])
+        if self.groups["girdle"] == list(GIRDLE_JOINTS) and all(n in self._joint_q for n in arm_joints):
+            ip, ie, ia, i_f = (self._joint_q[n] for n in arm_joints)
+            self.girdle_q = (ip, ie, ia, i_f)
+        elif girdle is not None:
+            raise ModelError(f"girdle: model {model.name!r} has no toolkit girdle ({', '.join(GIRDLE_JOINTS)} in "
+                             f"group 'girdle' and {', '.join(arm_joints[2:])}) to couple")
+        if girdle is not None and not isinstance(girdle, GirdleCoupling):
+            raise ModelError(f"girdle: expected a toolkit GirdleCoupling, got {type(girdle).__name__}")
+        self.girdle: GirdleCoupling | None = None if self.girdle_q is None else (girdle or LITERATURE)
 
     @property
     def nq(self) -> int:
@@ -100,6 +121,35 @@ class JointTable:
     def within_limits(self, q, tol: float = 1e-12) -> bool:
         q = self.check_q(q)
         return bool(np.all(q >= self.lower - tol) and np.all(q <= self.upper + tol))
+
+    def girdle_angles(self, q) -> tuple[float, float, float]:
+        """The coupled girdle's (protraction, elevation) rad for the shoulder angles of ``q`` and
+        the glenohumeral elevation (rad) they follow (:mod:`toolkit.arm.girdle`); ``ModelError``
+        for a model without a girdle."""
+        if self.girdle_q is None or self.girdle is None:
+            raise ModelError(f"model {self.model.name!r} has no shoulder girdle")
+        _, _, ia, i_f = self.girdle_q
+        e, _, _ = glenohumeral_elevation(float(q[ia]), float(q[i_f]))
+        p, g = self.girdle.angles(e)
+        return p, g, e
+
+    def couple_girdle(self, q: np.ndarray) -> np.ndarray:
+        """``q`` (nq,) with the girdle joints set from its shoulder angles by :attr:`girdle`, in
+        place (returned); unchanged for a model without a girdle."""
+        if self.girdle_q is not None:
+            q[self.girdle_q[0]], q[self.girdle_q[1]], _ = self.girdle_angles(q)
+        return q
+
+    def girdle_slopes(self, q) -> tuple[float, float, float, float]:
+        """Derivatives of the coupled girdle angles by the shoulder angles at ``q``:
+        (d protraction / d abduction, d protraction / d flexion, d elevation / d abduction,
+        d elevation / d flexion)."""
+        if self.girdle_q is None or self.girdle is None:
+            raise ModelError(f"model {self.model.name!r} has no shoulder girdle")
+        _, _, ia, i_f = self.girdle_q
+        e, de_a, de_f = glenohumeral_elevation(float(q[ia]), float(q[i_f]))
+        sp, se = self.girdle.slopes(e)
+        return sp * de_a, sp * de_f, se * de_a, se * de_f
 
     def random_q(self, rng: np.random.Generator) -> np.ndarray:
         """A configuration drawn uniformly within the joint limits."""

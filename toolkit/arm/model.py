@@ -29,6 +29,7 @@ import pinocchio as pin
 
 from toolkit.arm import urdf as _urdf
 from toolkit.arm.clearance import Clearance, ClearanceQueries
+from toolkit.arm.girdle import LITERATURE, GirdleCoupling
 from toolkit.arm.joints import GROUPS, JointTable, default_groups
 from toolkit.arm.kinematic_tree import KinematicTree
 from toolkit.arm.loading import GeometrySource, build_model, load_geometry, read_urdf
@@ -49,7 +50,7 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 
 class ArmModel(JointTable):
     """Pinocchio ``Model`` (constant) and a preallocated ``Data`` (scratch), with the joint
-    groups ``trunk``, ``shoulder`` and ``prosthesis`` and the frames ``shoulder`` ({R}),
+    groups ``trunk``, ``girdle``, ``shoulder`` and ``prosthesis`` and the frames ``shoulder`` ({R}),
     ``elbow`` and ``hand``.
 
     Build it with :meth:`from_subject` or :meth:`from_urdf`. Only single-DOF joints are
@@ -59,8 +60,9 @@ class ArmModel(JointTable):
 
     def __init__(self, model: pin.Model, groups: Mapping[str, Sequence[str]],
                  frames: Mapping[str, str] | None = None, subject: Subject | None = None,
-                 prosthesis: Prosthesis | None = None, urdf: str | None = None) -> None:
-        super().__init__(model, groups)
+                 prosthesis: Prosthesis | None = None, urdf: str | None = None,
+                 girdle: GirdleCoupling | None = None) -> None:
+        super().__init__(model, groups, girdle)
         self.data = model.createData()
         self._fid: dict = {}  # frame name, role or id -> Pinocchio frame id (_init_kinematics)
         self.subject = subject
@@ -77,11 +79,14 @@ class ArmModel(JointTable):
 
     # --- construction -----------------------------------------------------------------------
     @classmethod
-    def from_subject(cls, subject: Subject = DEFAULT_SUBJECT, prosthesis: Prosthesis = PAPER_ELBOW) -> ArmModel:
-        """Model of ``subject`` with ``prosthesis``, from :func:`toolkit.arm.urdf.build_urdf`."""
+    def from_subject(cls, subject: Subject = DEFAULT_SUBJECT, prosthesis: Prosthesis = PAPER_ELBOW,
+                     girdle: GirdleCoupling = LITERATURE) -> ArmModel:
+        """Model of ``subject`` with ``prosthesis``, from :func:`toolkit.arm.urdf.build_urdf`, its
+        shoulder girdle coupled by ``girdle`` (:data:`toolkit.arm.girdle.FIXED`: held at zero)."""
         text = _urdf.build_urdf(subject, prosthesis)
         model = cls._load(text, source=f"subject {subject.name!r}")
-        return cls(model, default_groups(list(model.names)[1:]), subject=subject, prosthesis=prosthesis, urdf=text)
+        return cls(model, default_groups(list(model.names)[1:]), subject=subject, prosthesis=prosthesis, urdf=text,
+                   girdle=girdle)
 
     @classmethod
     def from_urdf(cls, path: str | Path, groups: Mapping[str, Sequence[str]] | None = None,
@@ -89,7 +94,7 @@ class ArmModel(JointTable):
                   package_dirs: Sequence[str | Path] = ()) -> ArmModel:
         """Model from a URDF file, validated by :func:`toolkit.arm.urdf.validate_urdf` first.
 
-        ``groups`` maps ``trunk``/``shoulder``/``prosthesis`` to joint names (default: the
+        ``groups`` maps ``trunk``/``girdle``/``shoulder``/``prosthesis`` to joint names (default: the
         toolkit's joint names); ``frames`` maps the roles ``shoulder`` ({R}), ``elbow`` and
         ``hand`` to frame names of the model (default: the same names). Geometry is loaded on
         first use (:attr:`visual_model`), meshes resolved through ``package_dirs`` (geometry section).
@@ -355,6 +360,10 @@ class ArmModel(JointTable):
                 i = self._joint_q[n]
                 lines.append(f"  {g:<10} {n:<20} [{self.lower[i] * deg:7.1f}, {self.upper[i] * deg:7.1f}] deg, "
                              f"{self.velocity_limit[i]:.1f} rad/s")
+        if self.girdle is not None:
+            lines.append(f"girdle coupling: protraction {self.girdle.protraction:.3f}, elevation "
+                         f"{self.girdle.elevation:.3f} rad/rad past 30 deg of glenohumeral elevation "
+                         f"({self.girdle.source})")
         q0 = self.neutral()
         hand = self.hand_position(q0)
         lines.append(f"hand at neutral (world, m): [{hand[0]:.4f}, {hand[1]:.4f}, {hand[2]:.4f}]")

@@ -7,12 +7,16 @@ straight down (-y); every link frame is then aligned with the world.
 Chain (joint -> child link):
 
     base --trunk_flexion--> trunk_flexion_link --trunk_lateral_bend--> trunk_lateral_bend_link
-         --trunk_rotation--> trunk  (fixed frames: shoulder = {R}, acromion, c7)
-    trunk --shoulder_rotation (y)--> --shoulder_abduction (x)--> --shoulder_flexion (z)--> upper_arm
+         --trunk_rotation--> trunk  (fixed frame: c7)
+    trunk --girdle_protraction (y)--> clavicle --girdle_elevation (x)--> scapula
+         (fixed frames: shoulder = {R}, acromion)
+    scapula --shoulder_rotation (y)--> --shoulder_abduction (x)--> --shoulder_flexion (z)--> upper_arm
     upper_arm (fixed frame: elbow) --elbow_flexion--> forearm --wrist_rotation | wrist (fixed)-->
          prosthetic_hand (fixed frame: hand = grasp point)
 
-The shoulder follows the paper's Y-X-Z sequence in {R}: the last joint (``shoulder_flexion``)
+The shoulder girdle (:mod:`toolkit.arm.girdle`) turns at the sternoclavicular centre and
+carries the shoulder centre, {R} and the acromion; at q = 0 it is where the trunk-fixed shoulder
+was. The shoulder follows the paper's Y-X-Z sequence in {R}: the last joint (``shoulder_flexion``)
 turns about the upper arm's own z axis, the same axis as ``elbow_flexion``, so together they
 move the hand in the shoulder-elbow-hand plane: the plane of the planar synergy.
 
@@ -43,6 +47,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from toolkit.arm import anthropometry as anth
+from toolkit.arm.girdle import GIRDLE_JOINTS, GIRDLE_LIMITS
 from toolkit.arm.prosthesis import PAPER_ELBOW, Prosthesis
 from toolkit.arm.subject import Subject
 from toolkit.errors import ModelError
@@ -61,9 +66,9 @@ HUMAN_LIMITS = {
     "shoulder_rotation": (-90.0 * _DEG, 70.0 * _DEG),
     "shoulder_abduction": (-30.0 * _DEG, 180.0 * _DEG),
     "shoulder_flexion": (-60.0 * _DEG, 180.0 * _DEG),
-}
+} | GIRDLE_LIMITS  # the girdle's: toolkit.arm.girdle (Neumann 2010)
 HUMAN_VELOCITY_LIMIT = 10.0  # rad/s, above the peak joint speeds of reaching
-EFFORT = {"trunk": 300.0, "shoulder": 120.0, "prosthesis": 40.0}  # N m
+EFFORT = {"trunk": 300.0, "girdle": 120.0, "shoulder": 120.0, "prosthesis": 40.0}  # N m
 
 TRUNK_JOINTS = ("trunk_flexion", "trunk_lateral_bend", "trunk_rotation")
 SHOULDER_JOINTS = ("shoulder_rotation", "shoulder_abduction", "shoulder_flexion")
@@ -96,6 +101,8 @@ _AXES = {
     "trunk_flexion": (0.0, 0.0, -1.0),
     "trunk_lateral_bend": (1.0, 0.0, 0.0),
     "trunk_rotation": (0.0, 1.0, 0.0),
+    "girdle_protraction": (0.0, 1.0, 0.0),
+    "girdle_elevation": (-1.0, 0.0, 0.0),
     "shoulder_rotation": (0.0, 1.0, 0.0),
     "shoulder_abduction": (-1.0, 0.0, 0.0),
     "shoulder_flexion": (0.0, 0.0, 1.0),
@@ -287,8 +294,19 @@ def build_urdf(subject: Subject, prosthesis: Prosthesis = PAPER_ELBOW) -> str:
     trunk = _segment(table["trunk"], table["trunk"].mass * mass, trunk_len, 0.0)
     w.link("trunk", _Inertial(trunk.mass, (0.0, (1.0 - table["trunk"].com) * trunk_len, 0.0), trunk.diag),
            _stadium(g["chest_depth"], g["chest_breadth"], c7[1], body_x))
-    for name, xyz in (("shoulder", shoulder), ("acromion", acromion), ("c7", c7)):
-        w.joint(f"{name}_frame", "fixed", "trunk", name, xyz)
+    w.joint("c7_frame", "fixed", "trunk", "c7", c7)
+    w.link("c7")
+    # The girdle's pivot: the sternoclavicular centre; the shoulder and acromion hang on the scapula.
+    sc = (shoulder[0] + anth.SC_IN_FRONT_OF_SHOULDER * h, acromion[1] - anth.SC_BELOW_ACROMION * h,
+          anth.SC_FROM_MIDLINE * h)
+    w.joint(GIRDLE_JOINTS[0], "revolute", "trunk", "clavicle", sc, _AXES[GIRDLE_JOINTS[0]], human(GIRDLE_JOINTS[0]),
+            EFFORT["girdle"])
+    w.link("clavicle")
+    w.joint(GIRDLE_JOINTS[1], "revolute", "clavicle", "scapula", (0, 0, 0), _AXES[GIRDLE_JOINTS[1]],
+            human(GIRDLE_JOINTS[1]), EFFORT["girdle"])
+    w.link("scapula")
+    for name, xyz in (("shoulder", shoulder), ("acromion", acromion)):
+        w.joint(f"{name}_frame", "fixed", "scapula", name, tuple(a - b for a, b in zip(xyz, sc, strict=True)))
         w.link(name)
     head_y = h - hip_y - g["head_radius"] - c7[1]  # head centre above the top of the trunk
     w.joint("head_frame", "fixed", "trunk", "head", (0.0, c7[1], 0.0))
@@ -299,7 +317,7 @@ def build_urdf(subject: Subject, prosthesis: Prosthesis = PAPER_ELBOW) -> str:
         _Shape("box", hand_box, (0.0, -l_u - l_f - 0.5 * l_h, 0.0)),
     ))
 
-    parent, xyz = "trunk", shoulder
+    parent, xyz = "scapula", tuple(a - b for a, b in zip(shoulder, sc, strict=True))
     for joint in SHOULDER_JOINTS:
         child = "upper_arm" if joint == "shoulder_flexion" else f"{joint}_link"
         w.joint(joint, "revolute", parent, child, xyz, _AXES[joint], human(joint), EFFORT["shoulder"])
