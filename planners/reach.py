@@ -125,6 +125,7 @@ class Motion:
 class ArmGeometry:
     """Numbers the planners derive once from an :class:`ArmModel` (no kinematics of their own):
     q indices of the ``trunk`` and ``shoulder`` groups and of the elbow (first prosthesis joint),
+    those of the ``girdle``,
     the upper and lower arm lengths ``l_u``, ``l_l`` (m, between the model's shoulder, elbow and
     hand frames), the arm's ``reach`` from the shoulder with the elbow at its most extended
     (m) and the per-target cache of :func:`max_reach_with_trunk`."""
@@ -144,6 +145,9 @@ class ArmGeometry:
     """The joint limits and speed limits as lists of floats: lower, upper (rad), -max, max (rad/s)."""
     per_joint: list = field(default_factory=list)
     """The same per joint: (lower, upper, -max, max) tuples in q order."""
+    girdle: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    """q indices of the shoulder girdle (empty without one): never solved for, they follow the
+    model's coupling (:func:`dls_step`)."""
 
 
 # id(arm) -> (weak reference to arm, its geometry); the entry goes with the model. Cheaper per
@@ -166,6 +170,7 @@ def geometry(arm: ArmModel) -> ArmGeometry:
     reach = math.sqrt(l_u**2 + l_l**2 + 2 * l_u * l_l * math.cos(e_min))
     g = ArmGeometry(arm.idx_q("trunk"), arm.idx_q("shoulder"), elbow, l_u, l_l, reach,
                     v_min=-arm.velocity_limit)
+    g.girdle = arm.idx_q("girdle") if arm.girdle_q is not None else g.girdle
     g.limits = (arm.lower.tolist(), arm.upper.tolist(), g.v_min.tolist(), arm.velocity_limit.tolist())
     g.per_joint = list(zip(*g.limits, strict=True))
     key = id(arm)
@@ -226,8 +231,45 @@ def dls_step(
 
     ``advance``: return ``q + qd * dt`` instead, the next joint positions (the same floats,
     without the array arithmetic when no limit is reached); ``feed = (i, f)`` (with ``advance``):
-    joint ``i`` also moves at ``f`` rad/s, on top of the solution (``q + (qd + f e_i) * dt``)."""
+    joint ``i`` also moves at ``f`` rad/s, on top of the solution (``q + (qd + f e_i) * dt``).
+
+    A model with a shoulder girdle (``arm.girdle``) never solves for the girdle's joints: they
+    follow the shoulder by the coupling (:meth:`~toolkit.arm.joints.JointTable.couple_girdle`),
+    the shoulder's Jacobian columns carry the girdle's share (the chain rule through the
+    coupling), and the girdle's velocity is what brings it to its coupled angles at the next
+    step (within its speed limit); :data:`toolkit.arm.girdle.FIXED` holds it still."""
     g = geometry(arm)
+    if g.girdle.size:
+        return _girdle_step(arm, g, q, jac, v, w, damping, dt, lower, upper, advance, feed)
+    return _dls_step(arm, g, q, jac, v, w, damping, dt, lower, upper, advance, feed)
+
+
+def _girdle_step(arm: ArmModel, g: ArmGeometry, q: np.ndarray, jac: np.ndarray, v: np.ndarray, w: np.ndarray,
+                 damping: float, dt: float, lower: np.ndarray | None, upper: np.ndarray | None, advance: bool,
+                 feed: tuple[int, float] | None) -> np.ndarray:
+    """:func:`dls_step` on a model with a girdle (its docstring)."""
+    ip, ie, ia, i_f = arm.girdle_q  # type: ignore[misc]
+    cpl = arm.girdle
+    w = w.copy()
+    w[ip] = w[ie] = 0.0
+    if cpl is not None and not cpl.fixed:
+        pa, pf, ea, ef = arm.girdle_slopes(q)
+        if pa or pf or ea or ef:
+            jac = jac.copy()
+            jac[:, ia] += jac[:, ip] * pa + jac[:, ie] * ea
+            jac[:, i_f] += jac[:, ip] * pf + jac[:, ie] * ef
+    qd = _dls_step(arm, g, q, jac, v, w, damping, dt, lower, upper, False, None)
+    if cpl is not None and not cpl.fixed:
+        p1, e1, _ = arm.girdle_angles(q + qd * dt)
+        for i, x in ((ip, p1), (ie, e1)):
+            qd[i] = min(max((x - q[i]) / dt, g.v_min[i]), arm.velocity_limit[i])
+    return _advanced(q, qd, dt, feed) if advance else qd
+
+
+def _dls_step(arm: ArmModel, g: ArmGeometry, q: np.ndarray, jac: np.ndarray, v: np.ndarray, w: np.ndarray,
+              damping: float, dt: float, lower: np.ndarray | None, upper: np.ndarray | None, advance: bool,
+              feed: tuple[int, float] | None) -> np.ndarray:
+    """:func:`dls_step` without the girdle."""
     vmax, vmin = arm.velocity_limit, g.v_min
     if lower is None and upper is None:
         lower, upper, limits, per_joint = arm.lower, arm.upper, g.limits, g.per_joint

@@ -305,8 +305,9 @@ def build_urdf(subject: Subject, prosthesis: Prosthesis = PAPER_ELBOW) -> str:
     w.joint(GIRDLE_JOINTS[1], "revolute", "clavicle", "scapula", (0, 0, 0), _AXES[GIRDLE_JOINTS[1]],
             human(GIRDLE_JOINTS[1]), EFFORT["girdle"])
     w.link("scapula")
-    for name, xyz in (("shoulder", shoulder), ("acromion", acromion)):
-        w.joint(f"{name}_frame", "fixed", "scapula", name, tuple(a - b for a, b in zip(xyz, sc, strict=True)))
+    on_scapula = (shoulder[0] - sc[0], shoulder[1] - sc[1], shoulder[2] - sc[2])  # the shoulder from the pivot
+    for name, xyz in (("shoulder", on_scapula), ("acromion", (on_scapula[0], acromion[1] - sc[1], on_scapula[2]))):
+        w.joint(f"{name}_frame", "fixed", "scapula", name, xyz)
         w.link(name)
     head_y = h - hip_y - g["head_radius"] - c7[1]  # head centre above the top of the trunk
     w.joint("head_frame", "fixed", "trunk", "head", (0.0, c7[1], 0.0))
@@ -317,7 +318,7 @@ def build_urdf(subject: Subject, prosthesis: Prosthesis = PAPER_ELBOW) -> str:
         _Shape("box", hand_box, (0.0, -l_u - l_f - 0.5 * l_h, 0.0)),
     ))
 
-    parent, xyz = "scapula", tuple(a - b for a, b in zip(shoulder, sc, strict=True))
+    parent, xyz = "scapula", on_scapula
     for joint in SHOULDER_JOINTS:
         child = "upper_arm" if joint == "shoulder_flexion" else f"{joint}_link"
         w.joint(joint, "revolute", parent, child, xyz, _AXES[joint], human(joint), EFFORT["shoulder"])
