@@ -16,8 +16,7 @@ angle of the upper arm from the girdle's down axis: ``cos e = cos(abduction) cos
 the toolkit's Y-X-Z shoulder) past Inman's setting phase: ``angle = gain * ramp(e - ONSET)``,
 clipped to the limits. Inman, Saunders & Abbott (1944, J. Bone Joint Surg. 26(1)) found little
 scapular motion in the first ~30 deg of elevation and a 2:1 glenohumeral:scapulothoracic rhythm
-beyond (a scapulothoracic gain of 0.5 per unit of glenohumeral elevation: the upper bound of
-:data:`GAIN_RANGE`). Of that rotation, the clavicle takes ~10-15 deg of elevation and ~15-30 deg of
+beyond (a scapulothoracic gain of 0.5 per unit of glenohumeral elevation). Of that rotation, the clavicle takes ~10-15 deg of elevation and ~15-30 deg of
 protraction/retraction over full arm elevation (Ludewig et al. 2009, J. Bone Joint Surg. Am.
 91(2)), i.e. over ~60 deg of glenohumeral elevation past the onset (120 deg of arm elevation at
 2:1): :data:`LITERATURE` uses 0.2 for both (12 deg there). Ludewig measured retraction for
@@ -46,9 +45,11 @@ ONSET = 30.0 * _DEG
 """Glenohumeral elevation (rad) before which the girdle stays put (Inman's setting phase)."""
 BLEND = 10.0 * _DEG
 """Width (rad) over which the ramp's slope rises from 0 to 1 past :data:`ONSET` (a C1 ramp)."""
-GAIN_RANGE = (-0.5, 0.5)
-"""Accepted gains (rad of girdle per rad of glenohumeral elevation past the onset): at most
-Inman's scapulothoracic share (0.5, the 2:1 rhythm) either way."""
+GAIN_RANGE = {"protraction": (-0.5, 0.5), "elevation": (0.0, 0.25)}
+"""Accepted gains (rad of girdle per rad of glenohumeral elevation past the onset): the clavicle's
+motion over full arm elevation (~60 deg of glenohumeral elevation past the onset), Ludewig et al.
+(2009): protraction or retraction up to 30 deg (0.5), elevation up to 15 deg (0.25). Both are
+within Inman's scapulothoracic share (0.5, the 2:1 rhythm)."""
 
 
 def ramp(e: float) -> tuple[float, float]:
@@ -88,10 +89,10 @@ class GirdleCoupling:
     def __post_init__(self) -> None:
         for name in ("protraction", "elevation"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not (
-                    GAIN_RANGE[0] <= v <= GAIN_RANGE[1]):
+            lo, hi = GAIN_RANGE[name]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
                 raise ModelError(f"girdle coupling {name}: {v!r} is not accepted; expected a gain in "
-                                 f"[{GAIN_RANGE[0]:g}, {GAIN_RANGE[1]:g}] rad per rad of glenohumeral elevation")
+                                 f"[{lo:g}, {hi:g}] rad per rad of glenohumeral elevation")
         if not isinstance(self.source, str) or not self.source.strip():
             raise ModelError(f"girdle coupling source: expected a non-empty string, got {self.source!r}")
 
