@@ -27,4 +27,4 @@ def test_demo_writes_model_trials_preview_and_figures(tmp_path, capsys):
     # A rerun needs --force (make demo passes it) and replaces the outputs as a set.
     assert main(["demo", "-o", str(out), "--iterations", "2"]) == 2
     assert main(["demo", "-o", str(out), "--iterations", "2", "--force"]) == 0
-    assert ArmModel.from_urdf(out / "default_subject.urdf").nq == 7
+    assert ArmModel.from_urdf(out / "default_subject.urdf").nq == 9  # 3 trunk, 2 girdle, 3 shoulder, elbow

@@ -27,8 +27,11 @@ MOUNT = {"c7": (0.3, -0.2, 0.1), "acromion": (-0.4, 0.1, 0.2), "upper_arm": (0.5
 
 def simulated_trial(subject: Subject, modality: str, target: str, seed: int = 3):
     """A planners' simulated trial whose tracker angles are the log's Unity Euler angles of tracker
-    poses (the planners write segment elevations instead), and its known q."""
+    poses (the planners write segment elevations instead), and its known q. The reconstruction holds
+    the shoulder girdle at zero (a rigid trunk), so the motion's girdle is set to zero before the log
+    is written (the log is then that of the motion with the shoulder fixed to the trunk)."""
     model, motion = simulate_reach(subject, modality, target, seed=seed)
+    motion.q[:, model.idx_q("girdle")] = 0.0
     trial = motion_to_trial(model, motion, subject.name, 1)
     trackers = {}
     for name, tr in trial.trackers.items():

@@ -3,7 +3,9 @@ from the motion trackers, by per-sample weighted inverse kinematics on Pinocchio
 
 Model. The subject's model (:func:`reconstruction_model`) on the trial's arm, its base carried by
 three pelvis translations (:data:`PELVIS_JOINTS`): standing subjects shift their hips, and the
-platform's arm followed the upper-arm tracker wherever the shoulder went.
+platform's arm followed the upper-arm tracker wherever the shoulder went. The shoulder girdle
+(:mod:`toolkit.arm.girdle`) is held at zero: the trunk is rigid, the shoulder fixed to it (what the
+girdle does is in the acromion tracker's residual below, and fitted by :mod:`planners.girdle`).
 
 Frames. The log world is Unity's left-handed frame (y up, the subject faces -x, +z is the
 subject's right); ``M = diag(-1, 1, 1)`` maps it to a right-handed copy ``L`` (x forward, y up,
