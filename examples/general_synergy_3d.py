@@ -34,10 +34,11 @@ def shoulder_angles(R):  # toolkit shoulder: R = Ry(rotation) Rx(-abduction) Rz(
 
 arm = ArmModel.from_subject()
 print(arm.summary().splitlines()[1])
+SH, ELBOW = arm.idx_q("shoulder"), arm.idx_q("prosthesis")[0]  # (the girdle stays at zero here)
 for gain in (0.0, 50.0):
     syn = GeneralSynergy(arm, gain=gain, dt=1 / FS)
     q = arm.neutral()
-    q[6] = np.pi / 2  # Start posture: upper arm down, elbow at 90 deg
+    q[ELBOW] = np.pi / 2  # Start posture: upper arm down, elbow at 90 deg
     d = syn.engage(q)
 
     def shoulder(t, d=d):
@@ -47,12 +48,12 @@ for gain in (0.0, 50.0):
     worst, limited = 0.0, 0
     for k in range(int(T * FS) + 1):
         t = k / FS
-        q[3:6] = shoulder(t)
+        q[SH] = shoulder(t)
         qd_u = np.r_[0.0, 0.0, 0.0, (shoulder(t + 1e-6) - shoulder(t - 1e-6)) / 2e-6]
         worst = max(worst, np.linalg.norm(syn.perpendicular_error(q)))
         step = syn.step(q, qd_u)
         limited += step.at_limit
-        q[6] += step.qd_p[0] / FS
+        q[ELBOW] += step.qd_p[0] / FS
     reach = (syn.hand_in_reference(q) - syn.p0) @ d
     print(f"{'closed' if gain else 'open'} loop (gain {gain:g}/s): hand moved {reach * 1e3:.0f} mm along the line, "
           f"max perpendicular deviation {worst * 1e3:.3f} mm, {limited} limited steps")
