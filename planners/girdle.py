@@ -186,9 +186,8 @@ def fit_girdle(trials: Iterable[Trial], subject: Subject, modalities: Sequence[s
                          f"fitted to {name}'s {len(got)} prosthetic trials (acromion relative to C7)")
     rms = float(np.sqrt(np.mean(np.sum(residual(gains).reshape(-1, 2) ** 2, axis=1))))
     rms_fixed = float(np.sqrt(np.mean(np.sum(d[:, :2] ** 2, axis=1))))
-    bounded = [f"{k} at its bound {v:g}" for k, v, (lo_k, hi_k) in (
-        ("protraction", cpl.protraction, GAIN_RANGE["protraction"]), ("elevation", cpl.elevation, GAIN_RANGE["elevation"]))
-        if v in (lo_k, hi_k)]
+    bounded = [f"{k} at its bound {v:g}" for k, v in (("protraction", cpl.protraction), ("elevation", cpl.elevation))
+               if v in GAIN_RANGE[k]]
     return GirdleFit(name, cpl, True, len(got), elevated, rms, rms_fixed, "; ".join(bounded))
 
 
@@ -210,9 +209,11 @@ def population_coupling(model: Mapping) -> tuple[GirdleCoupling, str]:
     writes."""
     entry = model.get(POPULATION_KEY) if isinstance(model, Mapping) else None
     if entry is None:
-        return LITERATURE, f"girdle: the population model has no '{POPULATION_KEY}' entry; fallback: {LITERATURE.source}"
+        return LITERATURE, (f"girdle: the population model has no '{POPULATION_KEY}' entry; fallback: "
+                            f"{LITERATURE.source}")
     if not isinstance(entry, Mapping) or not isinstance(entry.get("fitted"), list):
-        raise PlannerError(f"population model '{POPULATION_KEY}': expected an object with a list 'fitted', got {entry!r}")
+        raise PlannerError(f"population model '{POPULATION_KEY}': expected an object with a list 'fitted', "
+                           f"got {entry!r}")
     if not entry["fitted"]:
         return LITERATURE, f"girdle: no subject's girdle was fitted; fallback: {LITERATURE.source}"
     try:

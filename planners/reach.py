@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from toolkit.arm.girdle import ONSET, glenohumeral_elevation
 from toolkit.arm.model import ArmModel
 from toolkit.arm.prosthesis import Prosthesis
 from toolkit.errors import PlannerError
@@ -250,20 +251,30 @@ def _girdle_step(arm: ArmModel, g: ArmGeometry, q: np.ndarray, jac: np.ndarray, 
     """:func:`dls_step` on a model with a girdle (its docstring)."""
     ip, ie, ia, i_f = arm.girdle_q  # type: ignore[misc]
     cpl = arm.girdle
-    w = w.copy()
-    w[ip] = w[ie] = 0.0
-    if cpl is not None and not cpl.fixed:
-        pa, pf, ea, ef = arm.girdle_slopes(q)
-        if pa or pf or ea or ef:
+    if w[ip] != 0.0 or w[ie] != 0.0:
+        w = w.copy()
+        w[ip] = w[ie] = 0.0
+    if cpl is None or cpl.fixed:  # the girdle has no weight: it keeps its angles
+        return _dls_step(arm, g, q, jac, v, w, damping, dt, lower, upper, advance, feed)
+    ql = q.tolist()
+    qa, qf = ql[ia], ql[i_f]
+    e, de_a, de_f = glenohumeral_elevation(qa, qf)
+    if e > ONSET:  # below it the coupling's slope is zero
+        sp, se = cpl.slopes(e)
+        if sp or se:
             jac = jac.copy()
-            jac[:, ia] += jac[:, ip] * pa + jac[:, ie] * ea
-            jac[:, i_f] += jac[:, ip] * pf + jac[:, ie] * ef
-    qd = _dls_step(arm, g, q, jac, v, w, damping, dt, lower, upper, False, None)
-    if cpl is not None and not cpl.fixed:
-        p1, e1, _ = arm.girdle_angles(q + qd * dt)
-        for i, x in ((ip, p1), (ie, e1)):
-            qd[i] = min(max((x - q[i]) / dt, g.v_min[i]), arm.velocity_limit[i])
-    return _advanced(q, qd, dt, feed) if advance else qd
+            jac[:, ia] += jac[:, ip] * (sp * de_a) + jac[:, ie] * (se * de_a)
+            jac[:, i_f] += jac[:, ip] * (sp * de_f) + jac[:, ie] * (se * de_f)
+    out = _dls_step(arm, g, q, jac, v, w, damping, dt, lower, upper, advance, feed)
+    na, nf = (float(out[ia]), float(out[i_f])) if advance else (qa + float(out[ia]) * dt, qf + float(out[i_f]) * dt)
+    p1, e1 = cpl.angles(glenohumeral_elevation(na, nf)[0])
+    vmin, vmax = g.limits[2], g.limits[3]
+    for i, x in ((ip, p1), (ie, e1)):
+        if x == ql[i]:  # (below the onset at both steps: it stays at zero)
+            continue
+        rate = min(max((x - ql[i]) / dt, vmin[i]), vmax[i])
+        out[i] = ql[i] + rate * dt if advance else rate
+    return out
 
 
 def _dls_step(arm: ArmModel, g: ArmGeometry, q: np.ndarray, jac: np.ndarray, v: np.ndarray, w: np.ndarray,

@@ -37,7 +37,8 @@ def _s1_trials():
 
 def _shared_subject(name: str):
     raw = require_shared("data", "vrproep", "Raw", name)
-    trials = [t for t in read_trials(sorted(raw.glob("Data/*/Motion/session_3/i_*.csv"))) if not isinstance(t, Exception)]
+    trials = read_trials(sorted(raw.glob("Data/*/Motion/session_3/i_*.csv")))
+    trials = [t for t in trials if not isinstance(t, Exception)]
     return Subject.from_vrproep(raw / "userInfo.json"), trials
 
 

@@ -16,13 +16,14 @@ angle of the upper arm from the girdle's down axis: ``cos e = cos(abduction) cos
 the toolkit's Y-X-Z shoulder) past Inman's setting phase: ``angle = gain * ramp(e - ONSET)``,
 clipped to the limits. Inman, Saunders & Abbott (1944, J. Bone Joint Surg. 26(1)) found little
 scapular motion in the first ~30 deg of elevation and a 2:1 glenohumeral:scapulothoracic rhythm
-beyond (a scapulothoracic gain of 0.5 per unit of glenohumeral elevation). Of that rotation, the clavicle takes ~10-15 deg of elevation and ~15-30 deg of
-protraction/retraction over full arm elevation (Ludewig et al. 2009, J. Bone Joint Surg. Am.
-91(2)), i.e. over ~60 deg of glenohumeral elevation past the onset (120 deg of arm elevation at
-2:1): :data:`LITERATURE` uses 0.2 for both (12 deg there). Ludewig measured retraction for
-elevation in the scapular plane; in a forward reach the recorded acromion goes forwards (the
-scapula protracts), so the default protraction gain is positive. The gains are fitted per subject from the recordings by
-:mod:`planners.girdle`; :data:`FIXED` (gains 0) keeps the shoulder fixed to the trunk.
+beyond (a scapulothoracic gain of 0.5 per unit of glenohumeral elevation). Of that rotation,
+the clavicle takes ~10-15 deg of elevation and ~15-30 deg of protraction/retraction over full arm
+elevation (Ludewig et al. 2009, J. Bone Joint Surg. Am. 91(2)), i.e. over ~60 deg of
+glenohumeral elevation past the onset (120 deg of arm elevation at 2:1): the bounds of
+:data:`GAIN_RANGE`, and :data:`LITERATURE` uses 0.2 for both (12 deg there; Ludewig measured
+retraction for elevation in the scapular plane, the default takes the protraction of a forward
+reach). The gains are fitted per subject from the recordings by :mod:`planners.girdle`;
+:data:`FIXED` (gains 0) keeps the shoulder fixed to the trunk.
 """
 
 from __future__ import annotations
@@ -68,9 +69,10 @@ def glenohumeral_elevation(abduction: float, flexion: float) -> tuple[float, flo
     shoulder angles (``shoulder_rotation`` does not change it), and ``de/d abduction``,
     ``de/d flexion`` (0 where ``e`` is 0)."""
     cb, cc = math.cos(abduction), math.cos(flexion)
-    c = max(-1.0, min(1.0, cb * cc))
+    c = cb * cc
+    c = -1.0 if c < -1.0 else (1.0 if c > 1.0 else c)
+    s = math.sqrt(1.0 - c * c)  # sin e, e in [0, pi]
     e = math.acos(c)
-    s = math.sin(e)
     if s < 1e-12:
         return e, 0.0, 0.0
     return e, math.sin(abduction) * cc / s, cb * math.sin(flexion) / s
