@@ -10,6 +10,9 @@ Problem (interface ``"TS"``, the task-space synergy), on ``n`` intervals of ``du
 
 - variables: every joint's trajectory ``q_k``, ``k = 0..n``, and the hand's distance ``r_k``
   along the aim line;
+- girdle: held where it starts (zero at Start; the coupling to arm elevation of
+  :mod:`toolkit.arm.girdle` is not part of the optimisation, and a free girdle would be a
+  second shoulder);
 - start: trunk upright as in Start, elbow at the Start angle (the interface is switched on with
   the elbow where the aim phase left it), shoulder free: the aim posture is optimised too (the
   aim phase itself moves only the shoulder, with the interface off, and no trunk);
@@ -136,6 +139,7 @@ def optimal_reach(
 
     fixed = np.concatenate([g.trunk, [g.elbow]])
     opti.subject_to(Q[fixed.tolist(), 0] == q0[fixed])
+    held = g.girdle.tolist()  # the shoulder girdle stays at the start (module docstring)
     plane = g.shoulder[:-1].tolist()  # shoulder joints that would rotate the arm's plane
     h0 = rel_hand(Q[:, 0])
     u = h0 / ca.norm_2(h0)
@@ -150,6 +154,8 @@ def optimal_reach(
             opti.subject_to(rel_hand(qk) == R[k] * u)
             opti.subject_to(opti.bounded(-model.velocity_limit * h, Q[:, k] - Q[:, k - 1], model.velocity_limit * h))
             opti.subject_to(Q[plane, k] == Q[plane, 0])
+        if held:
+            opti.subject_to(Q[held, k] == q0[held])
         fk_k = chain(qk)
         cost_path += sum(ca.sumsqr(fk_k[f][0] - base[f]) for f in marks)
     opti.subject_to(R[0] == ca.norm_2(h0))
