@@ -30,7 +30,8 @@ rotation carrying the lateral acromion further than C7, which the trunk joints a
 
 For the population model: :func:`population_entry` summarises the subjects' fits (the median
 gains of the fitted subjects) as a plain dict under the key :data:`POPULATION_KEY`;
-:func:`population_coupling` reads it back (the literature coupling, said so, without it).
+:func:`population_coupling` reads it back (a subject's own fit, else the median; the literature
+coupling, said so, without it).
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ from toolkit.arm.girdle import BLEND, GAIN_RANGE, LITERATURE, ONSET, GirdleCoupl
 from toolkit.arm.model import ArmModel
 from toolkit.arm.prosthesis import VRPROEP_ELBOW
 from toolkit.arm.subject import Subject
-from toolkit.errors import PlannerError
+from toolkit.errors import ModelError, PlannerError
 from toolkit.recordings.reconstruct import MIRROR, tracker_rotation
 from toolkit.recordings.trial import Trial
 
@@ -193,20 +194,24 @@ def fit_girdle(trials: Iterable[Trial], subject: Subject, modalities: Sequence[s
 
 def population_entry(fits: Sequence[GirdleFit]) -> dict:
     """The girdle for a population model's JSON (key :data:`POPULATION_KEY`): the median gains of
-    the fitted subjects, the subjects fitted and those that fell back (with their lines)."""
+    the fitted subjects, each fitted subject's gains (``subjects``), the subjects fitted and those
+    that fell back (with their lines)."""
     done = [f for f in fits if f.fitted]
-    entry: dict = {"fitted": [f.subject for f in done], "fallbacks": {f.subject: f.line for f in fits if not f.fitted}}
+    entry: dict = {"fitted": [f.subject for f in done], "fallbacks": {f.subject: f.line for f in fits if not f.fitted},
+                   "subjects": {f.subject: {"protraction": f.coupling.protraction, "elevation": f.coupling.elevation}
+                                for f in done}}
     if done:
         entry["protraction"] = float(np.median([f.coupling.protraction for f in done]))
         entry["elevation"] = float(np.median([f.coupling.elevation for f in done]))
     return entry
 
 
-def population_coupling(model: Mapping) -> tuple[GirdleCoupling, str]:
+def population_coupling(model: Mapping, subject: str | None = None) -> tuple[GirdleCoupling, str]:
     """The coupling of a population model's JSON ``model`` (its :data:`POPULATION_KEY` entry) and a
-    line saying where it comes from; the literature coupling, said so, when the entry is missing
-    or fitted no subject. ``PlannerError`` for an entry that is not what :func:`population_entry`
-    writes."""
+    line saying where it comes from: ``subject``'s own fit when the entry holds one (a simulation
+    of a subject the model was fitted on), else the fitted subjects' median; the literature
+    coupling, said so, when the entry is missing or fitted no subject. ``PlannerError`` for an
+    entry that is not what :func:`population_entry` writes."""
     entry = model.get(POPULATION_KEY) if isinstance(model, Mapping) else None
     if entry is None:
         return LITERATURE, (f"girdle: the population model has no '{POPULATION_KEY}' entry; fallback: "
@@ -216,12 +221,16 @@ def population_coupling(model: Mapping) -> tuple[GirdleCoupling, str]:
                            f"got {entry!r}")
     if not entry["fitted"]:
         return LITERATURE, f"girdle: no subject's girdle was fitted; fallback: {LITERATURE.source}"
+    own = (entry.get("subjects") or {}).get(subject) if subject is not None else None
     try:
+        if own is not None:
+            cpl = GirdleCoupling(own["protraction"], own["elevation"], f"fitted to {subject}'s recordings")
+            return cpl, f"girdle: {cpl.source}"
         cpl = GirdleCoupling(entry["protraction"], entry["elevation"],
                              f"population median of {len(entry['fitted'])} fitted subjects")
-    except KeyError as exc:
-        raise PlannerError(f"population model '{POPULATION_KEY}': missing {exc}") from None
-    except Exception as exc:  # ModelError: a gain out of range
+    except (KeyError, TypeError) as exc:
+        raise PlannerError(f"population model '{POPULATION_KEY}': missing or malformed {exc}") from None
+    except ModelError as exc:  # a gain out of range
         raise PlannerError(f"population model '{POPULATION_KEY}': {exc}") from None
     return cpl, f"girdle: {cpl.source} ({', '.join(map(str, entry['fitted']))})"
 

@@ -214,11 +214,17 @@ def test_population_entry_round_trips_and_falls_back_out_loud():
     cpl, line = population_coupling({"girdle": entry})
     assert (cpl.protraction, cpl.elevation) == pytest.approx((0.2, 0.15))
     assert line == "girdle: population median of 2 fitted subjects (A, B)"
+    cpl, line = population_coupling({"girdle": entry}, subject="B")
+    assert (cpl.protraction, cpl.elevation, line) == (0.3, 0.1, "girdle: fitted to B's recordings")
+    cpl, line = population_coupling({"girdle": entry}, subject="C")  # fell back: the median
+    assert (cpl.protraction, cpl.elevation) == pytest.approx((0.2, 0.15))
     cpl, line = population_coupling({})
     assert cpl is LITERATURE and "no 'girdle' entry; fallback: literature" in line
     cpl, line = population_coupling({"girdle": population_entry([failed])})
     assert cpl is LITERATURE and "no subject's girdle was fitted" in line
     with pytest.raises(PlannerError, match="population model 'girdle': girdle coupling protraction: 0.9"):
         population_coupling({"girdle": {"fitted": ["A"], "protraction": 0.9, "elevation": 0.1}})
+    with pytest.raises(PlannerError, match="population model 'girdle': missing or malformed 'elevation'"):
+        population_coupling({"girdle": {"fitted": ["A"], "protraction": 0.1}})
     with pytest.raises(PlannerError, match="population model 'girdle': expected an object"):
         population_coupling({"girdle": [1]})
