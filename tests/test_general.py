@@ -21,7 +21,16 @@ from toolkit.synergy.planar import elbow_velocity_scalar
 FAST = Prosthesis(elbow_velocity_limit=100.0)  # planar checks: keep the velocity bound inactive
 ARM = ArmModel.from_subject(DEFAULT_SUBJECT, FAST)
 ARM_WRIST = ArmModel.from_subject(DEFAULT_SUBJECT, Prosthesis(wrist=True))
-I_SFLEX, I_ELBOW = 5, 6  # q indices of shoulder_flexion and elbow_flexion in the toolkit model
+U_SFLEX = 5  # index of shoulder_flexion among the user joints (trunk, shoulder): the qd_u layout
+I_SH = ARM.idx_q("shoulder")  # q indices of the shoulder joints (rotation, abduction, flexion)
+I_SFLEX, I_ELBOW = int(I_SH[2]), int(ARM.idx_q("prosthesis")[0])
+I_USER = ARM.idx_q([*ARM.groups["trunk"], *ARM.groups["shoulder"]])  # q indices of the user joints
+I_WRIST = int(ARM_WRIST.idx_q("wrist_rotation")[0])
+
+
+def full(*values: float) -> np.ndarray:
+    """q of the toolkit model from trunk (3), shoulder (3) and prosthesis angles: the girdle at zero."""
+    return np.insert(np.asarray(values, dtype=float), 3, [0.0, 0.0])
 
 
 def closed_form_qd_e(q_s, q_e, qd_s, l_u, l_l):
@@ -68,13 +77,13 @@ def min_jerk(t, T):
     q_e=st.floats(0.2, 2.3), qd_s=st.floats(-3.0, 3.0),
 )
 def test_in_plane_shoulder_motion_matches_closed_form(trunk, rot, abd, flex, q_e, qd_s):
-    q = np.array([*trunk, rot, abd, flex, q_e])
+    q = full(*trunk, rot, abd, flex, q_e)
     q_s, *_ = planar_angles(ARM, q)
     assume(abs(np.cos(q_s + q_e)) > 0.15)  # away from the forearm-perpendicular singularity
     syn = GeneralSynergy(ARM, damping=0.0, dt=1e-4)
     syn.engage(q)
     qd_u = np.zeros(6)
-    qd_u[I_SFLEX] = qd_s  # shoulder_flexion turns about the S-E-H plane normal
+    qd_u[U_SFLEX] = qd_s  # shoulder_flexion turns about the S-E-H plane normal
     step = syn.step(q, qd_u)
     ref = closed_form_qd_e(q_s, q_e, qd_s, DEFAULT_SUBJECT.l_u, DEFAULT_SUBJECT.l_l)
     assert not step.at_limit
@@ -152,12 +161,12 @@ def test_out_of_plane_shoulder_velocity_leaves_least_perpendicular_velocity():
     cols_u, cols_p = ARM.idx_q(syn.user_joints), ARM.idx_q(syn.prosthetic_joints)
     ratios = []
     for _ in range(40):
-        q0 = np.array([*rng.uniform(-0.3, 0.3, 3), rng.uniform(-0.5, 0.5), rng.uniform(0, 1),
-                       rng.uniform(0, 1.2), rng.uniform(0.6, 1.8)])
+        q0 = full(*rng.uniform(-0.3, 0.3, 3), rng.uniform(-0.5, 0.5), rng.uniform(0, 1),
+                  rng.uniform(0, 1.2), rng.uniform(0.6, 1.8))
         d = syn.engage(q0)
         _, x_d, y_d, _ = planar_angles(ARM, q0)
         q = q0.copy()
-        q[3:5] += rng.uniform(-0.4, 0.4, 2)  # shoulder rotation / abduction since switch-on
+        q[I_SH[:2]] += rng.uniform(-0.4, 0.4, 2)  # shoulder rotation / abduction since switch-on
         qd_u = np.concatenate([rng.uniform(-0.3, 0.3, 3), rng.uniform(-1, 1, 3)])
 
         def proj_angle(qq, a="shoulder", b="elbow", x_d=x_d, y_d=y_d):
@@ -226,7 +235,7 @@ def _far_reach(gain, fs=90.0, T=1.5, flex=0.7, abd=0.0, roll=0.0):
 
     if roll:  # the joint angles reproduce the intended upper-arm orientation
         s_mid = min_jerk(0.7 * T, T)[0]
-        np.testing.assert_allclose(arm.frame_placement(np.r_[0, 0, 0, shoulder(0.7 * T), 1.0], "elbow").rotation,
+        np.testing.assert_allclose(arm.frame_placement(full(0, 0, 0, *shoulder(0.7 * T), 1.0), "elbow").rotation,
                                    _rot(d, roll * s_mid) @ _rot([0, 0, 1], flex * s_mid), atol=1e-12)
     dev = np.zeros((int(T * fs) + 1, 3))
     for k in range(dev.shape[0]):
@@ -284,7 +293,7 @@ def test_known_target_line_points_from_hand_to_target():
         p_h = syn.hand_in_reference(q)
         np.testing.assert_allclose(step.d, (target - p_h) / np.linalg.norm(target - p_h), atol=1e-12)
         assert np.linalg.norm(step.v_perp) < 1e-9
-        q[5] += qd_u[5] / 90
+        q[I_SFLEX] += qd_u[5] / 90
         q[I_ELBOW] += step.qd_p[0] / 90
     p_h = syn.hand_in_reference(q)
     u = (target - p_h0) / np.linalg.norm(target - p_h0)
@@ -306,14 +315,14 @@ def test_world_target_is_converted_into_the_moving_reference_frame():
                                b.engage(q, target=target_r), atol=1e-12)
     for dq in ([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.1, -0.2, 0.3, 0.2]):  # {R} as at engage
         qd_u = np.array([0.3, -0.2, 0.1, 0.5, 0.4, -0.6])
-        sa, sb = a.step(q + np.array(dq), qd_u), b.step(q + np.array(dq), qd_u)
+        sa, sb = a.step(q + full(*dq), qd_u), b.step(q + full(*dq), qd_u)
         for x, y in zip(sa, sb, strict=True):
             np.testing.assert_allclose(x, y, atol=1e-12)
 
 
 def test_trunk_motion_alone_needs_no_prosthetic_motion():
     syn = GeneralSynergy(ARM, dt=1e-3)
-    q = np.array([0.1, 0.2, -0.1, 0.3, 0.4, 0.6, 1.1])
+    q = full(0.1, 0.2, -0.1, 0.3, 0.4, 0.6, 1.1)
     syn.engage(q)
     step = syn.step(q, np.array([0.8, -0.5, 0.6, 0.0, 0.0, 0.0]))
     assert step.qd_p[0] == 0.0
@@ -329,7 +338,7 @@ def test_steps_never_leave_the_joint_limits_and_report_the_binding_bound():
     seen = set()
     for _ in range(20):
         q = arm.neutral()
-        q[3:6] = [rng.uniform(-0.5, 0.5), rng.uniform(0, 1), rng.uniform(0, 1)]
+        q[I_SH] = [rng.uniform(-0.5, 0.5), rng.uniform(0, 1), rng.uniform(0, 1)]
         q[I_ELBOW] = rng.uniform(0.3, 2.2)
         syn.engage(q)
         sign = rng.choice([-1.0, 1.0])
@@ -337,8 +346,8 @@ def test_steps_never_leave_the_joint_limits_and_report_the_binding_bound():
             qd_u = np.zeros(6)
             qd_u[5] = sign * 2.0
             step = syn.step(q, qd_u)
-            q[3:6] += qd_u[3:] / 90
-            q[3:6] = np.clip(q[3:6], arm.lower[3:6], arm.upper[3:6])
+            q[I_SH] += qd_u[3:] / 90
+            q[I_SH] = np.clip(q[I_SH], arm.lower[I_SH], arm.upper[I_SH])
             q[I_ELBOW] += step.qd_p[0] / 90
             assert arm.within_limits(q)
             assert abs(step.qd_p[0]) <= arm.velocity_limit[I_ELBOW]
@@ -356,7 +365,7 @@ def test_at_the_position_limit_the_hand_leaves_the_line_and_the_step_says_so():
     arm = ArmModel.from_subject()
     syn = GeneralSynergy(arm, dt=1 / 90)
     q = arm.neutral()
-    q[5] = 0.9
+    q[I_SFLEX] = 0.9
     q[I_ELBOW] = arm.lower[I_ELBOW] + 0.01  # almost straight: extension is nearly exhausted
     syn.engage(q, direction=[1.0, 0.0, 0.0])
     qd_u = np.zeros(6)
@@ -399,8 +408,8 @@ def test_secondary_objective_changes_the_wrist_not_the_perpendicular_hand_veloci
     i_w = ARM_WRIST.joint_names.index("wrist_rotation")
     moved = 0
     for _ in range(20):
-        q = np.array([*rng.uniform(-0.2, 0.2, 3), rng.uniform(-0.5, 0.5), rng.uniform(0, 1), rng.uniform(0, 1),
-                      rng.uniform(0.4, 2.0), rng.uniform(-1.2, 1.2)])
+        q = full(*rng.uniform(-0.2, 0.2, 3), rng.uniform(-0.5, 0.5), rng.uniform(0, 1), rng.uniform(0, 1),
+                 rng.uniform(0.4, 2.0), rng.uniform(-1.2, 1.2))
         qd_u = rng.uniform(-0.5, 0.5, 6)
         base.engage(q)
         sec.engage(q)
@@ -411,8 +420,8 @@ def test_secondary_objective_changes_the_wrist_not_the_perpendicular_hand_veloci
         # and the hand velocity predicted independently with finite differences agrees
         j = fd_jacobian(ARM_WRIST, q, range(ARM_WRIST.nq))
         P = np.eye(3) - np.outer(r0.d, r0.d)
-        v0 = P @ (j[:, :6] @ qd_u + j[:, 6:] @ r0.qd_p)
-        v1 = P @ (j[:, :6] @ qd_u + j[:, 6:] @ r1.qd_p)
+        v0 = P @ (j[:, I_USER] @ qd_u + j[:, [I_ELBOW, I_WRIST]] @ r0.qd_p)
+        v1 = P @ (j[:, I_USER] @ qd_u + j[:, [I_ELBOW, I_WRIST]] @ r1.qd_p)
         assert np.linalg.norm(v1 - v0) < 1e-9
         assert r1.qd_p[0] == pytest.approx(r0.qd_p[0], abs=1e-12)
         assert abs(r0.qd_p[1]) < 1e-9  # the wrist does not move the grasp point
@@ -424,8 +433,8 @@ def test_secondary_objective_changes_the_wrist_not_the_perpendicular_hand_veloci
             # relative to {R} against -gain * (orientation error), given the elbow, then bounded
             jw = ARM_WRIST.frame_jacobian(q, "hand", reference="shoulder")[3:]
             rot_r = ARM_WRIST.frame_placement(q, "shoulder").rotation.T @ ARM_WRIST.frame_placement(q, "hand").rotation
-            want = -3.0 * pin.log3(rot_r @ rot_r0.T) - jw[:, :6] @ qd_u - jw[:, 6] * r1.qd_p[0]
-            w_free = jw[:, 7] @ want / (jw[:, 7] @ jw[:, 7] + sec.damping)
+            want = -3.0 * pin.log3(rot_r @ rot_r0.T) - jw[:, I_USER] @ qd_u - jw[:, I_ELBOW] * r1.qd_p[0]
+            w_free = jw[:, I_WRIST] @ want / (jw[:, I_WRIST] @ jw[:, I_WRIST] + sec.damping)
             lo = max(-3.0, (ARM_WRIST.lower[i_w] - q[i_w]) * 90)
             hi = min(3.0, (ARM_WRIST.upper[i_w] - q[i_w]) * 90)
             assert r1.qd_p[1] == pytest.approx(np.clip(w_free, lo, hi), abs=1e-9)
@@ -435,15 +444,15 @@ def test_secondary_objective_changes_the_wrist_not_the_perpendicular_hand_veloci
 
 def test_palm_secondary_restores_the_switch_on_hand_orientation():
     syn = GeneralSynergy(ARM_WRIST, dt=1 / 90, secondary="palm", secondary_gain=20.0)
-    q = np.array([0, 0, 0, 0.2, 0.3, 0.5, 1.2, 0.0])
+    q = full(0, 0, 0, 0.2, 0.3, 0.5, 1.2, 0.0)
     syn.engage(q)
     rot0 = ARM_WRIST.frame_placement(q, "hand").rotation
-    q[7] = 0.4  # turn the wrist away, the user holds still
+    q[I_WRIST] = 0.4  # turn the wrist away, the user holds still
     for _ in range(200):
-        q[7] += syn.step(q, np.zeros(6)).qd_p[1] / 90
+        q[I_WRIST] += syn.step(q, np.zeros(6)).qd_p[1] / 90
     rot = ARM_WRIST.frame_placement(q, "hand").rotation
     assert np.linalg.norm(rot - rot0) < 1e-6
-    assert abs(q[7]) < 1e-6
+    assert abs(q[I_WRIST]) < 1e-6
 
 
 # --- bad input ----------------------------------------------------------------------------------
@@ -477,7 +486,7 @@ def test_nan_measurements_and_bad_shapes_are_input_errors():
         syn.step(q, np.zeros(6))
     syn.engage(q)
     bad_q = q.copy()
-    bad_q[4] = np.nan
+    bad_q[I_SH[1]] = np.nan
     with pytest.raises(SynergyInputError, match="shoulder_abduction"):
         syn.step(bad_q, np.zeros(6))
     with pytest.raises(SynergyInputError, match="shoulder_flexion"):
@@ -510,13 +519,13 @@ def test_two_joint_step_equals_scipy_bounded_least_squares_and_keeps_the_hand_ve
     limited = palm_limited = 0
     for _ in range(60):
         q = ARM_WRIST.random_q(rng)
-        q[7] = rng.choice([lower[1], upper[1], rng.uniform(lower[1], upper[1])])
+        q[I_WRIST] = rng.choice([lower[1], upper[1], rng.uniform(lower[1], upper[1])])
         plain.engage(q)
         neutral.engage(q)
         palm.engage(q)
         rot_r0 = ARM_WRIST.frame_placement(q, "shoulder").rotation.T @ ARM_WRIST.frame_placement(q, "hand").rotation
-        q[:6] += rng.normal(0, 0.02, 6)
-        q[:6] = np.clip(q[:6], ARM_WRIST.lower[:6], ARM_WRIST.upper[:6])
+        q[I_USER] += rng.normal(0, 0.02, 6)
+        q[I_USER] = np.clip(q[I_USER], ARM_WRIST.lower[I_USER], ARM_WRIST.upper[I_USER])
         qd_u = rng.normal(0, 2.0, 6)
         j_u, j_p = plain.jacobians(q)
         d = plain.d
@@ -547,8 +556,8 @@ def test_two_joint_step_equals_scipy_bounded_least_squares_and_keeps_the_hand_ve
         assert pv.at_limit == step.at_limit and pv.active == step.active
         jw = ARM_WRIST.frame_jacobian(q, "hand", reference="shoulder")[3:]
         rot_r = ARM_WRIST.frame_placement(q, "shoulder").rotation.T @ ARM_WRIST.frame_placement(q, "hand").rotation
-        want = -4.0 * pin.log3(rot_r @ rot_r0.T) - jw[:, :6] @ qd_u - jw[:, 6] * pv.qd_p[0]
-        w_free = jw[:, 7] @ want / (jw[:, 7] @ jw[:, 7] + 1e-4)
+        want = -4.0 * pin.log3(rot_r @ rot_r0.T) - jw[:, I_USER] @ qd_u - jw[:, I_ELBOW] * pv.qd_p[0]
+        w_free = jw[:, I_WRIST] @ want / (jw[:, I_WRIST] @ jw[:, I_WRIST] + 1e-4)
         assert pv.qd_p[1] == pytest.approx(np.clip(w_free, lo[1], hi[1]), abs=1e-9)
         palm_limited += not lo[1] < pv.qd_p[1] < hi[1]
     assert limited >= 5
