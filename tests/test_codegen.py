@@ -77,11 +77,12 @@ def c_step(tmp_path_factory):
 
 def _cases(arm, syn, rng, n):
     for _ in range(n):
+        e, u = int(arm.idx_q("prosthesis")[0]), arm.idx_q([*arm.groups["trunk"], *arm.groups["shoulder"]])
         q0 = arm.random_q(rng)
-        q0[6] = rng.choice([arm.lower[6], arm.upper[6], rng.uniform(0.2, 2.3)])
+        q0[e] = rng.choice([arm.lower[e], arm.upper[e], rng.uniform(0.2, 2.3)])
         syn.engage(q0)
         q = q0.copy()
-        q[:6] = np.clip(q0[:6] + rng.normal(0, 0.03, 6), arm.lower[:6], arm.upper[:6])
+        q[u] = np.clip(q0[u] + rng.normal(0, 0.03, 6), arm.lower[u], arm.upper[u])
         yield q, rng.normal(0, 1.5, 6)
 
 

@@ -41,7 +41,7 @@ def sagittal_reconstruction(n: int = 120, on: int = 10, amplitude: float = 0.9):
     enable = np.zeros(n, dtype=bool)
     enable[on + 1:] = True  # logged one sample late
     hand = np.array([arm.hand_position(qk) for qk in q]) * np.array([-1.0, 1.0, 1.0])
-    trial = Trial("TS", "far", t, hand, np.zeros((n, 3)), trackers, elbow_angle=-q[:, 6],
+    trial = Trial("TS", "far", t, hand, np.zeros((n, 3)), trackers, elbow_angle=-q[:, arm.idx_q("prosthesis")[0]],
                   elbow_velocity=np.zeros(n), enable=enable)
     return reconstruction_from_q(trial, arm, q)
 
