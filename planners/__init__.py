@@ -15,8 +15,9 @@ phase), :mod:`planners.ts_user`, :mod:`planners.js_user`, :mod:`planners.ep_user
 :mod:`planners.log_frame` (standing -> log frame, ``Motion`` -> ``Trial``), :mod:`planners.subjects`
 (sampled or population subjects), :mod:`planners.experiment` (the protocol, its tasks and seeds),
 :mod:`planners.summary` (a run's per-trial figures and table); :mod:`planners.features` and
-:mod:`planners.calibrate` (fit the virtual users on recorded logs) and :mod:`planners.crossval`
-(leave-one-subject-out check of the fit).
+:mod:`planners.calibrate` (fit the virtual users on recorded logs), :mod:`planners.girdle` (the
+shoulder girdle's coupling fitted per subject) and :mod:`planners.crossval` (leave-one-subject-out
+check of the fit).
 """
 
 from planners.calibrate import calibrate
