@@ -92,12 +92,16 @@ class GirdleFit:
 
 
 @dataclass(frozen=True)
-class _Measured:
-    d: np.ndarray  # (3,) acromion displacement relative to C7, trunk axes, right-arm convention
-    rise: float  # the arm's elevation change, rad
+class GirdleTravel:
+    """What one trial shows of the girdle (module docstring): ``d`` (3,) m, the acromion's
+    displacement relative to C7 in the trunk's axes (right-arm convention: x forwards, y up, z
+    lateral), and ``rise`` rad, the arm's elevation change from the trunk."""
+
+    d: np.ndarray
+    rise: float
 
 
-def measure(trial: Trial) -> _Measured | None:
+def measure(trial: Trial) -> GirdleTravel | None:
     """The trial's acromion displacement relative to C7 in the trunk's axes and the arm's elevation
     change (module docstring); None when the trial lacks finite acromion, C7 or upper-arm data."""
     if not all(k in trial.trackers for k in ("acromion", "c7", "upper_arm")) or trial.n < 2:
@@ -120,7 +124,7 @@ def measure(trial: Trial) -> _Measured | None:
         if n < 1e-6:
             return None
         elev.append(math.acos(max(-1.0, min(1.0, -arm[1] / n))))
-    return _Measured(rel[1] - rel[0], elev[1] - elev[0])
+    return GirdleTravel(rel[1] - rel[0], elev[1] - elev[0])
 
 
 class _Model:
@@ -235,5 +239,5 @@ def population_coupling(model: Mapping, subject: str | None = None) -> tuple[Gir
     return cpl, f"girdle: {cpl.source} ({', '.join(map(str, entry['fitted']))})"
 
 
-__all__ = ["MIN_ELEVATED", "MIN_TRIALS", "MODALITIES", "POPULATION_KEY", "GirdleFit", "fit_girdle", "measure",
-           "population_coupling", "population_entry"]
+__all__ = ["MIN_ELEVATED", "MIN_TRIALS", "MODALITIES", "POPULATION_KEY", "GirdleFit", "GirdleTravel", "fit_girdle",
+           "measure", "population_coupling", "population_entry"]
