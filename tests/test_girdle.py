@@ -228,3 +228,14 @@ def test_population_entry_round_trips_and_falls_back_out_loud():
         population_coupling({"girdle": {"fitted": ["A"], "protraction": 0.1}})
     with pytest.raises(PlannerError, match="population model 'girdle': expected an object"):
         population_coupling({"girdle": [1]})
+
+
+def test_left_girdle_is_the_mirror_image():
+    right = ArmModel.from_subject()
+    left = ArmModel.from_subject(dataclasses.replace(right.subject, side="left"))
+    q = right.neutral()
+    q[right.idx_q("girdle")] = [0.3, 0.2]
+    q[right.idx_q("shoulder")] = [0.2, 0.5, 0.9]
+    for frame in ("shoulder", "acromion", "hand"):
+        np.testing.assert_allclose(left.frame_position(q, frame), right.frame_position(q, frame) * [1, 1, -1],
+                                   atol=1e-12)
