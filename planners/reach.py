@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from toolkit.arm.girdle import ONSET, glenohumeral_elevation
 from toolkit.arm.model import ArmModel
 from toolkit.arm.prosthesis import Prosthesis
 from toolkit.errors import PlannerError
@@ -125,6 +126,7 @@ class Motion:
 class ArmGeometry:
     """Numbers the planners derive once from an :class:`ArmModel` (no kinematics of their own):
     q indices of the ``trunk`` and ``shoulder`` groups and of the elbow (first prosthesis joint),
+    those of the ``girdle``,
     the upper and lower arm lengths ``l_u``, ``l_l`` (m, between the model's shoulder, elbow and
     hand frames), the arm's ``reach`` from the shoulder with the elbow at its most extended
     (m) and the per-target cache of :func:`max_reach_with_trunk`."""
@@ -144,6 +146,9 @@ class ArmGeometry:
     """The joint limits and speed limits as lists of floats: lower, upper (rad), -max, max (rad/s)."""
     per_joint: list = field(default_factory=list)
     """The same per joint: (lower, upper, -max, max) tuples in q order."""
+    girdle: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    """q indices of the shoulder girdle (empty without one): never solved for, they follow the
+    model's coupling (:func:`dls_step`)."""
 
 
 # id(arm) -> (weak reference to arm, its geometry); the entry goes with the model. Cheaper per
@@ -166,6 +171,7 @@ def geometry(arm: ArmModel) -> ArmGeometry:
     reach = math.sqrt(l_u**2 + l_l**2 + 2 * l_u * l_l * math.cos(e_min))
     g = ArmGeometry(arm.idx_q("trunk"), arm.idx_q("shoulder"), elbow, l_u, l_l, reach,
                     v_min=-arm.velocity_limit)
+    g.girdle = arm.idx_q("girdle") if arm.girdle_q is not None else g.girdle
     g.limits = (arm.lower.tolist(), arm.upper.tolist(), g.v_min.tolist(), arm.velocity_limit.tolist())
     g.per_joint = list(zip(*g.limits, strict=True))
     key = id(arm)
@@ -226,8 +232,55 @@ def dls_step(
 
     ``advance``: return ``q + qd * dt`` instead, the next joint positions (the same floats,
     without the array arithmetic when no limit is reached); ``feed = (i, f)`` (with ``advance``):
-    joint ``i`` also moves at ``f`` rad/s, on top of the solution (``q + (qd + f e_i) * dt``)."""
+    joint ``i`` also moves at ``f`` rad/s, on top of the solution (``q + (qd + f e_i) * dt``).
+
+    A model with a shoulder girdle (``arm.girdle``) never solves for the girdle's joints: they
+    follow the shoulder by the coupling (:meth:`~toolkit.arm.joints.JointTable.couple_girdle`),
+    the shoulder's Jacobian columns carry the girdle's share (the chain rule through the
+    coupling), and the girdle's velocity is what brings it to its coupled angles at the next
+    step (within its speed limit); :data:`toolkit.arm.girdle.FIXED` holds it still."""
     g = geometry(arm)
+    if g.girdle.size:
+        return _girdle_step(arm, g, q, jac, v, w, damping, dt, lower, upper, advance, feed)
+    return _dls_step(arm, g, q, jac, v, w, damping, dt, lower, upper, advance, feed)
+
+
+def _girdle_step(arm: ArmModel, g: ArmGeometry, q: np.ndarray, jac: np.ndarray, v: np.ndarray, w: np.ndarray,
+                 damping: float, dt: float, lower: np.ndarray | None, upper: np.ndarray | None, advance: bool,
+                 feed: tuple[int, float] | None) -> np.ndarray:
+    """:func:`dls_step` on a model with a girdle (its docstring)."""
+    ip, ie, ia, i_f = arm.girdle_q  # type: ignore[misc]
+    cpl = arm.girdle
+    if w[ip] != 0.0 or w[ie] != 0.0:
+        w = w.copy()
+        w[ip] = w[ie] = 0.0
+    if cpl is None or cpl.fixed:  # the girdle has no weight: it keeps its angles
+        return _dls_step(arm, g, q, jac, v, w, damping, dt, lower, upper, advance, feed)
+    ql = q.tolist()
+    qa, qf = ql[ia], ql[i_f]
+    e, de_a, de_f = glenohumeral_elevation(qa, qf)
+    if e > ONSET:  # below it the coupling's slope is zero
+        sp, se = cpl.slopes(e)
+        if sp or se:
+            jac = jac.copy()
+            jac[:, ia] += jac[:, ip] * (sp * de_a) + jac[:, ie] * (se * de_a)
+            jac[:, i_f] += jac[:, ip] * (sp * de_f) + jac[:, ie] * (se * de_f)
+    out = _dls_step(arm, g, q, jac, v, w, damping, dt, lower, upper, advance, feed)
+    na, nf = (float(out[ia]), float(out[i_f])) if advance else (qa + float(out[ia]) * dt, qf + float(out[i_f]) * dt)
+    p1, e1 = cpl.angles(glenohumeral_elevation(na, nf)[0])
+    vmin, vmax = g.limits[2], g.limits[3]
+    for i, x in ((ip, p1), (ie, e1)):
+        if x == ql[i]:  # (below the onset at both steps: it stays at zero)
+            continue
+        rate = min(max((x - ql[i]) / dt, vmin[i]), vmax[i])
+        out[i] = ql[i] + rate * dt if advance else rate
+    return out
+
+
+def _dls_step(arm: ArmModel, g: ArmGeometry, q: np.ndarray, jac: np.ndarray, v: np.ndarray, w: np.ndarray,
+              damping: float, dt: float, lower: np.ndarray | None, upper: np.ndarray | None, advance: bool,
+              feed: tuple[int, float] | None) -> np.ndarray:
+    """:func:`dls_step` without the girdle."""
     vmax, vmin = arm.velocity_limit, g.v_min
     if lower is None and upper is None:
         lower, upper, limits, per_joint = arm.lower, arm.upper, g.limits, g.per_joint

@@ -4,7 +4,9 @@ from the motion trackers, by per-sample weighted inverse kinematics on Pinocchio
 Model. The subject's model (:func:`~toolkit.recordings.reconstruction_model.reconstruction_model`)
 on the trial's arm, its base carried by three pelvis translations
 (:data:`~toolkit.recordings.reconstruction_model.PELVIS_JOINTS`): standing subjects shift their
-hips, and the platform's arm followed the upper-arm tracker wherever the shoulder went.
+hips, and the platform's arm followed the upper-arm tracker wherever the shoulder went. The shoulder girdle
+(:mod:`toolkit.arm.girdle`) is held at zero: the trunk is rigid, the shoulder fixed to it (what the
+girdle does is in the acromion tracker's residual below, and fitted by :mod:`planners.girdle`).
 
 Frames and tracker angles are those of :mod:`~toolkit.recordings.tracker_geometry`: the log world
 maps to a right-handed copy ``L``, in which the model's standing frame ``W`` is placed by a pure
