@@ -23,6 +23,7 @@ LAYERS = [
     ("toolkit.arm",),
     ("toolkit.synergy",),
     ("toolkit.recordings",),
+    ("toolkit.streams",),
     ("toolkit.analysis",),
     ("toolkit.viz",),
     ("toolkit.report",),

@@ -19,7 +19,7 @@ from toolkit.errors import SynergyError
 
 # Subcommand modules under toolkit.cli, in the order ``synergy --help`` lists them.
 SUBCOMMANDS = ["urdf", "demo", "analyze", "replay", "codegen", "simulate", "preview", "plot", "counterfactual", "view",
-               "verify", "calibrate", "report"]
+               "verify", "calibrate", "report", "stream", "online"]
 
 EXIT_INPUT = 2
 EXIT_INTERRUPTED = 130

@@ -264,3 +264,11 @@ def input_folder(path: str | Path, option: str) -> Path:
     if not os.access(path, os.R_OK | os.X_OK):
         raise SynergyInputError(f"{option} {path}: permission denied")
     return path
+
+
+def seconds(text: str) -> float:
+    """A duration or timeout, s: a finite number > 0."""
+    value = _float(text)
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text}; accepted: a number of seconds > 0")
+    return value

@@ -1,0 +1,75 @@
+"""``synergy online``: run an elbow interface on a lab's live Lab Streaming Layer streams, publish
+its reference as an LSL stream and record the session as VRProEP logs (``-o DIR``) that
+``analyze``, ``replay`` and ``report`` read. Streams are named by ``--in`` (a name, a name prefix
+before ``-``, or a type); channels are found by their labels (the log's column names). The
+elbow is held, and the reason said, while an input is stale, out of order or not finite. Ends
+when the streams end, after ``--duration``, or on Ctrl-C/SIGTERM, then writes the session.
+Streams stay on this machine unless ``--network lab``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from toolkit.cli import checks
+from toolkit.cli.stream import add_network_option, sigterm_interrupts
+from toolkit.errors import OutputExistsError
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("online", help="run an interface on live LSL streams and record the session",
+                       description=__doc__)
+    p.add_argument("--interface", choices=("ts", "js", "ep"), required=True, help="the elbow interface")
+    p.add_argument("--user", type=checks.path, required=True, metavar="USERINFO", help="the subject's userInfo.json")
+    p.add_argument("--in", dest="inputs", action="append", required=True, metavar="N",
+                   help="input streams: a name, a name prefix (N-...), or a type; repeat for more")
+    p.add_argument("-o", "--output", type=checks.path, metavar="DIR",
+                   help="write the session as VRProEP logs under DIR/Raw/<subject>/...")
+    p.add_argument("--reference-out", type=checks.path, metavar="FILE.csv",
+                   help="also write t, qE, ref, enabled per step (as synergy replay -o)")
+    p.add_argument("--duration", type=checks.seconds, metavar="S",
+                   help="stop after S s (default: when the streams end)")
+    p.add_argument("--timeout", type=checks.seconds, default=0.2, metavar="S",
+                   help="an input silent this long is stale: the elbow is held (default 0.2)")
+    p.add_argument("--wait", type=checks.seconds, default=10.0, metavar="S",
+                   help="wait up to S s for the input streams to appear (default 10)")
+    p.add_argument("--target", choices=("close", "mid", "far", "high"),
+                   help="the reach target, when no stream carries it (channel loc)")
+    p.add_argument("--out", default="synergy-online", metavar="NAME", help="the output stream's name")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --reference-out file")
+    add_network_option(p)
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from toolkit.io.atomic import write_atomic
+    from toolkit.recordings.vrproep import read_subject
+    from toolkit.streams.online import MODALITY, reference_csv, run_online
+    from toolkit.streams.session import check_subject_files, write_session
+
+    user = checks.input_file(args.user, "--user")
+    subject = read_subject(user)
+    if args.output is not None:
+        checks.output_folder(args.output)
+        check_subject_files(Path(args.output), subject, user)
+    if args.reference_out is not None:
+        checks.output_file(args.reference_out, "--reference-out")
+        if Path(args.reference_out).exists() and not args.force:
+            raise OutputExistsError(f"{args.reference_out}: exists; pass --force to overwrite")
+    with sigterm_interrupts():
+        result = run_online(args.interface, subject, args.inputs, record=args.output is not None,
+                            duration=args.duration, timeout=args.timeout, wait=args.wait, target=args.target,
+                            out_name=args.out, network=args.network,
+                            say=lambda text: print(text, file=sys.stderr))
+    if not result.reference:
+        print("no sample was stepped: nothing to write")
+        return 0
+    if args.output is not None:
+        modality = MODALITY[args.interface]
+        for path in write_session(args.output, result.recorded, modality, subject, user,
+                                  subject.trial_side(modality)):
+            print(f"wrote {path}")
+    if args.reference_out is not None:
+        print(f"wrote {write_atomic(args.reference_out, reference_csv(result), force=args.force)}")
+    return 0

@@ -1,0 +1,293 @@
+"""An elbow interface stepped on live LSL streams (``synergy online``), its reference published
+as an LSL stream, the session recorded.
+
+Inputs are read as :mod:`toolkit.recordings.replay` reads a log, channel by label
+(:mod:`toolkit.streams.layout`): ``q_s = gUA + pi/2``, ``qd_s = -aDotUA`` (left arm:
+``q_s = -(gUA + pi/2)``, ``qd_s = +aDotUA``), ``q_e = -qE``, sEMG ``emgA``/``emgB``, the button
+``button > 0.5``. The interface steps once per sample of the pacing stream (the one carrying
+``aDotUA``) with ``dt`` its nominal period; the other streams are aligned on its timestamps
+(:mod:`toolkit.streams.inputs`). At each switch-on the reference starts from the measured elbow
+(clamped to the elbow range), as in the replay; EP rounds as the platform did.
+
+The output stream (``--out``, type ``ElbowReference``, stamped with the pacing sample's
+timestamp) carries ``ref`` (rad, the log's sign: negative = flexion), ``enabled``, ``limited``,
+``saturated`` and ``held``.
+
+Safe by default: the elbow reference is *held* (not stepped; ``held`` = 1, one line on stderr
+per episode, a count at the end) when
+
+- the pacing stream sends nothing for ``timeout`` s (a held sample is published each
+  ``timeout``), until samples return;
+- another input stream is not current (:class:`toolkit.streams.inputs.Input`) or was lost;
+- a pacing timestamp is not after the last one (out of order, a clock set back), or runs ahead
+  of the arrival times by more than ``timeout`` (a clock jump): reported, never integrated;
+- a channel the interface reads is not finite, or the interface refuses the measurement.
+
+A missing button channel is said once; the interface then stays off and the elbow held. The run
+ends when the pacing stream's outlet closes, after ``duration`` s, or on Ctrl-C/SIGTERM; then
+the session is written (nothing on an error).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from toolkit.arm.prosthesis import VRPROEP_ELBOW
+from toolkit.arm.subject import Subject
+from toolkit.errors import SynergyInputError
+from toolkit.protocol import TARGETS
+from toolkit.streams import inputs as inputs_mod
+from toolkit.streams import layout, lsl, session
+from toolkit.synergy.interfaces import INTERFACES, EMGProportional, Measurement
+
+MODALITY = {"ts": "TS", "js": "JS", "ep": "EP"}
+OUTPUT_CHANNELS = ("ref", "enabled", "limited", "saturated", "held")
+HALF_PI = 0.5 * math.pi
+
+
+@dataclass
+class Run:
+    """What a run did: rows stepped (``t, qE, ref or None, enabled`` for ``--reference-out``),
+    the recorded log columns, the held samples by cause, how it ended."""
+
+    reference: list[tuple[float, float, float | None, bool]] = field(default_factory=list)
+    recorded: dict[str, np.ndarray] = field(default_factory=dict)
+    held: dict[str, int] = field(default_factory=dict)
+    ended: str = ""
+
+
+class _Reporter:
+    """One stderr line per episode of a fault (a kind reported again only after it cleared)."""
+
+    def __init__(self, say: Callable[[str], None]) -> None:
+        self.say = say
+        self.active: set[str] = set()
+        self.counts: dict[str, int] = {}
+
+    def hold(self, kind: str, message: str) -> None:
+        self.counts[kind] = self.counts.get(kind, 0) + 1
+        if kind not in self.active:
+            self.active.add(kind)
+            self.say(message)
+
+    def clear(self, kind: str, message: str | None = None) -> None:
+        if kind in self.active:
+            self.active.discard(kind)
+            if message:
+                self.say(message)
+
+
+def make_interface(name: str, subject: Subject, dt: float):
+    if name not in MODALITY:
+        raise SynergyInputError(f"--interface: {name!r} is not one of {', '.join(MODALITY)}")
+    if name == "ep":
+        return EMGProportional(subject, VRPROEP_ELBOW, dt, quantize=True)
+    return INTERFACES[name](subject, VRPROEP_ELBOW, dt)
+
+
+def check_timeout(value, what: str = "--timeout") -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise SynergyInputError(f"{what}: expected a finite time > 0 s, got {value!r}")
+    return float(value)
+
+
+def run_online(interface: str, subject: Subject, patterns: Sequence[str], *, record: bool = True,
+               duration: float | None = None, timeout: float = 0.2, wait: float = 10.0, target: str | None = None,
+               out_name: str = "synergy-online", network: str = "machine",
+               say: Callable[[str], None] = print) -> Run:
+    """Follow the streams named by ``patterns`` (:func:`toolkit.streams.lsl.matches`) and step
+    ``interface`` on them (module notes) until they end, ``duration`` s pass or Ctrl-C. With
+    ``record`` the streams must carry every log column of the modality (``Run.recorded``)."""
+    timeout = check_timeout(timeout)
+    if duration is not None:
+        duration = check_timeout(duration, "--duration")
+    if target is not None and target not in TARGETS:
+        raise SynergyInputError(f"--target: {target!r} is not one of {', '.join(TARGETS)}")
+    modality = MODALITY.get(interface)
+    if modality is None:
+        raise SynergyInputError(f"--interface: {interface!r} is not one of {', '.join(MODALITY)}")
+    side = subject.trial_side(modality)
+    pylsl = lsl.load(network)
+    taken = [i for i in pylsl.resolve_streams(wait_time=0.3) if i.name() == out_name]
+    if taken:
+        raise SynergyInputError(f"--out {out_name}: a stream of that name is already published "
+                                f"({lsl.where(taken[0])}); stop it or choose another --out")
+    say(f"looking for LSL streams {', '.join(map(repr, patterns))} (up to {wait:g} s)")
+    infos = lsl.find(pylsl, patterns, wait)
+    if not infos:
+        raise SynergyInputError(f"--in {' '.join(patterns)}: no LSL stream of that name or type appeared within "
+                                f"{wait:g} s")
+    ins = inputs_mod.open_inputs(pylsl, infos, network)
+    where = inputs_mod.channel_map(ins)
+    missing = [c for c in layout.REQUIRED[modality] if c not in where]
+    if missing:
+        raise SynergyInputError(f"--in {' '.join(patterns)}: no channel labelled {', '.join(missing)} on the streams "
+                                f"found ({inputs_mod.describe_inputs(ins)}); the {interface} interface needs "
+                                f"{', '.join(layout.REQUIRED[modality])}")
+    columns = session.recorded_channels(modality) if record else ()
+    missing = [c for c in columns if c not in where]
+    if missing:
+        raise SynergyInputError(f"-o: the session log of a {modality} trial needs channels {', '.join(missing)}, "
+                                f"not on the streams found ({inputs_mod.describe_inputs(ins)})")
+    if record and "loc" not in where and target is None:
+        raise SynergyInputError("-o: no stream carries the target (channel loc); name it with --target")
+    pace_index = where[layout.PACING][0]
+    pace = ins[pace_index]
+    if pace.rate <= 0:
+        raise SynergyInputError(f"stream {pace.name!r}: irregular (nominal rate 0); the stream carrying "
+                                f"{layout.PACING} paces the interface and needs a nominal rate")
+    if layout.BUTTON not in where:
+        say("no input stream has a 'button' channel: the interface stays off and the elbow held")
+    iface = make_interface(interface, subject, 1.0 / pace.rate)
+    out_info = pylsl.StreamInfo(out_name, "ElbowReference", len(OUTPUT_CHANNELS), pace.rate, pylsl.cf_double64,
+                                f"synergy-online-{out_name}")
+    lsl.describe(out_info, OUTPUT_CHANNELS, ("rad", "", "", "", ""))
+    outlet = pylsl.StreamOutlet(out_info, 0, 360)
+    say(f"following {', '.join(i.name for i in ins)}; interface {interface} at {pace.rate:g} Hz "
+        f"({side} arm, subject {subject.name!r}); publishing {out_name}")
+    loop = _Loop(iface, ins, pace_index, where, side, columns, target, timeout, _Reporter(say), pylsl, outlet)
+    run = loop.follow(duration)
+    say(f"{run.ended}: {len(run.reference)} samples stepped"
+        + "".join(f"; held {n} ({kind})" for kind, n in sorted(run.held.items())))
+    return run
+
+
+class _Loop:
+    def __init__(self, iface, ins, pace_index, where, side, columns, target, timeout, reporter, pylsl, outlet):
+        self.iface, self.ins, self.pace = iface, ins, ins[pace_index]
+        self.others = [inp for k, inp in enumerate(ins) if k != pace_index]
+        self.where, self.columns, self.timeout, self.rep = where, columns, timeout, reporter
+        self.sign = -1.0 if side == "left" else 1.0
+        self.target_loc = float(TARGETS.index(target)) if target is not None else None
+        self.pylsl, self.outlet = pylsl, outlet
+        self.lo, self.hi = iface.prosthesis.elbow_min, iface.prosthesis.elbow_max
+        self.run = Run()
+        self.rows: list[list[float]] = []
+        self.pressed = False
+        self.t0: float | None = None
+
+    def _value(self, label: str) -> float:
+        i, k = self.where[label]
+        latest = self.ins[i].latest
+        return 0.0 if latest is None else latest[k]  # None: an event stream not yet heard (checked)
+
+    def _publish(self, stamp: float, held: bool) -> None:
+        i = self.iface
+        self.outlet.push_sample([-i.reference, float(i.enabled), float(i.limited), float(i.saturated), float(held)],
+                                stamp)
+
+    def _hold(self, kind: str, message: str, stamp: float) -> None:
+        self.rep.hold(kind, message)
+        self._publish(stamp, True)
+
+    def follow(self, duration: float | None) -> Run:
+        clock, lost_error = self.pylsl.local_clock, self.pylsl.LostError
+        pace, timeout, rep = self.pace, self.timeout, self.rep
+        end = clock() + duration if duration is not None else math.inf
+        last_ts, last_arrival, silent_since = -math.inf, clock(), clock()
+        tol = 0.5 / pace.rate
+        try:
+            while True:
+                now = clock()
+                if now >= end:
+                    self.run.ended = f"stopped after --duration {duration:g} s"
+                    break
+                try:
+                    sample, ts = pace.inlet.pull_sample(timeout=min(timeout, end - now))
+                except lost_error:
+                    self.run.ended = f"stream {pace.name!r} ended"
+                    break
+                now = clock()
+                if sample is None:
+                    if now - silent_since >= timeout:
+                        silent_since = now
+                        self._hold("stale", f"stream {pace.name!r}: no sample for {timeout:g} s; elbow held at "
+                                   f"{math.degrees(-self.iface.reference):.1f} deg (qE) until samples return", now)
+                    continue
+                if "stale" in rep.active:
+                    rep.clear("stale", f"stream {pace.name!r}: samples again after {now - last_arrival:.2f} s; "
+                              "resuming")
+                silent_since = now
+                if ts <= last_ts:
+                    self._hold("out of order", f"stream {pace.name!r}: timestamp {ts:.6f} is not after the last one "
+                               f"({last_ts:.6f}): out of order or the clock was set back; not integrated, elbow held",
+                               now)
+                    continue
+                if ts - last_ts - (now - last_arrival) > timeout and last_ts > -math.inf:
+                    self.rep.hold("clock jump", f"stream {pace.name!r}: timestamps jumped {ts - last_ts:.3f} s ahead "
+                                  f"in {now - last_arrival:.3f} s; not integrated, elbow held")
+                    last_ts, last_arrival = ts, now
+                    self._publish(ts, True)
+                    continue
+                rep.clear("out of order")
+                rep.clear("clock jump")
+                last_ts, last_arrival = ts, now
+                pace.latest, pace.latest_ts = sample, ts
+                self._step(ts, tol, now + timeout, clock, lost_error)
+        except KeyboardInterrupt:
+            self.run.ended = "interrupted"
+        self.run.held = dict(rep.counts)
+        if self.rows and self.columns:
+            data = np.array(self.rows, dtype=float)
+            names = ["t", "loc", "enable", *self.columns]
+            self.run.recorded = {name: data[:, k].copy() for k, name in enumerate(names)}
+        return self.run
+
+    def _step(self, ts: float, tol: float, deadline: float, clock, lost_error) -> None:
+        for inp in self.others:
+            inp.advance(ts, tol, deadline, clock, lost_error)
+            if not inp.current(ts, self.timeout) and not (inp.rate <= 0 and inp.labels == [layout.BUTTON]):
+                why = "lost" if inp.lost else f"no sample within {self.timeout:g} s of {ts:.3f}"
+                self._hold(f"stream {inp.name}", f"stream {inp.name!r}: {why}; elbow held", ts)
+                return
+            self.rep.clear(f"stream {inp.name}", f"stream {inp.name!r}: current again; resuming")
+        iface, value = self.iface, self._value
+        g, adot, qe = value("gUA"), value("aDotUA"), value("qE")
+        emg_a, emg_b = (value("emgA"), value("emgB")) if "emgA" in self.where else (0.0, 0.0)
+        pressed = value(layout.BUTTON) > 0.5 if layout.BUTTON in self.where else False
+        bad = [n for n, v in (("gUA", g), ("aDotUA", adot), ("qE", qe), ("emgA", emg_a), ("emgB", emg_b))
+               if not math.isfinite(v)]
+        if bad:
+            self._hold("not finite", f"sample at {ts:.3f}: {', '.join(bad)} not finite; not integrated, elbow held", ts)
+            return
+        self.rep.clear("not finite")
+        m = _measurement(pressed, self.sign * (g + HALF_PI), -self.sign * adot, -qe, emg_a, emg_b)
+        before = iface.reference
+        was_on = iface.enabled
+        try:
+            if pressed and not self.pressed and not iface.enabled:
+                iface.set_reference(min(max(m.q_e, self.lo), self.hi))
+            iface.step(m)
+        except SynergyInputError as exc:
+            iface.reference = before
+            self._hold("refused", f"sample at {ts:.3f}: {exc}; not integrated, elbow held", ts)
+            return
+        self.rep.clear("refused")
+        self.pressed = pressed
+        self._publish(ts, False)
+        on = iface.enabled
+        if self.t0 is None:
+            self.t0 = ts
+        t = value("t") if "t" in self.where else ts - self.t0
+        self.run.reference.append((t, qe, -iface.reference if on else None, on))
+        if self.columns:
+            loc = value("loc") if "loc" in self.where else self.target_loc
+            self.rows.append([t, loc, float(was_on), *(value(c) for c in self.columns)])
+
+
+def _measurement(button: bool, q_s: float, qd_s: float, q_e: float, emg_a: float, emg_b: float) -> Measurement:
+    """A measurement without the constructor's checks (the interface's ``step`` checks what it
+    reads), so that a value only EP reads cannot stop TS."""
+    m = Measurement()
+    m.button, m.q_s, m.qd_s, m.q_e, m.emg_a, m.emg_b = button, q_s, qd_s, q_e, emg_a, emg_b
+    return m
+
+
+def reference_csv(run: Run) -> str:
+    """``t, qE, ref, enabled`` as ``synergy replay -o`` writes them (ref empty while off)."""
+    rows = "".join(f"{t!r},{q!r},{'' if r is None else repr(r)},{e}\n" for t, q, r, e in run.reference)
+    return "t,qE,ref,enabled\n" + rows
