@@ -21,13 +21,15 @@ from toolkit.streams import lsl
 
 class Input:
     """One input stream (module notes): its inlet, channel ``labels``, nominal ``rate`` (Hz,
-    0 irregular), the ``latest`` sample and its timestamp, one sample read ahead."""
+    0 irregular), the period ``dt`` its samples stand for (:func:`toolkit.streams.lsl.sample_period`,
+    else ``1/rate``), the ``latest`` sample and its timestamp, one sample read ahead."""
 
     def __init__(self, inlet, info, labels: list[str]) -> None:
         self.inlet = inlet
         self.name = info.name()
         self.rate = float(info.nominal_srate())
         self.labels = labels
+        self.dt = lsl.sample_period(info) or (1.0 / self.rate if self.rate > 0 else None)
         self.latest: list[float] | None = None
         self.latest_ts = -math.inf
         self._ahead: tuple[list[float], float] | None = None

@@ -11,6 +11,7 @@ imported; liblsl reads it once per process. With ``"lab"`` liblsl's own search a
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import time
@@ -51,6 +52,13 @@ def load(network: str = "machine"):
     return pylsl
 
 
+def lost_error(pylsl) -> type[Exception]:
+    """pylsl's exception for a stream whose outlet closed (``pylsl.util.LostError``)."""
+    import pylsl.util
+
+    return pylsl.util.LostError
+
+
 def labels(info) -> list[str]:
     """The channel labels of a full ``StreamInfo`` (``desc/channels/channel/label``), ``""``
     where a channel has none; as many as the stream has channels."""
@@ -60,6 +68,17 @@ def labels(info) -> list[str]:
         out.append(channel.child_value("label"))
         channel = channel.next_sibling("channel")
     return out + [""] * (info.channel_count() - len(out))
+
+
+def sample_period(info) -> float | None:
+    """The period (s) a stream's samples stand for when it says so (``desc/synergy/dt``, as a
+    log published faster than real time does), else None."""
+    text = info.desc().child("synergy").child_value("dt")
+    try:
+        dt = float(text)
+    except ValueError:
+        return None
+    return dt if math.isfinite(dt) and dt > 0 else None
 
 
 def describe(info, names, units) -> None:
@@ -94,19 +113,24 @@ def refuse_duplicates(infos) -> None:
                 "it another name")
 
 
-def find(pylsl, patterns, wait: float, required=None, settle: float = 0.5) -> list:
-    """The streams named by any of ``patterns`` (:func:`matches`), looking for up to ``wait`` s
-    until one satisfies ``required(infos)`` (default: any), then once more for ``settle`` s so
-    that streams created together are all found. Duplicate names refused."""
+def resolve_all(pylsl, patterns=(), wait: float = 0.0, settle: float = 1.0) -> list:
+    """Every stream on the network, found in passes of ``settle`` s until a pass adds none
+    (liblsl finds a stream's unicast responder only after a few hundred ms) and, while none is
+    named by ``patterns`` (:func:`matches`), for up to ``wait`` s."""
     deadline = time.monotonic() + wait
-    found: list = []
+    seen: dict[str, object] = {}
     while True:
-        infos = pylsl.resolve_streams(wait_time=min(settle, max(deadline - time.monotonic(), 0.05)))
-        found = [i for i in infos if any(matches(i, p) for p in patterns)]
-        if found and (required is None or required(found)):
-            break
-        if time.monotonic() >= deadline:
-            return found
-    found = [i for i in pylsl.resolve_streams(wait_time=settle) if any(matches(i, p) for p in patterns)] or found
+        new = [i for i in pylsl.resolve_streams(wait_time=settle) if i.uid() not in seen]
+        seen.update((i.uid(), i) for i in new)
+        named = not patterns or any(matches(i, p) for i in seen.values() for p in patterns)
+        if named and not new or not named and time.monotonic() >= deadline:
+            return list(seen.values())
+
+
+def find(pylsl, patterns, wait: float) -> tuple[list, list]:
+    """``(named, all)``: the streams named by ``patterns`` (sorted by name; two of one name
+    refused) and every stream seen (:func:`resolve_all`)."""
+    seen = resolve_all(pylsl, patterns, wait)
+    found = [i for i in seen if any(matches(i, p) for p in patterns)]
     refuse_duplicates(found)
-    return sorted(found, key=lambda i: i.name())
+    return sorted(found, key=lambda i: i.name()), seen

@@ -5,7 +5,8 @@ Inputs are read as :mod:`toolkit.recordings.replay` reads a log, channel by labe
 (:mod:`toolkit.streams.layout`): ``q_s = gUA + pi/2``, ``qd_s = -aDotUA`` (left arm:
 ``q_s = -(gUA + pi/2)``, ``qd_s = +aDotUA``), ``q_e = -qE``, sEMG ``emgA``/``emgB``, the button
 ``button > 0.5``. The interface steps once per sample of the pacing stream (the one carrying
-``aDotUA``) with ``dt`` its nominal period; the other streams are aligned on its timestamps
+``aDotUA``) with ``dt`` its nominal period (or the period its samples say they stand for, when a
+log is published faster than real time); the other streams are aligned on its timestamps
 (:mod:`toolkit.streams.inputs`). At each switch-on the reference starts from the measured elbow
 (clamped to the elbow range), as in the replay; EP rounds as the platform did.
 
@@ -112,12 +113,12 @@ def run_online(interface: str, subject: Subject, patterns: Sequence[str], *, rec
         raise SynergyInputError(f"--interface: {interface!r} is not one of {', '.join(MODALITY)}")
     side = subject.trial_side(modality)
     pylsl = lsl.load(network)
-    taken = [i for i in pylsl.resolve_streams(wait_time=0.3) if i.name() == out_name]
+    say(f"looking for LSL streams {', '.join(map(repr, patterns))} (up to {wait:g} s)")
+    infos, seen = lsl.find(pylsl, patterns, wait)
+    taken = [i for i in seen if i.name() == out_name]
     if taken:
         raise SynergyInputError(f"--out {out_name}: a stream of that name is already published "
                                 f"({lsl.where(taken[0])}); stop it or choose another --out")
-    say(f"looking for LSL streams {', '.join(map(repr, patterns))} (up to {wait:g} s)")
-    infos = lsl.find(pylsl, patterns, wait)
     if not infos:
         raise SynergyInputError(f"--in {' '.join(patterns)}: no LSL stream of that name or type appeared within "
                                 f"{wait:g} s")
@@ -142,13 +143,14 @@ def run_online(interface: str, subject: Subject, patterns: Sequence[str], *, rec
                                 f"{layout.PACING} paces the interface and needs a nominal rate")
     if layout.BUTTON not in where:
         say("no input stream has a 'button' channel: the interface stays off and the elbow held")
-    iface = make_interface(interface, subject, 1.0 / pace.rate)
+    assert pace.dt is not None
+    iface = make_interface(interface, subject, pace.dt)
     out_info = pylsl.StreamInfo(out_name, "ElbowReference", len(OUTPUT_CHANNELS), pace.rate, pylsl.cf_double64,
                                 f"synergy-online-{out_name}")
     lsl.describe(out_info, OUTPUT_CHANNELS, ("rad", "", "", "", ""))
     outlet = pylsl.StreamOutlet(out_info, 0, 360)
-    say(f"following {', '.join(i.name for i in ins)}; interface {interface} at {pace.rate:g} Hz "
-        f"({side} arm, subject {subject.name!r}); publishing {out_name}")
+    say(f"following {', '.join(i.name for i in ins)}; interface {interface}, dt {pace.dt:.6g} s, "
+        f"at {pace.rate:g} Hz ({side} arm, subject {subject.name!r}); publishing {out_name}")
     loop = _Loop(iface, ins, pace_index, where, side, columns, target, timeout, _Reporter(say), pylsl, outlet)
     run = loop.follow(duration)
     say(f"{run.ended}: {len(run.reference)} samples stepped"
@@ -185,7 +187,7 @@ class _Loop:
         self._publish(stamp, True)
 
     def follow(self, duration: float | None) -> Run:
-        clock, lost_error = self.pylsl.local_clock, self.pylsl.LostError
+        clock, lost_error = self.pylsl.local_clock, lsl.lost_error(self.pylsl)
         pace, timeout, rep = self.pace, self.timeout, self.rep
         end = clock() + duration if duration is not None else math.inf
         last_ts, last_arrival, silent_since = -math.inf, clock(), clock()

@@ -2,11 +2,13 @@
 
 :func:`publish` creates the streams of :mod:`toolkit.streams.layout` once, waits for a consumer
 on each (up to ``wait`` s, then publishes anyway), and pushes every sample of each trial in turn
-at ``speed`` times the log's rate, each stream's sample of one row stamped with the same LSL
-timestamp (the row's scheduled time on ``pylsl.local_clock``), the pacing stream's last. The
-trials follow each other without a gap; a consumer sees the next trial begin where ``t`` starts
-again. When the last trial ends the streams linger ``linger`` s, so that a consumer drains its
-buffers, and close (the pacing stream first): that is the end a consumer sees.
+at ``speed`` times the log's rate (the streams' nominal rate; ``desc/synergy/dt`` says the
+samples' own period, 1/90 s, which ``synergy online`` steps with). Each stream's sample of one
+row is stamped with the same LSL timestamp (the row's scheduled time on ``pylsl.local_clock``),
+the pacing stream's last. The trials follow each other without a gap; a consumer sees the next
+trial begin where ``t`` starts again. When the last trial ends the streams linger ``linger`` s,
+so that a consumer drains its buffers, and close (the pacing stream first): that is the end a
+consumer sees.
 """
 
 from __future__ import annotations
@@ -41,16 +43,17 @@ def publish(trials: Sequence[Trial], name: str, speed: float = 1.0, wait: float 
     if not name or any(c.isspace() for c in name):
         raise SynergyInputError(f"--name: expected a stream name without spaces, got {name!r}")
     pylsl = lsl.load(network)
-    taken = [i for i in pylsl.resolve_streams(wait_time=0.3) if i.name() == name or i.name().startswith(name + "-")]
+    taken = [i for i in lsl.resolve_all(pylsl) if i.name() == name or i.name().startswith(name + "-")]
     if taken:
         raise SynergyInputError(f"--name {name}: stream {taken[0].name()!r} ({lsl.where(taken[0])}) is already "
                                 "published; stop it or choose another name")
     plan = layout.streams(modality)
     outlets = []
     for suffix, kind, channels in plan:
-        info = pylsl.StreamInfo(f"{name}-{suffix}", kind, len(channels), layout.RATE, pylsl.cf_double64,
+        info = pylsl.StreamInfo(f"{name}-{suffix}", kind, len(channels), layout.RATE * speed, pylsl.cf_double64,
                                 f"synergy-stream-{name}-{suffix}")
         lsl.describe(info, channels, [layout.unit(c) for c in channels])
+        info.desc().append_child("synergy").append_child_value("dt", repr(1.0 / layout.RATE))
         outlets.append(pylsl.StreamOutlet(info, 0, 360))
     try:
         say(f"publishing {len(trials)} {modality} trial(s) on {', '.join(f'{name}-{s}' for s, _, _ in plan)} "
