@@ -8,7 +8,8 @@ Inputs are read as :mod:`toolkit.recordings.replay` reads a log, channel by labe
 ``aDotUA``) with ``dt`` its nominal period (or the period its samples say they stand for, when a
 log is published faster than real time); the other streams are aligned on its timestamps
 (:mod:`toolkit.streams.inputs`). At each switch-on the reference starts from the measured elbow
-(clamped to the elbow range), as in the replay; EP rounds as the platform did.
+(clamped to the elbow range), as in the replay, and so does the held reference at the first
+sample; EP rounds as the platform did.
 
 The output stream (``--out``, type ``ElbowReference``, stamped with the pacing sample's
 timestamp) carries ``ref`` (rad, the log's sign: negative = flexion), ``enabled``, ``limited``,
@@ -261,6 +262,8 @@ class _Loop:
         before = iface.reference
         was_on = iface.enabled
         try:
+            if self.t0 is None:
+                iface.set_reference(min(max(m.q_e, self.lo), self.hi))  # held where the elbow is
             if pressed and not self.pressed and not iface.enabled:
                 iface.set_reference(min(max(m.q_e, self.lo), self.hi))
             iface.step(m)
