@@ -8,18 +8,14 @@ CI, where they must run.
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from tests.conftest import ROOT
+from tests.lsl_netns import run_module
 from toolkit.cli import main
 
 LOG = ROOT / "tests/data/vrproep/Raw/S1/Data/Jac/Motion/session_3/i_1.csv"
@@ -27,26 +23,9 @@ USER = ROOT / "tests/data/vrproep/Raw/S1/userInfo.json"
 VMAX_STEP = 3.0 / 90.0  # the VRProEP elbow's velocity limit (rad/s) times one step
 
 
-def _netns_allowed() -> str | None:
-    if shutil.which("unshare") is None or shutil.which("ip") is None:
-        return "unshare or ip is not installed"
-    probe = subprocess.run(["unshare", "-n", "sh", "-c", "ip link set lo up"], capture_output=True, text=True)
-    return None if probe.returncode == 0 else f"unshare -n is not allowed here: {probe.stderr.strip()}"
-
-
 def scenario(name: str, tmp_path: Path) -> dict:
     """Run ``tests.online_scenarios NAME`` in a loopback-only network namespace; its JSON."""
-    why = _netns_allowed()
-    if why is not None:
-        if os.environ.get("CI"):
-            pytest.fail(f"LSL tests must run under CI: {why}")
-        pytest.skip(why)
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    cmd = ["unshare", "-n", "sh", "-c", 'ip link set lo up && exec "$@"', "sh",
-           sys.executable, "-m", "tests.online_scenarios", name, str(tmp_path)]
-    done = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT, timeout=240)
-    assert done.returncode == 0, done.stderr[-3000:]
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    return run_module("tests.online_scenarios", name, str(tmp_path))
 
 
 def _no_traceback(result: dict) -> str:
@@ -172,3 +151,10 @@ def test_online_and_stream_refuse_bad_options(capsys):
     ab = ROOT / "tests/data/vrproep/Raw/S1/Data/Able/Motion/session_3/i_19.csv"
     assert main(["stream", str(ab), "--name", "T"]) == 2
     assert "an AB (able-bodied) trial has no elbow interface" in capsys.readouterr().err
+
+
+def test_this_process_never_loads_pylsl():
+    import sys
+
+    assert main(["online", "--help"]) == 0 and main(["stream", "--help"]) == 0
+    assert "pylsl" not in sys.modules

@@ -11,6 +11,7 @@ imported; liblsl reads it once per process. With ``"lab"`` liblsl's own search a
 
 from __future__ import annotations
 
+import importlib
 import math
 import os
 import sys
@@ -54,15 +55,13 @@ def load(network: str = "machine"):
 
 def lost_error(pylsl) -> type[Exception]:
     """pylsl's exception for a stream whose outlet closed (``pylsl.util.LostError``)."""
-    import pylsl.util
-
-    return pylsl.util.LostError
+    return importlib.import_module(f"{pylsl.__name__}.util").LostError
 
 
 def labels(info) -> list[str]:
     """The channel labels of a full ``StreamInfo`` (``desc/channels/channel/label``), ``""``
     where a channel has none; as many as the stream has channels."""
-    out = []
+    out: list[str] = []
     channel = info.desc().child("channels").child("channel")
     while not channel.empty() and len(out) < info.channel_count():
         out.append(channel.child_value("label"))
@@ -104,7 +103,7 @@ def where(info) -> str:
 def refuse_duplicates(infos) -> None:
     """``SynergyInputError`` when two of the streams ``infos`` share a name: which one a
     consumer follows would be chance."""
-    seen: dict[str, object] = {}
+    seen: dict = {}
     for info in infos:
         other = seen.setdefault(info.name(), info)
         if other is not info and other.uid() != info.uid():
@@ -118,7 +117,7 @@ def resolve_all(pylsl, patterns=(), wait: float = 0.0, settle: float = 1.0) -> l
     (liblsl finds a stream's unicast responder only after a few hundred ms) and, while none is
     named by ``patterns`` (:func:`matches`), for up to ``wait`` s."""
     deadline = time.monotonic() + wait
-    seen: dict[str, object] = {}
+    seen: dict = {}
     while True:
         new = [i for i in pylsl.resolve_streams(wait_time=settle) if i.uid() not in seen]
         seen.update((i.uid(), i) for i in new)

@@ -33,6 +33,7 @@ the session is written (nothing on an error).
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -153,8 +154,11 @@ def run_online(interface: str, subject: Subject, patterns: Sequence[str], *, rec
     say(f"following {', '.join(i.name for i in ins)}; interface {interface}, dt {pace.dt:.6g} s, "
         f"at {pace.rate:g} Hz ({side} arm, subject {subject.name!r}); publishing {out_name}")
     loop = _Loop(iface, ins, pace_index, where, side, columns, target, timeout, _Reporter(say), pylsl, outlet)
+    cpu = time.process_time()
     run = loop.follow(duration)
+    cpu = time.process_time() - cpu
     say(f"{run.ended}: {len(run.reference)} samples stepped"
+        + (f" ({cpu / len(run.reference) * 1e6:.0f} us of CPU each)" if run.reference else "")
         + "".join(f"; held {n} ({kind})" for kind, n in sorted(run.held.items())))
     return run
 
@@ -164,6 +168,7 @@ class _Loop:
         self.iface, self.ins, self.pace = iface, ins, ins[pace_index]
         self.others = [inp for k, inp in enumerate(ins) if k != pace_index]
         self.where, self.columns, self.timeout, self.rep = where, columns, timeout, reporter
+        self._recorded = [(ins[where[c][0]], where[c][1]) for c in columns]
         self.sign = -1.0 if side == "left" else 1.0
         self.target_loc = float(TARGETS.index(target)) if target is not None else None
         self.pylsl, self.outlet = pylsl, outlet
@@ -281,7 +286,7 @@ class _Loop:
         self.run.reference.append((t, qe, -iface.reference if on else None, on))
         if self.columns:
             loc = value("loc") if "loc" in self.where else self.target_loc
-            self.rows.append([t, loc, float(was_on), *(value(c) for c in self.columns)])
+            self.rows.append([t, loc, float(was_on), *[inp.latest[k] for inp, k in self._recorded]])
 
 
 def _measurement(button: bool, q_s: float, qd_s: float, q_e: float, emg_a: float, emg_b: float) -> Measurement:
