@@ -45,6 +45,7 @@ nav:
   - The arm: arm.md
   - The synergies: method.md
   - Recordings: recordings.md
+  - Online (LSL): online.md
   - Analysis: analysis.md
   - Simulation: simulation.md
   - Fidelity: fidelity.md
@@ -58,6 +59,7 @@ nav:
       - toolkit.arm: api/arm.md
       - toolkit.synergy: api/synergy.md
       - toolkit.recordings: api/recordings.md
+      - toolkit.streams: api/streams.md
       - toolkit.analysis: api/analysis.md
       - toolkit.viz: api/viz.md
       - toolkit.report: api/report.md

@@ -9,7 +9,7 @@ are reached as attributes too (``toolkit.analysis.dataset``), also loaded on fir
 
 The stages, in the order data flows (each package's docstring says what it owns and may import):
 ``errors``/``protocol`` -> ``runtime`` -> ``io`` -> ``arm`` -> ``synergy`` -> ``recordings`` ->
-``analysis`` -> ``viz`` -> ``report`` -> ``cli``. Only ``toolkit.cli`` imports :mod:`planners`.
+``streams`` -> ``analysis`` -> ``viz`` -> ``report`` -> ``cli``. Only ``toolkit.cli`` imports :mod:`planners`.
 """
 
 from __future__ import annotations

@@ -100,7 +100,9 @@ def online(pylsl, rate: float, seconds: float) -> tuple[list[float], int, int, s
             outlet.push_sample(block[j], now)
 
     n = _paced(pylsl, push, rate, seconds)
-    time.sleep(1.0)
+    end = time.monotonic() + 60  # let a loop that fell behind catch up before the inputs close
+    while len(reader.latency) + reader.held < n and time.monotonic() < end:
+        time.sleep(0.05)
     while outlets:
         outlets.pop()
     _, err = proc.communicate(timeout=60)
