@@ -40,7 +40,8 @@ def finish(proc: subprocess.Popen, timeout: float = 90.0) -> dict:
 
 
 class Output:
-    """The ``synergy-online`` stream's samples, read in a thread until it closes."""
+    """The ``synergy-online`` stream's samples (channels, then the timestamp and the local clock
+    at the pull), read in a thread until it closes."""
 
     def __init__(self, pylsl, name: str = "synergy-online") -> None:
         from toolkit.streams import lsl
@@ -52,6 +53,7 @@ class Output:
         self.inlet.open_stream(5.0)
         self.samples: list[list[float]] = []
         self._lost = lsl.lost_error(pylsl)
+        self.clock = pylsl.local_clock
         self.thread = threading.Thread(target=self._read, daemon=True)
         self.thread.start()
 
@@ -62,7 +64,7 @@ class Output:
             except self._lost:
                 return
             if s is not None:
-                self.samples.append([*s, ts])
+                self.samples.append([*s, ts, self.clock()])
 
 
 class Sensors:
@@ -119,6 +121,14 @@ def scenario_replay(tmp: Path) -> dict:
     proc = online(tmp, "-o", tmp / "session", "--reference-out", tmp / "ref.csv")
     stream = subprocess.run(synergy("stream", LOG, "--name", "T", "--speed", SPEED), capture_output=True, text=True,
                             env=ENV, timeout=90)
+    return {"online": finish(proc), "stream": {"rc": stream.returncode, "err": stream.stderr}}
+
+
+def scenario_dataset(tmp: Path) -> dict:
+    """``synergy stream`` of a data set's TS trials (two logs) into one online session."""
+    proc = online(tmp, "-o", tmp / "session", "--reference-out", tmp / "ref.csv")
+    stream = subprocess.run(synergy("stream", ROOT / "tests/data/vrproep", "--modality", "TS", "--name", "T",
+                                    "--speed", SPEED), capture_output=True, text=True, env=ENV, timeout=90)
     return {"online": finish(proc), "stream": {"rc": stream.returncode, "err": stream.stderr}}
 
 

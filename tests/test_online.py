@@ -59,6 +59,21 @@ def test_stream_into_online_gives_the_replay_reference_and_a_session_that_analys
     assert not list((tmp_path / "session").glob(".synergy-staging-*"))
 
 
+def test_a_data_set_streams_trial_after_trial_into_one_log_each(tmp_path):
+    from toolkit.recordings.vrproep import find_trials, read_subject, read_trial
+
+    r = scenario("dataset", tmp_path)
+    assert r["online"]["rc"] == 0 and r["stream"]["rc"] == 0, r
+    sources = [f.path for f in find_trials(ROOT / "tests/data/vrproep") if f.modality == "TS"]
+    written = find_trials(tmp_path / "session")
+    assert [f.iteration for f in written] == [1, 2] and len(sources) == 2
+    subject = read_subject(USER)
+    for source, log in zip(sources, written, strict=True):
+        a, b = read_trial(source, subject=subject), read_trial(log.path)
+        assert np.array_equal(a.t, b.t) and np.array_equal(a.elbow_angle, b.elbow_angle)
+        assert np.array_equal(a.enable, b.enable) and a.target == b.target
+
+
 def _steps(samples: list) -> np.ndarray:
     """|change of the reference| between output samples while enabled (a switch-on starts it
     from the measured elbow)."""

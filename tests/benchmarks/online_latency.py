@@ -15,36 +15,18 @@ import json
 import re
 import subprocess
 import sys
-import threading
 import time
 
 import numpy as np
 
-from tests.online_scenarios import ENV, LOG, USER, synergy
+from tests.online_scenarios import ENV, LOG, USER, Output, synergy
 from toolkit.streams import layout, lsl
 
 
-class Reader:
-    def __init__(self, pylsl, info) -> None:
-        self.inlet = pylsl.StreamInlet(info, max_buflen=360, recover=False)
-        self.inlet.open_stream(5.0)
-        self.clock = pylsl.local_clock
-        self.latency: list[float] = []
-        self.held = 0
-        self._lost = lsl.lost_error(pylsl)
-        self.thread = threading.Thread(target=self._read, daemon=True)
-        self.thread.start()
-
-    def _read(self) -> None:
-        while True:
-            try:
-                s, ts = self.inlet.pull_sample(timeout=0.5)
-            except self._lost:
-                return
-            if s is not None and not (len(s) > 4 and s[4] == 1.0):
-                self.latency.append(self.clock() - ts)
-            elif s is not None:
-                self.held += 1
+def _latency(output: Output) -> tuple[list[float], int]:
+    """Push-to-pull latencies (s) of the samples not held, and how many were held."""
+    held = [len(x) > 6 and x[4] == 1.0 for x in output.samples]
+    return [x[-1] - x[-2] for x, h in zip(output.samples, held, strict=True) if not h], sum(held)
 
 
 def _paced(pylsl, push, rate: float, seconds: float) -> int:
@@ -62,13 +44,13 @@ def _paced(pylsl, push, rate: float, seconds: float) -> int:
 def bare(pylsl, rate: float, seconds: float) -> tuple[list[float], int]:
     info = pylsl.StreamInfo("bench-bare", "Mocap", 35, rate, pylsl.cf_double64, f"bench-bare-{rate:g}")
     outlets = [pylsl.StreamOutlet(info)]
-    reader = Reader(pylsl, pylsl.resolve_byprop("name", "bench-bare", 1, 10.0)[0])
+    reader = Output(pylsl, "bench-bare")
     row = [0.1] * 35
     n = _paced(pylsl, lambda k, now: outlets[0].push_sample(row, now), rate, seconds)
     time.sleep(0.5)
     outlets.clear()
     reader.thread.join(5.0)
-    return reader.latency, n
+    return _latency(reader)[0], n
 
 
 def online(pylsl, rate: float, seconds: float) -> tuple[list[float], int, int, str]:
@@ -91,7 +73,7 @@ def online(pylsl, rate: float, seconds: float) -> tuple[list[float], int, int, s
     end = time.monotonic() + 30
     while not all(o.have_consumers() for o in outlets) and time.monotonic() < end:
         time.sleep(0.01)
-    reader = Reader(pylsl, pylsl.resolve_byprop("name", "bench-out", 1, 15.0)[0])
+    reader = Output(pylsl, "bench-out")
     time.sleep(0.2)
 
     def push(k: int, now: float) -> None:
@@ -101,13 +83,14 @@ def online(pylsl, rate: float, seconds: float) -> tuple[list[float], int, int, s
 
     n = _paced(pylsl, push, rate, seconds)
     end = time.monotonic() + 60  # let a loop that fell behind catch up before the inputs close
-    while len(reader.latency) + reader.held < n and time.monotonic() < end:
+    while len(reader.samples) < n and time.monotonic() < end:
         time.sleep(0.05)
     while outlets:
         outlets.pop()
     _, err = proc.communicate(timeout=60)
     reader.thread.join(5.0)
-    return reader.latency, n, reader.held, err
+    latency, held = _latency(reader)
+    return latency, n, held, err
 
 
 def step_us() -> float:
