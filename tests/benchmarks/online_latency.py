@@ -90,7 +90,7 @@ def online(pylsl, rate: float, seconds: float) -> tuple[list[float], int, int, s
     _, err = proc.communicate(timeout=60)
     reader.thread.join(5.0)
     latency, held = _latency(reader)
-    return latency, n, held, err
+    return latency, n, held, err + f"\n(exit status {proc.returncode})"
 
 
 def step_us() -> float:
@@ -122,19 +122,24 @@ def main(seconds: float) -> dict:
     for rate in (90.0, 1000.0):
         b, nb = bare(pylsl, rate, seconds)
         o, no, held, err = online(pylsl, rate, seconds)
-        cpu = re.search(r"\((\d+) us of CPU each\)", err)
+        cpu = re.search(r"\((\d+) us of CPU each; pull to push (\d+) us median, (\d+) us p99\)", err)
         bq, oq = _quantiles(b), _quantiles(o)
         key = f"{rate:g}Hz"
         out[key] = {"bare_us": bq, "online_us": oq, "pushed": no, "stepped": len(o), "held": held,
-                    "bare_pushed": nb, "bare_pulled": len(b), "loop_cpu_us": float(cpu.group(1)) if cpu else None}
+                    "bare_pushed": nb, "bare_pulled": len(b),
+                    "online_rc": int(re.findall(r"exit status (-?\d+)", err)[-1]),
+                    "loop_cpu_us": float(cpu.group(1)) if cpu else None,
+                    "pull_to_push_us": (float(cpu.group(2)), float(cpu.group(3))) if cpu else None}
         print(f"{key}, {seconds:g} s: online push-to-pull median {oq[0]:.0f} us, p99 {oq[1]:.0f} us "
               f"(goal p99 <= 1000 us) {'ok' if oq[1] <= 1000 else 'MISSED'}; {no} pushed, {len(o)} stepped")
         print(f"  bare pylsl push-to-pull median {bq[0]:.0f} us, p99 {bq[1]:.0f} us ({nb} pushed, {len(b)} pulled); "
               f"online / bare: {oq[0] / bq[0]:.1f}x median, {oq[1] / bq[1]:.1f}x p99")
-        print(f"  online loop CPU per sample {out[key]['loop_cpu_us']} us; the step itself "
+        print(f"  online loop: CPU per sample {out[key]['loop_cpu_us']} us (liblsl's threads included), pull to "
+              f"push median/p99 {out[key]['pull_to_push_us']} us; the step itself "
               f"{out['step_us']:.2f} us = {out['step_us'] / oq[0] * 100:.2f}% of the online median")
-        if len(o) != no:
-            print(err[-2000:], file=sys.stderr)
+        missed = no - len(o)
+        print(f"  samples not stepped: {missed} of {no} (goal 0) {'ok' if missed == 0 else 'MISSED'}"
+              + "".join(f"\n    online said: {line}" for line in err.splitlines() if "held" in line))
     return out
 
 

@@ -61,6 +61,8 @@ class Run:
     recorded: dict[str, np.ndarray] = field(default_factory=dict)
     held: dict[str, int] = field(default_factory=dict)
     ended: str = ""
+    loop_s: list[float] = field(default_factory=list)
+    """Per stepped sample: from the pacing sample's pull to the output's push, s."""
 
 
 class _Reporter:
@@ -157,8 +159,10 @@ def run_online(interface: str, subject: Subject, patterns: Sequence[str], *, rec
     cpu = time.process_time()
     run = loop.follow(duration)
     cpu = time.process_time() - cpu
+    loop = np.percentile(run.loop_s, [50, 99]) * 1e6 if run.loop_s else None
     say(f"{run.ended}: {len(run.reference)} samples stepped"
-        + (f" ({cpu / len(run.reference) * 1e6:.0f} us of CPU each)" if run.reference else "")
+        + (f" ({cpu / len(run.reference) * 1e6:.0f} us of CPU each; pull to push {loop[0]:.0f} us median, "
+           f"{loop[1]:.0f} us p99)" if loop is not None else "")
         + "".join(f"; held {n} ({kind})" for kind, n in sorted(run.held.items())))
     return run
 
@@ -235,7 +239,7 @@ class _Loop:
                 rep.clear("clock jump")
                 last_ts, last_arrival = ts, now
                 pace.latest, pace.latest_ts = sample, ts
-                self._step(ts, tol, now + timeout, clock, lost_error)
+                self._step(ts, tol, now, clock, lost_error)
         except KeyboardInterrupt:
             self.run.ended = "interrupted"
         self.run.held = dict(rep.counts)
@@ -245,7 +249,8 @@ class _Loop:
             self.run.recorded = {name: data[:, k].copy() for k, name in enumerate(names)}
         return self.run
 
-    def _step(self, ts: float, tol: float, deadline: float, clock, lost_error) -> None:
+    def _step(self, ts: float, tol: float, pulled: float, clock, lost_error) -> None:
+        deadline = pulled + self.timeout
         for inp in self.others:
             inp.advance(ts, tol, deadline, clock, lost_error)
             if not inp.current(ts, self.timeout) and not (inp.rate <= 0 and inp.labels == [layout.BUTTON]):
@@ -279,6 +284,7 @@ class _Loop:
         self.rep.clear("refused")
         self.pressed = pressed
         self._publish(ts, False)
+        self.run.loop_s.append(clock() - pulled)
         on = iface.enabled
         if self.t0 is None:
             self.t0 = ts
