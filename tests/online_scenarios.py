@@ -116,10 +116,12 @@ class Sensors:
             self.outlets.pop()
 
 
-def scenario_replay(tmp: Path) -> dict:
-    """``synergy stream`` of the log into ``synergy online``, session and reference written."""
-    proc = online(tmp, "-o", tmp / "session", "--reference-out", tmp / "ref.csv")
-    stream = subprocess.run(synergy("stream", LOG, "--name", "T", "--speed", SPEED), capture_output=True, text=True,
+def scenario_replay(tmp: Path, interface: str = "ts", log: str = str(LOG)) -> dict:
+    """``synergy stream`` of a log into ``synergy online``, session and reference written."""
+    proc = subprocess.Popen(synergy("online", "--interface", interface, "--user", USER, "--in", "T", "-o",
+                                    tmp / "session", "--reference-out", tmp / "ref.csv"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV, cwd=tmp)
+    stream = subprocess.run(synergy("stream", log, "--name", "T", "--speed", SPEED), capture_output=True, text=True,
                             env=ENV, timeout=90)
     return {"online": finish(proc), "stream": {"rc": stream.returncode, "err": stream.stderr}}
 
@@ -215,4 +217,4 @@ def scenario_sigterm(tmp: Path) -> dict:
 
 if __name__ == "__main__":
     name, folder = sys.argv[1], Path(sys.argv[2])
-    print(json.dumps(globals()[f"scenario_{name}"](folder)))
+    print(json.dumps(globals()[f"scenario_{name}"](folder, *sys.argv[3:])))

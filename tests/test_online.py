@@ -23,9 +23,9 @@ USER = ROOT / "tests/data/vrproep/Raw/S1/userInfo.json"
 VMAX_STEP = 3.0 / 90.0  # the VRProEP elbow's velocity limit (rad/s) times one step
 
 
-def scenario(name: str, tmp_path: Path) -> dict:
-    """Run ``tests.online_scenarios NAME`` in a loopback-only network namespace; its JSON."""
-    return run_module("tests.online_scenarios", name, str(tmp_path))
+def scenario(name: str, tmp_path: Path, *args: str) -> dict:
+    """Run ``tests.online_scenarios NAME DIR ARGS`` in a loopback-only network namespace; its JSON."""
+    return run_module("tests.online_scenarios", name, str(tmp_path), *args)
 
 
 def _no_traceback(result: dict) -> str:
@@ -33,8 +33,8 @@ def _no_traceback(result: dict) -> str:
     return result["err"]
 
 
-def _replayed(tmp_path: Path) -> str:
-    assert main(["replay", str(LOG), "--user", str(USER), "-o", str(tmp_path / "replay.csv")]) == 0
+def _replayed(tmp_path: Path, log: Path = LOG) -> str:
+    assert main(["replay", str(log), "--user", str(USER), "-o", str(tmp_path / "replay.csv")]) == 0
     return (tmp_path / "replay.csv").read_text()
 
 
@@ -57,6 +57,18 @@ def test_stream_into_online_gives_the_replay_reference_and_a_session_that_analys
         assert np.array_equal(getattr(written, name), getattr(original, name)), name
     assert trial_metrics(written)[0] == trial_metrics(original)[0]
     assert not list((tmp_path / "session").glob(".synergy-staging-*"))
+
+
+@pytest.mark.parametrize("interface, log", [("ep", "EMG/Motion/session_3/i_20.csv"),
+                                            ("js", "Lin/Motion/session_3/i_25.csv")])
+def test_ep_and_js_online_give_their_replay_reference(tmp_path, interface, log):
+    # Both logs start enabled: the press on the first sample switches the interface on where the
+    # replay starts it on. EP's filters start empty online, in steady state in the replay; this
+    # log's sEMG starts at rest, inside the dead-band, so both command no motion there.
+    path = ROOT / "tests/data/vrproep/Raw/S1/Data" / log
+    r = scenario("replay", tmp_path, interface, str(path))
+    assert r["online"]["rc"] == 0 and r["stream"]["rc"] == 0, r
+    assert (tmp_path / "ref.csv").read_text() == _replayed(tmp_path, path)
 
 
 def test_a_data_set_streams_trial_after_trial_into_one_log_each(tmp_path):
