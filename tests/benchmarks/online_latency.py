@@ -83,7 +83,7 @@ def online(pylsl, rate: float, seconds: float) -> tuple[list[float], int, int, s
 
     n = _paced(pylsl, push, rate, seconds)
     end = time.monotonic() + 60  # let a loop that fell behind catch up before the inputs close
-    while len(reader.samples) < n and time.monotonic() < end:
+    while len(_latency(reader)[0]) < n and time.monotonic() < end:
         time.sleep(0.05)
     while outlets:
         outlets.pop()
