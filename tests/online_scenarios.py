@@ -126,6 +126,14 @@ def scenario_replay(tmp: Path, interface: str = "ts", log: str = str(LOG)) -> di
     return {"online": finish(proc), "stream": {"rc": stream.returncode, "err": stream.stderr}}
 
 
+def scenario_view(tmp: Path) -> dict:
+    """``synergy online --view``: the live viewer on 127.0.0.1 follows the run."""
+    proc = online(tmp, "--view", "--reference-out", tmp / "ref.csv")
+    stream = subprocess.run(synergy("stream", LOG, "--name", "T", "--speed", SPEED, "--wait", "60"),
+                            capture_output=True, text=True, env=ENV, timeout=120)
+    return {"online": finish(proc), "stream": {"rc": stream.returncode, "err": stream.stderr}}
+
+
 def scenario_dataset(tmp: Path) -> dict:
     """``synergy stream`` of a data set's TS trials (two logs) into one online session."""
     proc = online(tmp, "-o", tmp / "session", "--reference-out", tmp / "ref.csv")

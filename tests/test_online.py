@@ -71,6 +71,14 @@ def test_ep_and_js_online_give_their_replay_reference(tmp_path, interface, log):
     assert (tmp_path / "ref.csv").read_text() == _replayed(tmp_path, path)
 
 
+def test_view_shows_the_run_in_the_live_viewer(tmp_path):
+    r = scenario("view", tmp_path)
+    _no_traceback(r["online"])
+    assert r["online"]["rc"] == 0 and r["stream"]["rc"] == 0, r
+    assert "live viewer at http://127.0.0.1:" in r["online"]["out"]
+    assert (tmp_path / "ref.csv").read_text() == _replayed(tmp_path)  # the viewer changes nothing
+
+
 def test_a_data_set_streams_trial_after_trial_into_one_log_each(tmp_path):
     from toolkit.recordings.vrproep import find_trials, read_subject, read_trial
 

@@ -9,7 +9,10 @@ Streams stay on this machine unless ``--network lab``."""
 from __future__ import annotations
 
 import argparse
+import contextlib
+import math
 import sys
+import time
 from pathlib import Path
 
 from toolkit.cli import checks
@@ -38,8 +41,40 @@ def add_parser(sub) -> None:
                    help="the reach target, when no stream carries it (channel loc)")
     p.add_argument("--out", default="synergy-online", metavar="NAME", help="the output stream's name")
     p.add_argument("--force", action="store_true", help="overwrite an existing --reference-out file")
+    p.add_argument("--view", action="store_true",
+                   help="watch the subject's model move in the live meshcat viewer (127.0.0.1 only; about 30 frames/s)")
+    p.add_argument("--port", type=checks.port, default=None,
+                   help="with --view: web port on 127.0.0.1 (default: first free from 7000)")
     add_network_option(p)
     p.set_defaults(run=run)
+
+
+@contextlib.contextmanager
+def _viewer(args: argparse.Namespace, subject):
+    """``on_step`` for :func:`toolkit.streams.online.run_online` that shows the subject's model
+    (``shoulder_flexion = q_s + pi/2``, the elbow at the reference), or None without ``--view``."""
+    if not args.view:
+        yield None
+        return
+    from toolkit.arm.model import ArmModel
+    from toolkit.arm.prosthesis import VRPROEP_ELBOW
+    from toolkit.viz.live import LiveViewer
+
+    arm = ArmModel.from_subject(subject, VRPROEP_ELBOW)
+    q = arm.neutral()
+    shoulder, elbow = int(arm.idx_q("shoulder_flexion")[0]), int(arm.idx_q("elbow_flexion")[0])
+    with LiveViewer(port=args.port) as viewer:
+        print(f"live viewer at {viewer.url} (127.0.0.1 only)", flush=True)
+        last = [-math.inf]
+
+        def show(q_s: float, q_e: float) -> None:
+            now = time.monotonic()
+            if now - last[0] >= 1 / 30:  # a frame costs milliseconds: not every sample
+                last[0] = now
+                q[shoulder], q[elbow] = q_s + 0.5 * math.pi, q_e
+                viewer.display(arm.model, arm.visual_model, q)
+
+        yield show
 
 
 def run(args: argparse.Namespace) -> int:
@@ -57,11 +92,11 @@ def run(args: argparse.Namespace) -> int:
         checks.output_file(args.reference_out, "--reference-out")
         if Path(args.reference_out).exists() and not args.force:
             raise OutputExistsError(f"{args.reference_out}: exists; pass --force to overwrite")
-    with sigterm_interrupts():
+    with sigterm_interrupts(), _viewer(args, subject) as show:
         result = run_online(args.interface, subject, args.inputs, record=args.output is not None,
                             duration=args.duration, timeout=args.timeout, wait=args.wait, target=args.target,
                             out_name=args.out, network=args.network,
-                            say=lambda text: print(text, file=sys.stderr))
+                            say=lambda text: print(text, file=sys.stderr), on_step=show)
     if not result.reference:
         print("no sample was stepped: nothing to write")
         return 0

@@ -103,10 +103,12 @@ def check_timeout(value, what: str = "--timeout") -> float:
 def run_online(interface: str, subject: Subject, patterns: Sequence[str], *, record: bool = True,
                duration: float | None = None, timeout: float = 0.2, wait: float = 10.0, target: str | None = None,
                out_name: str = "synergy-online", network: str = "machine",
-               say: Callable[[str], None] = print) -> Run:
+               say: Callable[[str], None] = print, on_step: Callable[[float, float], None] | None = None) -> Run:
     """Follow the streams named by ``patterns`` (:func:`toolkit.streams.lsl.matches`) and step
     ``interface`` on them (module notes) until they end, ``duration`` s pass or Ctrl-C. With
-    ``record`` the streams must carry every log column of the modality (``Run.recorded``)."""
+    ``record`` the streams must carry every log column of the modality (``Run.recorded``).
+    ``on_step(q_s, reference)`` (rad, toolkit convention) is called after each step, its output
+    pushed (a viewer)."""
     timeout = check_timeout(timeout)
     if duration is not None:
         duration = check_timeout(duration, "--duration")
@@ -156,13 +158,14 @@ def run_online(interface: str, subject: Subject, patterns: Sequence[str], *, rec
     say(f"following {', '.join(i.name for i in ins)}; interface {interface}, dt {pace.dt:.6g} s, "
         f"at {pace.rate:g} Hz ({side} arm, subject {subject.name!r}); publishing {out_name}")
     loop = _Loop(iface, ins, pace_index, where, side, columns, target, timeout, _Reporter(say), pylsl, outlet)
+    loop.on_step = on_step
     cpu = time.process_time()
     run = loop.follow(duration)
     cpu = time.process_time() - cpu
-    loop = np.percentile(run.loop_s, [50, 99]) * 1e6 if run.loop_s else None
+    span = np.percentile(run.loop_s, [50, 99]) * 1e6 if run.loop_s else None
     say(f"{run.ended}: {len(run.reference)} samples stepped"
-        + (f" ({cpu / len(run.reference) * 1e6:.0f} us of CPU each; pull to push {loop[0]:.0f} us median, "
-           f"{loop[1]:.0f} us p99)" if loop is not None else "")
+        + (f" ({cpu / len(run.reference) * 1e6:.0f} us of CPU each; pull to push {span[0]:.0f} us median, "
+           f"{span[1]:.0f} us p99)" if span is not None else "")
         + "".join(f"; held {n} ({kind})" for kind, n in sorted(run.held.items())))
     return run
 
@@ -181,6 +184,7 @@ class _Loop:
         self.rows: list[list[float]] = []
         self.pressed = False
         self.t0: float | None = None
+        self.on_step: Callable[[float, float], None] | None = None
 
     def _value(self, label: str) -> float:
         i, k = self.where[label]
@@ -290,6 +294,8 @@ class _Loop:
             self.t0 = ts
         t = value("t") if "t" in self.where else ts - self.t0
         self.run.reference.append((t, qe, -iface.reference if on else None, on))
+        if self.on_step is not None:
+            self.on_step(m.q_s, iface.reference)
         if self.columns:
             loc = value("loc") if "loc" in self.where else self.target_loc
             self.rows.append([t, loc, float(was_on), *[inp.latest[k] for inp, k in self._recorded]])
