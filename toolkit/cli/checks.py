@@ -272,3 +272,11 @@ def seconds(text: str) -> float:
     if not (math.isfinite(value) and value > 0):
         raise argparse.ArgumentTypeError(f"{text}; accepted: a number of seconds > 0")
     return value
+
+
+def csv_path(text: str) -> str:
+    """A CSV file to write: a path whose name ends in ``.csv``."""
+    path(text)
+    if not text.lower().endswith(".csv") or text.endswith(("/", os.sep)):
+        raise argparse.ArgumentTypeError(f"{text!r}: accepted: a file name ending in .csv")
+    return text

@@ -29,7 +29,7 @@ def add_parser(sub) -> None:
                    help="input streams: a name, a name prefix (N-...), or a type; repeat for more")
     p.add_argument("-o", "--output", type=checks.path, metavar="DIR",
                    help="write the session as VRProEP logs under DIR/Raw/<subject>/...")
-    p.add_argument("--reference-out", type=checks.path, metavar="FILE.csv",
+    p.add_argument("--reference-out", type=checks.csv_path, metavar="FILE.csv",
                    help="also write t, qE, ref, enabled per step (as synergy replay -o)")
     p.add_argument("--duration", type=checks.seconds, metavar="S",
                    help="stop after S s (default: when the streams end)")
