@@ -211,16 +211,26 @@ def scenario_duplicate(tmp: Path) -> dict:
 
 
 def scenario_sigterm(tmp: Path) -> dict:
-    """SIGTERM to online while the log streams in real time: the session so far is written whole."""
+    """SIGTERM to online 3 s into a log streamed in real time: the session so far is written whole."""
     proc = online(tmp, "-o", tmp / "session", "--reference-out", tmp / "ref.csv")
     stream = subprocess.Popen(synergy("stream", LOG, "--name", "T"), stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True, env=ENV)
-    time.sleep(6.0)  # found (about 2 s), then about 3 s of samples
+    assert proc.stderr is not None
+    err: list[str] = []
+    reader = threading.Thread(target=lambda: err.extend(proc.stderr), daemon=True)
+    reader.start()
+    deadline = time.monotonic() + 60
+    while not any(line.startswith("following") for line in err) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(3.0)
     proc.send_signal(signal.SIGTERM)
-    result = finish(proc)
+    out = proc.stdout.read() if proc.stdout is not None else ""
+    proc.wait(timeout=60)
+    reader.join(10)
     stream.send_signal(signal.SIGTERM)
-    s_out, s_err = stream.communicate(timeout=30)
-    return {"online": result, "stream": {"rc": stream.returncode, "err": s_err}}
+    _, s_err = stream.communicate(timeout=30)
+    return {"online": {"rc": proc.returncode, "out": out, "err": "".join(err)},
+            "stream": {"rc": stream.returncode, "err": s_err}}
 
 
 if __name__ == "__main__":

@@ -19,7 +19,8 @@ Safe by default: the elbow reference is *held* (not stepped; ``held`` = 1, one l
 per episode, a count at the end) when
 
 - the pacing stream sends nothing for ``timeout`` s (a held sample is published each
-  ``timeout``), until samples return;
+  ``timeout``), until samples return (before its first sample there is no reference: nothing
+  is published);
 - another input stream is not current (:class:`toolkit.streams.inputs.Input`) or was lost;
 - a pacing timestamp is not after the last one (out of order, a clock set back), or runs ahead
   of the arrival times by more than ``timeout`` (a clock jump): reported, never integrated;
@@ -219,7 +220,10 @@ class _Loop:
                     break
                 now = clock()
                 if sample is None:
-                    if now - silent_since >= timeout:
+                    if self.t0 is None and now - silent_since >= timeout:
+                        rep.hold("waiting", f"stream {pace.name!r}: connected, no sample yet; waiting")
+                        rep.counts.pop("waiting")  # nothing held: no reference yet
+                    elif now - silent_since >= timeout:
                         silent_since = now
                         self._hold("stale", f"stream {pace.name!r}: no sample for {timeout:g} s; elbow held at "
                                    f"{math.degrees(-self.iface.reference):.1f} deg (qE) until samples return", now)
