@@ -74,8 +74,12 @@ def open_inputs(pylsl, infos, network: str, timeout: float = 5.0) -> list[Input]
     inputs = []
     for info in infos:
         inlet = pylsl.StreamInlet(info, max_buflen=360, max_chunklen=1, recover=False, processing_flags=flags)
-        full = inlet.info(timeout)
-        inlet.open_stream(timeout)
+        try:
+            full = inlet.info(timeout)
+            inlet.open_stream(timeout)
+        except (TimeoutError, RuntimeError) as exc:  # pylsl's timeout and lost-stream errors
+            raise SynergyInputError(f"stream {info.name()!r} ({lsl.where(info)}): cannot connect within "
+                                    f"{timeout:g} s ({exc}); is its outlet still running?") from None
         inputs.append(Input(inlet, full, lsl.labels(full)))
     return inputs
 

@@ -3,9 +3,10 @@ toolkit shares: finding streams by name or type, channel labels, refusing duplic
 
 liblsl discovers streams by multicast and broadcast on every interface by default. Unless
 ``network="lab"``, :func:`load` points liblsl at the configuration shipped here
-(``lsl_api.cfg``: IPv6 off, resolve scope ``machine``, multicast to ``127.0.0.1`` only, servers
-listening on ``127.0.0.1``, known peer ``127.0.0.1``) through ``LSLAPICFG`` before pylsl is
-imported; liblsl reads it once per process. With ``"lab"`` liblsl's own search applies (a
+(``lsl_api.cfg``: IPv6 off, resolve scope ``machine``, discovery queries to ``127.0.0.1`` only,
+the multicast listener bound to ``127.0.0.1``) through ``LSLAPICFG`` before pylsl is imported;
+liblsl reads it once per process. liblsl's TCP data server and unicast responder still listen on
+every interface (it has no setting for them). With ``"lab"`` liblsl's own search applies (a
 ``LSLAPICFG`` the user set, ``lsl_api.cfg`` in the working folder, ``~/lsl_api/``, ``/etc/lsl_api/``).
 """
 
