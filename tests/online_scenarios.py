@@ -142,7 +142,7 @@ def scenario_dataset(tmp: Path) -> dict:
     return {"online": finish(proc), "stream": {"rc": stream.returncode, "err": stream.stderr}}
 
 
-def _faulty(tmp: Path, button: bool = True, **push) -> dict:
+def _faulty(tmp: Path, button: bool = True, record: bool = False, **push) -> dict:
     from toolkit.streams import lsl
 
     pylsl = lsl.load("machine")
@@ -150,7 +150,7 @@ def _faulty(tmp: Path, button: bool = True, **push) -> dict:
     spoil = push.pop("spoil", None)
     if spoil is not None:
         sensors.spoil(*spoil)
-    proc = online(tmp, "--reference-out", tmp / "ref.csv")
+    proc = online(tmp, "--reference-out", tmp / "ref.csv", *(("-o", str(tmp / "session")) if record else ()))
     sensors.wait_for_consumers()
     output = Output(pylsl)
     sensors.push(**push)
@@ -166,6 +166,11 @@ def scenario_stall(tmp: Path) -> dict:
 
 def scenario_nan(tmp: Path) -> dict:
     return _faulty(tmp, spoil=(300, "gUA", math.nan))
+
+
+def scenario_nan_hand(tmp: Path) -> dict:
+    """A hand channel (recorded, not read by the interface) not finite in one sample."""
+    return _faulty(tmp, record=True, spoil=(300, "xHand", math.nan))
 
 
 def scenario_backwards(tmp: Path) -> dict:

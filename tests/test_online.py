@@ -133,6 +133,19 @@ def test_a_faulty_input_holds_the_elbow_and_says_so(tmp_path, name, says):
     assert {s[1] for s in samples} == {0.0, 1.0}
 
 
+def test_a_sample_the_log_cannot_hold_is_stepped_but_left_out_of_the_session(tmp_path):
+    from toolkit.recordings.vrproep import find_trials, read_trial
+
+    r = scenario("nan_hand", tmp_path)
+    err = _no_traceback(r["online"])
+    assert r["online"]["rc"] == 0, err
+    assert "xHand not finite; stepped, but left out of the session log" in err
+    assert (tmp_path / "ref.csv").read_text() == _replayed(tmp_path)  # the interface does not read the hand
+    (log,) = find_trials(tmp_path / "session")
+    written = read_trial(log.path)
+    assert written.n == 684 and np.isfinite(written.hand).all()
+
+
 def test_the_stall_changes_nothing_but_time(tmp_path):
     r = scenario("stall", tmp_path)
     assert r["online"]["rc"] == 0

@@ -26,9 +26,10 @@ per episode, a count at the end) when
   of the arrival times by more than ``timeout`` (a clock jump): reported, never integrated;
 - a channel the interface reads is not finite, or the interface refuses the measurement.
 
-A missing button channel is said once; the interface then stays off and the elbow held. The run
-ends when the pacing stream's outlet closes, after ``duration`` s, or on Ctrl-C/SIGTERM; then
-the session is written (nothing on an error).
+A session-log row that a channel the interface does not read makes unwritable (not finite) is
+left out of the log, and said. A missing button channel is said once; the interface then stays
+off and the elbow held. The run ends when the pacing stream's outlet closes, after ``duration``
+s, or on Ctrl-C/SIGTERM; then the session is written (nothing on an error).
 """
 
 from __future__ import annotations
@@ -301,8 +302,20 @@ class _Loop:
         if self.on_step is not None:
             self.on_step(m.q_s, iface.reference)
         if self.columns:
-            loc = value("loc") if "loc" in self.where else self.target_loc
-            self.rows.append([t, loc, float(was_on), *[inp.latest[k] for inp, k in self._recorded]])
+            self._record(t, value("loc") if "loc" in self.where else self.target_loc, was_on)
+
+    def _record(self, t: float, loc, was_on: bool) -> None:
+        """One session-log row (``enable`` lags the interface by one step, as the platform logged
+        it); a row the log cannot hold (a channel not finite, ``loc`` not a target index) is left
+        out of the log, and said."""
+        row = [t, loc, float(was_on), *[inp.latest[k] for inp, k in self._recorded]]
+        bad = [name for name, v in zip(("t", "loc", "enable", *self.columns), row, strict=True) if not math.isfinite(v)]
+        if bad or loc not in (0.0, 1.0, 2.0, 3.0):
+            what = f"{', '.join(bad)} not finite" if bad else f"loc {loc!r} is not a target index 0..3"
+            self.rep.hold("not recorded", f"sample at {t:.3f}: {what}; stepped, but left out of the session log")
+            return
+        self.rep.clear("not recorded")
+        self.rows.append(row)
 
 
 def _measurement(button: bool, q_s: float, qd_s: float, q_e: float, emg_a: float, emg_b: float) -> Measurement:

@@ -4,7 +4,7 @@ any recording.
 
 A session is ``DIR/Raw/<subject>/Data/<Folder>/Motion/session_<k>/i_<n>.csv`` with ``k`` the
 first session number not yet in ``DIR`` and one log per trial (a new trial begins where the
-input's ``t`` channel starts again, else the run is one trial); ``userInfo.json`` (and any
+input's ``t`` channel starts again or its ``loc`` changes, else the run is one trial); ``userInfo.json`` (and any
 ``avatarInfo*.json`` beside it) is copied to ``DIR/Raw/<subject>/``. The session folder appears
 as a whole or not at all (:func:`toolkit.io.atomic.publish_tree`).
 """
@@ -52,9 +52,9 @@ def trial(columns: dict[str, np.ndarray], modality: str, subject: Subject, side:
         subject=subject.name, session=session, iteration=iteration, side=side)
 
 
-def split(t: np.ndarray) -> list[slice]:
-    """The trials of a run: a new one wherever ``t`` does not increase."""
-    starts = [0, *(np.flatnonzero(np.diff(t) <= 0) + 1).tolist(), t.shape[0]]
+def split(t: np.ndarray, loc: np.ndarray) -> list[slice]:
+    """The trials of a run: a new one wherever ``t`` does not increase or ``loc`` changes."""
+    starts = [0, *(np.flatnonzero((np.diff(t) <= 0) | (np.diff(loc) != 0)) + 1).tolist(), t.shape[0]]
     return [slice(a, b) for a, b in zip(starts[:-1], starts[1:], strict=True) if b > a]
 
 
@@ -83,7 +83,7 @@ def write_session(out_dir: str | Path, rows: dict[str, np.ndarray], modality: st
     k = 1
     while (motion / f"session_{k}").exists():
         k += 1
-    pieces = split(rows["t"])
+    pieces = split(rows["t"], rows["loc"])
     trials = [trial({c: v[s] for c, v in rows.items()}, modality, subject, side, k, n)
               for n, s in enumerate(pieces, start=1)]
     with staged_output(out_dir) as stage:
