@@ -45,6 +45,7 @@ from toolkit.arm.prosthesis import VRPROEP_ELBOW
 from toolkit.arm.subject import Subject
 from toolkit.errors import SynergyInputError
 from toolkit.protocol import TARGETS
+from toolkit.recordings.vrproep import DT_TOLERANCE, PLATFORM_DT
 from toolkit.streams import inputs as inputs_mod
 from toolkit.streams import layout, lsl, session
 from toolkit.synergy.interfaces import INTERFACES, EMGProportional, Measurement
@@ -152,6 +153,10 @@ def run_online(interface: str, subject: Subject, patterns: Sequence[str], *, rec
     if layout.BUTTON not in where:
         say("no input stream has a 'button' channel: the interface stays off and the elbow held")
     assert pace.dt is not None
+    lo, hi = PLATFORM_DT / DT_TOLERANCE, PLATFORM_DT * DT_TOLERANCE
+    if record and not lo <= pace.dt <= hi:
+        raise SynergyInputError(f"-o: stream {pace.name!r} steps every {pace.dt:.4g} s; a VRProEP session log needs "
+                                f"the platform's step within {lo:.4g}..{hi:.4g} s (1/90 s); leave -o out")
     iface = make_interface(interface, subject, pace.dt)
     out_info = pylsl.StreamInfo(out_name, "ElbowReference", len(OUTPUT_CHANNELS), pace.rate, pylsl.cf_double64,
                                 f"synergy-online-{out_name}")
