@@ -77,13 +77,20 @@ def test_ab_trial_is_refused():
         counterfactual(rec, ["general"])
 
 
-def test_stretch_of_one_sample_is_refused():
+def test_stretch_of_one_sample_is_flagged_and_holds_the_elbow():
     rec = sagittal_reconstruction()
     en = np.zeros(rec.n, dtype=bool)
     en[30] = True  # on for one sample of the interface's own state (29)
+    en[60:90] = True  # and a normal stretch after it
     rec = dataclasses.replace(rec, trial=dataclasses.replace(rec.trial, enable=en))
-    with pytest.raises(CounterfactualError, match="stretch at sample 29 has 1 sample"):
-        counterfactual(rec, ["general"])
+    cf = counterfactual(rec, ["general", "planar"], rate_lag=0, hinge_delay=0)
+    rows = {(r["stretch"], r["synergy"]): r for r in cf.rows()}
+    for name in ("recorded", "general", "planar"):
+        one = rows[(0, name)]
+        assert one["flag"] == "one_sample" and one["start"] == 29 and one["stop"] == 30
+        assert one["duration_s"] == pytest.approx(1 / 90) and one["travel_m"] == 0.0
+        assert rows[(1, name)]["flag"] == ""
+    assert cf.paths[(0, "general")].q_p[0, 0] == pytest.approx(rec.q[29, 6])
 
 
 def test_unknown_synergy_and_missing_target_are_refused():

@@ -45,3 +45,8 @@ class OutputExistsError(SynergyError, FileExistsError):
 
 class ViewerError(SynergyError, RuntimeError):
     """The live viewer's server could not start or stopped answering (e.g. a port in use)."""
+
+
+class DataQualityWarning(UserWarning):
+    """Legal but suspect data (a sensor sample out of its scale, a tracker dropout) that a
+    computation flagged and worked around; the message names the file and the samples."""

@@ -48,7 +48,7 @@ import pinocchio as pin
 
 from toolkit.arm.frames import direction_frame
 from toolkit.arm.model import ArmModel
-from toolkit.errors import ModelError, SynergyInputError
+from toolkit.errors import FrameError, ModelError, SynergyInputError
 from toolkit.recordings.reconstruct import Reconstruction
 from toolkit.recordings.reconstruction_model import PELVIS_JOINTS
 from toolkit.recordings.tracker_geometry import TRACKER_FRAMES, body_rates, tracker_angles
@@ -73,13 +73,25 @@ ROW_COLUMNS = (
     "max_in_plane_m", "max_out_of_plane_m", "rms_in_plane_m", "final_target_distance_m",
     "hand_residual_median_m", "rms_out_of_plane_m", "travel_m", "time_at_limit_s", "duration_s",
     "max_palm_rotation_rad", "start", "stop", "worst_tracker", "worst_tracker_median_m",
-    "min_clearance_m", "hand_enters_body",
+    "min_clearance_m", "hand_enters_body", "flag",
 )
-"""Columns of :meth:`Counterfactual.rows` (``stretches.csv``); the first twelve are stable."""
+"""Columns of :meth:`Counterfactual.rows` (``stretches.csv``); the first twelve are stable.
+``flag``: empty, or the states of :data:`FLAGS` that qualify the row (``;``-separated)."""
+FLAGS = {
+    "one_sample": "the enabled stretch is one sample long: nothing to integrate, the elbow holds its "
+                  "switch-on angle",
+    "straight_arm": "straight arm at switch-on (r_SE parallel to the reach line): the in-plane/out-of-plane "
+                    "split is about the elbow axis, the limit of the arm's plane as the elbow straightens",
+}
+"""Flagged states of a stretch (``flag`` column): the stretch is replayed and its row says why its
+numbers are special, rather than the run ending."""
+STRAIGHT_PROBE = 0.05
+"""Elbow flexion (rad) by which :meth:`_Context.line` bends a straight arm to find the plane's
+limit (the elbow axis); the shoulder -> elbow vector does not depend on it."""
 
 
 class CounterfactualError(SynergyInputError):
-    """A trial cannot be replayed counterfactually (AB trial, stretch of one sample, ...)."""
+    """A trial cannot be replayed counterfactually (AB trial, unknown synergy, ...)."""
 
 
 @dataclass
@@ -90,7 +102,8 @@ class StretchPath:
     grasp point in {R}, m; ``along`` (n,) travel along the line, ``in_plane``/``out_of_plane`` (n,)
     signed deviation, m; ``at_limit`` (n,) bool; ``palm`` (n,) hand rotation from switch-on in {R}, rad;
     ``min_clearance`` (m) the smallest distance of the prosthesis from the rest of the body over the
-    stretch and ``hand_enters_body`` (``ArmModel.min_clearance``; NaN/False without geometry).
+    stretch and ``hand_enters_body`` (``ArmModel.min_clearance``; NaN/False without geometry);
+    ``flags``: keys of :data:`FLAGS` that apply to the stretch.
     """
 
     synergy: str
@@ -106,6 +119,7 @@ class StretchPath:
     target_distance: float
     min_clearance: float = math.nan
     hand_enters_body: bool = False
+    flags: tuple[str, ...] = ()
 
     def metrics(self) -> dict[str, float]:
         return {
@@ -142,7 +156,7 @@ class Counterfactual:
             out.append({"subject": tr.subject, "modality": tr.modality, "target": tr.target,
                         "session": tr.session, "iteration": tr.iteration, "stretch": i, "synergy": name,
                         **p.metrics(), "hand_residual_median_m": hand_res, "start": p.start, "stop": p.stop,
-                        "worst_tracker": worst, "worst_tracker_median_m": worst_m})
+                        "worst_tracker": worst, "worst_tracker_median_m": worst_m, "flag": ";".join(p.flags)})
         return [{c: r[c] for c in ROW_COLUMNS} for r in out]
 
 
@@ -190,8 +204,9 @@ def counterfactual(rec: Reconstruction, synergies: Sequence[str] = ("planar", "g
     late (:data:`RATE_LAG`, the platform's; 0 for simulated trials); ``hinge_delay``: samples by
     which ``planar``'s elbow feedback trails its reference (:data:`HINGE_DELAY`; 0: none).
 
-    ``CounterfactualError`` for an AB trial, a trial without ``enable``/``qE``, an unknown
-    synergy, or an enabled stretch of one sample (nothing to integrate).
+    ``CounterfactualError`` for an AB trial, a trial without ``enable``/``qE`` or an unknown
+    synergy. An enabled stretch of one sample and a straight arm at switch-on are replayed and
+    flagged (:data:`FLAGS`, ``StretchPath.flags``).
     """
     tr = rec.trial
     where = str(tr.source) if tr.source is not None else f"trial {tr.modality}/{tr.target} i_{tr.iteration}"
@@ -213,10 +228,6 @@ def counterfactual(rec: Reconstruction, synergies: Sequence[str] = ("planar", "g
     if "target" in synergies and target is None:
         raise CounterfactualError("synergy 'target': needs the target position (target=...)")
     spans, skipped = enabled_stretches(tr)
-    for a, b in spans:
-        if b - a < 2:
-            raise CounterfactualError(f"{where}: enabled stretch at sample {a} has {b - a} sample; a counterfactual "
-                                      "needs at least 2 (a switch-on and one step)")
     arm = rec.model
     for field_, v in (("rate_lag", rate_lag), ("hinge_delay", hinge_delay)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
@@ -225,12 +236,17 @@ def counterfactual(rec: Reconstruction, synergies: Sequence[str] = ("planar", "g
     paths: dict[tuple[int, str], StretchPath] = {}
     sims = {name: _make(name, arm, gain) for name in synergies}
     for i, (a, b) in enumerate(spans):
-        line = ctx.line(a)
+        line, straight = ctx.line(a)
+        flags = (("one_sample",) if b - a == 1 else ()) + (("straight_arm",) if straight else ())
         paths[(i, "recorded")] = ctx.path("recorded", a, b, rec.q[a:b, ctx.elbow][:, None], line,
-                                          np.zeros(b - a, dtype=bool))
+                                          np.zeros(b - a, dtype=bool), flags)
         for name, sim in sims.items():
-            q_p, at_limit = sim(ctx, a, b)
-            paths[(i, name)] = ctx.path(name, a, b, q_p, line, at_limit)
+            try:
+                q_p, at_limit = sim(ctx, a, b)
+            except SynergyInputError as exc:
+                raise CounterfactualError(f"{where}: stretch {i} (samples {a}..{b - 1}), synergy {name!r}: "
+                                          f"{exc}") from None
+            paths[(i, name)] = ctx.path(name, a, b, q_p, line, at_limit, flags)
     return Counterfactual(rec, paths, spans, skipped)
 
 
@@ -290,20 +306,37 @@ class _Context:
                 self._ua = (g + 0.5 * math.pi, lagged)
         return self._ua
 
-    def line(self, a: int):
-        """Aim line at switch-on ``a`` in {R}: point p0, direction d, plane normal z_D, in-plane y_D."""
-        q = self.rec.q[a].copy()
-        q[self.elbow] = self.start_elbow(a)
+    def _points(self, q: np.ndarray):
         pin.framesForwardKinematics(self.model, self.data, q)
         oR = self.data.oMf[self.rid]
-        p_h = oR.actInv(self.data.oMf[self.hid].translation)
-        p_s = oR.actInv(self.data.oMf[self.oid].translation)
-        p_e = oR.actInv(self.data.oMf[self.eid].translation)
-        D = direction_frame(p_h - p_s, p_e - p_s)
-        R0 = oR.rotation.T @ self.data.oMf[self.hid].rotation
-        return p_h, D, R0
+        return (oR, oR.actInv(self.data.oMf[self.hid].translation), oR.actInv(self.data.oMf[self.oid].translation),
+                oR.actInv(self.data.oMf[self.eid].translation))
 
-    def path(self, name, a, b, q_p, line, at_limit) -> StretchPath:
+    def line(self, a: int):
+        """Aim line at switch-on ``a`` in {R}: ``((p0, D, R0), straight)`` with point p0, the direction
+        frame D (rows d, in-plane y_D, plane normal z_D) and the hand rotation R0. A straight arm
+        (``straight``) has no plane: z_D is then its limit as the elbow straightens, the normal of the
+        plane of the arm bent by :data:`STRAIGHT_PROBE` towards flexion (the elbow axis)."""
+        q = self.rec.q[a].copy()
+        q[self.elbow] = self.start_elbow(a)
+        oR, p_h, p_s, p_e = self._points(q)
+        R0 = oR.rotation.T @ self.data.oMf[self.hid].rotation
+        try:
+            return (p_h, direction_frame(p_h - p_s, p_e - p_s), R0), False
+        except FrameError as exc:
+            if "straight arm" not in str(exc):
+                raise
+        bent = q.copy()
+        toward = self.hi if self.hi - q[self.elbow] >= q[self.elbow] - self.lo else self.lo
+        bent[self.elbow] += math.copysign(STRAIGHT_PROBE, toward - q[self.elbow])
+        _, p_hb, _, _ = self._points(bent)
+        z = direction_frame(p_hb - p_s, p_e - p_s)[2]
+        x = (p_h - p_s) / np.linalg.norm(p_h - p_s)
+        z = z - x * float(z @ x)
+        z /= np.linalg.norm(z)
+        return (p_h, np.vstack((x, np.cross(z, x), z)), R0), True
+
+    def path(self, name, a, b, q_p, line, at_limit, flags: tuple[str, ...] = ()) -> StretchPath:
         p0, D, R0 = line
         arm = self.twin if q_p.shape[1] == 1 else self._wrist_arm
         q_full = self._full(arm, a, b)
@@ -319,7 +352,7 @@ class _Context:
             dist = float(np.linalg.norm(p_w[-1] + self.pelvis[b - 1] - self.target))
         clear, inside = _clearance(arm, q_full)
         return StretchPath(name, a, b, np.asarray(q_p, dtype=float), hand, e[:, 0], e[:, 1], e[:, 2],
-                           np.asarray(at_limit, dtype=bool), palm, dist, clear, inside)
+                           np.asarray(at_limit, dtype=bool), palm, dist, clear, inside, flags)
 
     def _full(self, arm: ArmModel, a: int, b: int) -> np.ndarray:
         if arm is self.arm:

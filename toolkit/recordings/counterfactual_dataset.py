@@ -22,7 +22,7 @@ from toolkit.recordings.trial_files import parse_trial_path
 from toolkit.recordings.vrproep import read_trial
 from toolkit.runtime.executor import check_executor, check_workers, default_workers, map_tasks
 
-CACHE_VERSION = "3"
+CACHE_VERSION = "4"
 PATH_POINTS = 60
 """Samples kept per stretch path for the figures (linear resampling)."""
 

@@ -25,6 +25,7 @@ best lag ``L`` in ``0..max_lag`` (replayed ``ref[k]`` against ``qE[k + L]``).
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,15 +34,49 @@ import numpy as np
 
 from toolkit.arm.prosthesis import VRPROEP_ELBOW, Prosthesis
 from toolkit.arm.subject import Subject
-from toolkit.errors import LogFormatError, SynergyInputError
+from toolkit.errors import DataQualityWarning, LogFormatError, SynergyInputError
 from toolkit.recordings.subject_files import read_subject
 from toolkit.recordings.trial import Trial
 from toolkit.recordings.vrproep import read_trial
-from toolkit.synergy.interfaces import INTERFACES, EMGProportional, JointSpaceSynergy, Measurement, TaskSpaceSynergy
+from toolkit.synergy.interfaces import (
+    EMG_RANGE,
+    INTERFACES,
+    EMGProportional,
+    JointSpaceSynergy,
+    Measurement,
+    TaskSpaceSynergy,
+)
 
 DT = 1.0 / 90.0
 """The platform's physics step, s."""
 HALF_PI = 0.5 * math.pi
+MIN_LAG_FRACTION = 0.5
+"""A lag of :func:`agreement` is fitted only where it compares at least this fraction of the
+sample-aligned enabled samples (a lag near the log's length compares a few samples at its end)."""
+
+
+def _samples(idx: np.ndarray) -> str:
+    head = ", ".join(map(str, idx[:5].tolist()))
+    return f"sample{'s' if idx.size > 1 else ''} {head}{f' (and {idx.size - 5} more)' if idx.size > 5 else ''}"
+
+
+def _wrap(q: np.ndarray) -> np.ndarray:
+    """Angles (rad) taken modulo 2 pi into [-pi, pi): the same posture, whatever turn the tracker's
+    unwrapping started on (the planar synergy reads ``q_s`` through sines and cosines only)."""
+    return (q + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _emg_in_scale(emg: np.ndarray, where: str) -> np.ndarray:
+    """sEMG clipped to the platform's 0..100 scale, with a ``DataQualityWarning`` naming the samples
+    outside it: one sample out of scale is a sensor glitch, not a reason to drop the trial."""
+    lo, hi = EMG_RANGE
+    out = (emg < lo) | (emg > hi)
+    if not np.any(out):
+        return emg
+    idx = np.flatnonzero(np.any(out, axis=1))
+    warnings.warn(f"{where}: sEMG outside the {lo:g}..{hi:g} scale at {_samples(idx)} "
+                  f"(e.g. {emg[idx[0]].tolist()}); clipped to the scale", DataQualityWarning, stacklevel=3)
+    return np.clip(emg, lo, hi)
 
 
 def _make_interface(interface, subject: Subject, prosthesis: Prosthesis):
@@ -109,9 +144,15 @@ def replay(trial: Trial | str | Path, subject: Subject | str | Path, interface="
     inputs: tuple[np.ndarray, ...] = (qE, ua.angles[:, 2], ua.angular_velocity[:, 0])
     if emg is not None:
         inputs += (emg[:, 0], emg[:, 1])
-    for arr in inputs:
-        if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+    for name, arr in zip(("qE", "gUA", "aDotUA", "emgA", "emgB"), inputs, strict=False):
+        if arr.shape != (n,):
             raise LogFormatError(f"{where}: replay inputs (qE, gUA, aDotUA, emg) must be finite, one per sample")
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if bad.size:
+            raise LogFormatError(f"{where}: {name} is not finite at {_samples(bad)}; replay inputs (qE, gUA, "
+                                 "aDotUA, emg) must be finite, one per sample")
+    if emg is not None:
+        emg = _emg_in_scale(np.asarray(emg, dtype=float), where)
 
     state = _interface_state(trial)
     desired = state.copy()
@@ -131,10 +172,10 @@ def replay(trial: Trial | str | Path, subject: Subject | str | Path, interface="
     q_e = (-qE).tolist()
     start = [min(max(v, lo), hi) for v in q_e]
     if side == "left":
-        q_s = (-(ua.angles[:, 2] + HALF_PI)).tolist()
+        q_s = _wrap(-(ua.angles[:, 2] + HALF_PI)).tolist()
         qd_s = ua.angular_velocity[:, 0].tolist()
     else:
-        q_s = (ua.angles[:, 2] + HALF_PI).tolist()
+        q_s = _wrap(ua.angles[:, 2] + HALF_PI).tolist()
         qd_s = (-ua.angular_velocity[:, 0]).tolist()
     if emg is not None:
         emg_a, emg_b = emg[:, 0].tolist(), emg[:, 1].tolist()
@@ -157,7 +198,10 @@ def replay(trial: Trial | str | Path, subject: Subject | str | Path, interface="
         m.q_e = q_e[k]
         m.emg_a = emg_a[k]
         m.emg_b = emg_b[k]
-        r = step(m)
+        try:
+            r = step(m)
+        except SynergyInputError as exc:
+            raise LogFormatError(f"{where}: sample {k}: {exc}") from None
         if on:
             out[k] = -r
     return out
@@ -230,6 +274,13 @@ def agreement(replayed: np.ndarray | Sequence[np.ndarray], trial: Trial | Sequen
                       int(e.size)))
     if stats[0][2] == 0:
         raise SynergyInputError("agreement: no enabled (replayed) samples to compare")
+    need = math.ceil(MIN_LAG_FRACTION * stats[0][2])
+    short = [lag for lag, st in enumerate(stats) if st[2] < need]
+    if short:
+        raise SynergyInputError(
+            f"max_lag: {max_lag} samples; at lag {short[0]} only {stats[short[0]][2]} of the {stats[0][2]} enabled "
+            f"samples are compared, and a lag is fitted on at least {MIN_LAG_FRACTION:.0%} of them ({need}); "
+            f"accepted: 0..{short[0] - 1}")
     best = min(range(len(stats)), key=lambda k: stats[k][0])
     return Agreement(n=stats[0][2], rms_deg=stats[0][0], max_deg=stats[0][1], lag=best, n_lag=stats[best][2],
                      rms_lag_deg=stats[best][0], max_lag_deg=stats[best][1])
