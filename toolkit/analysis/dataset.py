@@ -14,6 +14,7 @@ import io
 import os
 import platform
 import sys
+import warnings
 import zipfile
 from collections.abc import Callable
 from concurrent.futures import Executor
@@ -35,7 +36,7 @@ from toolkit.analysis.subjects import (
 )
 from toolkit.analysis.tables import summary_table, trial_table
 from toolkit.analysis.trial_metrics import ANALYSIS_VERSION, TRIAL_SCALARS, TrialPaths, trial_metrics
-from toolkit.errors import LogFormatError, SynergyError
+from toolkit.errors import DataQualityWarning, LogFormatError, SynergyError
 from toolkit.io.atomic import write_atomic
 from toolkit.protocol import TARGETS
 from toolkit.recordings.log_key import log_key
@@ -293,6 +294,10 @@ def analyze(dataset_root: str | Path, skip_bad: bool = False, cache_dir: str | P
 
     groups = pd.DataFrame(group_rows, columns=list(SUBJECT_COLUMNS))
     trials = trial_table(rows, trial_paths, groups)
+    for file, flag in zip(trials["file"].tolist(), trials["quality_flag"].tolist(), strict=True):
+        if flag:  # here, not in the worker: a cached trial warns as well
+            warnings.warn(f"{file}: tracker samples excluded from the metrics and bridged: {flag}",
+                          DataQualityWarning, stacklevel=2)
     summary, mean_paths = summary_table(trials, trial_paths)
     groups["n_trials"] = groups["subject"].map(trials["subject"].value_counts()).fillna(0).astype(int)
     return AnalysisResult(trials, summary, mean_paths, skipped, hits, groups[list(SUBJECT_COLUMNS)],

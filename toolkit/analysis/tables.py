@@ -29,6 +29,7 @@ import numpy as np
 from toolkit.analysis import metrics
 from toolkit.analysis.trial_metrics import TrialPaths
 from toolkit.protocol import MODALITIES, TARGETS
+from toolkit.recordings.tracker_quality import flag_names
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -42,9 +43,11 @@ TRIAL_COLUMNS = (
     "c7_displacement_m", "acromion_displacement_m",
     "release_detected", "terminal_error_release_m", "terminal_error_reference", "joint_sparc",
     "hand_path_length_m", "reach_length_m", "peak_hand_speed_m_s", "n_samples", "in_last_10", "file",
-    "acromion_minus_c7_m", "terminal_error_norm", "hand_path_difference_iter", "group",
+    "acromion_minus_c7_m", "terminal_error_norm", "hand_path_difference_iter", "group", "quality_flag",
 )
-"""Schema of ``AnalysisResult.trials`` (``trials.csv``); the first eleven columns are stable."""
+"""Schema of ``AnalysisResult.trials`` (``trials.csv``); the first eleven columns are stable.
+``quality_flag``: empty, or the kinds of tracker samples excluded and bridged
+(:mod:`toolkit.recordings.tracker_quality`) and where, e.g. ``dropout (10 samples in 40-49)``."""
 
 SUMMARY_COLUMNS = (
     "subject", "modality", "target", "n_trials",
@@ -74,7 +77,16 @@ def trial_table(rows: list[dict], paths: list[TrialPaths], groups: pd.DataFrame)
     trials["acromion_minus_c7_m"] = trials["acromion_displacement_m"] - trials["c7_displacement_m"]
     trials["hand_path_difference_iter"] = _iteration_differences(trials, paths)
     trials["group"] = trials["subject"].map(groups.set_index("subject")["group"])
+    cols = ("quality_bits", "quality_excluded_samples", "quality_first_sample", "quality_last_sample")
+    trials["quality_flag"] = [quality_flag(*v) for v in zip(*(trials[c].tolist() for c in cols), strict=True)]
     return trials[list(TRIAL_COLUMNS)]
+
+
+def quality_flag(bits: float, n: float, first: float, last: float) -> str:
+    """The ``quality_flag`` of a trial from the ``quality_*`` numbers of ``trial_metrics``."""
+    if not bits:
+        return ""
+    return f"{flag_names(int(bits))} ({int(n)} sample{'s' if n > 1 else ''} in {int(first)}-{int(last)})"
 
 
 def _iteration_differences(trials: pd.DataFrame, paths: list[TrialPaths]) -> np.ndarray:

@@ -27,6 +27,11 @@ paper's analysis (method.md section 6), as applied to logs in which targets are 
   mirrored, ``e1``, ``e2`` follow and ``e3 = e1 x e2`` turns). So a case study's left-arm
   prosthetic paths are compared with, and averaged like, right-arm AB paths.
 
+Tracker dropouts, absurd coordinates and jumps faster than an arm moves are excluded and bridged
+first (:func:`toolkit.recordings.tracker_quality.bridged`); ``quality_bits`` (its
+:attr:`~toolkit.recordings.tracker_quality.Quality.bits`, 0: clean), ``quality_excluded_samples``
+and the first and last excluded sample say so (the trials table's ``quality_flag``).
+
 The numbers that need other trials (terminal errors, path variability and difference) are
 computed over a data set's tables (:mod:`toolkit.analysis.tables`).
 """
@@ -41,15 +46,18 @@ import numpy as np
 from toolkit.analysis import metrics
 from toolkit.errors import LogFormatError, SynergyError
 from toolkit.protocol import TARGETS
+from toolkit.recordings.tracker_quality import bridged
 from toolkit.recordings.trial import Trial
 
-ANALYSIS_VERSION = "3"  # 2: left-arm joint angles, per-trial arm from userInfo.json; 3: left hand paths mirrored
+ANALYSIS_VERSION = "4"  # 2: left-arm joint angles, per-trial arm from userInfo.json; 3: left hand paths mirrored;
+# 4: tracker dropouts and jumps bridged
 """Bumped whenever a per-trial definition changes: invalidates caches."""
 
 TRIAL_SCALARS = (
     "completion_time_s", "release_time_s", "hand_sparc", "c7_displacement_m", "acromion_displacement_m",
     "joint_sparc", "hand_path_length_m", "reach_length_m", "peak_hand_speed_m_s", "n_samples",
     "target_index", "hand_start_x", "hand_start_y", "hand_start_z",
+    "quality_bits", "quality_excluded_samples", "quality_first_sample", "quality_last_sample",
 )
 """Per-trial numbers that need no other trial (cached); terminal error needs the AB trials."""
 
@@ -99,6 +107,8 @@ def trial_metrics(trial: Trial, n: int = metrics.N_SAMPLES) -> tuple[dict[str, f
     t = trial.t
     if trial.n < 3:
         raise LogFormatError(f"{trial.source}: the log is too short: {trial.n} sample(s); a reach needs at least 3")
+    trial, quality = bridged(trial)
+    excluded = quality.excluded
     fs = 1.0 / float(np.median(np.diff(t)))
     hand = trial.hand
     joint = np.column_stack(joint_angles(trial))
@@ -127,6 +137,9 @@ def trial_metrics(trial: Trial, n: int = metrics.N_SAMPLES) -> tuple[dict[str, f
             "target_index": float(TARGETS.index(trial.target)),
             "hand_start_x": float(hand[0, 0]), "hand_start_y": float(hand[0, 1]),
             "hand_start_z": float(hand[0, 2]),
+            "quality_bits": float(quality.bits), "quality_excluded_samples": float(excluded.size),
+            "quality_first_sample": float(excluded[0]) if excluded.size else math.nan,
+            "quality_last_sample": float(excluded[-1]) if excluded.size else math.nan,
         }
         paths = TrialPaths(np.ascontiguousarray(hand_path), np.ascontiguousarray(joint_path), hand[-1].copy(),
                            hand[k if k is not None else -1].copy())

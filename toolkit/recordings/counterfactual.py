@@ -84,7 +84,9 @@ FLAGS = {
                     "split is about the elbow axis, the limit of the arm's plane as the elbow straightens",
 }
 """Flagged states of a stretch (``flag`` column): the stretch is replayed and its row says why its
-numbers are special, rather than the run ending."""
+numbers are special, rather than the run ending. A data set's run
+(:func:`~toolkit.recordings.counterfactual_dataset.trial_result`) adds ``tracker_<kind>`` when
+tracker samples were excluded and bridged (:mod:`toolkit.recordings.tracker_quality`)."""
 STRAIGHT_PROBE = 0.05
 """Elbow flexion (rad) by which :meth:`_Context.line` bends a straight arm to find the plane's
 limit (the elbow axis); the shoulder -> elbow vector does not depend on it."""

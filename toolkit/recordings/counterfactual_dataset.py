@@ -18,6 +18,7 @@ from toolkit.recordings.counterfactual import CounterfactualError, counterfactua
 from toolkit.recordings.log_key import log_key
 from toolkit.recordings.reconstruct import reconstruct
 from toolkit.recordings.subject_files import read_subject
+from toolkit.recordings.tracker_quality import bridged, flag_names, warn
 from toolkit.recordings.trial_files import parse_trial_path
 from toolkit.recordings.vrproep import read_trial
 from toolkit.runtime.executor import check_executor, check_workers, default_workers, map_tasks
@@ -42,12 +43,19 @@ def trial_result(path: str, user: str, synergies: Sequence[str], target_W=None) 
                                   "counterfactual needs a TS, JS or EP trial")
     subject = read_subject(user)
     target = None if target_W is None else np.asarray(target_W.get(trial.target), dtype=float)
+    trial, quality = bridged(trial)  # tracker dropouts and jumps never reach the reconstruction
+    warn(trial, quality)
     cf = counterfactual(reconstruct(trial, subject), synergies, target=target)
+    rows = cf.rows()
+    if quality.bits:
+        extra = [f"tracker_{k}" for k in flag_names(quality.bits).split(";")]
+        for r in rows:
+            r["flag"] = ";".join([*filter(None, [r["flag"]]), *extra])
     paths = [{"stretch": i, "synergy": name, "target": trial.target, "modality": trial.modality,
               "subject": trial.subject, "along": _resample(p.along - p.along[0]),
               "in_plane": _resample(p.in_plane), "out_of_plane": _resample(p.out_of_plane)}
              for (i, name), p in cf.paths.items()]
-    return {"rows": cf.rows(), "paths": paths,
+    return {"rows": rows, "paths": paths,
             "skipped": [(i, msg) for i, msg in cf.skipped]}
 
 

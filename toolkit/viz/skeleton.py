@@ -28,6 +28,7 @@ import pinocchio as pin
 from toolkit.arm.model import ArmModel
 from toolkit.arm.subject import Subject
 from toolkit.errors import SynergyInputError
+from toolkit.recordings.tracker_quality import bridged, warn
 from toolkit.recordings.trial import Trial
 
 with warnings.catch_warnings():
@@ -355,8 +356,12 @@ def trial_skeleton(trial: Trial, subject: Subject | None = None) -> Skeleton:
     subject's ``l_l`` (:func:`_elbow_from_qe`); in AB trials, which have no qE, it is placed
     ``l_u`` from the acromion along the acromion->upper-arm-tracker direction. Without a subject
     no elbow is drawn. The aim line (acromion through hand at the first enabled sample) appears at
-    switch-on. Points are converted to the standing frame (``LOG_TO_STANDING``).
+    switch-on. Points are converted to the standing frame (``LOG_TO_STANDING``). Tracker dropouts
+    and absurd coordinates are bridged first (:func:`toolkit.recordings.tracker_quality.bridged`,
+    with a warning): the viewer never receives them.
     """
+    trial, quality = bridged(trial)
+    warn(trial, quality)
     to_std = lambda p: np.asarray(p, dtype=float) @ LOG_TO_STANDING.T  # noqa: E731
     pts = {"hand": to_std(trial.hand), "c7": to_std(trial.c7), "acromion": to_std(trial.acromion),
            "upper_arm_tracker": to_std(trial.upper_arm.position)}
