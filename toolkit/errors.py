@@ -50,3 +50,8 @@ class ViewerError(SynergyError, RuntimeError):
 class DataQualityWarning(UserWarning):
     """Legal but suspect data (a sensor sample out of its scale, a tracker dropout) that a
     computation flagged and worked around; the message names the file and the samples."""
+
+
+class CacheWarning(UserWarning):
+    """A cache file of the right name could not be used (another shape or layout): it is ignored
+    and its entries recomputed; the message names the file."""

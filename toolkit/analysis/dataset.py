@@ -36,7 +36,7 @@ from toolkit.analysis.subjects import (
 )
 from toolkit.analysis.tables import summary_table, trial_table
 from toolkit.analysis.trial_metrics import ANALYSIS_VERSION, TRIAL_SCALARS, TrialPaths, trial_metrics
-from toolkit.errors import DataQualityWarning, LogFormatError, SynergyError
+from toolkit.errors import CacheWarning, DataQualityWarning, LogFormatError, SynergyError
 from toolkit.io.atomic import write_atomic
 from toolkit.protocol import TARGETS
 from toolkit.recordings.log_key import log_key
@@ -151,13 +151,31 @@ def _load_cache(cache_dir: Path | None) -> dict[str, tuple[dict[str, float], Tri
         return {}
     try:
         with np.load(path, allow_pickle=False) as z:
-            keys = z["keys"].tolist()
+            key_array = z["keys"]
+            keys = key_array.tolist() if key_array.ndim == 1 else []
             scalars, hand, joint, end, release = z["scalars"], z["hand"], z["joint"], z["end"], z["release"]
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
         return {}  # unreadable cache: recompute everything, it is rewritten afterwards
+    k, n = len(keys), metrics.N_SAMPLES
+    want = {"scalars": (k, len(TRIAL_SCALARS)), "hand": (k, n, 3), "joint": (k, n, 2), "end": (k, 3),
+            "release": (k, 3)}
+    got = {"scalars": scalars.shape, "hand": hand.shape, "joint": joint.shape, "end": end.shape,
+           "release": release.shape}
+    wrong = [f"{name} {got[name]} (expected {shape})" for name, shape in want.items() if got[name] != shape]
+    if key_array.ndim != 1:
+        wrong.insert(0, f"keys {key_array.shape} (expected one dimension)")
+    if wrong or _not_numbers(scalars, hand, joint, end, release):
+        warnings.warn(f"{path}: not a cache of this analysis ({', '.join(wrong) or 'arrays not of floats'}); "
+                      "ignored, the trials are recomputed", CacheWarning, stacklevel=3)
+        return {}
     return {key: (dict(zip(TRIAL_SCALARS, map(float, scalars[i]), strict=True)),
                   TrialPaths(hand[i], joint[i], end[i], release[i]))
             for i, key in enumerate(keys)}
+
+
+def _not_numbers(*arrays: np.ndarray) -> bool:
+    """Whether any of ``arrays`` is not of real numbers (a cache file written by something else)."""
+    return any(a.dtype.kind not in "fiu" for a in arrays)
 
 
 def _save_cache(cache_dir: Path, entries: dict[str, tuple[dict[str, float], TrialPaths]]) -> None:

@@ -4,6 +4,7 @@ on the executor layer, with a per-file cache, and the rows and resampled paths o
 from __future__ import annotations
 
 import json
+import warnings
 from collections.abc import Mapping, Sequence
 from hashlib import sha1
 from pathlib import Path
@@ -11,10 +12,10 @@ from typing import Any, cast
 
 import numpy as np
 
-from toolkit.errors import SynergyError
+from toolkit.errors import CacheWarning, SynergyError
 from toolkit.io import json_text
 from toolkit.io.atomic import write_atomic
-from toolkit.recordings.counterfactual import CounterfactualError, counterfactual
+from toolkit.recordings.counterfactual import ROW_COLUMNS, CounterfactualError, counterfactual
 from toolkit.recordings.log_key import log_key
 from toolkit.recordings.reconstruct import reconstruct
 from toolkit.recordings.subject_files import read_subject
@@ -59,6 +60,18 @@ def trial_result(path: str, user: str, synergies: Sequence[str], target_W=None) 
             "skipped": [(i, msg) for i, msg in cf.skipped]}
 
 
+def _usable(value: object) -> bool:
+    """Whether a cache entry has :func:`trial_result`'s layout: rows with every column, paths of
+    :data:`PATH_POINTS` numbers, skipped pairs."""
+    if not isinstance(value, dict) or not all(isinstance(value.get(k), list) for k in ("rows", "paths", "skipped")):
+        return False
+    rows_ok = all(isinstance(r, dict) and set(ROW_COLUMNS) <= set(r) for r in value["rows"])
+    paths_ok = all(isinstance(p, dict) and all(isinstance(p.get(c), list) and len(p[c]) == PATH_POINTS
+                                               for c in ("along", "in_plane", "out_of_plane"))
+                   for p in value["paths"])
+    return rows_ok and paths_ok
+
+
 def _job(args) -> tuple[str, object]:
     try:
         return "ok", trial_result(*args)
@@ -91,6 +104,13 @@ def run_dataset(files: Sequence[tuple[str, str]], synergies: Sequence[str],
         except (OSError, ValueError):
             loaded = {}
         cache = loaded if isinstance(loaded, dict) else {}  # not an object: not a cache of ours
+        wrong = [k for k, v in cache.items() if not _usable(v)]
+        if wrong or not isinstance(loaded, dict):
+            warnings.warn(f"{cache_file}: {len(wrong) if wrong else 'the'} entr{'ies' if len(wrong) != 1 else 'y'} "
+                          "not of this version's layout (rows, paths of 60 points); ignored, recomputed",
+                          CacheWarning, stacklevel=2)
+            for k in wrong:
+                del cache[k]
     jobs, keys = [], []
     for path, user in files:
         subject = parse_trial_path(path).subject

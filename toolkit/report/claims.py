@@ -36,6 +36,7 @@ import numpy as np
 
 from toolkit.analysis import definitions as defs
 from toolkit.analysis.dataset import AnalysisResult
+from toolkit.analysis.tables import SUMMARY_COLUMNS, TRIAL_COLUMNS
 from toolkit.errors import SynergyInputError
 from toolkit.io import json_text
 from toolkit.io.json_text import JSONLimitError
@@ -70,7 +71,7 @@ def load_claims(path: str | Path | None = None) -> list[dict]:
     if not isinstance(claims, list):
         raise SynergyInputError(f"{name}: claims: expected a list of claims, got {type(claims).__name__}")
     for c in claims:
-        if not isinstance(c, dict) or c.get("kind") not in KINDS:
+        if not isinstance(c, dict) or not isinstance(c.get("kind"), str) or c.get("kind") not in KINDS:
             raise SynergyInputError(f"{name}: claim {c!r}: kind must be one of {', '.join(KINDS)}")
         need = {"tukey": ("pairs", "expect"), "reduction": ("a", "b", "value", "tolerance"),
                 "lowest": ("a", "among"), "below": ("threshold", "unit"), "decreases": ("modalities",),
@@ -78,10 +79,74 @@ def load_claims(path: str | Path | None = None) -> list[dict]:
         missing = [k for k in ("claim_id", "claim", "metric", "targets", "paper_value", *need) if k not in c]
         if missing:
             raise SynergyInputError(f"{name}: claim {c.get('claim_id', '?')}: missing field(s) {', '.join(missing)}")
-        bad = [t for t in c["targets"] if t not in TARGETS]
-        if bad:
-            raise SynergyInputError(f"{name}: claim {c['claim_id']}: target(s) {bad} not in {TARGETS}")
+        problem = _claim_problem(c)
+        if problem is not None:
+            raise SynergyInputError(f"{name}: claim {c['claim_id']!r}: {problem}")
     return claims
+
+
+EXPECT = ("lower", "higher", "ns")
+"""Accepted ``expect`` of a ``tukey`` claim."""
+
+
+def _claim_problem(c: dict) -> str | None:
+    """What is wrong with the values of claim ``c`` (its fields present), as ``"field: value;
+    accepted"``, or None: every value is checked before any analysis runs."""
+    def number(v) -> bool:
+        return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+    def modality_list(field: str, v, non_empty: bool = True) -> str | None:
+        if not isinstance(v, list) or (non_empty and not v) or not all(m in MODALITIES for m in v):
+            return f"{field}: {v!r}; accepted: a non-empty list of {', '.join(MODALITIES)}"
+        return None
+
+    def pair_list(field: str, v) -> str | None:
+        if not isinstance(v, list) or not v or not all(
+                isinstance(p, list) and len(p) == 2 and all(m in MODALITIES for m in p) and p[0] != p[1] for p in v):
+            return (f"{field}: {v!r}; accepted: a non-empty list of pairs [A, B] of two different modalities "
+                    f"({', '.join(MODALITIES)})")
+        return None
+
+    for field in ("claim_id", "claim", "metric"):
+        if not isinstance(c[field], str) or not c[field]:
+            return f"{field}: {c[field]!r}; accepted: a non-empty string"
+    known = set(TRIAL_COLUMNS) | set(SUMMARY_COLUMNS)
+    if c["metric"] not in known:
+        return f"metric: {c['metric']!r} is not a column of the trials or summary table"
+    targets = c["targets"]
+    if not isinstance(targets, list) or not targets or not all(isinstance(t, str) and t in TARGETS for t in targets):
+        return f"targets: {targets!r}; accepted: a non-empty list of {', '.join(TARGETS)}"
+    kind = c["kind"]
+    if kind in ("tukey", "case_lower"):
+        problem = pair_list("pairs", c["pairs"])
+        if problem is None and kind == "tukey" and c["expect"] not in EXPECT:
+            problem = f"expect: {c['expect']!r}; accepted: {', '.join(EXPECT)}"
+        return problem
+    if kind == "reduction":
+        problem = modality_list("a", c["a"])
+        if problem is not None:
+            return problem
+        if c["b"] not in MODALITIES:
+            return f"b: {c['b']!r}; accepted: one of {', '.join(MODALITIES)}"
+        for field in ("value", "tolerance"):
+            if not number(c[field]) or (field == "tolerance" and c[field] < 0):
+                return (f"{field}: {c[field]!r}; accepted: a number (a fraction: 0.2 for 20 %)"
+                        + (" >= 0" if field == "tolerance" else ""))
+        if len(targets) != 1:
+            return f"targets: {targets!r}; a reduction claim is about one target"
+        return None
+    if kind in ("lowest", "case_lowest"):
+        problem = modality_list("among", c["among"])
+        if problem is None and c["a"] not in c["among"]:
+            problem = f"a: {c['a']!r}; accepted: one of among ({', '.join(c['among'])})"
+        return problem
+    if kind == "below":
+        if not number(c["threshold"]):
+            return f"threshold: {c['threshold']!r}; accepted: a number (in unit)"
+        if not isinstance(c["unit"], str):
+            return f"unit: {c['unit']!r}; accepted: a string"
+        return None
+    return modality_list("modalities", c["modalities"])  # decreases
 
 
 # --- claim evaluation ---------------------------------------------------------------------
