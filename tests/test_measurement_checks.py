@@ -10,11 +10,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from toolkit.arm.joints import ANGLE_LIMIT
 from toolkit.arm.prosthesis import PAPER_ELBOW
 from toolkit.arm.subject import DEFAULT_SUBJECT
 from toolkit.errors import SynergyInputError
 from toolkit.synergy.interfaces import (
-    ANGLE_LIMIT,
     ELBOW_TOLERANCE,
     EMGProportional,
     JointSpaceSynergy,

@@ -141,10 +141,14 @@ def planar_angles(R_D_R, r_SE, r_EH) -> tuple[float, float]:
     ``x_D`` (positive about ``z_D``), ``q_e`` the elbow angle (0 straight, positive flexion in the
     same sense), wrapped to (-pi, pi]. ``r_SE`` shoulder->elbow, ``r_EH`` elbow->hand, in {R} (m).
     With ``z_D = r_SE x x_D`` the upper arm lies below the line (``q_s < 0``) and a flexed elbow
-    gives ``q_e > 0``."""
+    gives ``q_e > 0``. ``FrameError`` for a vector shorter than ``MIN_LENGTH`` (no direction, no angle)."""
     R = _check_rotation(R_D_R)
     u = R @ _vec3("r_SE", r_SE)
     f = R @ _vec3("r_EH", r_EH)
+    for name, v, what in (("r_SE", u, "shoulder->elbow"), ("r_EH", f, "elbow->hand")):
+        n = math.sqrt(float(v @ v))
+        if n < MIN_LENGTH:
+            raise FrameError(f"{name}: {what} vector has length {n:g} m; an angle needs at least {MIN_LENGTH:g} m")
     q_s = math.atan2(u[1], u[0])
     q_e = math.atan2(f[1], f[0]) - q_s
     q_e = (q_e + math.pi) % (2.0 * math.pi) - math.pi

@@ -17,6 +17,11 @@ from toolkit.arm import urdf as _urdf
 from toolkit.errors import ModelError, SynergyInputError
 
 GROUPS = ("trunk", "shoulder", "prosthesis")
+ANGLE_LIMIT = 2.0 * np.pi
+"""Largest accepted ``|q|`` of a revolute joint (rad), in a configuration and in the interfaces'
+measurements alike: a measured angle beyond one turn is a units or unwrapping error (degrees fed
+as radians), not a posture."""
+_REVOLUTE = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned")
 
 
 def default_groups(joint_names: Sequence[str]) -> dict[str, list[str]]:
@@ -55,6 +60,11 @@ class JointTable:
         self.lower = np.array(model.lowerPositionLimit, dtype=float)
         self.upper = np.array(model.upperPositionLimit, dtype=float)
         self.velocity_limit = np.array(model.velocityLimit, dtype=float)
+        angles = [model.joints[model.getJointId(n)].idx_q for n in self.joint_names
+                  if model.joints[model.getJointId(n)].shortname() in _REVOLUTE]
+        self.angle_q = np.array(sorted(angles), dtype=int)
+        """q indices of the revolute joints (angles, rad; the others are lengths)."""
+        self.angle_q.flags.writeable = False
         self._group_q: dict[str, np.ndarray] = {}
         for g in GROUPS:
             idx = self.idx_q(g)
@@ -88,13 +98,22 @@ class JointTable:
         return np.minimum(np.maximum(pin.neutral(self.model), self.lower), self.upper)
 
     def check_q(self, q) -> np.ndarray:
-        """``q`` as a float array of shape (nq,), or :class:`SynergyInputError`."""
-        q = np.asarray(q, dtype=float)
+        """``q`` as a float array of shape (nq,), or :class:`SynergyInputError` (wrong shape, not
+        numbers, non-finite, a revolute joint beyond +-:data:`ANGLE_LIMIT`)."""
+        try:
+            q = np.asarray(q, dtype=float)
+        except (TypeError, ValueError):
+            raise SynergyInputError(f"q: expected {self.nq} joint angles (rad), got {q!r}") from None
         if q.shape != (self.nq,):
             raise SynergyInputError(f"q: expected shape ({self.nq},), got {q.shape}")
         if not np.all(np.isfinite(q)):
             bad = [self.joint_names[i] for i in np.flatnonzero(~np.isfinite(q))]
             raise SynergyInputError(f"q: non-finite value for joint(s) {', '.join(bad)}")
+        out = self.angle_q[np.abs(q[self.angle_q]) > ANGLE_LIMIT]
+        if out.size:
+            i = int(out[0])
+            raise SynergyInputError(f"q: joint {self.joint_names[i]} at {q[i]:g} rad is outside the accepted range "
+                                    f"[{-ANGLE_LIMIT:g}, {ANGLE_LIMIT:g}] rad (degrees given as radians?)")
         return q
 
     def within_limits(self, q, tol: float = 1e-12) -> bool:

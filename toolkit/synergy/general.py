@@ -40,6 +40,7 @@ from typing import NoReturn
 
 import numpy as np
 
+from toolkit.arm.joints import ANGLE_LIMIT
 from toolkit.arm.model import ArmModel
 from toolkit.errors import ModelError, SynergyInputError
 from toolkit.synergy.bounded_qp import DAMPING_FLOOR
@@ -143,6 +144,7 @@ class GeneralSynergy:
         self._n_p = n_p
         self._nq = arm_model.nq
         self._nu = len(self.u_idx)
+        self._angles = self.arm_model.angle_q.tolist()
         self._arm = arm_model
         self._K = float(self.gain)
         self._lam = max(self.damping, DAMPING_FLOOR)
@@ -292,9 +294,13 @@ class GeneralSynergy:
     # --- step ---------------------------------------------------------------------------------
     def _check(self, q, qd_u) -> tuple[np.ndarray, np.ndarray]:
         if type(q) is not np.ndarray or q.dtype is not _F64:
-            q = np.asarray(q, dtype=float)
+            q = self.arm_model.check_q(q)  # raises for what is not numbers
         if type(qd_u) is not np.ndarray or qd_u.dtype is not _F64:
-            qd_u = np.asarray(qd_u, dtype=float)
+            try:
+                qd_u = np.asarray(qd_u, dtype=float)
+            except (TypeError, ValueError):
+                raise SynergyInputError(f"qd_u: expected {self._nu} joint velocities (rad/s) for user joints "
+                                        f"{', '.join(self.user_joints)}, got {qd_u!r}") from None
         # A NaN or inf anywhere makes the sum non-finite (cheaper than np.isfinite on tiny arrays).
         if (q.shape != (self._nq,) or qd_u.shape != (self._nu,)
                 or not math.isfinite(sum(q.tolist()) + sum(qd_u.tolist()))):
@@ -307,7 +313,15 @@ class GeneralSynergy:
                 raise SynergyInputError(f"qd_u: non-finite velocity for joint(s) {', '.join(bad)}")
             if not math.isfinite(sum(q.tolist()) + sum(qd_u.tolist())):
                 raise SynergyInputError("q, qd_u: values too large to be angles (rad) / velocities (rad/s)")
+        self._check_angles(q)
         return q, qd_u
+
+    def _check_angles(self, q: np.ndarray) -> None:
+        """``SynergyInputError`` for a revolute joint beyond the range every check shares
+        (:data:`toolkit.arm.joints.ANGLE_LIMIT`); a few comparisons when all are within it."""
+        ql = q.tolist()
+        if not all(-ANGLE_LIMIT <= ql[i] <= ANGLE_LIMIT for i in self._angles):
+            self.arm_model.check_q(q)  # raises, naming the joint
 
     def step(self, q, qd_u) -> SynergyStep:
         """Prosthetic velocities for measured configuration ``q`` (nq,) and user joint
@@ -333,6 +347,9 @@ class GeneralSynergy:
         # A NaN or inf anywhere makes the sum non-finite (cheaper than np.isfinite on tiny arrays).
         if q.shape != q_shape or qd_u.shape != u_shape or not math.isfinite(sum(ql, sum(ul))):
             q, qd_u = self._check(q, qd_u)  # raises, naming the field
+        for i in self._angles:
+            if not -ANGLE_LIMIT <= ql[i] <= ANGLE_LIMIT:
+                self.arm_model.check_q(q)  # raises, naming the joint
         qp = ql[i_p]
         if not lower_ok <= qp <= upper_ok:  # LIMIT_TOL outside the range at most
             velocity_bounds(q[self.p_idx], self._lower, self._upper, self._vmax, self._inv_dt,

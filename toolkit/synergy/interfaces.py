@@ -19,7 +19,8 @@ straight, positive flexion). Semantics of the original VR platform:
 
 Measurements are checked, never clamped: a :class:`Measurement` refuses on construction, and
 ``step`` refuses on every call (the fields are mutable), a field that is not a real number or a
-bool button, a non-finite value, an angle ``q_s``/``q_e`` outside +-2 pi (:data:`ANGLE_LIMIT`),
+bool button, a non-finite value, an angle ``q_s``/``q_e`` outside +-2 pi (:data:`toolkit.arm.joints.ANGLE_LIMIT`, the
+range every configuration check shares),
 sEMG outside the platform's 0..100 scale (:data:`EMG_RANGE`) and, in the interfaces that read
 it (TS), a measured elbow more than :data:`ELBOW_TOLERANCE` outside the prosthesis range; each
 with a ``SynergyInputError`` naming the field and the value. So no non-finite value ever enters
@@ -38,6 +39,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from toolkit.arm.joints import ANGLE_LIMIT
 from toolkit.arm.prosthesis import Prosthesis
 from toolkit.arm.subject import Subject
 from toolkit.errors import SynergyInputError
@@ -46,9 +48,6 @@ from toolkit.synergy.planar import elbow_velocity_scalar
 _isfinite = math.isfinite
 _INF = math.inf
 
-ANGLE_LIMIT = 2.0 * math.pi
-"""Largest accepted ``|q_s|``, ``|q_e|`` (rad): a measured angle beyond one turn is a units or
-unwrapping error (degrees fed as radians), not a posture."""
 ELBOW_TOLERANCE = 0.05
 """How far (rad, about 2.9 deg) a measured elbow ``q_e`` may lie outside the prosthesis range
 ``[elbow_min, elbow_max]``: a real hinge overshoots its limits a little (the VRProEP logs by
@@ -251,6 +250,8 @@ class _Interface:
     def step(self, m: Measurement) -> float:
         """Advance one period with measurement ``m``; return the elbow reference (rad).
         ``SynergyInputError`` (state unchanged) for a measurement the interface cannot use."""
+        if type(m) is not Measurement and not isinstance(m, Measurement):
+            raise SynergyInputError(f"step: expected a Measurement, got {type(m).__name__} {m!r}")
         pressed = m.button
         if pressed is not True and pressed is not False:
             err = _bad_button(pressed)
