@@ -114,6 +114,37 @@ def test_compiled_batch_equals_single_steps(c_step):
             np.testing.assert_array_equal(a.ravel(), np.atleast_1d(b[i]).ravel())
 
 
+def _raw_step(f, q, qd_u, d, p0):
+    """The C step's return code and outputs, the outputs first filled with 7s."""
+    outs = [np.full(1, 7.0), np.full(3, 7.0), np.full(3, 7.0), np.full(1, 7.0)]
+    args = [np.ascontiguousarray(x, dtype=float) for x in (q, qd_u, d, p0)]
+    return f.simple(*[f._p(a) for a in args + outs]), outs
+
+
+def test_compiled_step_refuses_what_the_python_step_refuses_with_a_zero_command(c_step):
+    arm, f = c_step
+    syn = GeneralSynergy(arm, gain=GAIN)
+    q, qd_u = next(_cases(arm, syn, np.random.default_rng(14), 1))
+    elbow = int(arm.idx_q("prosthesis")[0])
+    shoulder = int(arm.idx_q("shoulder")[0])
+    nan_q, nan_rate, over_elbow, degrees = q.copy(), qd_u.copy(), q.copy(), q.copy()
+    nan_q[elbow] = np.nan
+    nan_rate[0] = np.inf
+    over_elbow[elbow] = 17.0 * arm.upper[elbow] if arm.upper[elbow] > 0 else 3.0
+    degrees[shoulder] = 40.0  # degrees given as radians
+    cases = [(nan_q, qd_u, 1), (q, nan_rate, 1), (over_elbow, qd_u, 2), (degrees, qd_u, 2)]
+    for q_bad, u_bad, code in cases:
+        with pytest.raises(SynergyInputError):
+            syn.step(q_bad, u_bad)
+        err, outs = _raw_step(f, q_bad, u_bad, syn.d, syn.p0)
+        assert err == code
+        assert all(np.all(o == 0.0) for o in outs)
+    d_nan = syn.d.copy()
+    d_nan[1] = np.nan
+    assert _raw_step(f, q, qd_u, d_nan, syn.p0)[0] == 1
+    assert _raw_step(f, q, qd_u, syn.d, syn.p0)[0] == 0  # the same inputs, finite and in range: a step
+
+
 def test_codegen_refuses_existing_files_and_bad_requests(tmp_path):
     arm = ArmModel.from_subject()
     generate_c(arm, tmp_path)

@@ -19,6 +19,10 @@ API that owns its work arrays:
 the inputs and ``_QD_P``, ``_V_PERP``, ``_E_PERP``, ``_ACTIVE`` for the outputs, in the header;
 :data:`IO_LAYOUT` here): a caller that keeps the buffer (e.g. a NumPy array passed once to
 ctypes) makes each step one call with one pointer, the cheapest call from Python.
+
+The plain API keeps the Python step's contract: a non-finite input returns ``<NAME>_ERR_NONFINITE``
+(:data:`ERR_NONFINITE`), a joint out of range ``<NAME>_ERR_RANGE`` (:data:`ERR_RANGE`), with every
+output zero (no command).
 """
 
 from __future__ import annotations
@@ -29,9 +33,11 @@ from pathlib import Path
 
 import casadi as ca
 
+from toolkit.arm.joints import ANGLE_LIMIT
 from toolkit.arm.model import ArmModel
 from toolkit.errors import OutputExistsError, SynergyInputError
 from toolkit.io.atomic import write_atomic
+from toolkit.synergy.step_limits import LIMIT_TOL
 from toolkit.synergy.symbolic import ACTIVE_CODES, SymbolicSynergy
 
 _C_NAME = re.compile(r"[A-Za-z](?:[A-Za-z0-9]|_(?!_)){0,62}")
@@ -44,6 +50,11 @@ C_KEYWORDS = frozenset(
     "_Thread_local".split()
 ) | {"null", "jac", "hess"}
 """C99/C11 keywords, and the names CasADi reserves: not usable as the function name."""
+ERR_NONFINITE = 1
+"""Return code of the plain C API for a non-finite input (the Python step's ``SynergyInputError``)."""
+ERR_RANGE = 2
+"""Return code for a revolute joint beyond +-``ANGLE_LIMIT`` or the prosthetic joint beyond its limits
+by more than ``LIMIT_TOL`` (the Python step refuses both)."""
 IO_LAYOUT = ("q", "qd_u", "d", "p0", "qd_p", "v_perp", "e_perp", "active")
 """Order of the blocks in the ``<name>_io`` buffer; sizes nq, nu, 3, 3, 1, 3, 3, 1."""
 
@@ -59,8 +70,27 @@ def io_offsets(nq: int, nu: int) -> dict[str, int]:
     return out
 
 
-def _wrapper(f: ca.Function, name: str) -> tuple[str, str]:
-    """Plain-C convenience functions (source, declarations) around CasADi's entry point."""
+def _input_check(name: str, nq: int, nu: int, angles: list[int], p: int, lo: float, hi: float) -> str:
+    """C of ``<name>_check``: the Python step's refusals (:meth:`GeneralSynergy.step`) as error codes."""
+    angle_list = ", ".join(map(str, angles)) or "-1"
+    return f"""
+static int {name}_check(const double *q, const double *qd_u, const double *d, const double *p0) {{
+  static const int angles[] = {{{angle_list}}};
+  int i;
+  for (i = 0; i < {nq}; ++i) if (!isfinite(q[i])) return {ERR_NONFINITE};
+  for (i = 0; i < {nu}; ++i) if (!isfinite(qd_u[i])) return {ERR_NONFINITE};
+  for (i = 0; i < 3; ++i) if (!isfinite(d[i]) || !isfinite(p0[i])) return {ERR_NONFINITE};
+  for (i = 0; i < {len(angles)}; ++i)
+    if (fabs(q[angles[i]]) > {ANGLE_LIMIT!r}) return {ERR_RANGE};
+  if (!(q[{p}] >= {lo - LIMIT_TOL!r} && q[{p}] <= {hi + LIMIT_TOL!r})) return {ERR_RANGE};
+  return 0;
+}}
+"""
+
+
+def _wrapper(f: ca.Function, name: str, check: str) -> tuple[str, str]:
+    """Plain-C convenience functions (source, declarations) around CasADi's entry point; ``check``:
+    the C of ``<name>_check`` (:func:`_input_check`)."""
     sizes = {k: max(1, int(v)) for k, v in
              (("ARG", f.sz_arg()), ("RES", f.sz_res()), ("IW", f.sz_iw()), ("W", f.sz_w()))}
     nq, nu = f.size1_in(0), f.size1_in(1)
@@ -70,9 +100,14 @@ def _wrapper(f: ca.Function, name: str) -> tuple[str, str]:
 /* --- plain API (synergy-toolkit) ------------------------------------------------------------ */
 #define {name.upper()}_NQ {nq}
 #define {name.upper()}_NU {nu}
+/* Error codes of the plain API, as the Python step refuses: a non-finite input; a revolute joint
+   beyond +-2 pi rad or the prosthetic joint outside its limits. The outputs are then all zero. */
+#define {name.upper()}_ERR_NONFINITE {ERR_NONFINITE}
+#define {name.upper()}_ERR_RANGE {ERR_RANGE}
 {io_defs}/* One step on one buffer: inputs at the _IO_ offsets, outputs written at theirs. */
 int {name}_io(double *io);
-/* One step. Returns 0 on success. active: {", ".join(f"{k} {v or 'none'}" for k, v in ACTIVE_CODES.items())}. */
+/* One step. Returns 0 on success, else an error code (above) with zero outputs.
+   active: {", ".join(f"{k} {v or 'none'}" for k, v in ACTIVE_CODES.items())}. */
 int {name}_simple(const double *q, const double *qd_u, const double *d, const double *p0,
                   double *qd_p, double *v_perp, double *e_perp, double *active);
 /* n steps; row i of each array starts at i * (its length). Returns 0 on success. */
@@ -81,12 +116,20 @@ int {name}_batch(int n, const double *q, const double *qd_u, const double *d, co
 """
     src = f"""
 /* --- plain API (synergy-toolkit) ------------------------------------------------------------ */
+#include <math.h>
+{check}
 int {name}_simple(const double *q, const double *qd_u, const double *d, const double *p0,
                   double *qd_p, double *v_perp, double *e_perp, double *active) {{
   const casadi_real *arg[{sizes['ARG']}];
   casadi_real *res[{sizes['RES']}];
   casadi_int iw[{sizes['IW']}];
   casadi_real w[{sizes['W']}];
+  int i, err = {name}_check(q, qd_u, d, p0);
+  if (err) {{
+    qd_p[0] = 0.0; active[0] = 0.0;
+    for (i = 0; i < 3; ++i) {{ v_perp[i] = 0.0; e_perp[i] = 0.0; }}
+    return err;
+  }}
   arg[0] = q; arg[1] = qd_u; arg[2] = d; arg[3] = p0;
   res[0] = qd_p; res[1] = v_perp; res[2] = e_perp; res[3] = active;
   return {name}(arg, res, iw, w, 0);
@@ -139,7 +182,10 @@ def generate_c(arm_model: ArmModel, out_dir: str | Path, name: str = "synergy_st
         cg.generate(tmp + "/")
         source = (Path(tmp) / f"{name}.c").read_text()
         header = (Path(tmp) / f"{name}.h").read_text()
-    src_extra, decl = _wrapper(f, name)
+    p = int(syn.p_idx[0])
+    check = _input_check(name, arm_model.nq, len(syn.user_joints), arm_model.angle_q.tolist(), p,
+                         float(arm_model.lower[p]), float(arm_model.upper[p]))
+    src_extra, decl = _wrapper(f, name, check)
     s = arm_model.subject
     who = (f"subject {s.name!r}: height {s.height:.4f} m, l_u {s.l_u:.4f} m, l_l {s.l_l:.4f} m, side {s.side}"
            if s is not None else f"model {arm_model.model.name}")
