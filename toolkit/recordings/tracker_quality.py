@@ -4,7 +4,8 @@ A tracked position (the hand or any tracker) is excluded at a sample when it is
 
 - ``dropout``: exactly at the world origin (0, 0, 0), what a tracker that lost sight reports;
 - ``absurd``: non-finite or farther than :data:`MAX_COORDINATE_M` from the origin on an axis;
-- ``jump``: reached from the last good sample faster than :data:`MAX_SPEED_M_S`.
+- ``jump``: reached from the last good sample faster than :data:`MAX_SPEED_M_S` (scanning out from
+  the sample nearest the channel's median position).
 
 :func:`bridged` replaces the excluded samples of each channel (position, angles and angular
 velocity of a tracker; the hand position) by linear interpolation in time between the good
@@ -93,13 +94,18 @@ def excluded_samples(p: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, tuple[st
     if good.size:
         step = np.diff(t)
         dt = float(np.median(step)) if step.size and np.median(step) > 0 else 1.0 / 90.0
-        last = int(good[0])
-        for k in good[1:].tolist():
-            gap = max(float(t[k] - t[last]), dt * (k - last))
-            if float(np.linalg.norm(p[k] - p[last])) > MAX_SPEED_M_S * gap:
-                jump[k] = True
-            else:
-                last = k
+        # From the sample nearest the channel's median position, forwards and backwards: a sample is a
+        # jump when reached from the last accepted one faster than the bound (so a bad first sample
+        # does not turn the rest of the log into jumps).
+        centre = int(good[np.argmin(np.linalg.norm(p[good] - np.median(p[good], axis=0), axis=1))])
+        for run in (good[good > centre], good[good < centre][::-1]):
+            last = centre
+            for k in run.tolist():
+                gap = max(abs(float(t[k] - t[last])), dt * abs(k - last))
+                if float(np.linalg.norm(p[k] - p[last])) > MAX_SPEED_M_S * gap:
+                    jump[k] = True
+                else:
+                    last = k
     kinds = tuple(name for name, m in zip(KINDS, (dropout, absurd, jump), strict=True) if np.any(m))
     return np.flatnonzero(bad | jump), kinds
 

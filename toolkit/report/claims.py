@@ -81,7 +81,7 @@ def load_claims(path: str | Path | None = None) -> list[dict]:
             raise SynergyInputError(f"{name}: claim {c.get('claim_id', '?')}: missing field(s) {', '.join(missing)}")
         problem = _claim_problem(c)
         if problem is not None:
-            raise SynergyInputError(f"{name}: claim {c['claim_id']!r}: {problem}")
+            raise SynergyInputError(f"{name}: claim {c['claim_id']}: {problem}")
     return claims
 
 
