@@ -245,7 +245,7 @@ _GOOD = {"claim_id": "X1", "claim": "TS is faster than EP", "metric": "completio
     ({"pairs": [["TS"]]}, r"claim X1: pairs: \[\['TS'\]\]; accepted: a non-empty list of pairs"),
     ({"kind": "reduction", "a": ["TS"], "b": "EP", "value": "20%", "tolerance": 0.1},
      r"claim X1: value: '20%'; accepted: a number \(a fraction: 0.2 for 20 %\)"),
-    ({"targets": ["farther"]}, r"claim X1: targets: \['farther'\]; accepted"),
+    ({"targets": "far"}, r"claim X1: targets: 'far'; accepted: a non-empty list of close, mid, far, high"),
     ({"metric": "speed"}, r"claim X1: metric: 'speed' is not a column"),
     ({"kind": "lowest", "a": "XX", "among": ["EP", "TS"]}, r"claim X1: a: 'XX'; accepted: one of among"),
 ])

@@ -10,6 +10,8 @@ Owns, in the order they build on each other:
   :mod:`~toolkit.recordings.vrproep` (reading logs, one or many in batches),
   :mod:`~toolkit.recordings.log_writer` (writing them) and :mod:`~toolkit.recordings.log_key`
   (a log's cache key);
+- :mod:`~toolkit.recordings.tracker_quality` (tracker dropouts, absurd coordinates and impossible
+  jumps, found per sample and bridged before any metric);
 - :mod:`~toolkit.recordings.replay` (a log through the interface it was recorded with);
 - the reconstruction (joint angles from the trackers): :mod:`~toolkit.recordings.tracker_geometry`
   (the log's frame and tracker angles), :mod:`~toolkit.recordings.reconstruction_model` (the

@@ -106,9 +106,9 @@ def run_dataset(files: Sequence[tuple[str, str]], synergies: Sequence[str],
         cache = loaded if isinstance(loaded, dict) else {}  # not an object: not a cache of ours
         wrong = [k for k, v in cache.items() if not _usable(v)]
         if wrong or not isinstance(loaded, dict):
-            warnings.warn(f"{cache_file}: {len(wrong) if wrong else 'the'} entr{'ies' if len(wrong) != 1 else 'y'} "
-                          "not of this version's layout (rows, paths of 60 points); ignored, recomputed",
-                          CacheWarning, stacklevel=2)
+            what = (f"{len(wrong)} entr{'ies' if len(wrong) > 1 else 'y'} not of this version's layout (rows, "
+                    f"paths of {PATH_POINTS} points)" if wrong else "not a JSON object")
+            warnings.warn(f"{cache_file}: {what}; ignored, recomputed", CacheWarning, stacklevel=2)
             for k in wrong:
                 del cache[k]
     jobs, keys = [], []

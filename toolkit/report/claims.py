@@ -114,8 +114,11 @@ def _claim_problem(c: dict) -> str | None:
     if c["metric"] not in known:
         return f"metric: {c['metric']!r} is not a column of the trials or summary table"
     targets = c["targets"]
-    if not isinstance(targets, list) or not targets or not all(isinstance(t, str) and t in TARGETS for t in targets):
+    if not isinstance(targets, list) or not targets:
         return f"targets: {targets!r}; accepted: a non-empty list of {', '.join(TARGETS)}"
+    bad = [t for t in targets if not isinstance(t, str) or t not in TARGETS]
+    if bad:
+        return f"target(s) {bad} not in {TARGETS}"
     kind = c["kind"]
     if kind in ("tukey", "case_lower"):
         problem = pair_list("pairs", c["pairs"])
