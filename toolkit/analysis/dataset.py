@@ -14,6 +14,7 @@ import io
 import os
 import platform
 import sys
+import warnings
 import zipfile
 from collections.abc import Callable
 from concurrent.futures import Executor
@@ -35,7 +36,7 @@ from toolkit.analysis.subjects import (
 )
 from toolkit.analysis.tables import summary_table, trial_table
 from toolkit.analysis.trial_metrics import ANALYSIS_VERSION, TRIAL_SCALARS, TrialPaths, trial_metrics
-from toolkit.errors import LogFormatError, SynergyError
+from toolkit.errors import CacheWarning, DataQualityWarning, LogFormatError, SynergyError
 from toolkit.io.atomic import write_atomic
 from toolkit.protocol import TARGETS
 from toolkit.recordings.log_key import log_key
@@ -156,17 +157,35 @@ def _load_cache(cache_dir: Path | None) -> dict[str, tuple[dict[str, float], Tri
         return {}
     try:
         with np.load(path, allow_pickle=False) as z:
-            keys = z["keys"].tolist()
+            key_array = z["keys"]
+            keys = key_array.tolist() if key_array.ndim == 1 else []
             scalars, hand, joint, end, release = z["scalars"], z["hand"], z["joint"], z["end"], z["release"]
             raw, raw_len = z["raw"], z["raw_len"]
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
         return {}  # unreadable cache: recompute everything, it is rewritten afterwards
-    starts = np.concatenate([[0], np.cumsum(raw_len)])
-    if len(raw_len) != len(keys) or starts[-1] != len(raw):
+    k, n = len(keys), metrics.N_SAMPLES
+    want = {"scalars": (k, len(TRIAL_SCALARS)), "hand": (k, n, 3), "joint": (k, n, 2), "end": (k, 3),
+            "release": (k, 3), "raw_len": (k,)}
+    got = {"scalars": scalars.shape, "hand": hand.shape, "joint": joint.shape, "end": end.shape,
+           "release": release.shape, "raw_len": raw_len.shape}
+    wrong = [f"{name} {got[name]} (expected {shape})" for name, shape in want.items() if got[name] != shape]
+    if key_array.ndim != 1:
+        wrong.insert(0, f"keys {key_array.shape} (expected one dimension)")
+    if not wrong and (raw_len.dtype.kind not in "iu" or raw.ndim != 2 or int(raw_len.sum()) != len(raw)):
+        wrong.append(f"raw {raw.shape} (expected the {int(raw_len.sum())} rows raw_len counts)")
+    if wrong or _not_numbers(scalars, hand, joint, end, release, raw):
+        warnings.warn(f"{path}: not a cache of this analysis ({', '.join(wrong) or 'arrays not of floats'}); "
+                      "ignored, the trials are recomputed", CacheWarning, stacklevel=3)
         return {}
+    starts = np.concatenate([[0], np.cumsum(raw_len)])
     return {key: (dict(zip(TRIAL_SCALARS, map(float, scalars[i]), strict=True)),
                   TrialPaths(hand[i], joint[i], end[i], release[i], raw[starts[i]:starts[i + 1]]))
             for i, key in enumerate(keys)}
+
+
+def _not_numbers(*arrays: np.ndarray) -> bool:
+    """Whether any of ``arrays`` is not of real numbers (a cache file written by something else)."""
+    return any(a.dtype.kind not in "fiu" for a in arrays)
 
 
 def _save_cache(cache_dir: Path, entries: dict[str, tuple[dict[str, float], TrialPaths]]) -> None:
@@ -306,6 +325,10 @@ def analyze(dataset_root: str | Path, skip_bad: bool = False, cache_dir: str | P
 
     groups = pd.DataFrame(group_rows, columns=list(SUBJECT_COLUMNS))
     trials = trial_table(rows, trial_paths, groups)
+    for file, flag in zip(trials["file"].tolist(), trials["quality_flag"].tolist(), strict=True):
+        if flag:  # here, not in the worker: a cached trial warns as well
+            warnings.warn(f"{file}: tracker samples excluded from the metrics and bridged: {flag}",
+                          DataQualityWarning, stacklevel=2)
     summary, mean_paths = summary_table(trials, trial_paths)
     groups["n_trials"] = groups["subject"].map(trials["subject"].value_counts()).fillna(0).astype(int)
     return AnalysisResult(trials, summary, mean_paths, skipped, hits, groups[list(SUBJECT_COLUMNS)],

@@ -4,6 +4,7 @@ on the executor layer, with a per-file cache, and the rows and resampled paths o
 from __future__ import annotations
 
 import json
+import warnings
 from collections.abc import Mapping, Sequence
 from hashlib import sha1
 from pathlib import Path
@@ -11,18 +12,19 @@ from typing import Any, cast
 
 import numpy as np
 
-from toolkit.errors import SynergyError
+from toolkit.errors import CacheWarning, SynergyError
 from toolkit.io import json_text
 from toolkit.io.atomic import write_atomic
-from toolkit.recordings.counterfactual import CounterfactualError, counterfactual
+from toolkit.recordings.counterfactual import ROW_COLUMNS, CounterfactualError, counterfactual
 from toolkit.recordings.log_key import log_key
 from toolkit.recordings.reconstruct import reconstruct
 from toolkit.recordings.subject_files import read_subject
+from toolkit.recordings.tracker_quality import bridged, flag_names, warn
 from toolkit.recordings.trial_files import parse_trial_path
 from toolkit.recordings.vrproep import read_trial
 from toolkit.runtime.executor import check_executor, check_workers, default_workers, map_tasks
 
-CACHE_VERSION = "3"
+CACHE_VERSION = "4"
 PATH_POINTS = 60
 """Samples kept per stretch path for the figures (linear resampling)."""
 
@@ -42,13 +44,32 @@ def trial_result(path: str, user: str, synergies: Sequence[str], target_W=None) 
                                   "counterfactual needs a TS, JS or EP trial")
     subject = read_subject(user)
     target = None if target_W is None else np.asarray(target_W.get(trial.target), dtype=float)
+    trial, quality = bridged(trial)  # tracker dropouts and jumps never reach the reconstruction
+    warn(trial, quality)
     cf = counterfactual(reconstruct(trial, subject), synergies, target=target)
+    rows = cf.rows()
+    if quality.bits:
+        extra = [f"tracker_{k}" for k in flag_names(quality.bits).split(";")]
+        for r in rows:
+            r["flag"] = ";".join([*filter(None, [r["flag"]]), *extra])
     paths = [{"stretch": i, "synergy": name, "target": trial.target, "modality": trial.modality,
               "subject": trial.subject, "along": _resample(p.along - p.along[0]),
               "in_plane": _resample(p.in_plane), "out_of_plane": _resample(p.out_of_plane)}
              for (i, name), p in cf.paths.items()]
-    return {"rows": cf.rows(), "paths": paths,
+    return {"rows": rows, "paths": paths,
             "skipped": [(i, msg) for i, msg in cf.skipped]}
+
+
+def _usable(value: object) -> bool:
+    """Whether a cache entry has :func:`trial_result`'s layout: rows with every column, paths of
+    :data:`PATH_POINTS` numbers, skipped pairs."""
+    if not isinstance(value, dict) or not all(isinstance(value.get(k), list) for k in ("rows", "paths", "skipped")):
+        return False
+    rows_ok = all(isinstance(r, dict) and set(ROW_COLUMNS) <= set(r) for r in value["rows"])
+    paths_ok = all(isinstance(p, dict) and all(isinstance(p.get(c), list) and len(p[c]) == PATH_POINTS
+                                               for c in ("along", "in_plane", "out_of_plane"))
+                   for p in value["paths"])
+    return rows_ok and paths_ok
 
 
 def _job(args) -> tuple[str, object]:
@@ -83,6 +104,13 @@ def run_dataset(files: Sequence[tuple[str, str]], synergies: Sequence[str],
         except (OSError, ValueError):
             loaded = {}
         cache = loaded if isinstance(loaded, dict) else {}  # not an object: not a cache of ours
+        wrong = [k for k, v in cache.items() if not _usable(v)]
+        if wrong or not isinstance(loaded, dict):
+            what = (f"{len(wrong)} entr{'ies' if len(wrong) > 1 else 'y'} not of this version's layout (rows, "
+                    f"paths of {PATH_POINTS} points)" if wrong else "not a JSON object")
+            warnings.warn(f"{cache_file}: {what}; ignored, recomputed", CacheWarning, stacklevel=2)
+            for k in wrong:
+                del cache[k]
     jobs, keys = [], []
     for path, user in files:
         subject = parse_trial_path(path).subject
