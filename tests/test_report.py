@@ -193,9 +193,21 @@ def _tree(tmp_path: Path, subjects: dict[str, int | None], folders=("Able", "EMG
     return root
 
 
-def test_case_study_subject_is_reported_apart_from_the_population(tmp_path):
-    root = _tree(tmp_path, {"S1": 2, "S2": 2, "S9": 0})
-    report = build_report(root, tmp_path / "rep")
+@pytest.fixture(scope="module")
+def case_tree(tmp_path_factory) -> Path:
+    """S1 and S2 in the population, S9 a case study: read, never changed, by the tests below."""
+    return _tree(tmp_path_factory.mktemp("case"), {"S1": 2, "S2": 2, "S9": 0})
+
+
+@pytest.fixture(scope="module")
+def case_report(case_tree):
+    """The case-study tree's report drawn on one process without the cache (the two-process test
+    compares its own drawing with this one)."""
+    return build_report(case_tree, case_tree.parent / "one", workers=1, use_cache=False)
+
+
+def test_case_study_subject_is_reported_apart_from_the_population(case_tree, case_report):
+    root, report = case_tree, case_report
     r = report.result
     assert r.population == ["S1", "S2"] and r.case_studies == ["S9"]
     assert set(r.summary.loc[r.summary["subject"] == "S9", "group"]) == {"case study"}
@@ -213,7 +225,7 @@ def test_case_study_subject_is_reported_apart_from_the_population(tmp_path):
     assert checked == len(markers) > 0
     claims = report.claims.set_index("claim_id")
     assert "no case-study subject" not in claims.loc["C45", "reason"]
-    assert "Case study S9" in (tmp_path / "rep" / "report.md").read_text()
+    assert "Case study S9" in (report.out_dir / "report.md").read_text()
     pooled = analyze(root, pool_case_studies=True)
     assert pooled.population == ["S1", "S2", "S9"] and pooled.case_studies == []
 
@@ -256,16 +268,28 @@ def test_subject_selection_and_its_errors(tmp_path):
         analyze(root)
 
 
-def test_cli_report_is_written_as_a_set_and_never_clobbered(tmp_path, capsys):
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_cli_report_is_written_as_a_set_and_never_clobbered(tmp_path, capsys, monkeypatch):
+    """Also the progress bar of ``report``: none on captured stderr, the bar on a terminal."""
     root = _tree(tmp_path, {"S1": 2, "S2": 2})
     out = tmp_path / "rep"
     assert main(["report", str(root), "-o", str(out)]) == 0
-    assert "definitions paper" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert "definitions paper" in captured.out
+    assert "/12 trials" not in captured.err  # stderr is captured: not a terminal
     before = (out / "claims.csv").read_bytes()
     assert main(["report", str(root), "-o", str(out)]) == 2
     assert "exists; pass --force" in capsys.readouterr().err
     assert (out / "claims.csv").read_bytes() == before
-    assert main(["report", str(root), "-o", str(out), "--force", "--definitions", "scripts"]) == 0
+    with monkeypatch.context() as m:
+        terminal = _Terminal()
+        m.setattr(sys, "stderr", terminal)
+        assert main(["report", str(root), "-o", str(out), "--force", "--definitions", "scripts"]) == 0
+    assert "] 12/12 trials\n" in terminal.getvalue()
     printed = capsys.readouterr().out
     assert "12 trials (12 from cache)" in printed and "definitions scripts" in printed and (out / ".cache").is_dir()
     assert "acromion_minus_c7_m" in (out / "claims.csv").read_text()
@@ -288,9 +312,14 @@ def test_claims_data_names_known_metrics_modalities_and_targets():
 
 
 def test_rerun_on_unchanged_data_reuses_figures_and_redraws_changed_ones(tmp_path):
+    """Also: the report lists the files the scan did not read (a stray file beside the logs)."""
     root = _tree(tmp_path, {"S1": 2, "S2": 2})
+    stray = root / "Raw" / "S2" / "notes.txt"
+    stray.write_text("not a log")
     out = tmp_path / "rep"
     first = build_report(root, out)
+    assert f"ignored {stray}" in (out / "report.md").read_text()
+    assert [p for p, _ in first.result.ignored] == [stray]
     pngs = {p.name: p.read_bytes() for p in (out / "figures").glob("*.png")}
     md = (out / "report.md").read_text()
     again = build_report(root, out, force=True)
@@ -306,28 +335,27 @@ def test_rerun_on_unchanged_data_reuses_figures_and_redraws_changed_ones(tmp_pat
     assert (out / "figures" / "completion_time.png").read_bytes() != pngs["completion_time.png"]
 
 
-def test_figures_drawn_on_two_processes_are_those_of_one(tmp_path):
+def test_figures_drawn_on_two_processes_are_those_of_one(case_tree, case_report, tmp_path):
     """The figures are drawn on forked workers (the slowest, a case study's, first): the same PNG
     files and records as drawn here, their Matplotlib figures pickled back."""
-    root = _tree(tmp_path, {"S1": 2, "S2": 2, "S9": 0})
-    one = build_report(root, tmp_path / "one", workers=1, use_cache=False)
-    two = build_report(root, tmp_path / "two", workers=2, use_cache=False)
-    pngs = sorted(p.name for p in (tmp_path / "one" / "figures").glob("*.png"))
+    one, one_dir = case_report, case_report.out_dir
+    two = build_report(case_tree, tmp_path / "two", workers=2, use_cache=False)
+    pngs = sorted(p.name for p in (one_dir / "figures").glob("*.png"))
     assert len(pngs) > 10 and "case_study_S9.png" in pngs
     for name in pngs:
-        assert (tmp_path / "two" / "figures" / name).read_bytes() == (tmp_path / "one" / "figures" / name).read_bytes()
+        assert (tmp_path / "two" / "figures" / name).read_bytes() == (one_dir / "figures" / name).read_bytes()
     assert list(one.figures) == list(two.figures)  # the report's order, whatever finished first
     for name, info in one.figures.items():
         assert set(two.figures[name]) == set(info), name
         if "figure" in info:
             assert _bars(two.figures[name]["figure"]) == _bars(info["figure"]), name
-    assert (tmp_path / "two" / "report.md").read_text() == (tmp_path / "one" / "report.md").read_text()
+    assert (tmp_path / "two" / "report.md").read_text() == (one_dir / "report.md").read_text()
 
 
-def test_analyze_and_plot_leave_the_case_study_out_of_the_population(tmp_path, capsys):
+def test_analyze_and_plot_leave_the_case_study_out_of_the_population(case_tree, tmp_path, capsys):
     from toolkit.viz import plots
 
-    root = _tree(tmp_path, {"S1": 2, "S2": 2, "S9": 0})
+    root = case_tree
     out = tmp_path / "a"
     assert main(["analyze", str(root), "-o", str(out)]) == 0
     assert "case studies: S9" in capsys.readouterr().out
@@ -352,23 +380,9 @@ def test_a_failed_report_leaves_nothing_behind(tmp_path, capsys):
     assert not (tmp_path / "new").exists()
 
 
-def test_report_lists_the_files_the_scan_did_not_read(tmp_path):
-    root = _tree(tmp_path, {"S1": 2, "S2": 2})
-    stray = root / "Raw" / "S2" / "notes.txt"
-    stray.write_text("not a log")
-    report = build_report(root, tmp_path / "rep")
-    md = (tmp_path / "rep" / "report.md").read_text()
-    assert f"ignored {stray}" in md
-    assert [p for p, _ in report.result.ignored] == [stray]
-
-
-class _Terminal(io.StringIO):
-    def isatty(self) -> bool:
-        return True
-
-
-@pytest.mark.parametrize("command", ["report", "analyze"])
-def test_progress_bar_only_on_a_terminal(tmp_path, capsys, monkeypatch, command):
+def test_progress_bar_only_on_a_terminal(tmp_path, capsys, monkeypatch):
+    """``analyze``'s bar (``report``'s: in the test of the CLI report above)."""
+    command = "analyze"
     root = _tree(tmp_path, {"S1": 2, "S2": 2})
     assert main([command, str(root), "-o", str(tmp_path / "piped")]) == 0
     assert "/12 trials" not in capsys.readouterr().err  # stderr is captured: not a terminal
