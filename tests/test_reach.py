@@ -65,26 +65,31 @@ def test_default_subject_starts_clear_of_the_trunk():
     assert arm.clearance(start_posture(arm)).distance > 0.01
 
 
+def _grasp(path) -> tuple[float, float, float]:
+    """The reconstructed first sample of one log: trunk-frame upper-arm flexion and abduction, clearance."""
+    trial = read_trial(path)
+    subject = read_subject(path.parents[4] / "userInfo.json")
+    rec = reconstruct(trial, subject)
+    arm, q = rec.model, rec.q[0]
+    pin.framesForwardKinematics(arm.model, arm.data, q)
+    trunk = arm.data.oMf[arm.model.getFrameId("trunk")].rotation
+    u = trunk.T @ (arm.frame_position(q, "elbow") - arm.frame_position(q, "shoulder"))
+    lateral = -u[2] if trial.side == "left" else u[2]
+    return np.arctan2(u[0], -u[1]), np.arctan2(lateral, -u[1]), arm.clearance(q).distance
+
+
 def _grasp_sample(per_group: int = 3):
-    """Reconstructed first samples (trunk-frame upper-arm direction, clearance) of up to
-    ``per_group`` recorded trials per subject and modality, evenly spread over each group."""
+    """:func:`_grasp` of up to ``per_group`` recorded trials per subject and modality, evenly
+    spread over each group (reconstructed on the toolkit's local pool: a hundred solves)."""
+    from toolkit.runtime.executor import map_tasks
+
     root = require_shared("data", "vrproep")
     groups: dict = {}
     for f in find_trials(root):
         groups.setdefault((f.subject, f.modality), []).append(f)
-    out = []
-    for files in groups.values():
-        for f in [files[k] for k in np.unique(np.linspace(0, len(files) - 1, per_group).round().astype(int))]:
-            trial = read_trial(f.path)
-            subject = read_subject(f.path.parents[4] / "userInfo.json")
-            rec = reconstruct(trial, subject)
-            arm, q = rec.model, rec.q[0]
-            pin.framesForwardKinematics(arm.model, arm.data, q)
-            trunk = arm.data.oMf[arm.model.getFrameId("trunk")].rotation
-            u = trunk.T @ (arm.frame_position(q, "elbow") - arm.frame_position(q, "shoulder"))
-            lateral = -u[2] if trial.side == "left" else u[2]
-            out.append((np.arctan2(u[0], -u[1]), np.arctan2(lateral, -u[1]), arm.clearance(q).distance))
-    return np.array(out)
+    paths = [files[k].path for files in groups.values()
+             for k in np.unique(np.linspace(0, len(files) - 1, per_group).round().astype(int))]
+    return np.array(map_tasks(_grasp, paths, chunksize=4))
 
 
 def test_start_tilt_lies_within_the_quartiles_of_the_recorded_grasps_and_those_clear_the_trunk():
