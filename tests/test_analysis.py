@@ -31,9 +31,22 @@ def shared_root() -> Path:
     return require_shared("data", "vrproep")
 
 
-def read_rows(path: Path) -> list[dict[str, str]]:
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
+_ENDS: dict = {}
+
+
+def read_ends(path: Path) -> tuple[dict[str, str], dict[str, str], int]:
+    """The first and last rows of a log (by the header's names) and its row count, read with the
+    csv module (blank lines skipped, as ``csv.DictReader`` does); a log is read once per session."""
+    if path not in _ENDS:
+        with open(path, newline="") as fh:
+            reader = csv.reader(fh)
+            header = next(reader)
+            first, last, n = None, None, 0
+            for row in reader:
+                if row:
+                    first, last, n = first or row, row, n + 1
+        _ENDS[path] = dict(zip(header, first)), dict(zip(header, last)), n
+    return _ENDS[path]
 
 
 def point(row: dict[str, str], suffix: str) -> tuple[float, float, float]:
@@ -59,19 +72,19 @@ def test_per_trial_values_match_a_recomputation_with_the_csv_module(shared_resul
     trials = shared_result.trials.set_index("file")
     checked = 0
     for path in sorted(shared_root().glob("Raw/*/Data/*/Motion/session_*/i_*.csv")):
-        rows = read_rows(path)
+        first, last, n_rows = read_ends(path)
         got = trials.loc[str(path)]
         assert got["modality"] == FOLDER[path.parts[-4]]
         assert got["subject"] == path.parts[-6]
         assert got["session"] == int(path.parent.name.split("_")[1])
         assert got["iteration"] == int(path.stem.split("_")[1])
-        assert got["target"] == TARGET[int(rows[0]["loc"])]
-        assert got["completion_time_s"] == pytest.approx(float(rows[-1]["t"]) - float(rows[0]["t"]), abs=1e-12)
-        assert got["c7_displacement_m"] == pytest.approx(math.dist(point(rows[0], "UB"), point(rows[-1], "UB")),
+        assert got["target"] == TARGET[int(first["loc"])]
+        assert got["completion_time_s"] == pytest.approx(float(last["t"]) - float(first["t"]), abs=1e-12)
+        assert got["c7_displacement_m"] == pytest.approx(math.dist(point(first, "UB"), point(last, "UB")),
                                                          abs=1e-12)
         assert got["acromion_displacement_m"] == pytest.approx(
-            math.dist(point(rows[0], "SH"), point(rows[-1], "SH")), abs=1e-12)
-        assert got["n_samples"] == len(rows)
+            math.dist(point(first, "SH"), point(last, "SH")), abs=1e-12)
+        assert got["n_samples"] == n_rows
         checked += 1
     assert checked == len(trials) > 0  # every analysed trial was recomputed
 
@@ -80,14 +93,14 @@ def test_per_trial_values_match_a_recomputation_with_the_csv_module(shared_resul
 def test_terminal_error_is_distance_to_the_median_ab_end_point_of_the_target(shared_result):
     ends: dict[str, list] = {t: [] for t in TARGET}
     for path in shared_root().glob("Raw/S1/Data/Able/Motion/session_3/i_*.csv"):
-        rows = read_rows(path)
-        ends[TARGET[int(rows[0]["loc"])]].append(point(rows[-1], "Hand"))
+        first, last, _ = read_ends(path)
+        ends[TARGET[int(first["loc"])]].append(point(last, "Hand"))
     p_d = {t: tuple(statistics.median(e[k] for e in v) for k in range(3)) for t, v in ends.items()}
     trials = shared_result.trials.set_index("file")
     for path in shared_root().glob("Raw/S1/Data/*/Motion/session_3/i_*.csv"):
-        rows = read_rows(path)
-        target = TARGET[int(rows[0]["loc"])]
-        expected = math.dist(point(rows[-1], "Hand"), p_d[target])
+        first, last, _ = read_ends(path)
+        target = TARGET[int(first["loc"])]
+        expected = math.dist(point(last, "Hand"), p_d[target])
         assert trials.loc[str(path), "terminal_error_m"] == pytest.approx(expected, abs=1e-12)
 
 
@@ -127,10 +140,9 @@ def test_mean_joint_path_starts_at_the_logged_shoulder_and_elbow_angles(shared_r
         for target in ("far", "high"):
             q_s, q_e = [], []
             for path in shared_root().glob(f"Raw/S1/Data/{folder}/Motion/session_3/i_*.csv"):
-                rows = read_rows(path)
-                if TARGET[int(rows[0]["loc"])] != target:
+                r = read_ends(path)[0]
+                if TARGET[int(r["loc"])] != target:
                     continue
-                r = rows[0]
                 q_s.append(math.remainder(float(r["gUA"]) + math.pi / 2, 2 * math.pi))
                 if modality == "AB":
                     q_e.append(math.remainder(float(r["gE"]) - float(r["gUA"]) - math.pi, 2 * math.pi))
