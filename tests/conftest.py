@@ -45,3 +45,27 @@ def one_error(capture, cmd: str, also: tuple[str, ...] = ()) -> str:
 @pytest.fixture
 def shared_vrproep() -> Path:
     return require_shared("data", "vrproep")
+
+
+@pytest.fixture
+def exact_step_check():
+    """``check(f, syn, cases, atol, codes)``: a generated synergy step ``f(q, qd_u, d, p0) ->
+    (qd_p, v_perp, e_perp, active code)`` against ``syn.step`` on each ``(q, qd_u)`` of ``cases``,
+    within ``atol``, the active code naming the elbow bound the exact solver reports (``codes``:
+    the generator's ``ACTIVE_CODES``); returns the set of bound kinds seen (None: none active)."""
+    import numpy as np
+
+    def check(f, syn, cases, atol: float, codes) -> set:
+        kinds = set()
+        for q, qd_u in cases:
+            ref = syn.step(q, qd_u)
+            qd_p, v_perp, e_perp, active = (np.asarray(x).ravel() for x in f(q, qd_u, syn.d, syn.p0))
+            np.testing.assert_allclose(qd_p, ref.qd_p, atol=atol)
+            np.testing.assert_allclose(v_perp, ref.v_perp, atol=atol)
+            np.testing.assert_allclose(e_perp, ref.e_perp, atol=atol)
+            kind = codes[int(active[0])]
+            assert ref.active == (() if kind is None else (("elbow_flexion", kind),))
+            kinds.add(kind)
+        return kinds
+
+    return check

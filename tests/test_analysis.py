@@ -45,7 +45,7 @@ def read_ends(path: Path) -> tuple[dict[str, str], dict[str, str], int]:
             for row in reader:
                 if row:
                     first, last, n = first or row, row, n + 1
-        _ENDS[path] = dict(zip(header, first)), dict(zip(header, last)), n
+        _ENDS[path] = dict(zip(header, first, strict=True)), dict(zip(header, last, strict=True)), n
     return _ENDS[path]
 
 

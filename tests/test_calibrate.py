@@ -168,20 +168,19 @@ def test_shared_logs_give_plausible_parameters(shared_fit):
                 assert pop[f"{m}.time_a"]["mean"] + 0.4 * pop[f"{m}.time_b"]["mean"] > ab, m
 
 
-def test_shipped_model_is_what_its_documented_command_fits():
+def test_shipped_model_is_what_its_documented_command_fits(shared_fit):
     """The shipped model is refitted whenever the fit or the geometry it is written against changes
     (README: ``synergy calibrate ../shared/data/vrproep -o planners/population_model.json
-    --no-fallback --force``). Fitted here on the subjects the shipped model names, so that more
-    subjects in the shared folder do not make it fail; skipped when one of them is missing."""
-    from tests.conftest import require_shared
-
-    root = require_shared("data", "vrproep")
+    --no-fallback --force``). Compared on the subjects the shipped model names, so that more
+    subjects in the shared folder do not make it fail; skipped when one of them is missing. A
+    subject's parameters are fitted from its own logs only (``calibrate`` fits subject by
+    subject), so the fit of the whole folder holds them."""
+    root, fresh = shared_fit
     shipped = default_model()
     names = sorted(shipped.subjects)
     missing = [n for n in names if not (root / "Raw" / n).is_dir()]
     if missing:
         pytest.skip(f"the shipped model's subjects {', '.join(missing)} are not in {root}")
-    fresh = calibrate(root, subjects=names, fallback=None)
     regenerate = "regenerate: synergy calibrate ../shared/data/vrproep -o planners/population_model.json " \
                  "--no-fallback --force"
     for name in names:

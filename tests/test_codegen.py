@@ -85,20 +85,10 @@ def _cases(arm, syn, rng, n):
         yield q, rng.normal(0, 1.5, 6)
 
 
-def test_compiled_c_step_matches_python_step_to_1e_9(c_step):
+def test_compiled_c_step_matches_python_step_to_1e_9(c_step, exact_step_check):
     arm, f = c_step
     syn = GeneralSynergy(arm, gain=GAIN)
-    rng = np.random.default_rng(12)
-    kinds = set()
-    for q, qd_u in _cases(arm, syn, rng, 150):
-        ref = syn.step(q, qd_u)
-        qd_p, v_perp, e_perp, active = f(q, qd_u, syn.d, syn.p0)
-        np.testing.assert_allclose(qd_p, ref.qd_p, atol=1e-9)
-        np.testing.assert_allclose(v_perp, ref.v_perp, atol=1e-9)
-        np.testing.assert_allclose(e_perp, ref.e_perp, atol=1e-9)
-        kind = ACTIVE_CODES[int(active[0])]
-        assert ref.active == (() if kind is None else (("elbow_flexion", kind),))
-        kinds.add(kind)
+    kinds = exact_step_check(f, syn, _cases(arm, syn, np.random.default_rng(12), 150), 1e-9, ACTIVE_CODES)
     assert len(kinds) >= 4
 
 

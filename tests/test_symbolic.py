@@ -85,21 +85,11 @@ def test_qp_step_with_elbow_and_wrist_on_human_model_matches_the_exact_solver():
         np.testing.assert_allclose(qd_p, ref.qd_p, atol=1e-8)
 
 
-def test_closed_form_step_matches_the_exact_solver_and_names_the_active_bound():
+def test_closed_form_step_matches_the_exact_solver_and_names_the_active_bound(exact_step_check):
     arm = ArmModel.from_subject()
     syn = GeneralSynergy(arm, gain=30.0)
     f = SymbolicSynergy(arm, gain=30.0).step_function()
-    rng = np.random.default_rng(6)
-    kinds = set()
-    for q, qd_u in _cases(arm, syn, rng, n=200):
-        ref = syn.step(q, qd_u)
-        qd_p, v_perp, e_perp, active = (np.array(x).ravel() for x in f(q, qd_u, syn.d, syn.p0))
-        np.testing.assert_allclose(qd_p, ref.qd_p, atol=1e-12)
-        np.testing.assert_allclose(v_perp, ref.v_perp, atol=1e-12)
-        np.testing.assert_allclose(e_perp, ref.e_perp, atol=1e-12)
-        kind = ACTIVE_CODES[int(active[0])]
-        assert ref.active == (() if kind is None else (("elbow_flexion", kind),))
-        kinds.add(kind)
+    kinds = exact_step_check(f, syn, _cases(arm, syn, np.random.default_rng(6), n=200), 1e-12, ACTIVE_CODES)
     assert {None, "lower", "upper", "velocity_min", "velocity_max"} <= kinds
 
 
