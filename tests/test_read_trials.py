@@ -211,14 +211,27 @@ def test_an_edited_log_reads_as_read_trial_reads_it(tmp_path_factory, jac_texts,
     _check_edit(tmp_path_factory.mktemp("batch"), jac_texts, edit)
 
 
+def _batch_as_read_trial_reads_it(batch: list[Path]) -> list[tuple[Path, str | None]]:
+    """``(path, what differs or None)`` for each log of ``batch`` read by ``read_trials`` and by ``read_trial``."""
+    out = []
+    for result, path in zip(read_trials(batch), batch, strict=True):
+        if not isinstance(result, Trial):
+            out.append((path, repr(result)))
+        else:
+            out.append((path, None if _same(result, read_trial(path)) else "differs from read_trial"))
+    return out
+
+
 def test_every_shared_log_reads_as_read_trial_reads_it():
+    from toolkit.runtime.executor import map_tasks
+
     files = find_trials(require_shared("data", "vrproep"))
     paths = [f.path for f in files]
-    for start in range(0, len(paths), 60):  # the analysis' batch size on the published set
-        batch = paths[start:start + 60]
-        for result, path in zip(read_trials(batch), batch, strict=True):
-            assert isinstance(result, Trial), result
-            assert _same(result, read_trial(path)), path
+    batches = [paths[start:start + 60] for start in range(0, len(paths), 60)]  # the analysis' batch size
+    checked = [row for rows in map_tasks(_batch_as_read_trial_reads_it, batches, chunksize=1) for row in rows]
+    assert [path for path, _ in checked] == paths
+    for path, problem in checked:  # on the toolkit's local pool; each batch compared where it was read
+        assert problem is None, (path, problem)
 
 
 def _nan_in_one_log(root: Path) -> Path:
