@@ -119,10 +119,16 @@ def test_figures_of_synthetic_trials_plot_their_metrics(synthetic, tmp_path):
     check_against_metrics(synthetic, "far", tmp_path)
 
 
-@pytest.mark.realdata
-def test_figures_of_shared_s1_data_plot_their_metrics(tmp_path):
+@pytest.fixture(scope="module")
+def shared_far():
+    """The shared data set's root and its last trials to target far (every log read: once here)."""
     root = require_shared("data", "vrproep")
-    trials = plots.last_trials(root, "far")
+    return root, plots.last_trials(root, "far")
+
+
+@pytest.mark.realdata
+def test_figures_of_shared_s1_data_plot_their_metrics(shared_far, tmp_path):
+    _, trials = shared_far
     assert {tr.modality for tr in trials} == set(MODALITIES)
     # The last 10 of each subject x modality, whatever number of subjects the folder holds.
     for key in {(tr.subject, tr.modality) for tr in trials}:
@@ -137,16 +143,16 @@ def test_figures_of_a_simulated_run_plot_their_metrics(tmp_path):
     check_against_metrics(trials, "far", tmp_path)
 
 
-def test_cli_plot_writes_the_three_figures_of_a_data_set(tmp_path, capsys):
-    root = require_shared("data", "vrproep")
-    assert main(["plot", str(root), "--target", "mid", "-o", str(tmp_path)]) == 0
+def test_cli_plot_writes_the_three_figures_of_a_data_set(shared_far, tmp_path, capsys):
+    root, trials = shared_far
+    assert main(["plot", str(root), "--target", "far", "-o", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert f"{len(plots.last_trials(root, 'mid'))} trials to target mid" in out
-    for name in ("hand_paths_mid.png", "joint_paths_mid.png", "summary_mid.png"):
+    assert f"{len(trials)} trials to target far" in out
+    for name in ("hand_paths_far.png", "joint_paths_far.png", "summary_far.png"):
         assert_png(tmp_path / name)
-    assert main(["plot", str(root), "--target", "mid", "-o", str(tmp_path)]) == 2
+    assert main(["plot", str(root), "--target", "far", "-o", str(tmp_path)]) == 2
     assert "exists" in capsys.readouterr().err
-    assert main(["plot", str(root), "--target", "mid", "--last", "0", "-o", str(tmp_path)]) == 2
+    assert main(["plot", str(root), "--target", "far", "--last", "0", "-o", str(tmp_path)]) == 2
 
 
 def test_plot_trials_writes_three_figures_and_refuses_to_overwrite(synthetic, tmp_path):
