@@ -84,7 +84,7 @@ def big_tree(tmp_path: Path) -> Path:
     return _tree(tmp_path / "data", 200)
 
 
-def test_interrupted_analyze_exits_130_keeps_finished_trials_and_the_rerun_completes(big_tree, tmp_path):
+def test_interrupted_analyze_exits_130_keeps_finished_trials_and_the_rerun_completes(big_tree, tmp_path, capsys):
     out = tmp_path / "out"
     proc = _start(["analyze", str(big_tree), "-o", str(out)])
     elapsed, workers = _interrupt(proc, 2, 1)  # once here, twice for simulate below
@@ -96,10 +96,9 @@ def test_interrupted_analyze_exits_130_keeps_finished_trials_and_the_rerun_compl
     assert sorted(p.name for p in out.iterdir()) == [".cache"]  # no output, no staging folder
     assert list((out / ".cache").glob("trial-metrics-*.npz"))
 
-    rerun = subprocess.run([sys.executable, "-m", "toolkit.cli", "analyze", str(big_tree), "-o", str(out)],
-                           cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert rerun.returncode == 0, rerun.stderr
-    hits = int(re.search(r"400 trials \((\d+) from cache\)", rerun.stdout).group(1))
+    # The rerun in this process (its libraries are loaded: no second start-up to wait for).
+    assert main(["analyze", str(big_tree), "-o", str(out)]) == 0, capsys.readouterr().err
+    hits = int(re.search(r"400 trials \((\d+) from cache\)", capsys.readouterr().out).group(1))
     assert hits > 0  # all 400 when the Ctrl-C came after the trials, during the statistics
     assert {"trials.csv", "summary.csv", "stats.csv"} <= {p.name for p in out.iterdir()}
 
@@ -122,7 +121,7 @@ def test_analyze_interrupted_in_its_statistics_or_figures_leaves_the_previous_ou
     assert sorted(p.name for p in out.iterdir() if p.is_dir()) == [".cache"]  # no staging folder
 
 
-def test_interrupted_counterfactual_exits_130_keeps_finished_trials_and_the_rerun_completes(tmp_path):
+def test_interrupted_counterfactual_exits_130_keeps_finished_trials_and_the_rerun_completes(tmp_path, capsys):
     # 120 trials: on an idle machine 2 workers need ~10 s, so the Ctrl-C 4 s after they start lands mid-run
     # (with 24 trials an idle CI machine finished them all before it).
     tree, out = _tree(tmp_path / "data", 60), tmp_path / "cf"
@@ -138,15 +137,13 @@ def test_interrupted_counterfactual_exits_130_keeps_finished_trials_and_the_reru
     cached = json.loads(next((out / ".cache").glob("counterfactual-*.json")).read_text())
     assert 0 < len(cached) < 120  # the trials finished before the Ctrl-C, not the rest
 
-    rerun = subprocess.run([sys.executable, "-m", "toolkit.cli", *argv], cwd=ROOT, capture_output=True, text=True,
-                           timeout=300)
-    assert rerun.returncode == 0, rerun.stderr
+    assert main(argv) == 0, capsys.readouterr().err  # the rerun, in this process
     assert {"stretches.csv", "summary.csv"} <= {p.name for p in out.iterdir()}
     rows = pd.read_csv(out / "stretches.csv")
     assert rows.groupby(["modality", "iteration"]).ngroups == 120  # every trial, cached or not
 
 
-def test_interrupted_report_exits_130_leaves_no_output_and_the_rerun_completes(tmp_path):
+def test_interrupted_report_exits_130_leaves_no_output_and_the_rerun_completes(tmp_path, capsys):
     tree, out = _tree(tmp_path / "data", 40), tmp_path / "rep" / "report"  # 80: the analysis' pool (>= 64)
     proc = _start(["report", str(tree), "-o", str(out)])
     elapsed, workers = _interrupt(proc, 2, 1)
@@ -157,9 +154,7 @@ def test_interrupted_report_exits_130_leaves_no_output_and_the_rerun_completes(t
     assert all(_ended(pid) for pid in workers)
     assert not out.parent.exists()  # no report, no staging folder, not even the parent it made
 
-    rerun = subprocess.run([sys.executable, "-m", "toolkit.cli", "report", str(tree), "-o", str(out)],
-                           cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert rerun.returncode == 0, rerun.stderr
+    assert main(["report", str(tree), "-o", str(out)]) == 0, capsys.readouterr().err  # the rerun, in this process
     assert {"report.md", "report.html", "claims.csv"} <= {p.name for p in out.iterdir()}
 
 

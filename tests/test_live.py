@@ -140,10 +140,10 @@ def test_synergy_view_plays_a_recorded_trial_and_its_counterfactual_and_stops_by
     from tests.conftest import DATA
 
     trial = DATA / "vrproep" / "Raw" / "S1" / "Data" / "Jac" / "Motion" / "session_3" / "i_1.csv"
-    assert main(["view", "--trial", str(trial), "--speed", "4", "--stop-after", "1.5"]) == 0
+    assert main(["view", "--trial", str(trial), "--speed", "4", "--stop-after", "0.5"]) == 0
     out = capsys.readouterr().out
     assert "live viewer at http://127.0.0.1:" in out and "ports freed" in out
     assert main(["view", "--counterfactual", str(trial), "--synergy", "planar", "--speed", "4",
-                 "--stop-after", "1.5"]) == 0
+                 "--stop-after", "0.5"]) == 0
     out = capsys.readouterr().out
     assert "counterfactual planar" in out and "min clearance" in out and "ports freed" in out
