@@ -149,12 +149,21 @@ def test_perturbing_one_modality_changes_the_verdicts(tmp_path):
     pd.testing.assert_series_equal(before.loc[same, "measured_value"], after.loc[same, "measured_value"])
 
 
-@pytest.mark.realdata
-@pytest.mark.parametrize("name", list(defs.SWITCHED))
-def test_each_definition_switch_changes_exactly_its_metric(shared_report, name):
+@pytest.fixture(scope="module")
+def far_paper(shared_report):
+    """The shared data's far trials and summary, their tests under the paper's definitions and
+    the claims evaluated on those: the reference every definition switch is compared with."""
     result = shared_report.result
     far = result.trials[result.trials["target"] == "far"], result.summary[result.summary["target"] == "far"]
     paper = glm_tests(*far)
+    return far, paper, evaluate_claims(load_claims(), result, paper)
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("name", list(defs.SWITCHED))
+def test_each_definition_switch_changes_exactly_its_metric(shared_report, far_paper, name):
+    result = shared_report.result
+    far, paper, c_paper = far_paper
     switched = glm_tests(*far, definitions={name: "scripts"})
     d = defs.SWITCHED[name]
     assert set(paper["metric"]) - set(switched["metric"]) == set(d.paper_columns)
@@ -167,9 +176,7 @@ def test_each_definition_switch_changes_exactly_its_metric(shared_report, name):
         a = paper[(paper["metric"] == old) & (paper["test"] != "none")]["statistic"].to_numpy()
         b = switched[(switched["metric"] == new) & (switched["test"] != "none")]["statistic"].to_numpy()
         assert a.shape != b.shape or not np.allclose(a, b), (old, new)
-    claims = load_claims()
-    c_paper = evaluate_claims(claims, result, paper)
-    c_switch = evaluate_claims(claims, result, switched, definitions={name: "scripts"})
+    c_switch = evaluate_claims(load_claims(), result, switched, definitions={name: "scripts"})
     moved = c_paper["metric"] != c_switch["metric"]
     assert set(c_paper.loc[moved, "metric"]) <= set(d.paper_columns)
     assert set(c_switch.loc[moved, "metric"]) <= set(d.scripts_columns)
