@@ -52,13 +52,31 @@ def chromium() -> str:
 
 def screenshot(chromium: str, page: Path, out: Path, fragment: str = "", net_log: Path | None = None) -> np.ndarray:
     """RGB screenshot (H, W, 3) of ``page`` opened as file://, after 3 s of virtual time."""
-    args = [chromium, *FLAGS, f"--user-data-dir={out.parent / ('profile_' + out.stem)}",
-            f"--screenshot={out}", f"--window-size={SIZE[0]},{SIZE[1]}", "--virtual-time-budget=3000"]
-    if net_log is not None:
-        args.append(f"--log-net-log={net_log}")
-    subprocess.run([*args, page.resolve().as_uri() + fragment], capture_output=True, timeout=90, check=False)
-    assert out.exists(), f"Chromium wrote no screenshot of {page}"
-    return np.asarray(Image.open(out).convert("RGB"))
+    return screenshots(chromium, [(page, out, fragment, net_log)])[0]
+
+
+def screenshots(chromium: str, shots: list[tuple]) -> list[np.ndarray]:
+    """:func:`screenshot` of each ``(page, out, fragment[, net_log])``, the Chromium runs side by
+    side (a run mostly waits on its own processes: two take about the time of one)."""
+    runs = []
+    try:
+        for page, out, fragment, *net_log in shots:
+            args = [chromium, *FLAGS, f"--user-data-dir={out.parent / ('profile_' + out.stem)}",
+                    f"--screenshot={out}", f"--window-size={SIZE[0]},{SIZE[1]}", "--virtual-time-budget=3000"]
+            if net_log and net_log[0] is not None:
+                args.append(f"--log-net-log={net_log[0]}")
+            runs.append(subprocess.Popen([*args, page.resolve().as_uri() + fragment], stdout=subprocess.DEVNULL,
+                                         stderr=subprocess.DEVNULL))
+        for run in runs:
+            run.wait(timeout=90)
+    finally:
+        for run in runs:
+            if run.poll() is None:
+                run.kill()
+                run.wait()
+    for page, out, *_ in shots:
+        assert out.exists(), f"Chromium wrote no screenshot of {page}"
+    return [np.asarray(Image.open(out).convert("RGB")) for _, out, *_ in shots]
 
 
 def hue_mask(img: np.ndarray, color: int, tol_deg: float = 12.0, min_sat: float = 0.45) -> np.ndarray:
@@ -103,8 +121,8 @@ def simulated(tmp_path_factory):
 
 def test_arm_is_drawn_and_two_animation_frames_differ(chromium, simulated):
     out, page = simulated
-    first = screenshot(chromium, page, out / "t0.png", "#t=0&legend=0")
-    last = screenshot(chromium, page, out / "t1.png", "#t=1.5&legend=0")
+    first, last = screenshots(chromium, [(page, out / "t0.png", "#t=0&legend=0"),
+                                         (page, out / "t1.png", "#t=1.5&legend=0")])
     assert first.shape == last.shape == (SIZE[1], SIZE[0], 3)
     for img in (first, last):
         prosthesis = hue_mask(img, scene.PROSTHESIS_COLOR)
@@ -160,14 +178,16 @@ def empty_twin(page: str) -> str:
     return page[:block.start(1)] + "\n" + ",\n".join(f'"{b}"' for b in kept) + "\n" + page[block.end(1):]
 
 
-def drawn_mask(chromium: str, page_text: str, out: Path, name: str, fragment: str) -> np.ndarray:
-    """Pixels (H, W) that differ between the page and its empty twin."""
+def drawn_mask(chromium: str, page_text: str, out: Path, name: str, fragment: str,
+               also: tuple = ()) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Pixels (H, W) that differ between the page and its empty twin, and the screenshots of the
+    ``also`` shots (as for :func:`screenshots`), taken beside them."""
     page, twin = out / f"{name}.html", out / f"{name}_twin.html"
     page.write_text(page_text)
     twin.write_text(empty_twin(page_text))
-    a = screenshot(chromium, page, out / f"{name}.png", fragment).astype(int)
-    b = screenshot(chromium, twin, out / f"{name}_twin.png", fragment).astype(int)
-    return np.abs(a - b).sum(axis=2) > 30
+    a, b, *others = screenshots(chromium, [(page, out / f"{name}.png", fragment),
+                                           (twin, out / f"{name}_twin.png", fragment), *also])
+    return np.abs(a.astype(int) - b.astype(int)).sum(axis=2) > 30, others
 
 
 def test_toolkit_preview_draws_the_models_geometry_against_an_empty_twin(chromium, simulated):
@@ -193,7 +213,7 @@ def _urdf_page(model, geom, up: str, color: int | None = None) -> str:
 
 def test_static_preview_of_human_description_draws_its_stl_meshes(chromium, tmp_path):
     model, visual = load_urdf_geometry(ROBOTS / "human_description/robots/human.urdf")
-    mask = drawn_mask(chromium, _urdf_page(model, visual, "y"), tmp_path, "human", "#legend=0")
+    mask, _ = drawn_mask(chromium, _urdf_page(model, visual, "y"), tmp_path, "human", "#legend=0")
     assert mask.sum() > 3000, f"{mask.sum()} pixels drawn by the model"
 
 
@@ -204,13 +224,14 @@ def test_static_preview_of_a_ur5_draws_its_dae_meshes_where_its_collision_meshes
     path = ROBOTS / "ur_description/urdf/ur5_robot.urdf"
     model, visual = load_urdf_geometry(path)
     collision = pin.buildGeomFromUrdf(model, str(path), pin.COLLISION, package_dirs=[str(example_robot_data_dir())])
-    drawn = drawn_mask(chromium, _urdf_page(model, visual, "z", scene.AIM_COLOR), tmp_path, "ur5", "#legend=0")
-    assert drawn.sum() > 3000, f"{drawn.sum()} pixels drawn by the model"
-    visual_mask = hue_mask(np.asarray(Image.open(tmp_path / "ur5.png").convert("RGB")), scene.AIM_COLOR, min_sat=0.3)
     page = tmp_path / "ur5_collision.html"
     page.write_text(_urdf_page(model, collision, "z", scene.AIM_COLOR))
-    collision_mask = hue_mask(screenshot(chromium, page, tmp_path / "ur5_collision.png", "#legend=0"),
-                              scene.AIM_COLOR, min_sat=0.3)
+    also = [(page, tmp_path / "ur5_collision.png", "#legend=0")]
+    drawn, (collision_shot,) = drawn_mask(chromium, _urdf_page(model, visual, "z", scene.AIM_COLOR), tmp_path,
+                                          "ur5", "#legend=0", also=also)
+    assert drawn.sum() > 3000, f"{drawn.sum()} pixels drawn by the model"
+    visual_mask = hue_mask(np.asarray(Image.open(tmp_path / "ur5.png").convert("RGB")), scene.AIM_COLOR, min_sat=0.3)
+    collision_mask = hue_mask(collision_shot, scene.AIM_COLOR, min_sat=0.3)
     iou = (visual_mask & collision_mask).sum() / (visual_mask | collision_mask).sum()
     assert visual_mask.sum() > 3000 and iou > 0.8, f"visual vs collision silhouettes: IoU {iou:.2f}"
 
