@@ -24,7 +24,6 @@ def test_demo_writes_model_trials_preview_and_figures(tmp_path, capsys):
     assert "<script" in html and "https://" not in html.split("<script", 1)[0]
     for name in ("hand_paths_far.png", "joint_paths_far.png", "summary_far.png"):
         assert mpimg.imread(out / name).shape[2] in (3, 4)
-    # A rerun needs --force (make demo passes it) and replaces the outputs as a set.
-    assert main(["demo", "-o", str(out), "--iterations", "2"]) == 2
-    assert main(["demo", "-o", str(out), "--iterations", "2", "--force"]) == 0
     assert ArmModel.from_urdf(out / "default_subject.urdf").nq == 7
+    # A rerun needs --force (make demo passes it) and replaces the outputs as a set: asserted once,
+    # in test_cli_more_errors.test_demo_refuses_an_earlier_run_s_outputs_and_force_replaces_them_as_a_set.
