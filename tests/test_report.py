@@ -150,12 +150,21 @@ def test_perturbing_one_modality_changes_the_verdicts(tmp_path):
     pd.testing.assert_series_equal(before.loc[same, "measured_value"], after.loc[same, "measured_value"])
 
 
-@pytest.mark.realdata
-@pytest.mark.parametrize("name", list(defs.SWITCHED))
-def test_each_definition_switch_changes_exactly_its_metric(shared_report, name):
+@pytest.fixture(scope="module")
+def far_paper(shared_report):
+    """The shared data's far trials and summary, their tests under the paper's definitions and
+    the claims evaluated on those: the reference every definition switch is compared with."""
     result = shared_report.result
     far = result.trials[result.trials["target"] == "far"], result.summary[result.summary["target"] == "far"]
     paper = glm_tests(*far)
+    return far, paper, evaluate_claims(load_claims(), result, paper)
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("name", list(defs.SWITCHED))
+def test_each_definition_switch_changes_exactly_its_metric(shared_report, far_paper, name):
+    result = shared_report.result
+    far, paper, c_paper = far_paper
     switched = glm_tests(*far, definitions={name: "scripts"})
     d = defs.SWITCHED[name]
     assert set(paper["metric"]) - set(switched["metric"]) == set(d.paper_columns)
@@ -168,9 +177,7 @@ def test_each_definition_switch_changes_exactly_its_metric(shared_report, name):
         a = paper[(paper["metric"] == old) & (paper["test"] != "none")]["statistic"].to_numpy()
         b = switched[(switched["metric"] == new) & (switched["test"] != "none")]["statistic"].to_numpy()
         assert a.shape != b.shape or not np.allclose(a, b), (old, new)
-    claims = load_claims()
-    c_paper = evaluate_claims(claims, result, paper)
-    c_switch = evaluate_claims(claims, result, switched, definitions={name: "scripts"})
+    c_switch = evaluate_claims(load_claims(), result, switched, definitions={name: "scripts"})
     moved = c_paper["metric"] != c_switch["metric"]
     assert set(c_paper.loc[moved, "metric"]) <= set(d.paper_columns)
     assert set(c_switch.loc[moved, "metric"]) <= set(d.scripts_columns)
@@ -194,9 +201,21 @@ def _tree(tmp_path: Path, subjects: dict[str, int | None], folders=("Able", "EMG
     return root
 
 
-def test_case_study_subject_is_reported_apart_from_the_population(tmp_path):
-    root = _tree(tmp_path, {"S1": 2, "S2": 2, "S9": 0})
-    report = build_report(root, tmp_path / "rep")
+@pytest.fixture(scope="module")
+def case_tree(tmp_path_factory) -> Path:
+    """S1 and S2 in the population, S9 a case study: read, never changed, by the tests below."""
+    return _tree(tmp_path_factory.mktemp("case"), {"S1": 2, "S2": 2, "S9": 0})
+
+
+@pytest.fixture(scope="module")
+def case_report(case_tree):
+    """The case-study tree's report drawn on one process without the cache (the two-process test
+    compares its own drawing with this one)."""
+    return build_report(case_tree, case_tree.parent / "one", workers=1, use_cache=False)
+
+
+def test_case_study_subject_is_reported_apart_from_the_population(case_tree, case_report):
+    root, report = case_tree, case_report
     r = report.result
     assert r.population == ["S1", "S2"] and r.case_studies == ["S9"]
     assert set(r.summary.loc[r.summary["subject"] == "S9", "group"]) == {"case study"}
@@ -221,7 +240,7 @@ def test_case_study_subject_is_reported_apart_from_the_population(tmp_path):
     assert checked == len(markers) > 0
     claims = report.claims.set_index("claim_id")
     assert "no case-study subject" not in claims.loc["C45", "reason"]
-    assert "Case study S9" in (tmp_path / "rep" / "report.md").read_text()
+    assert "Case study S9" in (report.out_dir / "report.md").read_text()
     pooled = analyze(root, pool_case_studies=True)
     assert pooled.population == ["S1", "S2", "S9"] and pooled.case_studies == []
 
@@ -277,16 +296,28 @@ def test_a_bad_claims_file_is_one_error_naming_it(tmp_path, text, message):
         load_claims(path)
 
 
-def test_cli_report_is_written_as_a_set_and_never_clobbered(tmp_path, capsys):
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_cli_report_is_written_as_a_set_and_never_clobbered(tmp_path, capsys, monkeypatch):
+    """Also the progress bar of ``report``: none on captured stderr, the bar on a terminal."""
     root = _tree(tmp_path, {"S1": 2, "S2": 2})
     out = tmp_path / "rep"
     assert main(["report", str(root), "-o", str(out)]) == 0
-    assert "definitions paper" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert "definitions paper" in captured.out
+    assert "/12 trials" not in captured.err  # stderr is captured: not a terminal
     before = (out / "claims.csv").read_bytes()
     assert main(["report", str(root), "-o", str(out)]) == 2
     assert "exists; pass --force" in capsys.readouterr().err
     assert (out / "claims.csv").read_bytes() == before
-    assert main(["report", str(root), "-o", str(out), "--force", "--definitions", "scripts"]) == 0
+    with monkeypatch.context() as m:
+        terminal = _Terminal()
+        m.setattr(sys, "stderr", terminal)
+        assert main(["report", str(root), "-o", str(out), "--force", "--definitions", "scripts"]) == 0
+    assert "] 12/12 trials\n" in terminal.getvalue()
     printed = capsys.readouterr().out
     assert "12 trials (12 from cache)" in printed and "definitions scripts" in printed and (out / ".cache").is_dir()
     assert "acromion_minus_c7_m" in (out / "claims.csv").read_text()
@@ -309,9 +340,14 @@ def test_claims_data_names_known_metrics_modalities_and_targets():
 
 
 def test_rerun_on_unchanged_data_reuses_figures_and_redraws_changed_ones(tmp_path):
+    """Also: the report lists the files the scan did not read (a stray file beside the logs)."""
     root = _tree(tmp_path, {"S1": 2, "S2": 2})
+    stray = root / "Raw" / "S2" / "notes.txt"
+    stray.write_text("not a log")
     out = tmp_path / "rep"
     first = build_report(root, out)
+    assert f"ignored {stray}" in (out / "report.md").read_text()
+    assert [p for p, _ in first.result.ignored] == [stray]
     pngs = {p.name: p.read_bytes() for p in (out / "figures").glob("*.png")}
     md = (out / "report.md").read_text()
     again = build_report(root, out, force=True)
@@ -327,28 +363,27 @@ def test_rerun_on_unchanged_data_reuses_figures_and_redraws_changed_ones(tmp_pat
     assert (out / "figures" / "completion_time.png").read_bytes() != pngs["completion_time.png"]
 
 
-def test_figures_drawn_on_two_processes_are_those_of_one(tmp_path):
+def test_figures_drawn_on_two_processes_are_those_of_one(case_tree, case_report, tmp_path):
     """The figures are drawn on forked workers (the slowest, a case study's, first): the same PNG
     files and records as drawn here, their Matplotlib figures pickled back."""
-    root = _tree(tmp_path, {"S1": 2, "S2": 2, "S9": 0})
-    one = build_report(root, tmp_path / "one", workers=1, use_cache=False)
-    two = build_report(root, tmp_path / "two", workers=2, use_cache=False)
-    pngs = sorted(p.name for p in (tmp_path / "one" / "figures").glob("*.png"))
+    one, one_dir = case_report, case_report.out_dir
+    two = build_report(case_tree, tmp_path / "two", workers=2, use_cache=False)
+    pngs = sorted(p.name for p in (one_dir / "figures").glob("*.png"))
     assert len(pngs) > 10 and "case_study_S9.png" in pngs
     for name in pngs:
-        assert (tmp_path / "two" / "figures" / name).read_bytes() == (tmp_path / "one" / "figures" / name).read_bytes()
+        assert (tmp_path / "two" / "figures" / name).read_bytes() == (one_dir / "figures" / name).read_bytes()
     assert list(one.figures) == list(two.figures)  # the report's order, whatever finished first
     for name, info in one.figures.items():
         assert set(two.figures[name]) == set(info), name
         if "figure" in info:
             assert _bars(two.figures[name]["figure"]) == _bars(info["figure"]), name
-    assert (tmp_path / "two" / "report.md").read_text() == (tmp_path / "one" / "report.md").read_text()
+    assert (tmp_path / "two" / "report.md").read_text() == (one_dir / "report.md").read_text()
 
 
-def test_analyze_and_plot_leave_the_case_study_out_of_the_population(tmp_path, capsys):
+def test_analyze_and_plot_leave_the_case_study_out_of_the_population(case_tree, tmp_path, capsys):
     from toolkit.viz import plots
 
-    root = _tree(tmp_path, {"S1": 2, "S2": 2, "S9": 0})
+    root = case_tree
     out = tmp_path / "a"
     assert main(["analyze", str(root), "-o", str(out)]) == 0
     assert "case studies: S9" in capsys.readouterr().out
@@ -374,23 +409,9 @@ def test_a_failed_report_leaves_nothing_behind(tmp_path, capsys):
     assert not (tmp_path / "new").exists()
 
 
-def test_report_lists_the_files_the_scan_did_not_read(tmp_path):
-    root = _tree(tmp_path, {"S1": 2, "S2": 2})
-    stray = root / "Raw" / "S2" / "notes.txt"
-    stray.write_text("not a log")
-    report = build_report(root, tmp_path / "rep")
-    md = (tmp_path / "rep" / "report.md").read_text()
-    assert f"ignored {stray}" in md
-    assert [p for p, _ in report.result.ignored] == [stray]
-
-
-class _Terminal(io.StringIO):
-    def isatty(self) -> bool:
-        return True
-
-
-@pytest.mark.parametrize("command", ["report", "analyze"])
-def test_progress_bar_only_on_a_terminal(tmp_path, capsys, monkeypatch, command):
+def test_progress_bar_only_on_a_terminal(tmp_path, capsys, monkeypatch):
+    """``analyze``'s bar (``report``'s: in the test of the CLI report above)."""
+    command = "analyze"
     root = _tree(tmp_path, {"S1": 2, "S2": 2})
     assert main([command, str(root), "-o", str(tmp_path / "piped")]) == 0
     assert "/12 trials" not in capsys.readouterr().err  # stderr is captured: not a terminal
