@@ -224,7 +224,7 @@ def test_case_study_subject_is_reported_apart_from_the_population(case_tree, cas
     counted = report.stats[report.stats["n_subjects"] > 0]
     assert len(counted) and set(counted["subjects"]) == {"S1 S2"}
     assert report.stats["note"].str.contains("zero residual variance").any()
-    assert "Statistics (model means): the paper's model" in (tmp_path / "rep" / "report.md").read_text()
+    assert "Statistics (model means): the paper's model" in (case_tree.parent / "one" / "report.md").read_text()
     tested = glm_tests(r.trials, r.summary, model="trials")
     tested = tested[tested["test"] != "none"]
     assert len(tested) and set(tested["subjects"]) == {"S1 S2"}
