@@ -7,7 +7,9 @@ shoulder to target over the arm's reach ``l_u + l_l``), drawing the trial-to-tri
 from the caller's seeded generator (``rng=None``: the nominal reach):
 
 - ``total`` (s): the completion-time law ``time_a + time_b d`` times a log-normal factor of s.d.
-  ``timing_sd``; never shorter than the reaction plus :data:`MIN_MOVE` plus the logged hold.
+  ``timing_sd`` (median 1: the law is fitted to the cells' medians); never shorter than the
+  reaction plus :data:`MIN_MOVE` plus the logged hold. Every normal draw here stays within
+  :data:`TAIL` s.d. (:func:`tail_normal`).
 - ``reaction`` (s): the fitted grasp-to-onset time; the hand rests that long first.
 - ``switch_on`` (s, TS/JS): ``on_share * total``, when the user presses the button.
 - ``correction`` (s): duration of the final corrective phase (elbow fixed, prosthetic users):
@@ -15,9 +17,12 @@ from the caller's seeded generator (``rng=None``: the nominal reach):
   never switched the interface off, ``correction`` (hand within 3 cm of its end to the end) minus
   the hold.
 - ``trunk_c7`` (m): the trunk participation, the C7 law ``c7_a exp(c7_b (r - 1))`` times a
-  log-normal factor of s.d. ``c7_sd``; the users flex the trunk by the angle that moves C7 that far
-  (:func:`trunk_flexion`), in time with their main movement, and the trunk still joins beyond
-  that only when the arm cannot reach.
+  log-normal factor of s.d. ``c7_sd + c7_sd_b (r - 1)``
+  (:meth:`~planners.population.UserParameters.c7_spread`) and mean 1 (the law is fitted to the
+  cells' means: the factor is divided by its mean, :func:`tail_mean`); the users flex the trunk
+  by the angle that moves C7 that far (:func:`trunk_flexion`), in time with their main movement,
+  the prosthesis users at least as far as their arm needs (:func:`planners.users.reach_lean`),
+  and the trunk still joins beyond that only when the arm cannot reach.
 - ``aim_sd`` (m, per axis): the terminal scatter, ``terminal_scatter / sqrt(3)`` (the RMS distance
   of an isotropic 3-D normal is ``sigma sqrt(3)``); the systematic offset of the recorded
   prosthetic end points from the AB ones (``terminal_error``, 3-7 cm) is not simulated; ``bump_sd`` (m): the s.d. of
@@ -47,6 +52,9 @@ MIN_MOVE = 0.3
 """Shortest main movement a plan allows (s)."""
 MIN_CORRECTION = 0.2
 """Shortest final correction (s)."""
+TAIL = 2.5
+"""The per-reach variability's normal draws stay within this many s.d. (1.2 % of a normal lies
+beyond): no reach outside the recordings' range (a C7 of 0.64 m where they reach 0.43 m)."""
 
 
 @dataclass(frozen=True)
@@ -63,16 +71,34 @@ class ReachPlan:
     elbow_speed: float = 0.0
 
 
+def tail_normal(rng: np.random.Generator) -> float:
+    """A standard normal draw within +/- :data:`TAIL` (redrawn outside)."""
+    while True:
+        z = float(rng.normal(0.0, 1.0))
+        if -TAIL <= z <= TAIL:
+            return z
+
+
+def _phi(x: float) -> float:
+    return 0.5 * (1.0 + math.erf(x / math.sqrt(2.0)))
+
+
+def tail_mean(s: float) -> float:
+    """Mean of ``exp(s z)``, ``z`` a standard normal within +/- :data:`TAIL` (:func:`tail_normal`)."""
+    return math.exp(0.5 * s * s) * (_phi(TAIL - s) - _phi(-TAIL - s)) / (_phi(TAIL) - _phi(-TAIL))
+
+
 def plan_reach(user: UserParameters, modality: str, d: float, r: float,
                rng: np.random.Generator | None) -> ReachPlan:
     """The :class:`ReachPlan` of ``user`` for one reach (module docstring)."""
     p = user.modalities[modality]
-    factor = 1.0 if rng is None else float(np.exp(rng.normal(0.0, float(p.get("timing_sd") or 0.0))))
+    factor = 1.0 if rng is None else math.exp(tail_normal(rng) * float(p.get("timing_sd") or 0.0))
     reaction = max(float(p.get("reaction") or 0.0), 0.0)
     total = max(user.completion_time(modality, d) * factor, reaction + MIN_MOVE + HOLD)
     c7 = user.c7(modality, r)
     if rng is not None:
-        c7 *= float(np.exp(rng.normal(0.0, float(p.get("c7_sd") or 0.0))))
+        s = user.c7_spread(modality, r)
+        c7 *= math.exp(tail_normal(rng) * s) / tail_mean(s)
     if modality in ("TS", "JS"):
         switch_on = float(p["on_share"]) * total
         correction = max(float(p["tail"]) - HOLD, MIN_CORRECTION)
@@ -119,4 +145,4 @@ class Hinge:
         return self.q
 
 
-__all__ = ["Hinge", "ReachPlan", "plan_reach", "trunk_flexion"]
+__all__ = ["Hinge", "ReachPlan", "plan_reach", "tail_mean", "tail_normal", "trunk_flexion"]

@@ -13,7 +13,9 @@ numbers are available to the simulation for any subject and target:
   within-cell standard deviation of ``log t_f`` (trial-to-trial timing variability).
 - **Trunk participation** ``C7 = c7_a * exp(c7_b * (r - 1))`` (m at ``r = 1``, per unit of ``r``):
   least squares of ``log C7`` over the four per-target means of the C7 tracker displacement
-  (first to last sample); ``c7_sd`` the within-cell s.d. of ``log C7`` (C7 floored at 0.1 mm). On
+  (first to last sample); ``c7_sd + c7_sd_b (r - 1)`` the within-cell s.d. of ``log C7`` (C7
+  floored at 0.1 mm), least squares over the four targets' s.d.s (on the shared logs 0.3-0.6 on
+  Close, Mid and High, 0.1 on Far: the trunk's share is steadier where the arm cannot reach). On
   the shared logs ``log C7`` is close to linear in ``r`` from Close (r = 0.66) to Far (1.37);
   a straight line in ``C7`` itself went negative at Close.
 - **Reaction** (s): time from the log's start (grasp) to the movement onset, the first sample
@@ -175,8 +177,9 @@ def fit_subject(subject, trials: Sequence[Trial], ab_ends: dict[str, np.ndarray]
             len(fs) > 1 for fs in cells.values()) else math.nan
         a, p["c7_b"] = _line_fit(np.asarray(r) - 1.0, log_c7)
         p["c7_a"] = math.exp(a) if math.isfinite(a) else math.nan
-        sds = [np.std(np.log([max(f["c7"], 1e-4) for f in fs]), ddof=1) for fs in cells.values() if len(fs) > 1]
-        p["c7_sd"] = float(np.median(sds)) if sds else math.nan
+        spread = [(x - 1.0, float(np.std(np.log([max(f["c7"], 1e-4) for f in fs]), ddof=1)))
+                  for x, fs in zip(r, cells.values(), strict=True) if len(fs) > 1]
+        p["c7_sd"], p["c7_sd_b"] = _line_fit(*zip(*spread, strict=True)) if spread else (math.nan, math.nan)
         for name in ("reaction", "submovements", "peak_ratio", "curvature", "correction", "elbow_speed"):
             p[name] = med(name)
         errs = [f["terminal_error"] for fs in cells.values() for f in fs if "terminal_error" in f]

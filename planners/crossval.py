@@ -34,7 +34,7 @@ def submodel(model: PopulationModel, names: Sequence[str]) -> PopulationModel:
 
 
 def leave_one_out(dataset_root: str | Path, iterations: int = 10, seed: int = 0, model: PopulationModel | None = None,
-                  processes: int = 1, idealised: bool = False):
+                  processes: int = 1, idealised: bool = False, recorded=None):
     """Leave-one-subject-out validation: for each subject of the data set, a population fitted on
     the others predicts its 16 cells (modality x target) by simulating it (its own
     ``userInfo.json``, the population-mean user, ``iterations`` reaches per cell, the platform's
@@ -44,11 +44,11 @@ def leave_one_out(dataset_root: str | Path, iterations: int = 10, seed: int = 0,
     relative errors and whether each meets :data:`TIME_TOLERANCE` / :data:`C7_TOLERANCE`.
     ``model``: the full fit, if already computed (``calibrate(dataset_root, fallback=None)``).
     ``idealised``: predict with the uncalibrated users instead (the baseline calibration has to
-    beat)."""
-    import pandas as pd
-
+    beat). All subjects run in one :func:`planners.experiment.run_experiment` (seed ``seed``), so
+    that each has its own reaches' draws: with the same draws for every held-out subject, a few
+    reaches per cell shifted all nine predictions of a cell together. ``recorded``: the data set's
+    :func:`recorded_trials`, if already read."""
     from planners.experiment import run_experiment
-    from toolkit.analysis import metrics
     from toolkit.arm.prosthesis import VRPROEP_ELBOW
     from toolkit.recordings.vrproep import find_user_info, read_subject
 
@@ -57,18 +57,32 @@ def leave_one_out(dataset_root: str | Path, iterations: int = 10, seed: int = 0,
     names = list(full.subjects)
     if len(names) < 2:
         raise CalibrationError(f"leave-one-out: needs at least 2 subjects, {root} has {len(names)}")
-    recorded = _recorded_cells(root)
+    recorded = _recorded_cells(root, recorded)
+    subjects = [read_subject(find_user_info(root / "Raw" / n)) for n in names]
+    users = None if idealised else [submodel(full, [n for n in names if n != held]).user() for held in names]
+    trials = run_experiment(subjects, "all", "all", iterations, seed=seed, prosthesis=VRPROEP_ELBOW,
+                            model=None if idealised else full, users=users, processes=processes)
+    assert trials is not None  # no sink: the trials are returned
+    return compare_cells(trials, recorded, {s.name: n for s, n in zip(subjects, names, strict=True)})
+
+
+def compare_cells(trials, recorded: dict[tuple[str, str, str], tuple[float, float]], names: dict[str, str]):
+    """Per subject x modality x target: the simulated ``trials``' median completion time and mean
+    C7 displacement beside the ``recorded`` ones (:func:`_recorded_cells`), the errors and whether
+    they meet the tolerances (:func:`leave_one_out`'s table); ``names`` maps a simulated subject's
+    name to its recorded one."""
+    import pandas as pd
+
+    from toolkit.analysis import metrics
+
+    groups: dict[tuple[str, str, str], list] = {}
+    for tr in trials:
+        groups.setdefault((names[tr.subject], tr.modality, tr.target), []).append(tr)
     rows = []
-    for held in names:
-        sub = submodel(full, [n for n in names if n != held])
-        subject = read_subject(find_user_info(root / "Raw" / held))
-        trials = run_experiment([subject], "all", "all", iterations, seed=seed, prosthesis=VRPROEP_ELBOW,
-                                model=None if idealised else sub, processes=processes)
-        assert trials is not None  # no sink: the trials are returned
+    for held in dict.fromkeys(names.values()):
         for m in MODALITIES:
             for t in TARGETS:
-                group = [tr for tr in trials if tr.modality == m and tr.target == t]
-                rec = recorded.get((held, m, t))
+                group, rec = groups.get((held, m, t)), recorded.get((held, m, t))
                 if rec is None or not group:
                     continue
                 tf = float(np.median([metrics.completion_time(tr.t) for tr in group]))
@@ -82,15 +96,22 @@ def leave_one_out(dataset_root: str | Path, iterations: int = 10, seed: int = 0,
     return out
 
 
-def _recorded_cells(root: Path) -> dict[tuple[str, str, str], tuple[float, float]]:
-    """(subject, modality, target) -> (median t_f, mean C7) of the last LAST_TRIALS trials."""
+def recorded_trials(root: str | Path) -> dict[tuple[str, str, str], list[tuple[float, float]]]:
+    """(subject, modality, target) -> (t_f (s), C7 displacement (m)) of each of the last
+    LAST_TRIALS trials, as the calibration reads them."""
     from toolkit.recordings.vrproep import find_trials
 
-    groups: dict[tuple, list] = {}
-    for key, trial in last_per_cell(find_trials(root)):
-        groups.setdefault(key, []).append(trial)
-    return {k: (float(np.median([t.t[-1] - t.t[0] for t in v])),
-                float(np.mean([np.linalg.norm(t.c7[-1] - t.c7[0]) for t in v]))) for k, v in groups.items()}
+    out: dict[tuple[str, str, str], list[tuple[float, float]]] = {}
+    for key, t in last_per_cell(find_trials(Path(root))):
+        out.setdefault(key, []).append((float(t.t[-1] - t.t[0]), float(np.linalg.norm(t.c7[-1] - t.c7[0]))))
+    return out
+
+
+def _recorded_cells(root: str | Path, trials=None) -> dict[tuple[str, str, str], tuple[float, float]]:
+    """(subject, modality, target) -> (median t_f, mean C7) of the last LAST_TRIALS trials
+    (``trials``: :func:`recorded_trials` of ``root``, if already read)."""
+    trials = recorded_trials(root) if trials is None else trials
+    return {k: (float(np.median([x[0] for x in v])), float(np.mean([x[1] for x in v]))) for k, v in trials.items()}
 
 
 def ordering_agreement(table) -> dict[str, float]:
@@ -107,3 +128,51 @@ def ordering_agreement(table) -> dict[str, float]:
     return out
 
 
+
+
+def in_sample(dataset_root: str | Path, model: PopulationModel, iterations: int = 10, seed: int = 0,
+              processes: int = 1, recorded=None):
+    """The model against the subjects it was fitted on: each subject of ``model`` simulated from
+    its own ``userInfo.json`` with its own fitted user (:meth:`PopulationModel.subject_user`),
+    ``iterations`` reaches per cell, seed ``seed``. Returns ``(cells, trials)``: ``cells`` one row
+    per modality x target, the nine subjects' trials pooled: recorded and simulated median
+    completion time and mean C7 displacement, whether they meet :data:`TIME_TOLERANCE` /
+    :data:`C7_TOLERANCE`, and how many simulated trials lie above the recordings' 99th percentile
+    or below their 1st (``t_f_above``, ``t_f_below``, ``c7_above``, ``c7_below``; ``n`` simulated
+    trials); ``trials`` one row per simulated trial (subject, modality, target, t_f, c7).
+    ``recorded``: the data set's :func:`recorded_trials`, if already read."""
+    import pandas as pd
+
+    from planners.experiment import run_experiment
+    from toolkit.analysis import metrics
+    from toolkit.arm.prosthesis import VRPROEP_ELBOW
+    from toolkit.recordings.vrproep import find_user_info, read_subject
+
+    root = Path(dataset_root)
+    recorded = recorded_trials(root) if recorded is None else recorded
+    names = list(model.subjects)
+    subjects = [read_subject(find_user_info(root / "Raw" / n)) for n in names]
+    users = [model.subject_user(n)[0] for n in names]
+    trials = run_experiment(subjects, "all", "all", iterations, seed=seed, prosthesis=VRPROEP_ELBOW, model=model,
+                            users=users, processes=processes)
+    assert trials is not None
+    sim = pd.DataFrame([{"subject": tr.subject, "modality": tr.modality, "target": tr.target,
+                         "t_f": metrics.completion_time(tr.t), "c7": metrics.displacement(tr.c7)} for tr in trials])
+    rows = []
+    for m in MODALITIES:
+        for t in TARGETS:
+            rec = np.array([x for n in names for x in recorded.get((n, m, t), [])])
+            got = sim[(sim.modality == m) & (sim.target == t)]
+            if rec.size == 0 or got.empty:
+                continue
+            row: dict = {"modality": m, "target": t, "n": len(got)}
+            for k, (col, stat) in enumerate((("t_f", np.median), ("c7", np.mean))):
+                values = got[col].to_numpy()
+                row[f"{col}_recorded"], row[f"{col}_simulated"] = float(stat(rec[:, k])), float(stat(values))
+                low, high = np.percentile(rec[:, k], [1, 99])
+                row[f"{col}_above"], row[f"{col}_below"] = int((values > high).sum()), int((values < low).sum())
+            row["t_f_ok"] = abs(row["t_f_simulated"] / row["t_f_recorded"] - 1.0) <= TIME_TOLERANCE
+            row["c7_ok"] = abs(row["c7_simulated"] - row["c7_recorded"]) <= max(
+                C7_TOLERANCE[0], C7_TOLERANCE[1] * row["c7_recorded"])
+            rows.append(row)
+    return pd.DataFrame(rows), sim

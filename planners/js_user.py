@@ -67,11 +67,12 @@ def js_reach(arm: ArmModel, iface, target, target_name: str = "target", rng: np.
     if plan is not None:
         n_mv = max(int(round((plan.total - plan.reaction - plan.correction - HOLD) / dt)), int(round(0.4 / dt)))
     use = need > 0.09 and gyro_total > 0.0  # the synergy only extends the elbow as the arm rises
-    tau_on = 2.0
+    tau_on, noise = 2.0, 0.0
     if use:
         tau_on = _min_jerk_inverse(max(1.0 - need / gyro_total, 0.0)) if need < gyro_total else 0.0
         if rng is not None:
-            tau_on = float(np.clip(tau_on + rng.normal(0.0, 0.05), 0.0, 0.9))
+            noise = float(rng.normal(0.0, 0.05))
+            tau_on = float(np.clip(tau_on + noise, 0.0, 0.9))
     _, trem_v = tremor(rng, n_mv + 2, dt)
     # The joint velocities of the whole movement at once.
     ds = minimum_jerk(np.arange(n_mv) / n_mv)[1]
@@ -85,6 +86,12 @@ def js_reach(arm: ArmModel, iface, target, target_name: str = "target", rng: np.
         qd_s = _gyro_path(arm, path[:-1], qd_mv, g.shoulder).tolist()
     else:  # the tracker's reading of the last step, read at the next sample as the platform's gyro
         qd_s = [0.0, *_gyro_path(arm, path[:-2], qd_mv[:-1], arm.supporting_joints("elbow")).tolist()]
+    if use and plan is not None:
+        # The calibrated user presses when the rest of its shoulder motion, as the tracker reads it
+        # (trunk included), will extend the elbow by what it needs (at once if it cannot).
+        rest = np.cumsum(np.asarray(qd_s[::-1]))[::-1] * dt
+        enough = np.flatnonzero(rest[:n_mv] >= need)
+        tau_on = float(np.clip((enough[-1] / n_mv if enough.size else 0.0) + noise, 0.0, 0.9))
     i_e, q = g.elbow, path[0]
     for k in range(n_mv):
         if use and not drive.enabled and k / n_mv >= tau_on:

@@ -34,7 +34,8 @@ PARAMETERS: dict[str, tuple[str, str]] = {
     "timing_sd": ("log s", "within-cell s.d. of log t_f (trial-to-trial timing)"),
     "c7_a": ("m", "trunk law C7 = c7_a exp(c7_b (r - 1)): C7 displacement at r = 1"),
     "c7_b": ("1", "trunk law: growth rate against r = |target - shoulder| / (l_u + l_l)"),
-    "c7_sd": ("log m", "within-cell s.d. of log C7 displacement"),
+    "c7_sd": ("log m", "within-cell s.d. of log C7 displacement at r = 1"),
+    "c7_sd_b": ("log m", "growth of the within-cell s.d. of log C7 per unit of r"),
     "reaction": ("s", "grasp to hand-speed onset (10 % of peak)"),
     "on_share": ("1", "switch-on delay t_on as a share of t_f (median over trials)"),
     "tail": ("s", "last switch-off to end of log (corrective phase + logged hold)"),
@@ -149,6 +150,23 @@ class PopulationModel:
             mods[m] = {n: self.population[f"{m}.{n}"]["mean"] for n in PARAMETERS if f"{m}.{n}" in self.population}
         hinge = {n: self.population[f"hinge.{n}"]["mean"] for n in HINGE_PARAMETERS if f"hinge.{n}" in self.population}
         return UserParameters(mods, hinge)
+
+    def subject_user(self, name: str) -> tuple[UserParameters, list[str]]:
+        """The fitted subject ``name``'s own user, and the parameters it lacks (a modality or
+        target set it was not recorded in, no replayable hinge: ``"<group>.<name>"``), which are
+        the population mean's instead; ``CalibrationError`` for a subject the model does not hold."""
+        if name not in self.subjects:
+            raise CalibrationError(f"subject: {name!r} is not in the model ({', '.join(self.subjects) or 'none'})")
+        own, mean = self.subjects[name], self.user()
+        filled: list[str] = []
+        mods = {}
+        for m, params in mean.modalities.items():
+            fitted = own["modalities"].get(m) or {}
+            mods[m] = {k: fitted[k] if fitted.get(k) is not None else v for k, v in params.items()}
+            filled += [f"{m}.{k}" for k in params if fitted.get(k) is None]
+        hinge = {k: own["hinge"][k] if (own["hinge"] or {}).get(k) is not None else v for k, v in mean.hinge.items()}
+        filled += [f"hinge.{k}" for k in mean.hinge if (own["hinge"] or {}).get(k) is None]
+        return UserParameters(mods, hinge), filled
 
     def sample(self, n: int, rng: np.random.Generator, sd_scale: float = 1.0):
         """``n`` users drawn from the population: each parameter independently, normal with the
@@ -396,6 +414,9 @@ def _law_coefficients(x, law: str) -> dict[str, float]:
     return {"c7_a": math.exp(x[0]), "c7_b": float(x[1])}
 
 
+MIN_LOG_SD = 0.05
+"""Smallest within-cell s.d. of log C7 a user's spread law gives (the recorded Far cells: 0.08-0.12)."""
+
 REQUIRED = tuple(f"{m}.{p}" for m in MODALITIES for p in ("time_a", "time_b", "c7_a", "c7_b", "reaction")) + tuple(
     f"{m}.{p}" for m in ("TS", "JS") for p in ("on_share", "tail")
 ) + ("hinge.hinge_wn", "hinge.hinge_zeta", "hinge.hinge_delay_s", "hinge.hinge_rms_deg")
@@ -419,6 +440,13 @@ class UserParameters:
     def c7(self, modality: str, r: float) -> float:
         m = self.modalities[modality]
         return float(m["c7_a"] * math.exp(m["c7_b"] * (r - 1.0)))
+
+    def c7_spread(self, modality: str, r: float) -> float:
+        """Within-cell s.d. of log C7 at ``r``: ``c7_sd + c7_sd_b (r - 1)``, at least
+        :data:`MIN_LOG_SD` (a model without ``c7_sd_b``: ``c7_sd`` at every r)."""
+        m = self.modalities[modality]
+        sd = float(m.get("c7_sd") or 0.0) + float(m.get("c7_sd_b") or 0.0) * (r - 1.0)
+        return max(sd, MIN_LOG_SD) if m.get("c7_sd") else 0.0
 
 
 

@@ -48,6 +48,7 @@ from planners.users import (
     REACH_MARGIN,
     TOLERANCE,
     TRUNK_W,
+    Recorder,
     begin,
     follow_path,
     reaction_samples,
@@ -71,6 +72,56 @@ def _shape(arm: ArmModel, target: np.ndarray) -> tuple[float, float]:
     g = geometry(arm)
     e = arm.lower[g.elbow] + REACH_MARGIN
     return math.sqrt(g.l_u**2 + g.l_l**2 + 2 * g.l_u * g.l_l * math.cos(e)), e
+
+
+def _swivel_upright(arm: ArmModel, q: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """Shoulder joints that put the hand at ``goal`` (on the sphere about the shoulder that the
+    hand lies on at ``q``) with the arm's plane vertical (the elbow axis horizontal), the turn
+    about the shoulder->hand axis nearer to ``q``'s: rotate the upper arm by the smallest rotation
+    that takes the hand there, then about the shoulder->goal axis; the joints by Gauss-Newton on
+    the upper arm's orientation (the shoulder's limits kept)."""
+    from scipy.spatial.transform import Rotation
+
+    g = geometry(arm)
+    arm.update(q)
+    p_s = arm.position("shoulder").copy()
+    h = unit(arm.position("hand") - p_s)
+    u = unit(goal - p_s)
+    axis = cross3(h, u)
+    sn = float(np.linalg.norm(axis))
+    turn = (Rotation.from_rotvec(axis / sn * math.atan2(sn, float(h @ u))) if sn > 1e-12 else Rotation.identity())
+    n = turn.apply(np.array(arm.axis(g.elbow)))
+    # n(phi) . y for a turn phi about u (n is perpendicular to u): a cos phi + b sin phi
+    a, b = float(n[1]), float(cross3(u, n)[1])
+    phi = math.atan2(-a, b)
+    phi = min((phi, phi - math.pi, phi + math.pi), key=abs)
+    want = (Rotation.from_rotvec(u * phi) * turn * Rotation.from_matrix(np.array(arm.rotation("elbow")))).as_matrix()
+    sh = g.shoulder
+    for _ in range(12):
+        arm.update(q)
+        err = Rotation.from_matrix(want @ arm.rotation("elbow").T).as_rotvec()
+        if float(np.linalg.norm(err)) < 1e-6:
+            break
+        jac = arm.jacobian("elbow")[3:, sh]
+        q = q.copy()
+        q[sh] = np.clip(q[sh] + np.linalg.lstsq(jac, err, rcond=None)[0], arm.lower[sh], arm.upper[sh])
+    return q
+
+
+def _aim_upright(arm: ArmModel, rec: Recorder, q: np.ndarray, goal: np.ndarray, n: int) -> np.ndarray:
+    """The calibrated TS user's aim: the shoulder joints from ``q`` to :func:`_swivel_upright`'s
+    posture along a minimum-jerk joint path of ``n`` samples (recorded in ``rec``, interface off).
+    The platform measured the upper arm's angle in the world's sagittal plane and the gyro about
+    the elbow axis: its synergy keeps the hand on its line only while the arm moves in a vertical
+    plane, so the user turns the arm into the vertical plane through the target as it aims
+    (aimed with the smallest rotation instead, the arm plane leans 30-40 deg on Far and the hand
+    leaves the line sideways by 10 cm, which the corrective phase then makes up with the trunk)."""
+    q_goal = _swivel_upright(arm, q, goal)
+    s = minimum_jerk(np.arange(1, n + 1) / n)[0]
+    path = q + (q_goal - q) * s[:, None]
+    for row in path:
+        rec.add(row, False)
+    return path[-1].copy()
 
 
 def ts_reach(arm: ArmModel, iface, target, target_name: str = "target", rng: np.random.Generator | None = None,
@@ -113,7 +164,10 @@ def ts_reach(arm: ArmModel, iface, target, target_name: str = "target", rng: np.
     p_aim = on_sphere(s_aim)
     v_aim = (on_sphere(np.minimum(s_aim + 1e-4, 1.0)) - p_aim) / 1e-4 * (ds_aim / (n_aim * dt))[:, None]
     v_aim[s_aim >= 1] = 0.0
-    q = follow_path(arm, rec, q, p_aim, v_aim, w, False, dt)
+    if plan is None:
+        q = follow_path(arm, rec, q, p_aim, v_aim, w, False, dt)
+    else:
+        q = _aim_upright(arm, rec, q, p_s + d * u_t, n_aim)
     rec.hold(q, False, reaction_samples(timing, plan, dt))
 
     # Switch on (the drive freezes the plane); the line is the shoulder->hand direction now.

@@ -81,7 +81,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -211,7 +211,38 @@ def _plan(arm: ArmModel, user: UserParameters | None, modality: str, q0: np.ndar
     arm.update(q0)
     d = float(np.linalg.norm(target - arm.position("hand")))
     r = float(np.linalg.norm(target - arm.position("shoulder"))) / (g.l_u + g.l_l)
-    return plan_reach(user, modality, d, r, rng)
+    plan = plan_reach(user, modality, d, r, rng)
+    return replace(plan, trunk_c7=max(plan.trunk_c7, reach_lean(arm, q0, target)))
+
+
+LEAN_GRID = 46
+"""Trunk flexion angles (0 to the joint's limit) :func:`reach_lean` tries."""
+
+
+def reach_lean(arm: ArmModel, q0: np.ndarray, target: np.ndarray) -> float:
+    """C7 displacement (m) of the least trunk flexion from ``q0`` that brings ``target`` within
+    the arm's reach with the elbow ``REACH_MARGIN`` short of its extension limit (0 when it
+    already is; the most the joint allows when no flexion does). The calibrated prosthesis users
+    lean at least that far in their main movement: a lean drawn shorter than the arm needs is
+    otherwise made up with the elbow fixed in the corrective phase, by a trunk motion that
+    corrects the hand's direction as well and overshoots the need (TS Far: C7 0.39 m where the
+    law and the arm's need are 0.3 m)."""
+    g = geometry(arm)
+    e = float(arm.lower[g.elbow]) + REACH_MARGIN
+    r_max = math.sqrt(g.l_u**2 + g.l_l**2 + 2 * g.l_u * g.l_l * math.cos(e))
+    i = int(g.trunk[0])
+    q = np.tile(q0, (LEAN_GRID, 1))
+    q[:, i] += np.linspace(0.0, max(float(arm.upper[i] - q0[i]), 0.0), LEAN_GRID)
+    frames = arm.placements(q, ("shoulder", "c7"))
+    gap = np.linalg.norm(target - frames["shoulder"][0], axis=1) - r_max
+    c7 = np.linalg.norm(frames["c7"][0] - frames["c7"][0][0], axis=1)
+    if gap[0] <= 0.0:
+        return 0.0
+    k = int(np.argmax(gap <= 0.0)) if np.any(gap <= 0.0) else int(np.argmin(gap))
+    if k == 0 or gap[k] > 0.0:
+        return float(c7[k])
+    w = gap[k - 1] / (gap[k - 1] - gap[k])  # linear between the grid's last miss and first reach
+    return float(c7[k - 1] + w * (c7[k] - c7[k - 1]))
 
 
 def begin(
@@ -256,4 +287,4 @@ def follow_path(arm: ArmModel, rec: Recorder, q: np.ndarray, p_path: np.ndarray,
     return q
 
 
-__all__ = ["Elbow", "Recorder", "Timing", "begin", "follow_path", "idle", "reaction_samples", "tremor"]
+__all__ = ["Elbow", "Recorder", "Timing", "begin", "follow_path", "idle", "reach_lean", "reaction_samples", "tremor"]
