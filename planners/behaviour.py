@@ -15,7 +15,7 @@ from the caller's seeded generator (``rng=None``: the nominal reach):
 - ``correction`` (s): duration of the final corrective phase (elbow fixed, prosthetic users):
   the fitted ``tail`` (last switch-off to end of log) minus the logged hold; for EP, whose users
   never switched the interface off, ``correction`` (hand within 3 cm of its end to the end) minus
-  the hold.
+  the hold; times the reach's timing factor.
 - ``trunk_c7`` (m): the trunk participation, the C7 law ``c7_a exp(c7_b (r - 1))`` times a
   log-normal factor of s.d. ``c7_sd + c7_sd_b (r - 1)``
   (:meth:`~planners.population.UserParameters.c7_spread`) and mean 1 (the law is fitted to the
@@ -52,9 +52,11 @@ MIN_MOVE = 0.3
 """Shortest main movement a plan allows (s)."""
 MIN_CORRECTION = 0.2
 """Shortest final correction (s)."""
-TAIL = 2.5
-"""The per-reach variability's normal draws stay within this many s.d. (1.2 % of a normal lies
-beyond): no reach outside the recordings' range (a C7 of 0.64 m where they reach 0.43 m)."""
+TAIL = 2.0
+"""The per-reach variability's normal draws stay within this many s.d. (4.6 % of a normal lies
+beyond; a recorded cell of 10 trials seldom shows more): no reach outside the recordings'
+range (untruncated, a C7 of 0.64 m where their 99th percentile is 0.43 m). The s.d. of the
+truncated draws is :func:`tail_sd` of the fitted one."""
 
 
 @dataclass(frozen=True)
@@ -83,6 +85,12 @@ def _phi(x: float) -> float:
     return 0.5 * (1.0 + math.erf(x / math.sqrt(2.0)))
 
 
+def tail_sd() -> float:
+    """S.d. of a standard normal truncated at +/- :data:`TAIL` (0.88 at 2)."""
+    density = math.exp(-0.5 * TAIL * TAIL) / math.sqrt(2.0 * math.pi)
+    return math.sqrt(1.0 - 2.0 * TAIL * density / (_phi(TAIL) - _phi(-TAIL)))
+
+
 def tail_mean(s: float) -> float:
     """Mean of ``exp(s z)``, ``z`` a standard normal within +/- :data:`TAIL` (:func:`tail_normal`)."""
     return math.exp(0.5 * s * s) * (_phi(TAIL - s) - _phi(-TAIL - s)) / (_phi(TAIL) - _phi(-TAIL))
@@ -99,15 +107,18 @@ def plan_reach(user: UserParameters, modality: str, d: float, r: float,
     if rng is not None:
         s = user.c7_spread(modality, r)
         c7 *= math.exp(tail_normal(rng) * s) / tail_mean(s)
+    # The corrective phase scales with the reach's timing factor as the rest does: fixed, a fast
+    # draw left the main movement a fraction of its time (S3's TS Far: 0.4 s of 2.6, the planned
+    # lean done in it at 1.4 rad/s, which the gyro read as shoulder extension, flexing the elbow).
     if modality in ("TS", "JS"):
         switch_on = float(p["on_share"]) * total
-        correction = max(float(p["tail"]) - HOLD, MIN_CORRECTION)
+        correction = max((float(p["tail"]) - HOLD) * factor, MIN_CORRECTION)
     else:
         switch_on = 0.0
-        correction = max(float(p.get("correction") or 0.0) - HOLD, MIN_CORRECTION)
+        correction = max((float(p.get("correction") or 0.0) - HOLD) * factor, MIN_CORRECTION)
     aim = float(p.get("terminal_scatter") or 0.0) / math.sqrt(3.0)
     bump = float(p.get("curvature") or 0.0) * d / 0.674
-    speed = float(p.get("elbow_speed") or 0.0)
+    speed = float(p.get("elbow_speed") or 0.0) / factor
     return ReachPlan(total, reaction, switch_on, correction, max(c7, 0.0), aim, bump, speed)
 
 
@@ -145,4 +156,4 @@ class Hinge:
         return self.q
 
 
-__all__ = ["Hinge", "ReachPlan", "plan_reach", "tail_mean", "tail_normal", "trunk_flexion"]
+__all__ = ["Hinge", "ReachPlan", "plan_reach", "tail_mean", "tail_normal", "tail_sd", "trunk_flexion"]

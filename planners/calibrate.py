@@ -10,11 +10,12 @@ numbers are available to the simulation for any subject and target:
   joint centre at Start to the target divided by the arm's reach ``l_u + l_l`` (dimensionless).
 - **Completion time** ``t_f = time_a + time_b * d`` (s, s/m): least squares over the subject's four
   per-target medians of ``t_f`` (last log time minus first, as the analysis); ``timing_sd`` the
-  within-cell standard deviation of ``log t_f`` (trial-to-trial timing variability).
+  median over targets of the within-cell spread of ``log t_f`` (:func:`log_spread`, the
+  interquartile range as a normal's s.d.: trial-to-trial timing variability).
 - **Trunk participation** ``C7 = c7_a * exp(c7_b * (r - 1))`` (m at ``r = 1``, per unit of ``r``):
   least squares of ``log C7`` over the four per-target means of the C7 tracker displacement
-  (first to last sample); ``c7_sd + c7_sd_b (r - 1)`` the within-cell s.d. of ``log C7`` (C7
-  floored at 0.1 mm), least squares over the four targets' s.d.s (on the shared logs 0.3-0.6 on
+  (first to last sample); ``c7_sd + c7_sd_b (r - 1)`` the within-cell spread of ``log C7`` (C7
+  floored at 0.1 mm; :func:`log_spread`), least squares over the four targets' spreads (on the shared logs 0.3-0.6 on
   Close, Mid and High, 0.1 on Far: the trunk's share is steadier where the arm cannot reach). On
   the shared logs ``log C7`` is close to linear in ``r`` from Close (r = 0.66) to Far (1.37);
   a straight line in ``C7`` itself went negative at Close.
@@ -107,6 +108,22 @@ def reach_geometry(subject, target: str) -> tuple[float, float]:
 _GEOMETRY: dict[tuple, tuple[float, float]] = {}
 
 
+ROBUST_MIN = 4
+"""Trials a cell needs for the interquartile spread of :func:`log_spread` (fewer: the s.d.)."""
+
+
+def log_spread(values: Sequence[float]) -> float:
+    """Spread of ``log values``: the interquartile range / 1.349 (a normal's s.d.), with fewer
+    than :data:`ROBUST_MIN` values the s.d. (ddof 1). A cell's occasional much slower trial (a
+    retry) would widen the s.d. of all its simulated reaches, both sides: the simulation put 2.7 %
+    of its reaches below the recordings' 1st percentile of completion time."""
+    x = np.log(np.asarray(values, dtype=float))
+    if x.size < ROBUST_MIN:
+        return float(np.std(x, ddof=1))
+    q1, q3 = np.percentile(x, [25.0, 75.0])
+    return float((q3 - q1) / 1.349)
+
+
 def _line_fit(x: Sequence[float], y: Sequence[float]) -> tuple[float, float]:
     """Least-squares ``y = a + b x``; with fewer than two distinct x, ``b = 0`` and ``a`` the mean."""
     xs, ys = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
@@ -172,12 +189,12 @@ def fit_subject(subject, trials: Sequence[Trial], ab_ends: dict[str, np.ndarray]
             r = [1.0] * len(r)
             notes.append(f"{m}: {len(cells)} target(s); the laws' slopes need {MIN_TARGETS}, set to 0")
         p["time_a"], p["time_b"] = _line_fit(d, tf)
-        p["timing_sd"] = float(np.nanmedian([np.std(np.log([f["t_f"] for f in fs]), ddof=1) if len(fs) > 1
+        p["timing_sd"] = float(np.nanmedian([log_spread([f["t_f"] for f in fs]) if len(fs) > 1
                                              else math.nan for fs in cells.values()])) if any(
             len(fs) > 1 for fs in cells.values()) else math.nan
         a, p["c7_b"] = _line_fit(np.asarray(r) - 1.0, log_c7)
         p["c7_a"] = math.exp(a) if math.isfinite(a) else math.nan
-        spread = [(x - 1.0, float(np.std(np.log([max(f["c7"], 1e-4) for f in fs]), ddof=1)))
+        spread = [(x - 1.0, log_spread([max(f["c7"], 1e-4) for f in fs]))
                   for x, fs in zip(r, cells.values(), strict=True) if len(fs) > 1]
         p["c7_sd"], p["c7_sd_b"] = _line_fit(*zip(*spread, strict=True)) if spread else (math.nan, math.nan)
         for name in ("reaction", "submovements", "peak_ratio", "curvature", "correction", "elbow_speed"):
@@ -204,6 +221,8 @@ def fit_subject(subject, trials: Sequence[Trial], ab_ends: dict[str, np.ndarray]
                 if len(group) > 1:
                     var.append(metrics.path_variability(np.stack([trial_metrics(g)[1].hand for g in group])))
             p["path_variability"] = float(np.mean(var)) if var else math.nan
+        if not math.isfinite(p["timing_sd"]):
+            notes.append(f"{m}: one trial per target; the within-cell spreads timing_sd, c7_sd not fitted")
         mods[m] = {k: (None if not math.isfinite(v) else v) for k, v in p.items()}
     hinge: dict[str, float | None] = {}
     try:
@@ -212,6 +231,12 @@ def fit_subject(subject, trials: Sequence[Trial], ab_ends: dict[str, np.ndarray]
                  "hinge_delay_s": fit.delay}
     except CalibrationError:
         hinge = {}
+        if any(tr.modality in PROSTHETIC for tr in trials):
+            notes.append("hinge: no TS or JS trial with a replayable enabled stretch; not fitted (its users take "
+                         "the population's hinge)")
+        else:
+            notes.append("no TS, JS or EP trials: hinge and prosthetic parameters not fitted (its users take the "
+                         "population's)")
     return {
         "anthropometry": {
             "height": subject.height,

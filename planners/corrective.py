@@ -11,6 +11,11 @@ from planners.reach import HOLD, geometry, minimum_jerk
 from planners.users import CORRECTION_SHOULDER_W, MAX_CORRECTION, TOLERANCE, TRUNK_W, Recorder, Timing, follow_path
 from toolkit.arm.model import ArmModel
 
+CALIBRATED_SHOULDER_W = 3.0
+"""Shoulder weight relative to the trunk in the calibrated users' correction: their trunk already
+made its planned (fitted) motion, and the correction adds to it only what the hand needs (with
+the idealised users' weight the correction added 2-4 cm of C7 on Mid)."""
+
 
 def corrective_phase(arm: ArmModel, rec: Recorder, q: np.ndarray, plan: ReachPlan | None, target: np.ndarray,
                      rng: np.random.Generator | None, timing: Timing, enable: bool, dt: float) -> np.ndarray:
@@ -41,15 +46,16 @@ def _correct(
     enable: bool,
     dt: float,
 ) -> np.ndarray:
-    """Final correction with the elbow fixed: trunk (weight 1) and shoulder (CORRECTION_SHOULDER_W)
-    move the hand along a minimum-jerk straight line to the target, then hold. ``duration`` (s,
-    calibrated users) replaces the idealised ``0.35 + 2 * error`` s."""
+    """Final correction with the elbow fixed: trunk (weight 1) and shoulder (CORRECTION_SHOULDER_W;
+    calibrated users CALIBRATED_SHOULDER_W) move the hand along a minimum-jerk straight line to the
+    target, then hold. ``duration`` (s, calibrated users) replaces the idealised
+    ``0.35 + 2 * error`` s."""
     g = geometry(arm)
     p0 = arm.frame_position(q, "hand")
     err = float(np.linalg.norm(target - p0))
     w = np.zeros(q.shape[0])
     w[g.trunk] = TRUNK_W
-    w[g.shoulder] = CORRECTION_SHOULDER_W
+    w[g.shoulder] = CORRECTION_SHOULDER_W if duration is None else CALIBRATED_SHOULDER_W
     if err > TOLERANCE * 0.5:
         n = max(int(round(min((0.35 + 2.0 * err) * timing.factor, MAX_CORRECTION) / dt)), 2)
         if duration is not None:

@@ -96,6 +96,27 @@ def compare_cells(trials, recorded: dict[tuple[str, str, str], tuple[float, floa
     return out
 
 
+def with_ceiling(table):
+    """:func:`leave_one_out`'s ``table`` with the ceiling beside each prediction: the mean of the
+    other subjects' own recorded values of the cell (``t_f_ceiling``, ``c7_ceiling``), its errors
+    (``t_f_ceiling_error`` relative, ``c7_ceiling_error_m``) and whether it meets the tolerances
+    (``t_f_ceiling_ok``, ``c7_ceiling_ok``): the best a population model without data on the
+    left-out person can do. A cell no other subject has gets NaN and counts as not met."""
+    out = table.copy()
+    t_f, c7 = [], []
+    for _, row in out.iterrows():
+        others = out[(out.subject != row.subject) & (out.modality == row.modality) & (out.target == row.target)]
+        t_f.append(others.t_f_recorded.mean() if len(others) else math.nan)
+        c7.append(others.c7_recorded.mean() if len(others) else math.nan)
+    out["t_f_ceiling"], out["c7_ceiling"] = t_f, c7
+    out["t_f_ceiling_error"] = out["t_f_ceiling"] / out["t_f_recorded"] - 1.0
+    out["c7_ceiling_error_m"] = out["c7_ceiling"] - out["c7_recorded"]
+    out["t_f_ceiling_ok"] = out["t_f_ceiling_error"].abs() <= TIME_TOLERANCE
+    out["c7_ceiling_ok"] = out["c7_ceiling_error_m"].abs() <= np.maximum(C7_TOLERANCE[0],
+                                                                         C7_TOLERANCE[1] * out["c7_recorded"])
+    return out
+
+
 def recorded_trials(root: str | Path) -> dict[tuple[str, str, str], list[tuple[float, float]]]:
     """(subject, modality, target) -> (t_f (s), C7 displacement (m)) of each of the last
     LAST_TRIALS trials, as the calibration reads them."""

@@ -22,9 +22,11 @@ button again (off) and finishes with trunk and shoulder, elbow fixed, as JS/EP u
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
+from planners.behaviour import MIN_CORRECTION
 from planners.corrective import corrective_phase
 from planners.interface_driver import InterfaceDriver, cross3, unit
 from planners.population import UserParameters
@@ -76,8 +78,8 @@ def _shape(arm: ArmModel, target: np.ndarray) -> tuple[float, float]:
 
 def _swivel_upright(arm: ArmModel, q: np.ndarray, goal: np.ndarray) -> np.ndarray:
     """Shoulder joints that put the hand at ``goal`` (on the sphere about the shoulder that the
-    hand lies on at ``q``) with the arm's plane vertical (the elbow axis horizontal), the turn
-    about the shoulder->hand axis nearer to ``q``'s: rotate the upper arm by the smallest rotation
+    hand lies on at ``q``) with the arm's plane vertical (the elbow axis horizontal) and the elbow
+    below the shoulder->hand line: rotate the upper arm by the smallest rotation
     that takes the hand there, then about the shoulder->goal axis; the joints by Gauss-Newton on
     the upper arm's orientation (the shoulder's limits kept)."""
     from scipy.spatial.transform import Rotation
@@ -91,10 +93,12 @@ def _swivel_upright(arm: ArmModel, q: np.ndarray, goal: np.ndarray) -> np.ndarra
     sn = float(np.linalg.norm(axis))
     turn = (Rotation.from_rotvec(axis / sn * math.atan2(sn, float(h @ u))) if sn > 1e-12 else Rotation.identity())
     n = turn.apply(np.array(arm.axis(g.elbow)))
-    # n(phi) . y for a turn phi about u (n is perpendicular to u): a cos phi + b sin phi
+    elbow = turn.apply(arm.position("elbow") - p_s)
+    # n(phi) . y for a turn phi about u (n is perpendicular to u): a cos phi + b sin phi; of its
+    # two zeros, the one that leaves the elbow below the shoulder->hand line
     a, b = float(n[1]), float(cross3(u, n)[1])
-    phi = math.atan2(-a, b)
-    phi = min((phi, phi - math.pi, phi + math.pi), key=abs)
+    phi = min((math.atan2(-a, b), math.atan2(a, -b)),
+              key=lambda x: float(Rotation.from_rotvec(u * x).apply(elbow)[1]))
     want = (Rotation.from_rotvec(u * phi) * turn * Rotation.from_matrix(np.array(arm.rotation("elbow")))).as_matrix()
     sh = g.shoulder
     for _ in range(12):
@@ -197,9 +201,13 @@ def ts_reach(arm: ArmModel, iface, target, target_name: str = "target", rng: np.
         n_ext = max(int(round((plan.total - elapsed - plan.correction - HOLD) / dt)), int(round(0.4 / dt)))
         theta = planned_trunk(arm, q, plan.trunk_c7)
         onset = CALIBRATED_TRUNK_ONSET
-    # The calibrated user keeps to its planned time: what is left after n_ext goes to the
-    # corrective phase with the interface off.
-    n_tot = n_ext + (int(round(MAX_CORRECTION / dt)) if plan is None else 1)
+    # The calibrated user keeps to its planned time: it keeps the synergy on past n_ext while the
+    # hand still approaches the line's end (the hinge lags, and a fast reach leaves the extension
+    # 0.4 s), as long as the planned time leaves the shortest correction; the rest of the planned
+    # time goes to the corrective phase with the interface off.
+    n_tot = n_ext + int(round(MAX_CORRECTION / dt))
+    if plan is not None:
+        n_tot = max(n_ext + 1, int(round((plan.total - elapsed - MIN_CORRECTION - HOLD) / dt)) - 1)
     _, trem_v = tremor(rng, n_tot + 1, dt)
     e_stop = arm.lower[g.elbow] + 0.5 * REACH_MARGIN
     errs: list[float] = []
@@ -270,23 +278,31 @@ def ts_reach(arm: ArmModel, iface, target, target_name: str = "target", rng: np.
             # Calibrated: shoulder flexion alone (weight 1) solves for the hand velocity the
             # planned trunk flexion leaves; the trunk moves only as planned while the synergy is
             # on (module docstring).
-            f = 0.0
+            f, lean_e = 0.0, 0.0
+            nx, ny, nz = rows[3][i_e], rows[4][i_e], rows[5][i_e]
+            g_sf = rows[3][isf] * nx + rows[4][isf] * ny + rows[5][isf] * nz
+            g_f = rows[3][i_flex] * nx + rows[4][i_flex] * ny + rows[5][i_flex] * nz
             if theta and k < n_ext:  # the planned trunk flexion, in time with the hand
                 f = ff_l[k]
-                vx, vy, vz = vx - rows[0][i_flex] * f, vy - rows[1][i_flex] * f, vz - rows[2][i_flex] * f
+                # The user knows the gyro reads its lean as the shoulder's motion: the elbow the
+                # synergy moves with it (c per unit of the shoulder's gyro share) moves the hand too.
+                lean_e = c * f * g_f / g_sf if abs(g_sf) > 1e-6 else 0.0
+                vx -= rows[0][i_flex] * f + ux * lean_e
+                vy -= rows[1][i_flex] * f + uy * lean_e
+                vz -= rows[2][i_flex] * f + uz * lean_e
             qd_sf = dls_joint((sx + c * ux, sy + c * uy, sz + c * uz), (vx, vy, vz), 1.0, lam2, dt, float(q[isf]),
                               *sf_limits)
-            if q_e + c * qd_sf * dt < e_stop:  # the user stops short of the elbow's limit
+            if q_e + (c * qd_sf + lean_e) * dt < e_stop:  # the user stops short of the elbow's limit
                 qd_sf = 0.0
-            qd_sf = min(max(qd_sf, -cap), cap) + trem[k]
+            # The elbow the synergy drives, lean included, stays below the cap.
+            shift = lean_e / c if abs(c) > 1e-9 else 0.0
+            qd_sf = min(max(qd_sf + shift, -cap), cap) - shift + trem[k]
             qd = qd_cal
             qd[isf], qd[i_flex] = qd_sf, f
             # The platform's gyro reading at this sample is the motion up to it (the last step's):
             # tracker_gyro(arm, qd), in floats from the axes of the two joints that move.
             ref = drive.step(q, gyro)
-            nx, ny, nz = rows[3][i_e], rows[4][i_e], rows[5][i_e]
-            gyro = (qd_sf * (rows[3][isf] * nx + rows[4][isf] * ny + rows[5][isf] * nz)
-                    + f * (rows[3][i_flex] * nx + rows[4][i_flex] * ny + rows[5][i_flex] * nz))
+            gyro = qd_sf * g_sf + f * g_f
         q = q + qd * dt
         q[i_e] = q_e = elbow.follow(ref)
         rec.add(q, drive.enabled)
@@ -303,6 +319,8 @@ def ts_reach(arm: ArmModel, iface, target, target_name: str = "target", rng: np.
         arm.update(q)
         drive.step(q, 0.0)
         rec.add(q, drive.enabled)
+        if plan is not None:  # what the planned time leaves
+            plan = replace(plan, correction=max(plan.total - len(rec.q) * dt - HOLD, MIN_CORRECTION))
         q = corrective_phase(arm, rec, q, plan, target, rng, timing, False, dt)
     else:
         for _ in range(int(round(HOLD / dt))):

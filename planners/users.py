@@ -13,24 +13,31 @@ plan):
   ``-aDotUA``), read at the next sample as the platform did. The prosthesis' elbow is the fitted
   hinge (a second-order follower of the reference, lag ~75 ms), and the interfaces read it as
   ``q_e``. Simulated logs therefore replay through :mod:`toolkit.recordings.replay` as recorded ones do.
-- Timing from the fitted laws: rest for the reaction time, (TS) aim and press the button at the
+- Timing from the fitted laws: rest for the reaction time, (TS) aim with the arm's plane turned
+  vertical (the plane the platform's sagittal measurement assumes) and press the button at the
   fitted share of the completion time, extend for what the completion-time law leaves before the
-  fitted corrective phase, keeping the synergy's elbow below the fitted peak hinge speed; (JS)
-  move for what the law leaves; (EP) keep the interface on all along (as the recorded EP users
+  fitted corrective phase, and keep the synergy on while the hand still approaches, keeping the
+  synergy's elbow below the fitted peak hinge speed; (JS) move for what the law leaves, pressing
+  when the rest of the movement, as the tracker's gyro reads it, will extend the elbow as
+  planned; (EP) keep the interface on all along (as the recorded EP users
   did), shoulder phase for what the law leaves after the expected contraction phase. Every user
-  then switches off (TS, JS) and takes the fitted corrective phase, aiming within the fitted
+  then switches off (TS, JS) and takes the fitted corrective phase (what the planned time leaves),
+  aiming within the fitted
   terminal scatter (1-3 cm; the recorded prosthesis users' systematic 3-7 cm offset from their AB
   end points is not simulated).
 - Trunk participation from the fitted C7 law: the trunk flexes by the angle that moves C7 by the
-  planned displacement, in time with the main movement; beyond it the trunk joins only as the
-  arm comes to its full reach (:data:`planners.reach.CALIBRATED_TRUNK_ONSET`).
+  planned displacement (at least what the arm needs to reach the target, :func:`reach_lean`), in
+  time with the main movement; beyond it the trunk joins only as the
+  arm comes to its full reach (:data:`planners.reach.CALIBRATED_TRUNK_ONSET`), and the corrective
+  phase moves the shoulder before the trunk (:data:`planners.corrective.CALIBRATED_SHOULDER_W`).
 - During the synergy the calibrated TS user moves its trunk only as planned (the solver moves
   shoulder flexion alone): the platform's gyro also reads the trunk's rotation (leaning forward
-  reads as shoulder extension and flexes the elbow), which the user's internal model of the
-  synergy (coupled to shoulder flexion) does not know, and letting the solver add trunk made the
-  virtual user lean 15-20 cm on Mid instead of extending the elbow. What the line leaves is done in
-  the corrective phase, elbow fixed. (Coupling every joint by its share of the gyro in the user's
-  model made it exploit backward leaning; not kept.)
+  reads as shoulder extension and flexes the elbow). The user knows it of its planned lean: it
+  raises the shoulder by what the lean takes from the elbow (without, the elbow flexed on Far
+  and the corrective phase leaned the trunk up to 0.65 m of C7). Letting the solver add trunk
+  made the virtual user lean 15-20 cm on Mid instead of extending the elbow, and coupling every
+  joint by its share of the gyro in the user's model made it exploit backward leaning; neither
+  kept. What the line leaves is done in the corrective phase, elbow fixed.
 
 The idealised user:
 

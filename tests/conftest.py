@@ -45,3 +45,15 @@ def one_error(capture, cmd: str, also: tuple[str, ...] = ()) -> str:
 @pytest.fixture
 def shared_vrproep() -> Path:
     return require_shared("data", "vrproep")
+
+
+@pytest.fixture(scope="session")
+def shared_fit():
+    """``(root, model, recorded)``: the shared VRProEP logs, the population model calibrated on all
+    their subjects (once per session: a minute) and their trials' recorded completion times and C7
+    displacements (:func:`planners.crossval.recorded_trials`)."""
+    from planners.calibrate import calibrate
+    from planners.crossval import recorded_trials
+
+    root = require_shared("data", "vrproep")
+    return root, calibrate(root, fallback=None), recorded_trials(root)

@@ -137,16 +137,8 @@ def test_sampled_population_spreads_like_the_model():
         assert np.median(np.log(t), axis=0) == pytest.approx(mean_log, abs=0.1)
 
 
-@pytest.fixture(scope="module")
-def shared_fit():
-    from tests.conftest import require_shared
-
-    root = require_shared("data", "vrproep")
-    return root, calibrate(root, fallback=None)
-
-
 def test_shared_logs_give_plausible_parameters(shared_fit):
-    _, model = shared_fit
+    _, model, _ = shared_fit
     for name, s in model.subjects.items():
         if s["hinge"]:
             # The platform's hinge lags its reference by 40-80 ms (data README: ~7 samples, S16's 4).
@@ -168,20 +160,18 @@ def test_shared_logs_give_plausible_parameters(shared_fit):
                 assert pop[f"{m}.time_a"]["mean"] + 0.4 * pop[f"{m}.time_b"]["mean"] > ab, m
 
 
-def test_shipped_model_is_what_its_documented_command_fits():
+def test_shipped_model_is_what_its_documented_command_fits(shared_fit):
     """The shipped model is refitted whenever the fit or the geometry it is written against changes
     (README: ``synergy calibrate ../shared/data/vrproep -o planners/population_model.json
     --no-fallback --force``). Fitted here on the subjects the shipped model names, so that more
     subjects in the shared folder do not make it fail; skipped when one of them is missing."""
-    from tests.conftest import require_shared
-
-    root = require_shared("data", "vrproep")
+    root, full, _ = shared_fit
     shipped = default_model()
     names = sorted(shipped.subjects)
     missing = [n for n in names if not (root / "Raw" / n).is_dir()]
     if missing:
         pytest.skip(f"the shipped model's subjects {', '.join(missing)} are not in {root}")
-    fresh = calibrate(root, subjects=names, fallback=None)
+    fresh = full if sorted(full.subjects) == names else calibrate(root, subjects=names, fallback=None)
     regenerate = "regenerate: synergy calibrate ../shared/data/vrproep -o planners/population_model.json " \
                  "--no-fallback --force"
     for name in names:
@@ -203,25 +193,43 @@ def test_shipped_model_is_what_its_documented_command_fits():
 def test_leave_one_subject_out_on_the_shared_logs(shared_fit):
     """Fit on all but one subject, predict the held-out subject's 16 cells; the prediction is
     compared with the best any population model without per-subject data can do: the mean of
-    the other subjects' own recorded cells."""
-    from planners.crossval import C7_TOLERANCE, TIME_TOLERANCE, leave_one_out
+    the other subjects' own recorded cells (the issue's bar: within two cells of it, pooled over
+    the subjects, for completion time and for C7)."""
+    from planners.crossval import C7_TOLERANCE, TIME_TOLERANCE, leave_one_out, with_ceiling
 
-    root, full = shared_fit
-    table = leave_one_out(root, iterations=3, model=full, processes=2)
+    root, full, recorded = shared_fit
+    table = with_ceiling(leave_one_out(root, iterations=10, model=full, processes=2, recorded=recorded))
     for s, g in table.groupby("subject"):
         assert 0 < len(g) <= len(TARGETS) * 4, s
-    ceiling_t, ceiling_c7 = 0, 0
-    for _, row in table.iterrows():
-        others = table[(table.subject != row.subject) & (table.modality == row.modality)
-                       & (table.target == row.target)]
-        ceiling_t += abs(others.t_f_recorded.mean() / row.t_f_recorded - 1) <= TIME_TOLERANCE
-        ceiling_c7 += abs(others.c7_recorded.mean() - row.c7_recorded) <= max(C7_TOLERANCE[0],
-                                                                                C7_TOLERANCE[1] * row.c7_recorded)
+    # The ceiling, checked by hand on one row: the others' mean against the tolerances.
+    row = table.iloc[0]
+    others = table[(table.subject != row.subject) & (table.modality == row.modality) & (table.target == row.target)]
+    assert row.t_f_ceiling_ok == (abs(others.t_f_recorded.mean() / row.t_f_recorded - 1) <= TIME_TOLERANCE)
+    assert row.c7_ceiling_ok == (abs(others.c7_recorded.mean() - row.c7_recorded)
+                                 <= max(C7_TOLERANCE[0], C7_TOLERANCE[1] * row.c7_recorded))
+    ceiling_t, ceiling_c7 = int(table.t_f_ceiling_ok.sum()), int(table.c7_ceiling_ok.sum())
     print(table.round(3).to_string())
     print(f"cells within tolerance: t_f {table.t_f_ok.sum()} (ceiling {ceiling_t}), "
           f"C7 {table.c7_ok.sum()} (ceiling {ceiling_c7}) of {len(table)}")
-    # Within 3 cells of the ceiling on both (inter-subject spread, not the simulation, limits it).
-    assert table.t_f_ok.sum() >= ceiling_t - 3
-    assert table.c7_ok.sum() >= ceiling_c7 - 3
+    assert table.t_f_ok.sum() >= ceiling_t - 2
+    assert table.c7_ok.sum() >= ceiling_c7 - 2
     # The completion-time error is not a bias of the simulation: its mean log ratio is near zero.
-    assert abs(np.log1p(table.t_f_error).mean()) < 0.15
+    assert abs(np.log1p(table.t_f_error).mean()) < 0.1
+
+
+def test_in_sample_fit_in_distribution(shared_fit):
+    """The issue's in-sample check: calibrated on the shared subjects, each simulated from its own
+    ``userInfo.json`` with its own fitted user, 10 reaches per cell; per modality x target (the
+    subjects pooled) the median completion time within 20 % in every cell, the mean C7 within
+    max(1.5 cm, 30 %) in all but two, and at most 2 % of the simulated trials beyond the
+    recordings' own 1st and 99th percentiles of either."""
+    from planners.crossval import in_sample
+
+    root, full, recorded = shared_fit
+    cells, sim = in_sample(root, full, iterations=10, processes=2, recorded=recorded)
+    print(cells.round(3).to_string())
+    assert len(cells) == len(TARGETS) * 4 and len(sim) == cells.n.sum() == len(full.subjects) * 16 * 10
+    assert cells.t_f_ok.all()
+    assert cells.c7_ok.sum() >= len(cells) - 2
+    for column in ("t_f_above", "t_f_below", "c7_above", "c7_below"):
+        assert cells[column].sum() <= 0.02 * len(sim), column

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from planners.behaviour import Hinge, plan_reach, trunk_flexion
+from planners.behaviour import TAIL, Hinge, plan_reach, tail_sd, trunk_flexion
 from planners.calibrate import reach_geometry
 from planners.experiment import run_experiment, simulate_reach
 from planners.log_frame import motion_to_trial
@@ -62,9 +62,16 @@ def test_nominal_users_keep_the_fitted_completion_time_and_trunk_law(user, modal
 
 def test_plan_draws_the_fitted_spread(user):
     rng = np.random.default_rng(0)
-    totals = np.array([plan_reach(user, "TS", 0.4, 1.0, rng).total for _ in range(2000)])
-    assert np.std(np.log(totals)) == pytest.approx(user.get("TS", "timing_sd"), rel=0.1)
-    assert np.median(totals) == pytest.approx(user.completion_time("TS", 0.4), rel=0.03)
+    plans = [plan_reach(user, "TS", 0.4, 1.0, rng) for _ in range(2000)]
+    totals, c7 = np.array([p.total for p in plans]), np.array([p.trunk_c7 for p in plans])
+    law, sd = user.completion_time("TS", 0.4), user.get("TS", "timing_sd")
+    # The fitted log-normal spread, its draws within TAIL s.d. (none beyond the recordings' range).
+    assert np.std(np.log(totals)) == pytest.approx(sd * tail_sd(), rel=0.1)
+    assert np.max(np.abs(np.log(totals / law))) <= TAIL * sd + 1e-9
+    assert np.median(totals) == pytest.approx(law, rel=0.03)
+    # C7: the law is the cells' mean, and the draws keep it.
+    assert np.mean(c7) == pytest.approx(user.c7("TS", 1.0), rel=0.03)
+    assert np.max(np.abs(np.log(c7 / user.c7("TS", 1.0)))) <= TAIL * user.c7_spread("TS", 1.0) + 0.1
 
 
 def test_simulated_ts_and_js_trials_replay_like_recorded_ones():
