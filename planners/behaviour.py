@@ -7,7 +7,8 @@ shoulder to target over the arm's reach ``l_u + l_l``), drawing the trial-to-tri
 from the caller's seeded generator (``rng=None``: the nominal reach):
 
 - ``total`` (s): the completion-time law ``time_a + time_b d`` times a log-normal factor of s.d.
-  ``timing_sd`` (median 1: the law is fitted to the cells' medians); never shorter than the
+  ``timing_sd`` above its median 1 and ``timing_sd_low`` below (the law is fitted to the cells'
+  medians); never shorter than the
   reaction plus :data:`MIN_MOVE` plus the logged hold. Every normal draw here stays within
   :data:`TAIL` s.d. (:func:`tail_normal`).
 - ``reaction`` (s): the fitted grasp-to-onset time; the hand rests that long first.
@@ -17,9 +18,10 @@ from the caller's seeded generator (``rng=None``: the nominal reach):
   never switched the interface off, ``correction`` (hand within 3 cm of its end to the end) minus
   the hold; times the reach's timing factor.
 - ``trunk_c7`` (m): the trunk participation, the C7 law ``c7_a exp(c7_b (r - 1))`` times a
-  log-normal factor of s.d. ``c7_sd + c7_sd_b (r - 1)``
-  (:meth:`~planners.population.UserParameters.c7_spread`) and mean 1 (the law is fitted to the
-  cells' means: the factor is divided by its mean, :func:`tail_mean`); the users flex the trunk
+  log-normal factor of s.d. ``c7_sd + c7_sd_b (r - 1)`` above its median and ``c7_sd_low +
+  c7_sd_low_b (r - 1)`` below (:meth:`~planners.population.UserParameters.c7_spread`) and
+  mean 1 (the law is fitted to the cells' means: the factor is divided by its mean,
+  :func:`tail_mean`); the users flex the trunk
   by the angle that moves C7 that far (:func:`trunk_flexion`), in time with their main movement,
   the prosthesis users at least as far as their arm needs (:func:`planners.users.reach_lean`),
   and the trunk still joins beyond that only when the arm cannot reach.
@@ -91,22 +93,31 @@ def tail_sd() -> float:
     return math.sqrt(1.0 - 2.0 * TAIL * density / (_phi(TAIL) - _phi(-TAIL)))
 
 
-def tail_mean(s: float) -> float:
-    """Mean of ``exp(s z)``, ``z`` a standard normal within +/- :data:`TAIL` (:func:`tail_normal`)."""
-    return math.exp(0.5 * s * s) * (_phi(TAIL - s) - _phi(-TAIL - s)) / (_phi(TAIL) - _phi(-TAIL))
+def tail_mean(s: float, low: float | None = None) -> float:
+    """Mean of ``exp(s z)`` (``exp(low z)`` for ``z < 0``; default ``low = s``), ``z`` a standard
+    normal within +/- :data:`TAIL` (:func:`tail_normal`)."""
+    low = s if low is None else low
+    upper = math.exp(0.5 * s * s) * (_phi(TAIL - s) - _phi(-s))
+    lower = math.exp(0.5 * low * low) * (_phi(-low) - _phi(-TAIL - low))
+    return (upper + lower) / (_phi(TAIL) - _phi(-TAIL))
 
 
 def plan_reach(user: UserParameters, modality: str, d: float, r: float,
                rng: np.random.Generator | None) -> ReachPlan:
     """The :class:`ReachPlan` of ``user`` for one reach (module docstring)."""
     p = user.modalities[modality]
-    factor = 1.0 if rng is None else math.exp(tail_normal(rng) * float(p.get("timing_sd") or 0.0))
+    factor = 1.0
+    if rng is not None:  # split at the median: the spread above it, and below it (if fitted)
+        z = tail_normal(rng)
+        sd = float(p.get("timing_sd") or 0.0)
+        factor = math.exp(z * (float(p.get("timing_sd_low") or sd) if z < 0 else sd))
     reaction = max(float(p.get("reaction") or 0.0), 0.0)
     total = max(user.completion_time(modality, d) * factor, reaction + MIN_MOVE + HOLD)
     c7 = user.c7(modality, r)
     if rng is not None:
-        s = user.c7_spread(modality, r)
-        c7 *= math.exp(tail_normal(rng) * s) / tail_mean(s)
+        s, low = user.c7_spread(modality, r), user.c7_spread(modality, r, "lower")
+        z = tail_normal(rng)
+        c7 *= math.exp(z * (low if z < 0 else s)) / tail_mean(s, low)
     # The corrective phase scales with the reach's timing factor as the rest does: fixed, a fast
     # draw left the main movement a fraction of its time (S3's TS Far: 0.4 s of 2.6, the planned
     # lean done in it at 1.4 rad/s, which the gyro read as shoulder extension, flexing the elbow).

@@ -9,13 +9,16 @@ numbers are available to the simulation for any subject and target:
 - ``d``: distance (m) from the hand at Start to the target; ``r``: distance from the shoulder
   joint centre at Start to the target divided by the arm's reach ``l_u + l_l`` (dimensionless).
 - **Completion time** ``t_f = time_a + time_b * d`` (s, s/m): least squares over the subject's four
-  per-target medians of ``t_f`` (last log time minus first, as the analysis); ``timing_sd`` the
-  median over targets of the within-cell spread of ``log t_f`` (:func:`log_spread`, the
-  interquartile range as a normal's s.d.: trial-to-trial timing variability).
+  per-target medians of ``t_f`` (last log time minus first, as the analysis); ``timing_sd`` and
+  ``timing_sd_low`` the medians over targets of the within-cell spreads of ``log t_f`` above and
+  below the cell's median (:func:`log_spread`, a quartile's distance from the median as a
+  normal's s.d.: trial-to-trial timing variability; recorded times are skewed, a few trials much
+  slower, none much faster).
 - **Trunk participation** ``C7 = c7_a * exp(c7_b * (r - 1))`` (m at ``r = 1``, per unit of ``r``):
   least squares of ``log C7`` over the four per-target means of the C7 tracker displacement
-  (first to last sample); ``c7_sd + c7_sd_b (r - 1)`` the within-cell spread of ``log C7`` (C7
-  floored at 0.1 mm; :func:`log_spread`), least squares over the four targets' spreads (on the shared logs 0.3-0.6 on
+  (first to last sample); ``c7_sd + c7_sd_b (r - 1)`` and ``c7_sd_low + c7_sd_low_b (r - 1)`` the
+  within-cell spreads of ``log C7`` above and below the cell's median (C7 floored at 0.1 mm;
+  :func:`log_spread`), least squares over the four targets' spreads (on the shared logs 0.3-0.6 on
   Close, Mid and High, 0.1 on Far: the trunk's share is steadier where the arm cannot reach). On
   the shared logs ``log C7`` is close to linear in ``r`` from Close (r = 0.66) to Far (1.37);
   a straight line in ``C7`` itself went negative at Close.
@@ -112,16 +115,17 @@ ROBUST_MIN = 4
 """Trials a cell needs for the interquartile spread of :func:`log_spread` (fewer: the s.d.)."""
 
 
-def log_spread(values: Sequence[float]) -> float:
-    """Spread of ``log values``: the interquartile range / 1.349 (a normal's s.d.), with fewer
-    than :data:`ROBUST_MIN` values the s.d. (ddof 1). A cell's occasional much slower trial (a
-    retry) would widen the s.d. of all its simulated reaches, both sides: the simulation put 2.7 %
-    of its reaches below the recordings' 1st percentile of completion time."""
+def log_spread(values: Sequence[float], side: str = "both") -> float:
+    """Spread of ``log values`` as a normal's s.d.: the interquartile range / 1.349 (``side``
+    ``"both"``), or one quartile's distance from the median / 0.6745 (``"upper"``, ``"lower"``);
+    with fewer than :data:`ROBUST_MIN` values the s.d. (ddof 1). A cell's occasional much slower
+    trial (a retry) would widen the s.d. of all its simulated reaches, both sides: the simulation
+    put 2.7 % of its reaches below the recordings' 1st percentile of completion time."""
     x = np.log(np.asarray(values, dtype=float))
     if x.size < ROBUST_MIN:
         return float(np.std(x, ddof=1))
-    q1, q3 = np.percentile(x, [25.0, 75.0])
-    return float((q3 - q1) / 1.349)
+    q1, q2, q3 = np.percentile(x, [25.0, 50.0, 75.0])
+    return float({"both": (q3 - q1) / 1.349, "upper": (q3 - q2) / 0.6745, "lower": (q2 - q1) / 0.6745}[side])
 
 
 def _line_fit(x: Sequence[float], y: Sequence[float]) -> tuple[float, float]:
@@ -189,14 +193,16 @@ def fit_subject(subject, trials: Sequence[Trial], ab_ends: dict[str, np.ndarray]
             r = [1.0] * len(r)
             notes.append(f"{m}: {len(cells)} target(s); the laws' slopes need {MIN_TARGETS}, set to 0")
         p["time_a"], p["time_b"] = _line_fit(d, tf)
-        p["timing_sd"] = float(np.nanmedian([log_spread([f["t_f"] for f in fs]) if len(fs) > 1
-                                             else math.nan for fs in cells.values()])) if any(
-            len(fs) > 1 for fs in cells.values()) else math.nan
+        for key, side in (("timing_sd", "upper"), ("timing_sd_low", "lower")):
+            p[key] = float(np.nanmedian([log_spread([f["t_f"] for f in fs], side) if len(fs) > 1 else math.nan
+                                         for fs in cells.values()])) if any(len(fs) > 1 for fs in cells.values()) \
+                else math.nan
         a, p["c7_b"] = _line_fit(np.asarray(r) - 1.0, log_c7)
         p["c7_a"] = math.exp(a) if math.isfinite(a) else math.nan
-        spread = [(x - 1.0, log_spread([max(f["c7"], 1e-4) for f in fs]))
-                  for x, fs in zip(r, cells.values(), strict=True) if len(fs) > 1]
-        p["c7_sd"], p["c7_sd_b"] = _line_fit(*zip(*spread, strict=True)) if spread else (math.nan, math.nan)
+        for key, side in (("c7_sd", "upper"), ("c7_sd_low", "lower")):
+            spread = [(x - 1.0, log_spread([max(f["c7"], 1e-4) for f in fs], side))
+                      for x, fs in zip(r, cells.values(), strict=True) if len(fs) > 1]
+            p[key], p[f"{key}_b"] = _line_fit(*zip(*spread, strict=True)) if spread else (math.nan, math.nan)
         for name in ("reaction", "submovements", "peak_ratio", "curvature", "correction", "elbow_speed"):
             p[name] = med(name)
         errs = [f["terminal_error"] for fs in cells.values() for f in fs if "terminal_error" in f]

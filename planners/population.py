@@ -31,11 +31,14 @@ PROSTHETIC = ("TS", "JS", "EP")
 PARAMETERS: dict[str, tuple[str, str]] = {
     "time_a": ("s", "completion-time law t_f = time_a + time_b d: intercept"),
     "time_b": ("s/m", "completion-time law: slope against the Start-target distance d"),
-    "timing_sd": ("log s", "within-cell s.d. of log t_f (trial-to-trial timing)"),
+    "timing_sd": ("log s", "within-cell spread of log t_f above the median (trial-to-trial timing)"),
+    "timing_sd_low": ("log s", "within-cell spread of log t_f below the median"),
     "c7_a": ("m", "trunk law C7 = c7_a exp(c7_b (r - 1)): C7 displacement at r = 1"),
     "c7_b": ("1", "trunk law: growth rate against r = |target - shoulder| / (l_u + l_l)"),
-    "c7_sd": ("log m", "within-cell s.d. of log C7 displacement at r = 1"),
-    "c7_sd_b": ("log m", "growth of the within-cell s.d. of log C7 per unit of r"),
+    "c7_sd": ("log m", "within-cell spread of log C7 displacement above the median, at r = 1"),
+    "c7_sd_b": ("log m", "growth of that spread per unit of r"),
+    "c7_sd_low": ("log m", "within-cell spread of log C7 displacement below the median, at r = 1"),
+    "c7_sd_low_b": ("log m", "growth of that spread per unit of r"),
     "reaction": ("s", "grasp to hand-speed onset (10 % of peak)"),
     "on_share": ("1", "switch-on delay t_on as a share of t_f (median over trials)"),
     "tail": ("s", "last switch-off to end of log (corrective phase + logged hold)"),
@@ -181,8 +184,8 @@ class PopulationModel:
 
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise CalibrationError(f"population: expected an integer >= 1, got {n!r}")
-        positive = {"timing_sd", "c7_sd", "c7_a", "reaction", "tail", "terminal_scatter", "elbow_speed",
-                    "submovements", "peak_ratio",
+        positive = {"timing_sd", "timing_sd_low", "c7_sd", "c7_a", "reaction", "tail", "terminal_scatter",
+                    "elbow_speed", "submovements", "peak_ratio",
                     "curvature", "path_variability", "terminal_error", "correction",
                     "hinge_wn", "hinge_zeta", "hinge_rms_deg", "hinge_delay_s"}
 
@@ -441,12 +444,15 @@ class UserParameters:
         m = self.modalities[modality]
         return float(m["c7_a"] * math.exp(m["c7_b"] * (r - 1.0)))
 
-    def c7_spread(self, modality: str, r: float) -> float:
-        """Within-cell s.d. of log C7 at ``r``: ``c7_sd + c7_sd_b (r - 1)``, at least
-        :data:`MIN_LOG_SD` (a model without ``c7_sd_b``: ``c7_sd`` at every r)."""
+    def c7_spread(self, modality: str, r: float, side: str = "upper") -> float:
+        """Within-cell spread (a normal's s.d.) of log C7 at ``r`` above the median, ``c7_sd +
+        c7_sd_b (r - 1)``, or below it (``side="lower"``: ``c7_sd_low + c7_sd_low_b (r - 1)``, the
+        upper one if not fitted), at least :data:`MIN_LOG_SD` (0 if the model has no spread; a
+        missing slope is 0)."""
         m = self.modalities[modality]
-        sd = float(m.get("c7_sd") or 0.0) + float(m.get("c7_sd_b") or 0.0) * (r - 1.0)
-        return max(sd, MIN_LOG_SD) if m.get("c7_sd") else 0.0
+        key = "c7_sd_low" if side == "lower" and m.get("c7_sd_low") is not None else "c7_sd"
+        sd = float(m.get(key) or 0.0) + float(m.get(f"{key}_b") or 0.0) * (r - 1.0)
+        return max(sd, MIN_LOG_SD) if m.get(key) else 0.0
 
 
 

@@ -65,13 +65,18 @@ def test_plan_draws_the_fitted_spread(user):
     plans = [plan_reach(user, "TS", 0.4, 1.0, rng) for _ in range(2000)]
     totals, c7 = np.array([p.total for p in plans]), np.array([p.trunk_c7 for p in plans])
     law, sd = user.completion_time("TS", 0.4), user.get("TS", "timing_sd")
-    # The fitted log-normal spread, its draws within TAIL s.d. (none beyond the recordings' range).
-    assert np.std(np.log(totals)) == pytest.approx(sd * tail_sd(), rel=0.1)
-    assert np.max(np.abs(np.log(totals / law))) <= TAIL * sd + 1e-9
+    low = user.modalities["TS"].get("timing_sd_low") or sd
+    # The fitted log-normal spreads above and below the median (the RMS of a half is the whole's),
+    # the draws within TAIL s.d. (none beyond the recordings' range).
+    x = np.log(totals / law)
+    assert np.sqrt(np.mean(x[x > 0] ** 2)) == pytest.approx(sd * tail_sd(), rel=0.1)
+    assert np.sqrt(np.mean(x[x < 0] ** 2)) == pytest.approx(low * tail_sd(), rel=0.1)
+    assert x.max() <= TAIL * sd + 1e-9 and x.min() >= -TAIL * low - 1e-9
     assert np.median(totals) == pytest.approx(law, rel=0.03)
     # C7: the law is the cells' mean, and the draws keep it.
     assert np.mean(c7) == pytest.approx(user.c7("TS", 1.0), rel=0.03)
-    assert np.max(np.abs(np.log(c7 / user.c7("TS", 1.0)))) <= TAIL * user.c7_spread("TS", 1.0) + 0.1
+    spread = max(user.c7_spread("TS", 1.0), user.c7_spread("TS", 1.0, "lower"))
+    assert np.max(np.abs(np.log(c7 / user.c7("TS", 1.0)))) <= TAIL * spread + 0.1
 
 
 def test_simulated_ts_and_js_trials_replay_like_recorded_ones():

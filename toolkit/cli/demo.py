@@ -37,6 +37,35 @@ def _refuse_existing(paths) -> None:
             raise OutputExistsError(f"{path}: exists; pass --force to replace the demo's outputs")
 
 
+COLUMNS = (("t_f median (s)", "completion_time", 1.0, ".2f"), ("C7 median (mm)", "c7_displacement", 1e3, ".1f"),
+           ("terminal error median (mm)", "terminal_error", 1e3, ".1f"))
+"""The demo table's per-trial figures: column header (naming its one statistic), the
+:class:`planners.summary.TrialSummary` field, scale to the unit shown, format."""
+
+
+def _table(rows) -> str:
+    """Per modality (in the order of ``rows``): the trials, the median of each of :data:`COLUMNS`,
+    and for prosthetic trials the smallest clearance of the prosthesis from the body over the
+    trials and how many had the hand enter it (``rows``: :func:`planners.summary.summary_row`)."""
+    import numpy as np
+
+    head = f"{'modality':<9}{'target':<7}{'trials':>7}" + "".join(f"{h:>{len(h) + 3}}" for h, *_ in COLUMNS)
+    head += f"{'min clearance (mm)':>21}{'hand in body (trials)':>24}"
+    lines = [head]
+    for m in dict.fromkeys(r.modality for r in rows):
+        group = [r for r in rows if r.modality == m]
+        line = f"{m:<9}{group[0].target:<7}{len(group):>7}"
+        for h, field, scale, fmt in COLUMNS:
+            line += f"{float(np.median([getattr(r, field) for r in group])) * scale:>{len(h) + 3}{fmt}}"
+        clears = [r.min_clearance for r in group if r.min_clearance is not None]
+        if clears and len(clears) == len(group):
+            line += f"{min(clears) * 1e3:>21.1f}{sum(bool(r.hand_enters_body) for r in group):>24d}"
+        else:
+            line += f"{'-':>21}{'-':>24}"
+        lines.append(line)
+    return "\n".join(lines)
+
+
 def run(args: argparse.Namespace) -> int:
     from toolkit.runtime.executor import sigint_held
 
@@ -46,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     # optional imports swallow it; held, it interrupts right after the import.
     with sigint_held():
         from planners.experiment import run_experiment, simulate_reach
-        from planners.summary import summary_row, summary_table
+        from planners.summary import summary_row
         from toolkit.arm.model import ArmModel
         from toolkit.arm.subject import DEFAULT_SUBJECT
         from toolkit.arm.urdf import write_urdf
@@ -71,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
                                 processes=2)
         assert trials is not None  # no sink: the trials are returned
         print(f"\nFar target, {args.iterations} simulated reaches per modality (seed {args.seed}):")
-        print(summary_table([summary_row(t, subject) for t in trials]))
+        print(_table([summary_row(t, subject) for t in trials]))
         write_subject(subject, staged_tree / "userInfo.json")
         for tr in trials:
             write_trial(tr, trial_path(stage / "sim", subject.name, tr.modality, tr.session, tr.iteration))
