@@ -30,6 +30,12 @@ def submodel(model: PopulationModel, names: Sequence[str]) -> PopulationModel:
         raise CalibrationError(f"subjects: {', '.join(missing)} not in the model ({', '.join(model.subjects)})")
     sub = PopulationModel({n: model.subjects[n] for n in names}, source=f"{model.source}; subjects {', '.join(names)}")
     sub._summarise()
+    # What these subjects cannot give (a modality none of them did) stays the model's fallback.
+    taken = [k for k, e in model.population.items() if e.get("fallback") and k not in sub.population]
+    for k in taken:
+        sub.population[k] = dict(model.population[k])
+    if taken:
+        sub.fallbacks.append(f"{', '.join(taken)}: not fitted on {', '.join(names)}; the model's fallback")
     return sub
 
 

@@ -242,7 +242,7 @@ def run_experiment(
     by (seed, subject, modality, target, iteration).
 
     ``model`` (:func:`planners.subjects.resolve_model`): the calibrated virtual users (:mod:`planners.calibrate`),
-    by default the shipped population model fitted on the shared S1-S3 logs; given Subjects
+    by default the shipped population model fitted on the shared S1-S9 logs; given Subjects
     behave as its population-mean user unless ``users`` (one
     :class:`~planners.population.UserParameters` per subject) says otherwise. ``None``: the
     idealised users of :mod:`planners.reach` and :mod:`planners.users`. ``prosthesis`` (default

@@ -458,7 +458,7 @@ class UserParameters:
 
 
 def default_model() -> PopulationModel:
-    """The shipped population model (fitted on the shared S1-S3 logs; README)."""
+    """The shipped population model (fitted on the shared S1-S9 logs; README)."""
     ref = resources.files("planners").joinpath(DEFAULT_MODEL)
     try:
         data = json.loads(ref.read_text())

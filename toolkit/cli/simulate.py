@@ -8,7 +8,7 @@ Writes ``DIR/Raw/<subject>/userInfo.json`` and
 ``DIR/Raw/<subject>/Data/<Able|Jac|Lin|EMG>/Motion/session_1/i_<n>.csv`` and prints, per modality
 and target, the median completion time, the mean terminal error and the mean C7 displacement.
 The virtual users are calibrated on recorded people (:mod:`planners.calibrate`): by default the
-shipped population model (fitted on the shared S1-S3 logs), ``--model`` one written by
+shipped population model (fitted on the shared S1-S9 logs), ``--model`` one written by
 ``synergy calibrate``, ``--idealised`` the uncalibrated planners. ``--population N`` simulates N
 subjects drawn from the model (anthropometrics and behaviour, ``SIM1..SIMN``) instead of the
 subject given by the subject options.
@@ -55,7 +55,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    "tcp://127.0.0.1:8786, started with `dask scheduler`); the trials are the same")
     users = p.add_mutually_exclusive_group()
     users.add_argument("--model", type=checks.path, metavar="MODEL.json",
-                       help="population model from `synergy calibrate` (default: the shipped S1-S3 model)")
+                       help="population model from `synergy calibrate` (default: the shipped S1-S9 model)")
     users.add_argument("--idealised", action="store_true", help="uncalibrated, idealised users (no model)")
     p.add_argument("--population", type=checks.count, metavar="N",
                    help="simulate N subjects sampled from the model instead of the given subject")
