@@ -1,7 +1,10 @@
 import re
 
 import matplotlib.image as mpimg
+import numpy as np
 
+from toolkit.analysis import metrics
+from toolkit.analysis.dataset import joint_angles
 from toolkit.arm.model import ArmModel
 from toolkit.arm.subject import DEFAULT_SUBJECT
 from toolkit.arm.urdf import build_urdf
@@ -15,11 +18,21 @@ def test_demo_writes_model_trials_preview_and_figures(tmp_path, capsys):
     text = capsys.readouterr().out
     rows = {m: re.search(rf"^{m}\s+far\s+2\s", text, flags=re.M) for m in ("AB", "TS", "JS", "EP")}
     assert all(rows.values()), text
+    # One statistic per column, named in its header.
+    assert re.search(r"^modality\s+target\s+trials\s+t_f median \(s\)\s+C7 median \(mm\)\s+terminal error median "
+                     r"\(mm\)\s+min clearance \(mm\)\s+hand in body \(trials\)$", text, flags=re.M), text
     assert (out / "default_subject.urdf").read_text() == build_urdf(DEFAULT_SUBJECT)
     files = find_trials(out / "sim")
     assert sorted({f.modality for f in files}) == ["AB", "EP", "JS", "TS"] and len(files) == 8
     trial = read_trial(files[0].path)
     assert trial.target == "far"
+    for f in files:  # no implausible trial: C7 within the recordings' range, joints within their limits
+        tr = read_trial(f.path)
+        q_s, q_e = joint_angles(tr)
+        assert 0.1 < metrics.displacement(tr.c7) < 0.43, (f.modality, f.iteration)
+        assert np.all(np.abs(np.degrees(q_s)) <= 95.0), f.modality  # 0 = upper arm horizontal
+        if f.modality != "AB":
+            assert np.all((np.degrees(q_e) >= -0.5) & (np.degrees(q_e) <= 145.5)), f.modality  # VRProEP's 0..145
     html = (out / "preview.html").read_text()
     assert "<script" in html and "https://" not in html.split("<script", 1)[0]
     for name in ("hand_paths_far.png", "joint_paths_far.png", "summary_far.png"):
