@@ -91,9 +91,13 @@ def test_simulated_ts_and_js_trials_replay_like_recorded_ones():
         assert a.rms_deg > 2 * a.rms_lag_deg  # the hinge really lags
 
 
-def test_calibrated_ep_users_keep_the_interface_on_as_recorded():
-    trials = run_experiment([DEFAULT_SUBJECT], "close,far", "ep", 2, seed=1)
-    assert all(t.enable.all() for t in trials)
+def test_calibrated_ep_users_keep_the_interface_on_as_recorded(user):
+    # The recorded EP users left the interface on all along in the fitted share of their trials.
+    trials = run_experiment([DEFAULT_SUBJECT], "close", "ep", 30, seed=1)
+    always = np.array([bool(t.enable.all()) for t in trials])
+    assert all(a or not t.enable[0] for a, t in zip(always, trials, strict=True))  # on all along, or switched
+    share = user.get("EP", "starts_on")
+    assert abs(always.mean() - share) <= 3 * math.sqrt(share * (1 - share) / len(trials)) + 1e-9
 
 
 def test_population_sampling_is_seeded_and_varies_subjects():
