@@ -193,8 +193,9 @@ def in_sample(dataset_root: str | Path, model: PopulationModel, iterations: int 
             if rec.size == 0 or got.empty:
                 continue
             row: dict = {"modality": m, "target": t, "n": len(got)}
-            for k, (col, stat) in enumerate((("t_f", np.median), ("c7", np.mean))):
+            for k, col in enumerate(("t_f", "c7")):
                 values = got[col].to_numpy()
+                stat = np.median if col == "t_f" else np.mean  # as the cells of the analysis
                 row[f"{col}_recorded"], row[f"{col}_simulated"] = float(stat(rec[:, k])), float(stat(values))
                 low, high = np.percentile(rec[:, k], [1, 99])
                 row[f"{col}_above"], row[f"{col}_below"] = int((values > high).sum()), int((values < low).sum())
