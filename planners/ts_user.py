@@ -17,6 +17,11 @@ A smooth tremor is added to the shoulder rate the interface measures. The line l
 {R}, so trunk motion carries it along. If line and trunk together cannot close the gap (the
 error stops shrinking; on Far, flexing the trunk pitches the line down), the user presses the
 button again (off) and finishes with trunk and shoulder, elbow fixed, as JS/EP users do.
+
+The calibrated user (:mod:`planners.users`) aims with the arm's plane turned vertical
+(:func:`_aim_upright`), leans as planned while the synergy is on, raising the shoulder by what
+the lean's gyro reading takes from the elbow, and keeps the synergy on while the hand still
+approaches, within its planned time.
 """
 
 from __future__ import annotations
