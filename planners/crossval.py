@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from planners.calibrate import calibrate, last_per_cell
-from planners.population import CalibrationError, PopulationModel
+from planners.population import REQUIRED, CalibrationError, PopulationModel, default_model
 from toolkit.protocol import MODALITIES, TARGETS
 
 # --- validation -------------------------------------------------------------------------------
@@ -53,7 +53,8 @@ def leave_one_out(dataset_root: str | Path, iterations: int = 10, seed: int = 0,
     beat). All subjects run in one :func:`planners.experiment.run_experiment` (seed ``seed``), so
     that each has its own reaches' draws: with the same draws for every held-out subject, a few
     reaches per cell shifted all nine predictions of a cell together. ``recorded``: the data set's
-    :func:`recorded_trials`, if already read."""
+    :func:`recorded_trials`, if already read. A modality no other subject did is predicted with the
+    shipped model's parameters, listed in the table's ``attrs["fallbacks"]``."""
     from planners.experiment import run_experiment
     from toolkit.arm.prosthesis import VRPROEP_ELBOW
     from toolkit.recordings.vrproep import find_user_info, read_subject
@@ -65,11 +66,25 @@ def leave_one_out(dataset_root: str | Path, iterations: int = 10, seed: int = 0,
         raise CalibrationError(f"leave-one-out: needs at least 2 subjects, {root} has {len(names)}")
     recorded = _recorded_cells(root, recorded)
     subjects = [read_subject(find_user_info(root / "Raw" / n)) for n in names]
-    users = None if idealised else [submodel(full, [n for n in names if n != held]).user() for held in names]
+    users, notes = None, []
+    if not idealised:
+        users = []
+        for held in names:
+            sub = submodel(full, [n for n in names if n != held])
+            missing = [k for k in REQUIRED if sub.population.get(k, {}).get("mean") is None]
+            if missing:  # no other subject did that modality: the shipped model's values, said
+                shipped = default_model().population
+                sub.population.update({k: dict(shipped[k], fallback=True) for k in missing})
+                groups = ", ".join(dict.fromkeys(k.split(".")[0] for k in missing))
+                notes.append(f"{held}: the other subjects fit no {groups} parameters; {', '.join(missing)} taken "
+                             "from the shipped model to predict it")
+            users.append(sub.user())
     trials = run_experiment(subjects, "all", "all", iterations, seed=seed, prosthesis=VRPROEP_ELBOW,
                             model=None if idealised else full, users=users, processes=processes)
     assert trials is not None  # no sink: the trials are returned
-    return compare_cells(trials, recorded, {s.name: n for s, n in zip(subjects, names, strict=True)})
+    out = compare_cells(trials, recorded, {s.name: n for s, n in zip(subjects, names, strict=True)})
+    out.attrs["fallbacks"] = notes
+    return out
 
 
 def compare_cells(trials, recorded: dict[tuple[str, str, str], tuple[float, float]], names: dict[str, str]):

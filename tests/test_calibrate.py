@@ -291,3 +291,20 @@ def test_cross_validate_needs_two_subjects(tmp_path, capsys):
     assert main(["calibrate", "--cross-validate", str(DATA / "vrproep"), "-o", str(out)]) == 2
     assert "needs at least 2 subjects" in one_error(capsys, "calibrate")
     assert not out.exists()
+
+
+def test_cross_validate_names_a_subject_without_prosthetic_trials(tmp_path, capsys):
+    from toolkit.cli import main
+
+    root, out = _two_subject_copy(tmp_path), tmp_path / "loo.csv"
+    for folder in ("EMG", "Jac", "Lin"):
+        shutil.rmtree(root / "Raw/S2/Data" / folder)
+    assert main(["calibrate", "--cross-validate", str(root), "-o", str(out), "--iterations", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "fallback: S2 no TS, JS or EP trials: hinge and prosthetic parameters not fitted" in text
+    assert "fallback: S1: the other subjects fit no EP, TS, JS, hinge parameters; EP.time_a" in text  # from S2
+    import pandas as pd
+
+    table = pd.read_csv(out)
+    assert set(table[table.subject == "S2"].modality) == {"AB"}  # predicted where it has recordings
+    assert set(table[table.subject == "S1"].modality) > {"AB"}

@@ -79,7 +79,10 @@ def _cross_validate(args, model, out) -> int:
     from planners.crossval import leave_one_out, with_ceiling
     from toolkit.io.atomic import write_atomic
 
-    table = with_ceiling(leave_one_out(args.dataset, args.iterations, args.seed, model, processes=2))
+    table = leave_one_out(args.dataset, args.iterations, args.seed, model, processes=2)
+    for line in table.attrs.get("fallbacks", []):
+        print(f"fallback: {line}")
+    table = with_ceiling(table)
     print(f"\nleave one subject out, {args.iterations} simulated reaches per subject and cell (seed {args.seed}); "
           "per cell: subjects within tolerance and median |error|, simulation | ceiling (the others' recorded mean)")
     print(f"{'modality':<9}{'target':<7}{'n':>3}{'t_f ok':>12}{'t_f |error| (%)':>20}{'C7 ok':>12}"
