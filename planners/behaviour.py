@@ -7,17 +7,24 @@ shoulder to target over the arm's reach ``l_u + l_l``), drawing the trial-to-tri
 from the caller's seeded generator (``rng=None``: the nominal reach):
 
 - ``total`` (s): the completion-time law ``time_a + time_b d`` times a log-normal factor of s.d.
-  ``timing_sd``; never shorter than the reaction plus :data:`MIN_MOVE` plus the logged hold.
+  ``timing_sd`` above its median 1 and ``timing_sd_low`` below (the law is fitted to the cells'
+  medians); never shorter than the
+  reaction plus :data:`MIN_MOVE` plus the logged hold. Every normal draw here stays within
+  :data:`TAIL` s.d. (:func:`tail_normal`).
 - ``reaction`` (s): the fitted grasp-to-onset time; the hand rests that long first.
 - ``switch_on`` (s, TS/JS): ``on_share * total``, when the user presses the button.
 - ``correction`` (s): duration of the final corrective phase (elbow fixed, prosthetic users):
   the fitted ``tail`` (last switch-off to end of log) minus the logged hold; for EP, whose users
   never switched the interface off, ``correction`` (hand within 3 cm of its end to the end) minus
-  the hold.
+  the hold; times the reach's timing factor.
 - ``trunk_c7`` (m): the trunk participation, the C7 law ``c7_a exp(c7_b (r - 1))`` times a
-  log-normal factor of s.d. ``c7_sd``; the users flex the trunk by the angle that moves C7 that far
-  (:func:`trunk_flexion`), in time with their main movement, and the trunk still joins beyond
-  that only when the arm cannot reach.
+  log-normal factor of s.d. ``c7_sd + c7_sd_b (r - 1)`` above its median and ``c7_sd_low +
+  c7_sd_low_b (r - 1)`` below (:meth:`~planners.population.UserParameters.c7_spread`) and
+  mean 1 (the law is fitted to the cells' means: the factor is divided by its mean,
+  :func:`tail_mean`); the users flex the trunk
+  by the angle that moves C7 that far (:func:`trunk_flexion`), in time with their main movement,
+  the prosthesis users at least as far as their arm needs (:func:`planners.users.reach_lean`),
+  and the trunk still joins beyond that only when the arm cannot reach.
 - ``aim_sd`` (m, per axis): the terminal scatter, ``terminal_scatter / sqrt(3)`` (the RMS distance
   of an isotropic 3-D normal is ``sigma sqrt(3)``); the systematic offset of the recorded
   prosthetic end points from the AB ones (``terminal_error``, 3-7 cm) is not simulated; ``bump_sd`` (m): the s.d. of
@@ -47,6 +54,11 @@ MIN_MOVE = 0.3
 """Shortest main movement a plan allows (s)."""
 MIN_CORRECTION = 0.2
 """Shortest final correction (s)."""
+TAIL = 2.0
+"""The per-reach variability's normal draws stay within this many s.d. (4.6 % of a normal lies
+beyond; a recorded cell of 10 trials seldom shows more): no reach outside the recordings'
+range (untruncated, a C7 of 0.64 m where their 99th percentile is 0.43 m). The s.d. of the
+truncated draws is :func:`tail_sd` of the fitted one."""
 
 
 @dataclass(frozen=True)
@@ -63,25 +75,61 @@ class ReachPlan:
     elbow_speed: float = 0.0
 
 
+def tail_normal(rng: np.random.Generator) -> float:
+    """A standard normal draw within +/- :data:`TAIL` (redrawn outside)."""
+    while True:
+        z = float(rng.normal(0.0, 1.0))
+        if -TAIL <= z <= TAIL:
+            return z
+
+
+def _phi(x: float) -> float:
+    return 0.5 * (1.0 + math.erf(x / math.sqrt(2.0)))
+
+
+def tail_sd() -> float:
+    """S.d. of a standard normal truncated at +/- :data:`TAIL` (0.88 at 2)."""
+    density = math.exp(-0.5 * TAIL * TAIL) / math.sqrt(2.0 * math.pi)
+    return math.sqrt(1.0 - 2.0 * TAIL * density / (_phi(TAIL) - _phi(-TAIL)))
+
+
+def tail_mean(s: float, low: float | None = None) -> float:
+    """Mean of ``exp(s z)`` (``exp(low z)`` for ``z < 0``; default ``low = s``), ``z`` a standard
+    normal within +/- :data:`TAIL` (:func:`tail_normal`)."""
+    low = s if low is None else low
+    upper = math.exp(0.5 * s * s) * (_phi(TAIL - s) - _phi(-s))
+    lower = math.exp(0.5 * low * low) * (_phi(-low) - _phi(-TAIL - low))
+    return (upper + lower) / (_phi(TAIL) - _phi(-TAIL))
+
+
 def plan_reach(user: UserParameters, modality: str, d: float, r: float,
                rng: np.random.Generator | None) -> ReachPlan:
     """The :class:`ReachPlan` of ``user`` for one reach (module docstring)."""
     p = user.modalities[modality]
-    factor = 1.0 if rng is None else float(np.exp(rng.normal(0.0, float(p.get("timing_sd") or 0.0))))
+    factor = 1.0
+    if rng is not None:  # split at the median: the spread above it, and below it (if fitted)
+        z = tail_normal(rng)
+        sd = float(p.get("timing_sd") or 0.0)
+        factor = math.exp(z * (float(p.get("timing_sd_low") or sd) if z < 0 else sd))
     reaction = max(float(p.get("reaction") or 0.0), 0.0)
     total = max(user.completion_time(modality, d) * factor, reaction + MIN_MOVE + HOLD)
     c7 = user.c7(modality, r)
     if rng is not None:
-        c7 *= float(np.exp(rng.normal(0.0, float(p.get("c7_sd") or 0.0))))
+        s, low = user.c7_spread(modality, r), user.c7_spread(modality, r, "lower")
+        z = tail_normal(rng)
+        c7 *= math.exp(z * (low if z < 0 else s)) / tail_mean(s, low)
+    # The corrective phase scales with the reach's timing factor as the rest does: fixed, a fast
+    # draw left the main movement a fraction of its time (S3's TS Far: 0.4 s of 2.6, the planned
+    # lean done in it at 1.4 rad/s, which the gyro read as shoulder extension, flexing the elbow).
     if modality in ("TS", "JS"):
         switch_on = float(p["on_share"]) * total
-        correction = max(float(p["tail"]) - HOLD, MIN_CORRECTION)
+        correction = max((float(p["tail"]) - HOLD) * factor, MIN_CORRECTION)
     else:
         switch_on = 0.0
-        correction = max(float(p.get("correction") or 0.0) - HOLD, MIN_CORRECTION)
+        correction = max((float(p.get("correction") or 0.0) - HOLD) * factor, MIN_CORRECTION)
     aim = float(p.get("terminal_scatter") or 0.0) / math.sqrt(3.0)
     bump = float(p.get("curvature") or 0.0) * d / 0.674
-    speed = float(p.get("elbow_speed") or 0.0)
+    speed = float(p.get("elbow_speed") or 0.0) / factor
     return ReachPlan(total, reaction, switch_on, correction, max(c7, 0.0), aim, bump, speed)
 
 
@@ -119,4 +167,4 @@ class Hinge:
         return self.q
 
 
-__all__ = ["Hinge", "ReachPlan", "plan_reach", "trunk_flexion"]
+__all__ = ["Hinge", "ReachPlan", "plan_reach", "tail_mean", "tail_normal", "tail_sd", "trunk_flexion"]

@@ -31,10 +31,14 @@ PROSTHETIC = ("TS", "JS", "EP")
 PARAMETERS: dict[str, tuple[str, str]] = {
     "time_a": ("s", "completion-time law t_f = time_a + time_b d: intercept"),
     "time_b": ("s/m", "completion-time law: slope against the Start-target distance d"),
-    "timing_sd": ("log s", "within-cell s.d. of log t_f (trial-to-trial timing)"),
+    "timing_sd": ("log s", "within-cell spread of log t_f above the median (trial-to-trial timing)"),
+    "timing_sd_low": ("log s", "within-cell spread of log t_f below the median"),
     "c7_a": ("m", "trunk law C7 = c7_a exp(c7_b (r - 1)): C7 displacement at r = 1"),
     "c7_b": ("1", "trunk law: growth rate against r = |target - shoulder| / (l_u + l_l)"),
-    "c7_sd": ("log m", "within-cell s.d. of log C7 displacement"),
+    "c7_sd": ("log m", "within-cell spread of log C7 displacement above the median, at r = 1"),
+    "c7_sd_b": ("log m", "growth of that spread per unit of r"),
+    "c7_sd_low": ("log m", "within-cell spread of log C7 displacement below the median, at r = 1"),
+    "c7_sd_low_b": ("log m", "growth of that spread per unit of r"),
     "reaction": ("s", "grasp to hand-speed onset (10 % of peak)"),
     "on_share": ("1", "switch-on delay t_on as a share of t_f (median over trials)"),
     "tail": ("s", "last switch-off to end of log (corrective phase + logged hold)"),
@@ -150,6 +154,23 @@ class PopulationModel:
         hinge = {n: self.population[f"hinge.{n}"]["mean"] for n in HINGE_PARAMETERS if f"hinge.{n}" in self.population}
         return UserParameters(mods, hinge)
 
+    def subject_user(self, name: str) -> tuple[UserParameters, list[str]]:
+        """The fitted subject ``name``'s own user, and the parameters it lacks (a modality or
+        target set it was not recorded in, no replayable hinge: ``"<group>.<name>"``), which are
+        the population mean's instead; ``CalibrationError`` for a subject the model does not hold."""
+        if name not in self.subjects:
+            raise CalibrationError(f"subject: {name!r} is not in the model ({', '.join(self.subjects) or 'none'})")
+        own, mean = self.subjects[name], self.user()
+        filled: list[str] = []
+        mods = {}
+        for m, params in mean.modalities.items():
+            fitted = own["modalities"].get(m) or {}
+            mods[m] = {k: fitted[k] if fitted.get(k) is not None else v for k, v in params.items()}
+            filled += [f"{m}.{k}" for k in params if fitted.get(k) is None]
+        hinge = {k: own["hinge"][k] if (own["hinge"] or {}).get(k) is not None else v for k, v in mean.hinge.items()}
+        filled += [f"hinge.{k}" for k in mean.hinge if (own["hinge"] or {}).get(k) is None]
+        return UserParameters(mods, hinge), filled
+
     def sample(self, n: int, rng: np.random.Generator, sd_scale: float = 1.0):
         """``n`` users drawn from the population: each parameter independently, normal with the
         population mean and standard deviation (log-normal for the strictly positive ones: the
@@ -163,8 +184,8 @@ class PopulationModel:
 
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise CalibrationError(f"population: expected an integer >= 1, got {n!r}")
-        positive = {"timing_sd", "c7_sd", "c7_a", "reaction", "tail", "terminal_scatter", "elbow_speed",
-                    "submovements", "peak_ratio",
+        positive = {"timing_sd", "timing_sd_low", "c7_sd", "c7_a", "reaction", "tail", "terminal_scatter",
+                    "elbow_speed", "submovements", "peak_ratio",
                     "curvature", "path_variability", "terminal_error", "correction",
                     "hinge_wn", "hinge_zeta", "hinge_rms_deg", "hinge_delay_s"}
 
@@ -396,6 +417,9 @@ def _law_coefficients(x, law: str) -> dict[str, float]:
     return {"c7_a": math.exp(x[0]), "c7_b": float(x[1])}
 
 
+MIN_LOG_SD = 0.05
+"""Smallest within-cell s.d. of log C7 a user's spread law gives (the recorded Far cells: 0.08-0.12)."""
+
 REQUIRED = tuple(f"{m}.{p}" for m in MODALITIES for p in ("time_a", "time_b", "c7_a", "c7_b", "reaction")) + tuple(
     f"{m}.{p}" for m in ("TS", "JS") for p in ("on_share", "tail")
 ) + ("hinge.hinge_wn", "hinge.hinge_zeta", "hinge.hinge_delay_s", "hinge.hinge_rms_deg")
@@ -420,11 +444,21 @@ class UserParameters:
         m = self.modalities[modality]
         return float(m["c7_a"] * math.exp(m["c7_b"] * (r - 1.0)))
 
+    def c7_spread(self, modality: str, r: float, side: str = "upper") -> float:
+        """Within-cell spread (a normal's s.d.) of log C7 at ``r`` above the median, ``c7_sd +
+        c7_sd_b (r - 1)``, or below it (``side="lower"``: ``c7_sd_low + c7_sd_low_b (r - 1)``, the
+        upper one if not fitted), at least :data:`MIN_LOG_SD` (0 if the model has no spread; a
+        missing slope is 0)."""
+        m = self.modalities[modality]
+        key = "c7_sd_low" if side == "lower" and m.get("c7_sd_low") is not None else "c7_sd"
+        sd = float(m.get(key) or 0.0) + float(m.get(f"{key}_b") or 0.0) * (r - 1.0)
+        return max(sd, MIN_LOG_SD) if m.get(key) else 0.0
+
 
 
 
 def default_model() -> PopulationModel:
-    """The shipped population model (fitted on the shared S1-S3 logs; README)."""
+    """The shipped population model (fitted on the shared S1-S9 logs; README)."""
     ref = resources.files("planners").joinpath(DEFAULT_MODEL)
     try:
         data = json.loads(ref.read_text())

@@ -13,24 +13,31 @@ plan):
   ``-aDotUA``), read at the next sample as the platform did. The prosthesis' elbow is the fitted
   hinge (a second-order follower of the reference, lag ~75 ms), and the interfaces read it as
   ``q_e``. Simulated logs therefore replay through :mod:`toolkit.recordings.replay` as recorded ones do.
-- Timing from the fitted laws: rest for the reaction time, (TS) aim and press the button at the
+- Timing from the fitted laws: rest for the reaction time, (TS) aim with the arm's plane turned
+  vertical (the plane the platform's sagittal measurement assumes) and press the button at the
   fitted share of the completion time, extend for what the completion-time law leaves before the
-  fitted corrective phase, keeping the synergy's elbow below the fitted peak hinge speed; (JS)
-  move for what the law leaves; (EP) keep the interface on all along (as the recorded EP users
+  fitted corrective phase, and keep the synergy on while the hand still approaches, keeping the
+  synergy's elbow below the fitted peak hinge speed; (JS) move for what the law leaves, pressing
+  when the rest of the movement, as the tracker's gyro reads it, will extend the elbow as
+  planned; (EP) keep the interface on all along (as the recorded EP users
   did), shoulder phase for what the law leaves after the expected contraction phase. Every user
-  then switches off (TS, JS) and takes the fitted corrective phase, aiming within the fitted
+  then switches off (TS, JS) and takes the fitted corrective phase (what the planned time leaves),
+  aiming within the fitted
   terminal scatter (1-3 cm; the recorded prosthesis users' systematic 3-7 cm offset from their AB
   end points is not simulated).
 - Trunk participation from the fitted C7 law: the trunk flexes by the angle that moves C7 by the
-  planned displacement, in time with the main movement; beyond it the trunk joins only as the
-  arm comes to its full reach (:data:`planners.reach.CALIBRATED_TRUNK_ONSET`).
+  planned displacement (at least what the arm needs to reach the target, :func:`reach_lean`), in
+  time with the main movement; beyond it the trunk joins only as the
+  arm comes to its full reach (:data:`planners.reach.CALIBRATED_TRUNK_ONSET`), and the corrective
+  phase moves the shoulder before the trunk (:data:`planners.corrective.CALIBRATED_SHOULDER_W`).
 - During the synergy the calibrated TS user moves its trunk only as planned (the solver moves
   shoulder flexion alone): the platform's gyro also reads the trunk's rotation (leaning forward
-  reads as shoulder extension and flexes the elbow), which the user's internal model of the
-  synergy (coupled to shoulder flexion) does not know, and letting the solver add trunk made the
-  virtual user lean 15-20 cm on Mid instead of extending the elbow. What the line leaves is done in
-  the corrective phase, elbow fixed. (Coupling every joint by its share of the gyro in the user's
-  model made it exploit backward leaning; not kept.)
+  reads as shoulder extension and flexes the elbow). The user knows it of its planned lean: it
+  raises the shoulder by what the lean takes from the elbow (without, the elbow flexed on Far
+  and the corrective phase leaned the trunk up to 0.65 m of C7). Letting the solver add trunk
+  made the virtual user lean 15-20 cm on Mid instead of extending the elbow, and coupling every
+  joint by its share of the gyro in the user's model made it exploit backward leaning; neither
+  kept. What the line leaves is done in the corrective phase, elbow fixed.
 
 The idealised user:
 
@@ -81,7 +88,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -211,7 +218,38 @@ def _plan(arm: ArmModel, user: UserParameters | None, modality: str, q0: np.ndar
     arm.update(q0)
     d = float(np.linalg.norm(target - arm.position("hand")))
     r = float(np.linalg.norm(target - arm.position("shoulder"))) / (g.l_u + g.l_l)
-    return plan_reach(user, modality, d, r, rng)
+    plan = plan_reach(user, modality, d, r, rng)
+    return replace(plan, trunk_c7=max(plan.trunk_c7, reach_lean(arm, q0, target)))
+
+
+LEAN_GRID = 46
+"""Trunk flexion angles (0 to the joint's limit) :func:`reach_lean` tries."""
+
+
+def reach_lean(arm: ArmModel, q0: np.ndarray, target: np.ndarray) -> float:
+    """C7 displacement (m) of the least trunk flexion from ``q0`` that brings ``target`` within
+    the arm's reach with the elbow ``REACH_MARGIN`` short of its extension limit (0 when it
+    already is; the most the joint allows when no flexion does). The calibrated prosthesis users
+    lean at least that far in their main movement: a lean drawn shorter than the arm needs is
+    otherwise made up with the elbow fixed in the corrective phase, by a trunk motion that
+    corrects the hand's direction as well and overshoots the need (TS Far: C7 0.39 m where the
+    law and the arm's need are 0.3 m)."""
+    g = geometry(arm)
+    e = float(arm.lower[g.elbow]) + REACH_MARGIN
+    r_max = math.sqrt(g.l_u**2 + g.l_l**2 + 2 * g.l_u * g.l_l * math.cos(e))
+    i = int(g.trunk[0])
+    q = np.tile(q0, (LEAN_GRID, 1))
+    q[:, i] += np.linspace(0.0, max(float(arm.upper[i] - q0[i]), 0.0), LEAN_GRID)
+    frames = arm.placements(q, ("shoulder", "c7"))
+    gap = np.linalg.norm(target - frames["shoulder"][0], axis=1) - r_max
+    c7 = np.linalg.norm(frames["c7"][0] - frames["c7"][0][0], axis=1)
+    if gap[0] <= 0.0:
+        return 0.0
+    k = int(np.argmax(gap <= 0.0)) if np.any(gap <= 0.0) else int(np.argmin(gap))
+    if k == 0 or gap[k] > 0.0:
+        return float(c7[k])
+    w = gap[k - 1] / (gap[k - 1] - gap[k])  # linear between the grid's last miss and first reach
+    return float(c7[k - 1] + w * (c7[k] - c7[k - 1]))
 
 
 def begin(
@@ -256,4 +294,4 @@ def follow_path(arm: ArmModel, rec: Recorder, q: np.ndarray, p_path: np.ndarray,
     return q
 
 
-__all__ = ["Elbow", "Recorder", "Timing", "begin", "follow_path", "idle", "reaction_samples", "tremor"]
+__all__ = ["Elbow", "Recorder", "Timing", "begin", "follow_path", "idle", "reach_lean", "reaction_samples", "tremor"]

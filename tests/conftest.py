@@ -69,3 +69,15 @@ def exact_step_check():
         return kinds
 
     return check
+
+
+@pytest.fixture(scope="session")
+def shared_fit():
+    """``(root, model, recorded)``: the shared VRProEP logs, the population model calibrated on all
+    their subjects (once per session: a minute) and their trials' recorded completion times and C7
+    displacements (:func:`planners.crossval.recorded_trials`)."""
+    from planners.calibrate import calibrate
+    from planners.crossval import recorded_trials
+
+    root = require_shared("data", "vrproep")
+    return root, calibrate(root, fallback=None), recorded_trials(root)

@@ -137,16 +137,8 @@ def test_sampled_population_spreads_like_the_model():
         assert np.median(np.log(t), axis=0) == pytest.approx(mean_log, abs=0.1)
 
 
-@pytest.fixture(scope="module")
-def shared_fit():
-    from tests.conftest import require_shared
-
-    root = require_shared("data", "vrproep")
-    return root, calibrate(root, fallback=None)
-
-
 def test_shared_logs_give_plausible_parameters(shared_fit):
-    _, model = shared_fit
+    _, model, _ = shared_fit
     for name, s in model.subjects.items():
         if s["hinge"]:
             # The platform's hinge lags its reference by 40-80 ms (data README: ~7 samples, S16's 4).
@@ -175,7 +167,7 @@ def test_shipped_model_is_what_its_documented_command_fits(shared_fit):
     subjects in the shared folder do not make it fail; skipped when one of them is missing. A
     subject's parameters are fitted from its own logs only (``calibrate`` fits subject by
     subject), so the fit of the whole folder holds them."""
-    root, fresh = shared_fit
+    root, fresh, _ = shared_fit
     shipped = default_model()
     names = sorted(shipped.subjects)
     missing = [n for n in names if not (root / "Raw" / n).is_dir()]
@@ -202,25 +194,118 @@ def test_shipped_model_is_what_its_documented_command_fits(shared_fit):
 def test_leave_one_subject_out_on_the_shared_logs(shared_fit):
     """Fit on all but one subject, predict the held-out subject's 16 cells; the prediction is
     compared with the best any population model without per-subject data can do: the mean of
-    the other subjects' own recorded cells."""
-    from planners.crossval import C7_TOLERANCE, TIME_TOLERANCE, leave_one_out
+    the other subjects' own recorded cells (the issue's bar: within two cells of it, pooled over
+    the subjects, for completion time and for C7)."""
+    from planners.crossval import C7_TOLERANCE, TIME_TOLERANCE, leave_one_out, with_ceiling
 
-    root, full = shared_fit
-    table = leave_one_out(root, iterations=3, model=full, processes=2)
+    root, full, recorded = shared_fit
+    table = with_ceiling(leave_one_out(root, iterations=10, model=full, processes=2, recorded=recorded))
     for s, g in table.groupby("subject"):
         assert 0 < len(g) <= len(TARGETS) * 4, s
-    ceiling_t, ceiling_c7 = 0, 0
-    for _, row in table.iterrows():
-        others = table[(table.subject != row.subject) & (table.modality == row.modality)
-                       & (table.target == row.target)]
-        ceiling_t += abs(others.t_f_recorded.mean() / row.t_f_recorded - 1) <= TIME_TOLERANCE
-        ceiling_c7 += abs(others.c7_recorded.mean() - row.c7_recorded) <= max(C7_TOLERANCE[0],
-                                                                                C7_TOLERANCE[1] * row.c7_recorded)
+    # The ceiling, checked by hand on one row: the others' mean against the tolerances.
+    row = table.iloc[0]
+    others = table[(table.subject != row.subject) & (table.modality == row.modality) & (table.target == row.target)]
+    assert row.t_f_ceiling_ok == (abs(others.t_f_recorded.mean() / row.t_f_recorded - 1) <= TIME_TOLERANCE)
+    assert row.c7_ceiling_ok == (abs(others.c7_recorded.mean() - row.c7_recorded)
+                                 <= max(C7_TOLERANCE[0], C7_TOLERANCE[1] * row.c7_recorded))
+    ceiling_t, ceiling_c7 = int(table.t_f_ceiling_ok.sum()), int(table.c7_ceiling_ok.sum())
     print(table.round(3).to_string())
     print(f"cells within tolerance: t_f {table.t_f_ok.sum()} (ceiling {ceiling_t}), "
           f"C7 {table.c7_ok.sum()} (ceiling {ceiling_c7}) of {len(table)}")
-    # Within 3 cells of the ceiling on both (inter-subject spread, not the simulation, limits it).
-    assert table.t_f_ok.sum() >= ceiling_t - 3
-    assert table.c7_ok.sum() >= ceiling_c7 - 3
+    assert table.t_f_ok.sum() >= ceiling_t - 2
+    assert table.c7_ok.sum() >= ceiling_c7 - 2
     # The completion-time error is not a bias of the simulation: its mean log ratio is near zero.
-    assert abs(np.log1p(table.t_f_error).mean()) < 0.15
+    assert abs(np.log1p(table.t_f_error).mean()) < 0.1
+
+
+@pytest.fixture(scope="module")
+def in_sample_cells(shared_fit):
+    from planners.crossval import in_sample
+
+    root, full, recorded = shared_fit
+    cells, sim = in_sample(root, full, iterations=10, processes=2, recorded=recorded)
+    print(cells.round(3).to_string())
+    assert len(cells) == len(TARGETS) * 4 and len(sim) == cells.n.sum() == len(full.subjects) * 16 * 10
+    return cells, len(sim)
+
+
+def test_in_sample_fit_in_distribution(in_sample_cells):
+    """The issue's in-sample check: calibrated on the shared subjects, each simulated from its own
+    ``userInfo.json`` with its own fitted user, 10 reaches per cell; per modality x target (the
+    subjects pooled) the median completion time within 20 % in every cell, the mean C7 within
+    max(1.5 cm, 30 %) in all but two, and at most 2 % of the simulated trials beyond the
+    recordings' own 1st and 99th percentiles (completion time both sides, C7 below; above:
+    the next test)."""
+    cells, n = in_sample_cells
+    assert cells.t_f_ok.all()
+    assert cells.c7_ok.sum() >= len(cells) - 2
+    for column in ("t_f_above", "t_f_below", "c7_below"):
+        assert cells[column].sum() <= 0.02 * n, column
+
+
+@pytest.mark.xfail(strict=True, reason="not met yet: 2.7 % of the simulated trials lie above the recordings' 99th "
+                   "percentile of C7 (docs/fidelity.md): the C7 law over-predicts Mid and the arm without a shoulder "
+                   "girdle needs more trunk on Far")
+def test_in_sample_c7_upper_tail(in_sample_cells):
+    cells, n = in_sample_cells
+    assert cells.c7_above.sum() <= 0.02 * n
+
+
+def _two_subject_copy(tmp_path):
+    """The bundled data set with its S1 copied as S2 (the same trials and measurements)."""
+    root = tmp_path / "data"
+    shutil.copytree(DATA / "vrproep", root)
+    shutil.copytree(root / "Raw/S1", root / "Raw/S2")
+    info = root / "Raw/S2/userInfo.json"
+    info.write_text(info.read_text().replace('"id":"S1"', '"id":"S2"'))
+    return root
+
+
+def test_cross_validate_writes_each_cell_beside_its_ceiling(tmp_path, capsys):
+    import pandas as pd
+
+    from tests.conftest import one_error
+    from toolkit.cli import main
+
+    root, out = _two_subject_copy(tmp_path), tmp_path / "loo.csv"
+    argv = ["calibrate", "--cross-validate", str(root), "-o", str(out), "--iterations", "2"]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    table = pd.read_csv(out)
+    assert sorted(table.subject.unique()) == ["S1", "S2"]
+    # Each subject's ceiling is the other's recorded cell: here the same trials, so no error.
+    assert np.allclose(table.t_f_ceiling, table.t_f_recorded) and table.t_f_ceiling_ok.all()
+    assert np.allclose(table.c7_ceiling_error_m, 0.0) and table.c7_ceiling_ok.all()
+    assert np.allclose(table.t_f_error, table.t_f_predicted / table.t_f_recorded - 1, atol=1e-4)  # (6 digits)
+    for _, row in table.iterrows():  # every cell printed, simulation | ceiling
+        assert f"{row.modality:<9}{row.target:<7}" in text
+    assert "fallback: " in text  # what the two copies cannot support, named
+    assert main(argv) == 2  # the table exists: --force to overwrite
+    assert "exists" in one_error(capsys, "calibrate")
+
+
+def test_cross_validate_needs_two_subjects(tmp_path, capsys):
+    from tests.conftest import one_error
+    from toolkit.cli import main
+
+    out = tmp_path / "loo.csv"
+    assert main(["calibrate", "--cross-validate", str(DATA / "vrproep"), "-o", str(out)]) == 2
+    assert "needs at least 2 subjects" in one_error(capsys, "calibrate")
+    assert not out.exists()
+
+
+def test_cross_validate_names_a_subject_without_prosthetic_trials(tmp_path, capsys):
+    from toolkit.cli import main
+
+    root, out = _two_subject_copy(tmp_path), tmp_path / "loo.csv"
+    for folder in ("EMG", "Jac", "Lin"):
+        shutil.rmtree(root / "Raw/S2/Data" / folder)
+    assert main(["calibrate", "--cross-validate", str(root), "-o", str(out), "--iterations", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "fallback: S2 no TS, JS or EP trials: hinge and prosthetic parameters not fitted" in text
+    assert "fallback: S1: the other subjects fit no EP, TS, JS, hinge parameters; EP.time_a" in text  # from S2
+    import pandas as pd
+
+    table = pd.read_csv(out)
+    assert set(table[table.subject == "S2"].modality) == {"AB"}  # predicted where it has recordings
+    assert set(table[table.subject == "S1"].modality) > {"AB"}

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from planners.behaviour import Hinge, plan_reach, trunk_flexion
+from planners.behaviour import TAIL, Hinge, plan_reach, tail_sd, trunk_flexion
 from planners.calibrate import reach_geometry
 from planners.experiment import run_experiment, simulate_reach
 from planners.log_frame import motion_to_trial
@@ -62,9 +62,21 @@ def test_nominal_users_keep_the_fitted_completion_time_and_trunk_law(user, modal
 
 def test_plan_draws_the_fitted_spread(user):
     rng = np.random.default_rng(0)
-    totals = np.array([plan_reach(user, "TS", 0.4, 1.0, rng).total for _ in range(2000)])
-    assert np.std(np.log(totals)) == pytest.approx(user.get("TS", "timing_sd"), rel=0.1)
-    assert np.median(totals) == pytest.approx(user.completion_time("TS", 0.4), rel=0.03)
+    plans = [plan_reach(user, "TS", 0.4, 1.0, rng) for _ in range(2000)]
+    totals, c7 = np.array([p.total for p in plans]), np.array([p.trunk_c7 for p in plans])
+    law, sd = user.completion_time("TS", 0.4), user.get("TS", "timing_sd")
+    low = user.modalities["TS"].get("timing_sd_low") or sd
+    # The fitted log-normal spreads above and below the median (the RMS of a half is the whole's),
+    # the draws within TAIL s.d. (none beyond the recordings' range).
+    x = np.log(totals / law)
+    assert np.sqrt(np.mean(x[x > 0] ** 2)) == pytest.approx(sd * tail_sd(), rel=0.1)
+    assert np.sqrt(np.mean(x[x < 0] ** 2)) == pytest.approx(low * tail_sd(), rel=0.1)
+    assert x.max() <= TAIL * sd + 1e-9 and x.min() >= -TAIL * low - 1e-9
+    assert np.median(totals) == pytest.approx(law, rel=0.03)
+    # C7: the law is the cells' mean, and the draws keep it.
+    assert np.mean(c7) == pytest.approx(user.c7("TS", 1.0), rel=0.03)
+    spread = max(user.c7_spread("TS", 1.0), user.c7_spread("TS", 1.0, "lower"))
+    assert np.max(np.abs(np.log(c7 / user.c7("TS", 1.0)))) <= TAIL * spread + 0.1
 
 
 def test_simulated_ts_and_js_trials_replay_like_recorded_ones():
@@ -79,9 +91,13 @@ def test_simulated_ts_and_js_trials_replay_like_recorded_ones():
         assert a.rms_deg > 2 * a.rms_lag_deg  # the hinge really lags
 
 
-def test_calibrated_ep_users_keep_the_interface_on_as_recorded():
-    trials = run_experiment([DEFAULT_SUBJECT], "close,far", "ep", 2, seed=1)
-    assert all(t.enable.all() for t in trials)
+def test_calibrated_ep_users_keep_the_interface_on_as_recorded(user):
+    # The recorded EP users left the interface on all along in the fitted share of their trials.
+    trials = run_experiment([DEFAULT_SUBJECT], "close", "ep", 30, seed=1)
+    always = np.array([bool(t.enable.all()) for t in trials])
+    assert all(a or not t.enable[0] for a, t in zip(always, trials, strict=True))  # on all along, or switched
+    share = user.get("EP", "starts_on")
+    assert abs(always.mean() - share) <= 3 * math.sqrt(share * (1 - share) / len(trials)) + 1e-9
 
 
 def test_population_sampling_is_seeded_and_varies_subjects():
