@@ -2,20 +2,27 @@
 module with ``add_parser(subparsers)`` and ``run(args) -> int``.
 
 Exit status: 0 done, 2 bad input (one line on stderr: ``synergy <cmd>: error: ...``, naming the
-file or option, the value and what is accepted), 130 interrupted (Ctrl-C; no partial output),
-141 stdout closed early (``synergy ... | head -1``; quiet)."""
+file or option, the value and what is accepted), 130 interrupted (Ctrl-C), 143 stopped by
+SIGTERM, 129 by SIGHUP (128 + the signal's number, one line on stderr; the workers ended, no
+partial output; a second signal stops at once: :mod:`toolkit.runtime.stop_signals`), 141 stdout
+closed early (``synergy ... | head -1``; quiet).
+
+Messages go out whatever the terminal's encoding: a character it cannot show (a non-ASCII or
+undecodable file name under ``PYTHONIOENCODING=ascii`` or a C locale) is written as a backslash
+escape, and an error line has its control characters escaped, so it stays one line."""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import errno
 import importlib
 import os
 import signal
 import sys
-import threading
 
 from toolkit.errors import SynergyError
+from toolkit.runtime.stop_signals import exit_status, set_label, signal_name, stop_on_signals
 
 # Subcommand modules under toolkit.cli, in the order ``synergy --help`` lists them.
 SUBCOMMANDS = ["urdf", "demo", "analyze", "replay", "codegen", "simulate", "preview", "plot", "counterfactual", "view",
@@ -23,6 +30,7 @@ SUBCOMMANDS = ["urdf", "demo", "analyze", "replay", "codegen", "simulate", "prev
 
 EXIT_INPUT = 2
 EXIT_INTERRUPTED = 130
+EXIT_STOPPED = frozenset({EXIT_INTERRUPTED, 128 + 15, 128 + 1})  # SIGINT, SIGTERM, SIGHUP
 EXIT_PIPE = 141  # 128 + SIGPIPE, what a C tool killed by the closed pipe reports
 
 
@@ -62,29 +70,44 @@ def _quiet_broken_pipe() -> int:
     return EXIT_PIPE
 
 
-def _on_interrupt(signum, frame) -> None:
-    # The first Ctrl-C interrupts; later ones are ignored so that the clean-up it starts (ending
-    # pool workers, saving the cache, removing staged outputs) runs to the end.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    raise KeyboardInterrupt
+def one_line(text: str) -> str:
+    """``text`` with its control characters (a newline or escape in a file name) written as
+    backslash escapes: a message stays one line."""
+    return "".join(c if c.isprintable() or c == " " else c.encode("unicode_escape").decode("ascii") for c in text)
+
+
+@contextlib.contextmanager
+def _safe_streams():
+    # stdout and stderr write what their encoding cannot (a file name's non-ASCII or surrogate-
+    # escaped bytes) as backslash escapes instead of raising UnicodeEncodeError after the work.
+    changed = []
+    for stream in (sys.stdout, sys.stderr):
+        errors = getattr(stream, "errors", None)
+        if errors in ("strict", "surrogateescape") and hasattr(stream, "reconfigure"):
+            try:
+                stream.reconfigure(errors="backslashreplace")
+            except (ValueError, OSError):  # closed, or a stream that cannot change now
+                continue
+            changed.append((stream, errors))
+    try:
+        yield
+    finally:
+        for stream, errors in changed:
+            with contextlib.suppress(ValueError, OSError):
+                stream.reconfigure(errors=errors)
 
 
 def main(argv: list[str] | None = None) -> int:
     """Run ``synergy ARGV``; returns the exit status (module docstring)."""
     from toolkit.runtime.heap import as_program
 
-    in_main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGINT, _on_interrupt) if in_main else None
-    try:
-        with as_program(argv is None):
-            code = _main(argv)
-    finally:
-        if in_main:
-            signal.signal(signal.SIGINT, previous)
-    if code == EXIT_INTERRUPTED and argv is None:
+    set_label("synergy")
+    with _safe_streams(), stop_on_signals(program=argv is None), as_program(argv is None):
+        code = _main(argv)
+    if code in EXIT_STOPPED and argv is None:
         # The program itself (not a call from Python): the clean-up has run (workers ended,
         # staged outputs removed, cache saved); skip the interpreter's slow teardown of numpy,
-        # pandas, matplotlib and pinocchio so Ctrl-C returns at once.
+        # pandas, matplotlib and pinocchio so that it returns at once.
         for stream in (sys.stdout, sys.stderr):
             try:
                 stream.flush()
@@ -92,6 +115,13 @@ def main(argv: list[str] | None = None) -> int:
                 pass
         os._exit(code)
     return code
+
+
+def _stopped(command: str, exc: KeyboardInterrupt) -> int:
+    signum = getattr(exc, "signum", signal.SIGINT)
+    what = "interrupted" if signum == signal.SIGINT else f"stopped by {signal_name(signum)}"
+    print(f"synergy {command}: {what}", file=sys.stderr)
+    return exit_status(signum)
 
 
 def _main(argv: list[str] | None) -> int:
@@ -103,28 +133,28 @@ def _main(argv: list[str] | None) -> int:
         # ImportError, or swallowed by a library's guarded optional import; held, it interrupts here.
         with sigint_held():
             args = build_parser().parse_args(argv)
-    except KeyboardInterrupt:
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as exc:
+        return exit_status(getattr(exc, "signum", signal.SIGINT))
     except SystemExit as exc:  # --help (0) or argparse's usage error (2), already printed
         return exc.code if isinstance(exc.code, int) else EXIT_INPUT
+    set_label(f"synergy {args.command}")
     try:
         code = int(args.run(args) or 0)
         sys.stdout.flush()
         return code
     except SynergyError as exc:
-        print(f"synergy {args.command}: error: {exc}", file=sys.stderr)
+        print(f"synergy {args.command}: error: {one_line(str(exc))}", file=sys.stderr)
         return EXIT_INPUT
     except BrokenPipeError:
         return _quiet_broken_pipe()
-    except KeyboardInterrupt:
-        print(f"synergy {args.command}: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as exc:
+        return _stopped(args.command, exc)
     except UnicodeDecodeError as exc:
         print(f"synergy {args.command}: error: a file is not UTF-8 text ({exc.reason} at byte {exc.start})",
               file=sys.stderr)
         return EXIT_INPUT
     except OSError as exc:
-        print(f"synergy {args.command}: error: {os_error_message(exc)}", file=sys.stderr)
+        print(f"synergy {args.command}: error: {one_line(os_error_message(exc))}", file=sys.stderr)
         return EXIT_INPUT
 
 

@@ -88,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
 
     check(args.definitions)
     checks.input_folder(args.dataset_root, "DATASET_ROOT")
+    checks.output_outside_input(args.output, {"data set DATASET_ROOT": args.dataset_root})
     out = checks.output_folder(args.output)
     planned = [out / name for name in OUTPUTS] + [out / f"{name}.png" for name in FIGURES]
     existing = [p for p in planned if p.exists()]

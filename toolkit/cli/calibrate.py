@@ -37,6 +37,7 @@ def _fmt(v) -> str:
 
 def run(args) -> int:
     checks.input_folder(args.dataset, "DATASET")
+    checks.output_outside_input(args.output, {"data set DATASET": args.dataset}, holding=False)
     out = checks.output_file(args.output)  # before the fit (seconds), naming -o and the path as given
     if out.exists() and not args.force:
         raise OutputExistsError(f"{out}: exists; pass --force to overwrite")

@@ -11,6 +11,7 @@ import argparse
 import math
 import os
 import re
+import sys
 from pathlib import Path
 
 from toolkit.errors import SynergyInputError
@@ -209,13 +210,15 @@ def _not_writable(folder: Path) -> str:
 
 def output_folder(path: str | Path, option: str = "-o") -> Path:
     """``path`` usable as an output folder (existing or creatable and writable), else
-    ``SynergyInputError`` naming ``option``; nothing is created."""
+    ``SynergyInputError`` naming ``option``; nothing is created, but the staging folders an ended
+    run left in it are removed (:func:`remove_leftovers`)."""
     path = Path(path)
     if path.exists():
         if not path.is_dir():
             raise SynergyInputError(f"{option} {path}: is a file, expected a folder")
         if not os.access(path, os.W_OK | os.X_OK):
             raise SynergyInputError(f"{option} {path}: {_not_writable(path)} (folder not writable)")
+        remove_leftovers(path)
         return path
     base = _nearest_existing(path.parent if str(path.parent) else Path("."))
     if not base.is_dir():
@@ -264,3 +267,46 @@ def input_folder(path: str | Path, option: str) -> Path:
     if not os.access(path, os.R_OK | os.X_OK):
         raise SynergyInputError(f"{option} {path}: permission denied")
     return path
+
+
+def remove_leftovers(folder: str | Path, prefix: str | None = None) -> None:
+    """Remove the staging folders in ``folder`` that an ended run left (killed, or stopped at once
+    by a second signal; :func:`toolkit.io.atomic.remove_stale`), one line on stderr for each;
+    ``prefix`` (default: ``staged_output``'s) names them."""
+    from toolkit.io.atomic import STAGING, remove_stale
+
+    for stale, pid in remove_stale(folder, STAGING if prefix is None else prefix):
+        print(f"removed {stale}: a staging folder left by a run that ended (pid {pid})", file=sys.stderr)
+
+
+def _inside(inner: Path, outer: Path) -> bool:
+    return inner == outer or outer in inner.parents
+
+
+def dataset_of(path: str | Path) -> Path:
+    """The data set folder holding ``path`` (a trial log or userInfo.json in the VRProEP layout:
+    the folder above ``Raw``), else ``path`` itself."""
+    path = Path(path)
+    for folder in Path(os.path.abspath(path)).parents:
+        if folder.name == "Raw":
+            return folder.parent
+    return path
+
+
+def output_outside_input(output: str | Path, inputs: dict[str, str | Path], option: str = "-o",
+                         holding: bool = True, same: bool = False) -> None:
+    """``SynergyInputError`` naming ``option``, the output path and the input if the output
+    ``output`` is inside one of ``inputs`` (data sets or files, keyed by the argument that names
+    them), or, with ``holding``, holds one: writing there changes the data being read (a later run
+    reads the outputs as data, or ``--force`` replaces the input with the outputs). ``same``: the
+    output may be an input folder itself (``simulate`` adds a subject to a data set). Symbolic
+    links are resolved; nothing need exist yet."""
+    out = Path(output).resolve()
+    for what, given in inputs.items():
+        src = Path(given).resolve()
+        if _inside(out, src) and not (same and out == src):
+            raise SynergyInputError(f"{option} {output}: inside the input {what} {given}; write the outputs "
+                                    "outside it")
+        if holding and _inside(src, out):
+            raise SynergyInputError(f"{option} {output}: holds the input {what} {given}; write the outputs "
+                                    "to a folder that does not contain it")

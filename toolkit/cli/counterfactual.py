@@ -121,6 +121,10 @@ def run(args: argparse.Namespace) -> int:
     for s in synergies:
         if s not in SYNERGIES:
             raise CounterfactualError(f"--synergy: {s!r} is not one of {', '.join(SYNERGIES)}")
+    inputs = {"TRIAL.csv|DATASET": checks.dataset_of(args.source) if Path(args.source).is_file() else args.source}
+    if args.user is not None:
+        inputs["--user"] = args.user
+    checks.output_outside_input(args.output, inputs)
     out = checks.output_folder(args.output)
     planned = [out / n for n in OUTPUTS] + [out / f"paths_{t}.png" for t in TARGETS]
     existing = [p for p in planned if p.exists()]

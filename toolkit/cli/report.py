@@ -32,7 +32,14 @@ def run(args: argparse.Namespace) -> int:
     from toolkit.analysis.definitions import describe
     from toolkit.report.document import REPORT_LIBRARIES, VERDICTS, build_report
     from toolkit.runtime.heap import freeze_heap
+    from toolkit.runtime.stop_signals import register_staging_root
 
+    out = Path(args.output)
+    inputs = {"data set DATASET_ROOT": args.dataset_root} | ({"--claims": args.claims} if args.claims else {})
+    checks.output_outside_input(out, inputs)
+    partial = f".{out.name}.partial-"  # build_report's staging folder, beside the report's
+    checks.remove_leftovers(out.parent, partial)
+    register_staging_root(out.parent, partial)
     freeze_heap()
     # The libraries the report needs after the trials are imported while the workers compute them.
     report = build_report(args.dataset_root, Path(args.output), force=args.force, definitions=args.definitions,

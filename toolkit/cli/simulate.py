@@ -134,6 +134,9 @@ def run(args) -> int:
     from planners.targets import parse_targets
     from toolkit.errors import PlannerError
 
+    if args.user is not None:  # a subject of a data set: -o may add a subject to it, not go inside it
+        checks.output_outside_input(args.output, {"data set of --user": checks.dataset_of(args.user)},
+                                    holding=False, same=True)
     out = checks.output_folder(args.output)
     if args.model is not None:
         checks.input_file(args.model, "--model")

@@ -1,6 +1,7 @@
 """``synergy view``: a live meshcat viewer on 127.0.0.1 playing a simulated reach, a recorded trial,
 a counterfactual replay of one (the reconstructed person with a synergy's elbow) or any URDF's
-joint sweep in real time. Prints the URL to open; Ctrl-C stops it and frees the ports.
+joint sweep in real time. Prints the URL to open; Ctrl-C stops it and frees the ports (exit 0;
+SIGTERM or SIGHUP stop it the same way, exit 143 or 129).
 
 ``--simulate`` runs the ``planners`` package (imported here, inside ``run``: the CLI is the top layer)."""
 
@@ -105,10 +106,6 @@ def _scene(args: argparse.Namespace):
     return sk, {motion.target_name: motion.target}, f"simulated {modality} reach to {args.simulate}{clear}"
 
 
-def _interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
 def run(args: argparse.Namespace) -> int:
     for option in ("trial", "counterfactual", "urdf"):
         if getattr(args, option) is not None:
@@ -120,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
     from toolkit.viz.live import LiveViewer
 
     sk, targets, what = _scene(args)
-    previous = signal.signal(signal.SIGTERM, _interrupt)  # `kill` stops as cleanly as Ctrl-C
+    stopped: KeyboardInterrupt | None = None
     try:
         with LiveViewer(port=args.port) as viewer:  # closed (server stopped) however this block ends
             print(f"live viewer at {viewer.url} (127.0.0.1 only): {what}", flush=True)
@@ -131,9 +128,9 @@ def run(args: argparse.Namespace) -> int:
             while args.stop_after is None or time.monotonic() - start < args.stop_after:
                 time.sleep(0.1 if args.stop_after is None else
                            max(0.0, min(0.1, args.stop_after - (time.monotonic() - start))))
-    except KeyboardInterrupt:
-        pass
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+    except KeyboardInterrupt as exc:  # Ctrl-C, the way to stop it; or SIGTERM, SIGHUP
+        stopped = exc
     print("live viewer stopped; ports freed", flush=True)
+    if stopped is not None and getattr(stopped, "signum", signal.SIGINT) != signal.SIGINT:
+        raise stopped  # `kill`: exit 143 (SIGHUP 129) and its line, as every command
     return 0

@@ -15,6 +15,10 @@ from pathlib import Path
 
 from toolkit.errors import OutputExistsError
 from toolkit.runtime.executor import sigint_held
+from toolkit.runtime.stop_signals import register_staging, staging_prefix, stale_stagings, unregister_staging
+
+STAGING = ".synergy-staging-"
+"""The start of :func:`staged_output`'s folder names (then the pid of the run)."""
 
 
 def write_atomic(path: str | Path, data: str | bytes, force: bool = False) -> Path:
@@ -43,17 +47,33 @@ def write_atomic(path: str | Path, data: str | bytes, force: bool = False) -> Pa
 @contextlib.contextmanager
 def staged_output(out_dir: str | Path):
     """A temporary folder inside ``out_dir`` to write a set of outputs into; removed with
-    whatever it still holds when the block ends (normally, by an error or by Ctrl-C). Move its
-    content into place with :func:`publish_files` or :func:`publish_tree` inside the block."""
+    whatever it still holds when the block ends (normally, by an error, by Ctrl-C or SIGTERM, or by
+    a second signal: :func:`toolkit.runtime.stop_signals.stop_now`). Move its content into place
+    with :func:`publish_files` or :func:`publish_tree` inside the block. Its name,
+    ``.synergy-staging-<pid>-...``, lets a later run find it if this process was killed
+    (:func:`remove_stale`)."""
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise NotADirectoryError(errno.ENOTDIR, "a file is in the way where a folder is needed", str(out_dir))
     out_dir.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(prefix=".synergy-staging-", dir=out_dir))
+    with sigint_held():  # registered as soon as it exists
+        stage = Path(tempfile.mkdtemp(prefix=staging_prefix(STAGING), dir=out_dir))
+        register_staging(stage)
     try:
         yield stage
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+        unregister_staging(stage)
+
+
+def remove_stale(folder: str | Path, prefix: str = STAGING) -> list[tuple[Path, int]]:
+    """Remove the staging folders ``prefix<pid>-*`` in ``folder`` (:func:`staged_output`'s by
+    default) whose process has ended, and return them with that pid; a concurrent run's (its
+    process alive) are left alone."""
+    stale = stale_stagings(Path(folder), prefix)
+    for path, _ in stale:
+        shutil.rmtree(path, ignore_errors=True)
+    return [(path, pid) for path, pid in stale if not path.exists()]
 
 
 def publish_files(stage: str | Path, out_dir: str | Path, force: bool = False) -> list[Path]:

@@ -649,7 +649,7 @@ def build_report(dataset_root: str | Path, out_dir: str | Path, *, force: bool =
             break
         created.append(folder)
     parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.partial-", dir=parent))
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.partial-{os.getpid()}-", dir=parent))
     try:
         cache = None
         if use_cache:

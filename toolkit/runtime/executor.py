@@ -4,7 +4,7 @@ default, or any executor the caller brings (a Dask ``distributed`` client's
 
 :func:`map_tasks` applies a picklable top-level function to items in chunks and returns the
 results in item order, so the result never depends on the executor, the number of workers or
-the order in which chunks finish. On an interrupt (Ctrl-C) or any error it cancels the chunks
+the order in which chunks finish. On an interrupt (Ctrl-C, SIGTERM, SIGHUP) or any error it cancels the chunks
 not yet started and, for the pool it made itself, terminates the worker processes at once
 instead of waiting for their running chunks; the results that did finish have already been
 handed to ``on_result``, so a caller can keep them (the analysis cache does).
@@ -17,12 +17,14 @@ import functools
 import multiprocessing
 import os
 import signal
+import sys
 import threading
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, wait
 from typing import Any, Literal, overload
 
 from toolkit.errors import SynergyInputError
+from toolkit.runtime.stop_signals import STOP_SIGNALS
 
 
 def default_workers() -> int:
@@ -64,40 +66,65 @@ def in_local_pool() -> bool:
     return _LOCAL_WORKER
 
 
-def _init_worker() -> None:
+def _init_worker(parent: int) -> None:
     global _LOCAL_WORKER
     _LOCAL_WORKER = True  # in_local_pool()
-    # Ctrl-C reaches the whole foreground process group; the parent alone handles it (and
-    # terminates the workers), so no worker prints a KeyboardInterrupt traceback of its own.
+    # Ctrl-C, and a SIGTERM or SIGHUP sent to the whole process group, reach the workers too; the
+    # parent alone handles them (and kills the workers), so no worker prints a KeyboardInterrupt
+    # traceback of its own nor dies first, which would fail the pool instead of stopping it.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if _die_with(parent):  # an orphan cannot be left behind: the group's signals can be ignored
+        for s in STOP_SIGNALS:
+            signal.signal(s, signal.SIG_IGN)
     if hasattr(signal, "pthread_sigmask"):  # forked from inside sigint_held: not blocked here
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, set(STOP_SIGNALS))
+
+
+def _die_with(parent: int) -> bool:
+    """Have the kernel kill this worker when its parent ``parent`` ends (Linux ``PR_SET_PDEATHSIG``),
+    even by SIGKILL; whether that could be arranged (``parent`` 0: not the worker's parent process)."""
+    if not parent or not sys.platform.startswith("linux"):
+        return False
+    try:
+        import ctypes
+
+        if ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL)) != 0:  # 1: PR_SET_PDEATHSIG
+            return False
+    except (OSError, AttributeError):
+        return False
+    if os.getppid() != parent:  # the parent ended before the request
+        os._exit(1)
+    return True
 
 
 @contextlib.contextmanager
 def sigint_held() -> Iterator[None]:
-    """SIGINT held pending in the main thread for the block: while a local pool forks its workers
-    (on its first submit), or a module with C extensions is imported. A Ctrl-C handled during a
-    fork runs its KeyboardInterrupt inside Python's at-fork callbacks (logging's lock release),
-    which swallow it, and the command would run on to the end; during an extension's
+    """SIGINT, and the other signals that stop a command (SIGTERM, SIGHUP:
+    :data:`~toolkit.runtime.stop_signals.STOP_SIGNALS`), held pending in the main thread for the
+    block: while a local pool forks its workers (on its first submit), or a module with C
+    extensions is imported. A Ctrl-C handled during a fork runs its KeyboardInterrupt inside
+    Python's at-fork callbacks (logging's lock release), which swallow it, and the command would
+    run on to the end; during an extension's
     initialisation it becomes an ImportError ("initialization failed", matplotlib's _image); and
     a set of renames (:mod:`toolkit.io.atomic`) is never left half done. Held, it arrives when the
     block ends, in ordinary code that cleans up. Without ``pthread_sigmask`` the Python handler is
-    replaced for the block and the Ctrl-C it caught handed to the previous one afterwards."""
+    replaced for the block and the first signal it caught handed to the previous one afterwards."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     if not hasattr(signal, "pthread_sigmask"):
         caught: list = []
-        previous_handler = signal.signal(signal.SIGINT, lambda *a: caught.append(a))
+        previous_handlers = {s: signal.signal(s, lambda *a: caught.append(a)) for s in STOP_SIGNALS}
         try:
             yield
         finally:
-            signal.signal(signal.SIGINT, previous_handler)
-            if caught and callable(previous_handler):  # e.g. the handler raising KeyboardInterrupt
-                previous_handler(*caught[0])
+            for s, h in previous_handlers.items():
+                signal.signal(s, h)
+            handler = previous_handlers[signal.Signals(caught[0][0])] if caught else None
+            if callable(handler):  # e.g. the handler raising KeyboardInterrupt
+                handler(*caught[0])
         return
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, set(STOP_SIGNALS))
     try:
         yield
     finally:
@@ -105,8 +132,11 @@ def sigint_held() -> Iterator[None]:
 
 
 def local_pool(workers: int) -> ProcessPoolExecutor:
-    """The default local process pool: ``workers`` processes that leave Ctrl-C to the parent."""
-    return ProcessPoolExecutor(max_workers=workers, initializer=_init_worker)
+    """The default local process pool: ``workers`` processes that leave Ctrl-C (and SIGTERM,
+    SIGHUP) to the parent, and end with it."""
+    # A forkserver's workers are its children, not this process's: they cannot be tied to it.
+    parent = os.getpid() if multiprocessing.get_start_method() != "forkserver" else 0
+    return ProcessPoolExecutor(max_workers=workers, initializer=_init_worker, initargs=(parent,))
 
 
 def terminate(pool: ProcessPoolExecutor) -> None:
@@ -117,7 +147,7 @@ def terminate(pool: ProcessPoolExecutor) -> None:
     manager = getattr(pool, "_executor_manager_thread", None)
     for p in processes:
         if p.is_alive():
-            p.terminate()
+            p.kill()  # not terminate(): a worker ignores SIGTERM, which is for the parent
     for p in processes:
         p.join(timeout=1.0)
     # A worker ended while sending a result leaves half a message in the result pipe, and the
