@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import logging
 import re
 import socket
 from pathlib import Path
@@ -207,6 +208,12 @@ def run(args) -> int:
                                         "installed") from None
             for subject, dest in zip(subjects, dests, strict=True):
                 publish_tree(stage / "Raw" / subject.name, dest, force=args.force)
+    except KeyboardInterrupt:
+        if client is not None:
+            # Stopped: the results still on their way back from the cluster are dropped, and the
+            # client's closing would log a traceback for each (tornado's CommClosedError).
+            logging.disable(logging.CRITICAL)
+        raise
     finally:
         if client is not None:
             client.close()
