@@ -24,7 +24,7 @@ from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, w
 from typing import Any, Literal, overload
 
 from toolkit.errors import SynergyInputError
-from toolkit.runtime.stop_signals import STOP_SIGNALS
+from toolkit.runtime.stop_signals import STOP_SIGNALS, held_signal
 
 
 def default_workers() -> int:
@@ -73,11 +73,12 @@ def _init_worker(parent: int) -> None:
     # parent alone handles them (and kills the workers), so no worker prints a KeyboardInterrupt
     # traceback of its own nor dies first, which would fail the pool instead of stopping it.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if _die_with(parent):  # an orphan cannot be left behind: the group's signals can be ignored
-        for s in STOP_SIGNALS:
-            signal.signal(s, signal.SIG_IGN)
-    if hasattr(signal, "pthread_sigmask"):  # forked from inside sigint_held: not blocked here
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, set(STOP_SIGNALS))
+    # Not the parent's handlers, inherited through the fork. Tied to the parent, a worker cannot be
+    # left behind as an orphan, and ignores the group's signals too; else they end it.
+    tied = _die_with(parent)
+    for s in STOP_SIGNALS:
+        if s != signal.SIGINT:
+            signal.signal(s, signal.SIG_IGN if tied else signal.SIG_DFL)
 
 
 def _die_with(parent: int) -> bool:
@@ -100,35 +101,32 @@ def _die_with(parent: int) -> bool:
 @contextlib.contextmanager
 def sigint_held() -> Iterator[None]:
     """SIGINT, and the other signals that stop a command (SIGTERM, SIGHUP:
-    :data:`~toolkit.runtime.stop_signals.STOP_SIGNALS`), held pending in the main thread for the
+    :data:`~toolkit.runtime.stop_signals.STOP_SIGNALS`), held back in the main thread for the
     block: while a local pool forks its workers (on its first submit), or a module with C
     extensions is imported. A Ctrl-C handled during a fork runs its KeyboardInterrupt inside
     Python's at-fork callbacks (logging's lock release), which swallow it, and the command would
-    run on to the end; during an extension's
-    initialisation it becomes an ImportError ("initialization failed", matplotlib's _image); and
-    a set of renames (:mod:`toolkit.io.atomic`) is never left half done. Held, it arrives when the
-    block ends, in ordinary code that cleans up. Without ``pthread_sigmask`` the Python handler is
-    replaced for the block and the first signal it caught handed to the previous one afterwards."""
+    run on to the end; during an extension's initialisation it becomes an ImportError
+    ("initialization failed", matplotlib's _image); and a set of renames (:mod:`toolkit.io.atomic`)
+    is never left half done. The block's handler only notes the first signal, which is handed to
+    the previous handler when the block ends, in ordinary code that cleans up; a second one ends
+    the program at once (:func:`toolkit.runtime.stop_signals.held_signal`), not after an import
+    that a loaded machine makes last seconds."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    if not hasattr(signal, "pthread_sigmask"):
-        caught: list = []
-        previous_handlers = {s: signal.signal(s, lambda *a: caught.append(a)) for s in STOP_SIGNALS}
-        try:
-            yield
-        finally:
-            for s, h in previous_handlers.items():
-                signal.signal(s, h)
-            handler = previous_handlers[signal.Signals(caught[0][0])] if caught else None
-            if callable(handler):  # e.g. the handler raising KeyboardInterrupt
-                handler(*caught[0])
-        return
-    previous = signal.pthread_sigmask(signal.SIG_BLOCK, set(STOP_SIGNALS))
+    caught: list[int] = []
+    previous = {s: signal.signal(s, lambda signum, frame: held_signal(signum, caught)) for s in STOP_SIGNALS}
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        for s, h in previous.items():
+            signal.signal(s, h)
+        if caught:
+            handler = previous[signal.Signals(caught[0])]
+            if callable(handler):  # e.g. the handler raising KeyboardInterrupt
+                handler(caught[0], None)
+            elif handler == signal.SIG_DFL:  # what the signal would have done: end the process
+                signal.raise_signal(caught[0])
 
 
 def local_pool(workers: int) -> ProcessPoolExecutor:

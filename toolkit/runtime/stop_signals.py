@@ -51,7 +51,7 @@ def signal_name(signum: int) -> str:
 
 _STAGING: set[Path] = set()
 _STAGING_ROOTS: set[tuple[Path, str]] = set()
-_state = {"stopping": False, "label": "synergy"}
+_state = {"stopping": False, "program": False, "label": "synergy"}
 
 
 def register_staging(folder: Path) -> None:
@@ -148,6 +148,17 @@ def _on_signal_in_call(signum, frame) -> None:
     raise Stopped(signum)
 
 
+def held_signal(signum: int, caught: list[int]) -> None:
+    """A stop signal that arrived while signals are held (``toolkit.runtime.executor.sigint_held``):
+    the first is noted in ``caught`` for the end of the block; a second, or one during a stop's
+    clean-up, ends the program at once (:func:`stop_now`) if this is the program, else is ignored."""
+    if caught or _state["stopping"]:
+        if _state["program"]:
+            stop_now(signum)
+        return
+    caught.append(signum)
+
+
 def set_label(label: str) -> None:
     """The start of :func:`stop_now`'s line, e.g. ``synergy simulate``."""
     _state["label"] = label
@@ -163,10 +174,11 @@ def stop_on_signals(program: bool) -> Iterator[None]:
         yield
         return
     handler = _on_signal if program else _on_signal_in_call
-    _state["stopping"] = False
+    _state.update(stopping=False, program=program)
     previous = {s: signal.signal(s, handler) for s in STOP_SIGNALS}
     try:
         yield
     finally:
         for s, h in previous.items():
             signal.signal(s, h)
+        _state.update(stopping=False, program=False)
