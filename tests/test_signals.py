@@ -178,8 +178,10 @@ def test_sigterm_stops_view_and_its_server(tmp_path):
     while "live viewer at" not in line and time.monotonic() < deadline and proc.poll() is None:
         line = proc.stdout.readline()
     assert "live viewer at" in line, proc.communicate()
-    assert psutil.Process(proc.pid).children()  # the meshcat server
+    server = psutil.Process(proc.pid).children()  # the meshcat server, in a session of its own
+    assert server
     _one_line(_stop(proc), "view", signal.SIGTERM)
+    assert not any(p.is_running() and p.status() != psutil.STATUS_ZOMBIE for p in server)
 
 
 def test_simulate_on_a_dask_cluster_stops_on_sigterm_and_its_tasks_are_cancelled(tmp_path):

@@ -310,3 +310,36 @@ def output_outside_input(output: str | Path, inputs: dict[str, str | Path], opti
         if holding and _inside(src, out):
             raise SynergyInputError(f"{option} {output}: holds the input {what} {given}; write the outputs "
                                     "to a folder that does not contain it")
+
+
+def free_port(port: int | None, option: str = "--port") -> None:
+    """``SynergyInputError`` naming ``option`` if ``port`` (None: any free one) cannot be listened
+    on at 127.0.0.1 now: said before the scene is built, not after."""
+    import socket
+
+    if port is None:
+        return
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        try:
+            sock.bind(("127.0.0.1", port))
+        except OSError as exc:
+            raise SynergyInputError(f"{option} {port}: cannot listen on 127.0.0.1 ({exc.strerror or exc}); choose "
+                                    f"another port, or leave {option} out for the first free one") from None
+
+
+def playback_speed(text: str) -> float:
+    """A playback speed, 0.01..100 (1 = real time)."""
+    return _within(text, 0.01, 100.0, "x real time", "1 is real time")
+
+
+def seconds(text: str) -> float:
+    """A positive, finite duration in seconds."""
+    value = _float(text)
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text}; accepted: a positive number of seconds")
+    return value
+
+
+def sweep_seconds(text: str) -> float:
+    """The length of a URDF's joint sweep, 0.5..600 s."""
+    return _within(text, 0.5, 600.0, "s", "the length of the joint sweep")

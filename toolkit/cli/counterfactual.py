@@ -123,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
             raise CounterfactualError(f"--synergy: {s!r} is not one of {', '.join(SYNERGIES)}")
     inputs = {"TRIAL.csv|DATASET": checks.dataset_of(args.source) if Path(args.source).is_file() else args.source}
     if args.user is not None:
-        inputs["--user"] = args.user
+        inputs["--user"] = checks.input_file(args.user, "--user")
     checks.output_outside_input(args.output, inputs)
     out = checks.output_folder(args.output)
     planned = [out / n for n in OUTPUTS] + [out / f"paths_{t}.png" for t in TARGETS]

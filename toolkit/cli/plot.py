@@ -23,10 +23,15 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from toolkit.errors import OutputExistsError
     from toolkit.viz import plots  # matplotlib and scipy load only when plotting
 
     checks.input_folder(args.dataset, "DATASET_ROOT")
-    checks.output_folder(args.output)
+    checks.output_outside_input(args.output, {"data set DATASET_ROOT": args.dataset})
+    out = checks.output_folder(args.output)
+    for name in plots.FIGURE_FILES.values():  # refused before the logs are read, not after
+        if (out / name.format(target=args.target)).exists() and not args.force:
+            raise OutputExistsError(f"{out / name.format(target=args.target)}: exists; pass --force to overwrite")
     last = plots.LAST_TRIALS if args.last is None else args.last
     trials = plots.last_trials(args.dataset, args.target, last=last, subjects=args.subjects, exclude=args.exclude,
                                pool_case_studies=args.pool_case_studies)

@@ -34,7 +34,8 @@ def add_parser(sub) -> None:
                    "example-robot-data's is always searched)")
     p.add_argument("--up", choices=("y", "z"), default="z",
                    help="with --urdf: the model's vertical axis (default z, ROS; y for example-robot-data's human)")
-    p.add_argument("--duration", type=float, default=4.0, help="with --urdf: length of the sweep, s (default 4)")
+    p.add_argument("--duration", type=checks.sweep_seconds, default=4.0,
+                   help="with --urdf: length of the sweep, 0.5..600 s (default 4)")
     p.add_argument("--modality", type=str.upper, choices=MODALITIES, default=None,
                    help="simulated user: AB, EP, TS (default) or JS (case-insensitive); with --trial, the "
                    "modality of a log outside the VRProEP folder layout")
@@ -84,8 +85,6 @@ def run(args: argparse.Namespace) -> int:
         with sigint_held():
             from toolkit.arm.loading import load_urdf_geometry
 
-        if not 0.5 <= args.duration <= 600:
-            raise SynergyInputError(f"--duration: {args.duration:g} s is outside 0.5..600 s")
         model, visual = load_urdf_geometry(args.urdf, args.package_dir)
         sk = scene.urdf_skeleton(model, visual, up=args.up, duration=args.duration,
                                  label=f"{Path(args.urdf).name} ({model.name})")

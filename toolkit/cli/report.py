@@ -34,6 +34,9 @@ def run(args: argparse.Namespace) -> int:
     from toolkit.runtime.heap import freeze_heap
     from toolkit.runtime.stop_signals import register_staging_root
 
+    checks.input_folder(args.dataset_root, "DATASET_ROOT")
+    if args.claims is not None:
+        checks.input_file(args.claims, "--claims")
     out = Path(args.output)
     inputs = {"data set DATASET_ROOT": args.dataset_root} | ({"--claims": args.claims} if args.claims else {})
     checks.output_outside_input(out, inputs)

@@ -8,7 +8,6 @@ SIGTERM or SIGHUP stop it the same way, exit 143 or 129).
 from __future__ import annotations
 
 import argparse
-import math
 import signal
 import time
 from pathlib import Path
@@ -44,11 +43,12 @@ def add_parser(sub) -> None:
     p.add_argument("--package-dir", action="append", default=[], metavar="DIR", type=checks.existing_folder,
                    help="with --urdf: a folder holding the packages of package:// mesh URIs (repeatable)")
     p.add_argument("--up", choices=("y", "z"), default="z", help="with --urdf: the model's vertical axis (default z)")
-    p.add_argument("--speed", type=float, default=1.0, help="playback speed (default 1 = real time)")
+    p.add_argument("--speed", type=checks.playback_speed, default=1.0,
+                   help="playback speed, 0.01..100 (default 1 = real time)")
     p.add_argument("--loop", action="store_true", help="play over and over until Ctrl-C")
     p.add_argument("--port", type=checks.port, default=None,
                    help="web port on 127.0.0.1, 1024..65535 (default: first free from 7000)")
-    p.add_argument("--stop-after", type=float, default=None, metavar="SECONDS",
+    p.add_argument("--stop-after", type=checks.seconds, default=None, metavar="SECONDS",
                    help="stop by itself after this many seconds (default: Ctrl-C; without --loop the last "
                    "frame stays on screen until then)")
     p.set_defaults(run=run)
@@ -110,10 +110,7 @@ def run(args: argparse.Namespace) -> int:
     for option in ("trial", "counterfactual", "urdf"):
         if getattr(args, option) is not None:
             checks.input_file(getattr(args, option), f"--{option}")
-    if not (math.isfinite(args.speed) and 0.01 <= args.speed <= 100):
-        raise SynergyInputError(f"--speed: {args.speed:g} is outside 0.01..100")
-    if args.stop_after is not None and not (math.isfinite(args.stop_after) and args.stop_after > 0):
-        raise SynergyInputError(f"--stop-after: {args.stop_after:g} must be a positive number of seconds")
+    checks.free_port(args.port)
     from toolkit.viz.live import LiveViewer
 
     sk, targets, what = _scene(args)
