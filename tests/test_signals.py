@@ -241,3 +241,48 @@ def test_the_next_report_removes_a_stale_partial_folder(tmp_path, capsys):
     err = capsys.readouterr().err.splitlines()
     assert err[0] == f"removed {stale}: a staging folder left by a run that ended (pid {dead})"
     assert not stale.exists()
+
+
+def _swallowing_import() -> None:
+    """An import that a stop signal reaches mid-way and that swallows it (trimesh's optional
+    imports catch BaseException), then runs on."""
+    try:
+        signal.raise_signal(signal.SIGTERM)
+        for _ in range(10_000):  # a handled signal raises here
+            pass
+    except BaseException:
+        pass
+
+
+def test_in_the_program_a_signal_interrupts_an_import_at_once_even_if_swallowed_or_turned_into_import_error():
+    from toolkit.runtime.executor import import_guard
+    from toolkit.runtime.stop_signals import Stopped, stop_on_signals
+
+    ran_on = []
+    # One signal per stop_on_signals block: a second one in a block would end the program (pytest).
+    with stop_on_signals(program=True):
+        with pytest.raises(Stopped) as swallowed, import_guard():
+            _swallowing_import()
+            ran_on.append("the rest of the import")  # the block goes on: the signal was swallowed
+    with stop_on_signals(program=True):
+        with pytest.raises(Stopped) as failed, import_guard():
+            try:
+                signal.raise_signal(signal.SIGHUP)
+                for _ in range(10_000):
+                    pass
+            except KeyboardInterrupt:
+                raise ImportError("initialization failed") from None  # a C extension's init
+    assert swallowed.value.signum == signal.SIGTERM and ran_on == ["the rest of the import"]
+    assert failed.value.signum == signal.SIGHUP and isinstance(failed.value.__cause__, ImportError)
+
+
+def test_in_a_python_caller_a_signal_waits_for_the_import_to_end():
+    from toolkit.runtime.executor import import_guard
+    from toolkit.runtime.stop_signals import Stopped, stop_on_signals
+
+    done = []
+    with stop_on_signals(program=False), pytest.raises(Stopped) as info:
+        with import_guard():
+            _swallowing_import()  # held: nothing is raised inside, nothing to swallow
+            done.append(True)
+    assert done == [True] and info.value.signum == signal.SIGTERM

@@ -125,13 +125,13 @@ def _stopped(command: str, exc: KeyboardInterrupt) -> int:
 
 
 def _main(argv: list[str] | None) -> int:
-    from toolkit.runtime.executor import sigint_held
+    from toolkit.runtime.executor import import_guard
 
     try:
-        # Held while the subcommand modules (numpy...) and the option checks (casadi, for codegen's
+        # Guarded while the subcommand modules (numpy...) and the option checks (casadi, for codegen's
         # --function) are imported: a Ctrl-C inside a C extension's initialisation would be an
-        # ImportError, or swallowed by a library's guarded optional import; held, it interrupts here.
-        with sigint_held():
+        # ImportError, or swallowed by a library's guarded optional import; guarded, it interrupts.
+        with import_guard():
             args = build_parser().parse_args(argv)
     except KeyboardInterrupt as exc:
         return exit_status(getattr(exc, "signum", signal.SIGINT))

@@ -50,13 +50,13 @@ def importing_meanwhile(modules: Sequence[str], progress):
     table, statistics and figure libraries, a second or two) when the first trials arrive: the
     worker processes are running then and go on computing, so the import overlaps their work
     instead of following it."""
-    from toolkit.runtime.executor import sigint_held
+    from toolkit.runtime.executor import import_guard
 
     pending = list(modules)
 
     def call(done: int, total: int) -> None:
         while pending:
-            with sigint_held():  # a Ctrl-C then interrupts after the import, not inside it
+            with import_guard():  # a Ctrl-C inside an extension's initialisation ends as a Ctrl-C
                 importlib.import_module(pending.pop(0))
         if progress is not None:
             progress(done, total)

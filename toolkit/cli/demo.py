@@ -38,13 +38,13 @@ def _refuse_existing(paths) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from toolkit.runtime.executor import sigint_held
+    from toolkit.runtime.executor import import_guard, sigint_held
 
     out = checks.output_folder(args.output)
-    # The imports (pinocchio, casadi, meshcat, trimesh, matplotlib: a second or two) run with Ctrl-C
-    # held: inside a C extension's initialisation it would be an ImportError, and trimesh's guarded
-    # optional imports swallow it; held, it interrupts right after the import.
-    with sigint_held():
+    # The imports (pinocchio, casadi, meshcat, trimesh, matplotlib: a second or two) run guarded:
+    # inside a C extension's initialisation a Ctrl-C would be an ImportError, and trimesh's guarded
+    # optional imports swallow it; guarded, it interrupts (toolkit.runtime.executor.import_guard).
+    with import_guard():
         from planners.experiment import run_experiment, simulate_reach
         from planners.summary import summary_row, summary_table
         from toolkit.arm.model import ArmModel

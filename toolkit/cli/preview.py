@@ -72,17 +72,17 @@ def _trial_subject(args: argparse.Namespace, trial_path: Path):
 
 
 def run(args: argparse.Namespace) -> int:
-    from toolkit.runtime.executor import sigint_held
+    from toolkit.runtime.executor import import_guard
 
     out = checks.output_file(args.output)
-    # The imports (meshcat, trimesh, pinocchio, casadi: seconds) run with Ctrl-C held: inside a C
-    # extension's initialisation it would be an ImportError, and trimesh's guarded optional imports
-    # swallow it (the preview was written, exit 0); held, it interrupts right after the import.
-    with sigint_held():
+    # The imports (meshcat, trimesh, pinocchio, casadi: seconds) run guarded: inside a C extension's
+    # initialisation a Ctrl-C would be an ImportError, and trimesh's guarded optional imports
+    # swallow it (the preview was written, exit 0); guarded, it interrupts (executor.import_guard).
+    with import_guard():
         from toolkit.viz import scene
     start = time.perf_counter()
     if args.urdf is not None:
-        with sigint_held():
+        with import_guard():
             from toolkit.arm.loading import load_urdf_geometry
 
         model, visual = load_urdf_geometry(args.urdf, args.package_dir)
@@ -91,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
         path = scene.export_skeleton(sk, out, force=args.force)
         what = f"URDF {args.urdf}: {visual.ngeoms} visual objects, {model.nq} joints swept over {args.duration:g} s"
     elif args.trial is not None:
-        with sigint_held():
+        with import_guard():
             from toolkit.recordings.vrproep import read_trial
 
         trial_path = checks.input_file(args.trial, "--trial")
@@ -103,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         subject = subject_from_args(args)
         modality = args.modality or "TS"
-        with sigint_held():
+        with import_guard():
             from planners.experiment import simulate_reach
 
         model, motion = simulate_reach(subject, modality, args.simulate, PROSTHESES[args.prosthesis], args.seed)

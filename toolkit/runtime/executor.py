@@ -24,7 +24,7 @@ from concurrent.futures import FIRST_COMPLETED, Executor, ProcessPoolExecutor, w
 from typing import Any, Literal, overload
 
 from toolkit.errors import SynergyInputError
-from toolkit.runtime.stop_signals import STOP_SIGNALS, held_signal
+from toolkit.runtime.stop_signals import STOP_SIGNALS, held_signal, interrupting, is_program
 
 
 def default_workers() -> int:
@@ -127,6 +127,14 @@ def sigint_held() -> Iterator[None]:
                 handler(caught[0], None)
             elif handler == signal.SIG_DFL:  # what the signal would have done: end the process
                 signal.raise_signal(caught[0])
+
+
+def import_guard() -> contextlib.AbstractContextManager[None]:
+    """What guards an import of modules with C extensions against a stop signal: in the program
+    (``synergy``), which exits after the clean-up, the signal interrupts the import at once
+    (:func:`~toolkit.runtime.stop_signals.interrupting`); in a Python caller, whose process goes on
+    with those modules, it waits for the import's end (:func:`sigint_held`)."""
+    return interrupting() if is_program() else sigint_held()
 
 
 def local_pool(workers: int) -> ProcessPoolExecutor:

@@ -159,6 +159,48 @@ def held_signal(signum: int, caught: list[int]) -> None:
     caught.append(signum)
 
 
+def is_program() -> bool:
+    """Whether :func:`stop_on_signals` runs for the program itself (``synergy``), which exits
+    once a stop's clean-up is done."""
+    return bool(_state["program"])
+
+
+@contextlib.contextmanager
+def interrupting() -> Iterator[None]:
+    """A stop signal interrupts the block at once, even inside a C extension's initialisation (an
+    import of a few seconds on a loaded machine): whatever the block then raises (the
+    ``ImportError`` of an interrupted initialisation) becomes :class:`Stopped`, and a signal that
+    a library swallowed (an optional import guarded by ``except BaseException``) raises it when
+    the block ends. For the program only, which exits after the clean-up: a module left half
+    initialised is never used again. Elsewhere (another thread, no handler of ours) the block
+    runs unguarded."""
+    seen: list[int] = []
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = {s: signal.getsignal(s) for s in STOP_SIGNALS} if in_main else {}
+    if not in_main or not all(callable(h) for h in previous.values()):
+        yield
+        return
+
+    def noting(signum, frame) -> None:
+        seen.append(signum)
+        previous[signal.Signals(signum)](signum, frame)  # ours: raises Stopped, or ends at once
+
+    try:
+        for s in STOP_SIGNALS:
+            signal.signal(s, noting)
+        try:
+            yield
+        finally:
+            for s, h in previous.items():
+                signal.signal(s, h)
+    except BaseException as exc:
+        if seen and not isinstance(exc, Stopped):
+            raise Stopped(seen[0]) from exc
+        raise
+    if seen:
+        raise Stopped(seen[0])
+
+
 def set_label(label: str) -> None:
     """The start of :func:`stop_now`'s line, e.g. ``synergy simulate``."""
     _state["label"] = label
