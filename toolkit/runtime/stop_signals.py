@@ -183,7 +183,9 @@ def interrupting() -> Iterator[None]:
 
     def noting(signum, frame) -> None:
         seen.append(signum)
-        previous[signal.Signals(signum)](signum, frame)  # ours: raises Stopped, or ends at once
+        handler = previous[signal.Signals(signum)]
+        if callable(handler):  # checked above; ours: raises Stopped, or ends at once
+            handler(signum, frame)
 
     try:
         for s in STOP_SIGNALS:
