@@ -137,12 +137,47 @@ def test_simulate_stopped_while_writing_leaves_no_staging_folder(tmp_path, signu
     _wait_for(proc, lambda: any(out.glob(".synergy-staging-*/Raw/Ann/Data/*/Motion/session_1/i_*.csv")),
               "wrote a log")
     err = _stop(proc, signum, group=group, times=times)
-    lines = err.strip().splitlines()
     if times == 1:
         _one_line(err, "simulate", signum)
-    else:  # the second signal ends it at once, in one line of its own
-        assert lines == [f"synergy simulate: {signal.Signals(signum).name} again: stopped at once"], err
+    else:  # the second signal ends it at once (one line of its own), unless the clean-up was done by then
+        assert err.strip().splitlines() in ([f"synergy simulate: {signal.Signals(signum).name} again: stopped at once"],
+                                            [f"synergy simulate: stopped by {signal.Signals(signum).name}"]), err
     assert not out.exists() or list(out.iterdir()) == []
+
+
+SLOW_CLEAN_UP = """
+import subprocess, sys, time
+from pathlib import Path
+from toolkit.runtime import stop_signals
+
+stage = Path(sys.argv[1])
+stage.mkdir()
+(stage / "half.csv").write_text("t")
+stop_signals.register_staging(stage)
+child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+stop_signals.set_label("synergy test")
+with stop_signals.stop_on_signals(program=True):
+    try:
+        print(child.pid, flush=True)
+        time.sleep(60)
+    except KeyboardInterrupt:
+        print("cleaning up", flush=True)
+        time.sleep(60)  # a clean-up that would take a minute
+"""
+
+
+def test_a_second_signal_during_the_clean_up_ends_at_once_killing_workers_and_removing_staging(tmp_path):
+    stage = tmp_path / ".synergy-staging-1-x"
+    proc = subprocess.Popen([sys.executable, "-c", SLOW_CLEAN_UP, str(stage)], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    child = int(proc.stdout.readline())
+    proc.send_signal(signal.SIGTERM)
+    assert proc.stdout.readline() == "cleaning up\n"
+    err = _stop(proc, signal.SIGINT)
+    assert err == "synergy test: SIGINT again: stopped at once\n"
+    assert not stage.exists()
+    assert not psutil.pid_exists(child) or psutil.Process(child).status() == psutil.STATUS_ZOMBIE
 
 
 def test_sigterm_stops_demo(tmp_path):
