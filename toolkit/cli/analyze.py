@@ -54,13 +54,13 @@ def importing_meanwhile(modules: Sequence[str], progress):
     table, statistics and figure libraries, a second or two) when the first trials arrive: the
     worker processes are running then and go on computing, so the import overlaps their work
     instead of following it."""
-    from toolkit.runtime.executor import sigint_held
+    from toolkit.runtime.executor import import_guard
 
     pending = list(modules)
 
     def call(done: int, total: int) -> None:
         while pending:
-            with sigint_held():  # a Ctrl-C then interrupts after the import, not inside it
+            with import_guard():  # a Ctrl-C inside an extension's initialisation ends as a Ctrl-C
                 importlib.import_module(pending.pop(0))
         if progress is not None:
             progress(done, total)
@@ -92,6 +92,7 @@ def run(args: argparse.Namespace) -> int:
 
     check(args.definitions)
     checks.input_folder(args.dataset_root, "DATASET_ROOT")
+    checks.output_outside_input(args.output, {"data set DATASET_ROOT": args.dataset_root})
     out = checks.output_folder(args.output)
     planned = [out / name for name in OUTPUTS] + [out / f"{name}.png" for name in FIGURES] + [out / PAPER_TABLES]
     existing = [p for p in planned if p.exists()]

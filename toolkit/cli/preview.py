@@ -34,7 +34,8 @@ def add_parser(sub) -> None:
                    "example-robot-data's is always searched)")
     p.add_argument("--up", choices=("y", "z"), default="z",
                    help="with --urdf: the model's vertical axis (default z, ROS; y for example-robot-data's human)")
-    p.add_argument("--duration", type=float, default=4.0, help="with --urdf: length of the sweep, s (default 4)")
+    p.add_argument("--duration", type=checks.sweep_seconds, default=4.0,
+                   help="with --urdf: length of the sweep, 0.5..600 s (default 4)")
     p.add_argument("--modality", type=str.upper, choices=MODALITIES, default=None,
                    help="simulated user: AB, EP, TS (default) or JS (case-insensitive); with --trial, the "
                    "modality of a log outside the VRProEP folder layout")
@@ -71,28 +72,26 @@ def _trial_subject(args: argparse.Namespace, trial_path: Path):
 
 
 def run(args: argparse.Namespace) -> int:
-    from toolkit.runtime.executor import sigint_held
+    from toolkit.runtime.executor import import_guard
 
     out = checks.output_file(args.output)
-    # The imports (meshcat, trimesh, pinocchio, casadi: seconds) run with Ctrl-C held: inside a C
-    # extension's initialisation it would be an ImportError, and trimesh's guarded optional imports
-    # swallow it (the preview was written, exit 0); held, it interrupts right after the import.
-    with sigint_held():
+    # The imports (meshcat, trimesh, pinocchio, casadi: seconds) run guarded: inside a C extension's
+    # initialisation a Ctrl-C would be an ImportError, and trimesh's guarded optional imports
+    # swallow it (the preview was written, exit 0); guarded, it interrupts (executor.import_guard).
+    with import_guard():
         from toolkit.viz import scene, skeleton
     start = time.perf_counter()
     if args.urdf is not None:
-        with sigint_held():
+        with import_guard():
             from toolkit.arm.loading import load_urdf_geometry
 
-        if not 0.5 <= args.duration <= 600:
-            raise SynergyInputError(f"--duration: {args.duration:g} s is outside 0.5..600 s")
         model, visual = load_urdf_geometry(args.urdf, args.package_dir)
         sk = skeleton.urdf_skeleton(model, visual, up=args.up, duration=args.duration,
                                  label=f"{Path(args.urdf).name} ({model.name})")
         path = scene.export_skeleton(sk, out, force=args.force)
         what = f"URDF {args.urdf}: {visual.ngeoms} visual objects, {model.nq} joints swept over {args.duration:g} s"
     elif args.trial is not None:
-        with sigint_held():
+        with import_guard():
             from toolkit.recordings.vrproep import read_trial
 
         trial_path = checks.input_file(args.trial, "--trial")
@@ -104,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         subject = subject_from_args(args)
         modality = args.modality or "TS"
-        with sigint_held():
+        with import_guard():
             from planners.experiment import simulate_reach
 
         model, motion = simulate_reach(subject, modality, args.simulate, PROSTHESES[args.prosthesis], args.seed)
