@@ -64,7 +64,8 @@ def test_general_equals_planar_on_sagittal_motion():
 def test_elbow_stays_within_limits_and_time_at_limit_is_counted():
     rec = sagittal_reconstruction(n=200, amplitude=1.6)
     cf = counterfactual(rec, ["general", "planar", "closed"], rate_lag=0, hinge_delay=0)
-    lo, hi = rec.model.lower[6], rec.model.upper[6]
+    e = rec.model.idx_q("elbow_flexion")
+    lo, hi = rec.model.lower[e], rec.model.upper[e]
     for (_, name), p in cf.paths.items():
         assert np.all(p.q_p[:, 0] >= lo - 1e-12) and np.all(p.q_p[:, 0] <= hi + 1e-12), name
     assert cf.paths[(0, "general")].metrics()["time_at_limit_s"] > 0  # flexing the shoulder extends the elbow to 5 deg
@@ -90,7 +91,7 @@ def test_stretch_of_one_sample_is_flagged_and_holds_the_elbow():
         assert one["flag"] == "one_sample" and one["start"] == 29 and one["stop"] == 30
         assert one["duration_s"] == pytest.approx(1 / 90) and one["travel_m"] == 0.0
         assert rows[(1, name)]["flag"] == ""
-    assert cf.paths[(0, "general")].q_p[0, 0] == pytest.approx(rec.q[29, 6])
+    assert cf.paths[(0, "general")].q_p[0, 0] == pytest.approx(rec.q[29, rec.model.idx_q("elbow_flexion")])
 
 
 def test_unknown_synergy_and_missing_target_are_refused():

@@ -95,7 +95,8 @@ def test_a_measure_of_each_trial_comes_back_instead_of_the_trial(serial_trials):
     measured = run_experiment(SUBJECTS, "far", "ab,ts,ep", 1, seed=11, processes=2, measure=trial_metrics)
     assert len(measured) == len(expected)
     for (values, paths), (want, want_paths) in zip(measured, expected, strict=True):
-        assert values == want
+        assert values.keys() == want.keys()
+        np.testing.assert_array_equal(list(values.values()), list(want.values()))  # NaN (no flagged sample) == NaN
         assert np.array_equal(paths.hand, want_paths.hand) and np.array_equal(paths.joint, want_paths.joint)
     with pytest.raises(PlannerError, match="measure: expected a function of one Trial, got str"):
         run_experiment(SUBJECTS, "far", "ab", 1, measure="completion_time_s")

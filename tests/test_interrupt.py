@@ -109,7 +109,11 @@ def test_analyze_interrupted_in_its_statistics_or_figures_leaves_the_previous_ou
     # Every trial from the cache: the only worker processes are those of the statistics and figures.
     out = tmp_path / "out"
     assert main(["analyze", str(big_tree), "-o", str(out)]) == 0
-    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    def outputs():  # the files of the set, the paper_tables/ tree included (not the cache)
+        return {str(p.relative_to(out)): p.read_bytes() for p in out.rglob("*")
+                if p.is_file() and ".cache" not in p.relative_to(out).parts}
+
+    before = outputs()
     proc = _start(["analyze", str(big_tree), "-o", str(out), "--force"])
     elapsed, workers = _interrupt(proc, 2, 1, settle=0.0)
     err = proc.stderr.read()
@@ -117,8 +121,8 @@ def test_analyze_interrupted_in_its_statistics_or_figures_leaves_the_previous_ou
     assert elapsed < 2.0
     assert "Traceback" not in err and err.strip().splitlines() == ["synergy analyze: interrupted"]
     assert all(_ended(pid) for pid in workers)
-    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before  # nothing half-replaced
-    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == [".cache"]  # no staging folder
+    assert outputs() == before  # nothing half-replaced
+    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == [".cache", "paper_tables"]  # no staging folder
 
 
 def test_interrupted_counterfactual_exits_130_keeps_finished_trials_and_the_rerun_completes(tmp_path, capsys):
