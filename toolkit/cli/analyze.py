@@ -72,10 +72,8 @@ def add_parser(sub) -> None:
                        description=__doc__)
     p.add_argument("dataset_root", type=checks.path, metavar="DATASET_ROOT", help="folder holding Raw/<Subject>/...")
     p.add_argument("-o", "--output", type=checks.path, required=True, metavar="DIR", help="output folder")
-    p.add_argument("--skip-bad", action="store_true", help="leave out unreadable trial files (listed)")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
-    p.add_argument("--no-cache", action="store_true",
-                   help="do not read or write the per-trial cache (DIR/.cache)")
+    checks.add_reading_options(p)
     add_selection_options(p)
     add_model_option(p)
     checks.add_processes_option(p)

@@ -51,6 +51,13 @@ def port(text: str) -> int:
     return value
 
 
+def add_reading_options(p: argparse.ArgumentParser) -> None:
+    """``--skip-bad`` and ``--no-cache``: how a command reading a data set's logs treats a bad log
+    and the per-trial cache (``analyze``, ``report``)."""
+    p.add_argument("--skip-bad", action="store_true", help="leave out unreadable trial files (listed)")
+    p.add_argument("--no-cache", action="store_true", help="do not read or write the per-trial cache (DIR/.cache)")
+
+
 def add_processes_option(p) -> None:
     """``--processes P`` of the data-set commands (``analyze``, ``report``, ``counterfactual``) and
     ``simulate``: the local worker processes, default :func:`toolkit.runtime.executor.default_workers` (2,

@@ -18,8 +18,7 @@ def add_parser(sub) -> None:
     p.add_argument("-o", "--output", type=checks.path, required=True, metavar="DIR",
                    help="output folder (written as a set)")
     p.add_argument("--force", action="store_true", help="replace an existing report folder")
-    p.add_argument("--skip-bad", action="store_true", help="leave out unreadable trial files (listed)")
-    p.add_argument("--no-cache", action="store_true", help="do not read or write the per-trial cache (DIR/.cache)")
+    checks.add_reading_options(p)
     p.add_argument("--claims", type=checks.path, metavar="JSON",
                    help="claims file (default: the paper's, shipped with the toolkit)")
     add_selection_options(p)
