@@ -61,6 +61,11 @@ numbers are available to the simulation for any subject and target:
 Joint angles are not needed by these fits: no law here is written on joint trajectories (the
 hinge uses the platform's own inputs, ``gUA``/``aDotUA``/``qE``, through the replay).
 
+The **shoulder girdle** (:func:`planners.girdle.fit_girdle`): per subject, the coupling's two
+gains from its prosthetic trials' acromion travel relative to C7, summarised under the model's
+``girdle`` (:func:`planners.girdle.population_entry`, each subject's line under ``lines``); a
+subject whose girdle cannot be fitted is listed in ``fallbacks`` (its users take the median).
+
 The **population** of a model is, per parameter, the mean, standard deviation (ddof 1), range and
 count over the fitted subjects; :meth:`PopulationModel.user` gives the mean user and
 :meth:`PopulationModel.sample` draws users (and their anthropometrics) from it. What a data set
@@ -73,6 +78,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -282,8 +288,11 @@ def calibrate(
     by_subject: dict[str, list] = {}
     for key, trial in last_per_cell(files):
         by_subject.setdefault(key[0], []).append(trial)
+    from planners.girdle import fit_girdle, population_entry
+
     model = PopulationModel(source=f"{root} (subjects {', '.join(sorted(by_subject))}; last {LAST_TRIALS} "
                                    f"trials per target and modality)")
+    girdles = []
     for name, trials in by_subject.items():
         if not name:
             raise CalibrationError(f"{root}: trial logs outside a Raw/<Subject>/ folder; cannot tell the subject")
@@ -295,7 +304,12 @@ def calibrate(
             model.fallbacks.append(f"{name}: left-side subject; its trials are fitted as recorded (no mirroring)")
         model.subjects[name] = fit_subject(subject, trials, ends or None)
         model.fallbacks += [f"{name} {note}" for note in model.subjects[name]["notes"]]
+        girdles.append(fit_girdle(trials, replace(subject, name=name)))
+        if not girdles[-1].fitted:
+            model.fallbacks.append(girdles[-1].line)
     model._summarise()
+    model.girdle = population_entry(girdles)
+    model.girdle["lines"] = {f.subject: f.line for f in girdles}
     _apply_fallbacks(model, fallback)
     return model
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from planners.calibrate import calibrate, last_per_cell
+from planners.girdle import subset_entry
 from planners.population import REQUIRED, CalibrationError, PopulationModel, default_model
 from toolkit.protocol import MODALITIES, TARGETS
 
@@ -30,6 +31,7 @@ def submodel(model: PopulationModel, names: Sequence[str]) -> PopulationModel:
         raise CalibrationError(f"subjects: {', '.join(missing)} not in the model ({', '.join(model.subjects)})")
     sub = PopulationModel({n: model.subjects[n] for n in names}, source=f"{model.source}; subjects {', '.join(names)}")
     sub._summarise()
+    sub.girdle = subset_entry(model.girdle, names)
     # What these subjects cannot give (a modality none of them did) stays the model's fallback.
     taken = [k for k, e in model.population.items() if e.get("fallback") and k not in sub.population]
     for k in taken:
@@ -138,14 +140,16 @@ def with_ceiling(table):
     return out
 
 
-def recorded_trials(root: str | Path) -> dict[tuple[str, str, str], list[tuple[float, float]]]:
-    """(subject, modality, target) -> (t_f (s), C7 displacement (m)) of each of the last
-    LAST_TRIALS trials, as the calibration reads them."""
+def recorded_trials(root: str | Path) -> dict[tuple[str, str, str], list[tuple[float, float, float]]]:
+    """(subject, modality, target) -> (t_f (s), C7 displacement (m), acromion displacement (m; NaN
+    without acromion data)) of each of the last LAST_TRIALS trials, as the calibration reads them."""
     from toolkit.recordings.trial_files import find_trials
 
-    out: dict[tuple[str, str, str], list[tuple[float, float]]] = {}
+    out: dict[tuple[str, str, str], list[tuple[float, float, float]]] = {}
     for key, t in last_per_cell(find_trials(Path(root))):
-        out.setdefault(key, []).append((float(t.t[-1] - t.t[0]), float(np.linalg.norm(t.c7[-1] - t.c7[0]))))
+        acromion = float(np.linalg.norm(t.acromion[-1] - t.acromion[0])) if "acromion" in t.trackers else math.nan
+        out.setdefault(key, []).append((float(t.t[-1] - t.t[0]), float(np.linalg.norm(t.c7[-1] - t.c7[0])),
+                                        acromion))
     return out
 
 
@@ -178,10 +182,13 @@ def in_sample(dataset_root: str | Path, model: PopulationModel, iterations: int 
     its own ``userInfo.json`` with its own fitted user (:meth:`PopulationModel.subject_user`),
     ``iterations`` reaches per cell, seed ``seed``. Returns ``(cells, trials)``: ``cells`` one row
     per modality x target, the nine subjects' trials pooled: recorded and simulated median
-    completion time and mean C7 displacement, whether they meet :data:`TIME_TOLERANCE` /
-    :data:`C7_TOLERANCE`, and how many simulated trials lie above the recordings' 99th percentile
-    or below their 1st (``t_f_above``, ``t_f_below``, ``c7_above``, ``c7_below``; ``n`` simulated
-    trials); ``trials`` one row per simulated trial (subject, modality, target, t_f, c7).
+    completion time and mean C7 and acromion displacement (world frame, first to last sample),
+    whether they meet :data:`TIME_TOLERANCE` / :data:`C7_TOLERANCE` (the acromion the C7 one), and
+    how many simulated trials lie above the recordings' 99th percentile or below their 1st
+    (``t_f_above``, ``t_f_below``, ``c7_above``, ``c7_below``, ``acromion_above``,
+    ``acromion_below``; ``n`` simulated trials; recorded trials without acromion data left out of
+    its columns); ``trials`` one row per simulated trial (subject, modality, target, t_f, c7,
+    acromion).
     ``recorded``: the data set's :func:`recorded_trials`, if already read."""
     import pandas as pd
 
@@ -199,7 +206,8 @@ def in_sample(dataset_root: str | Path, model: PopulationModel, iterations: int 
                             users=users, processes=processes)
     assert trials is not None
     sim = pd.DataFrame([{"subject": tr.subject, "modality": tr.modality, "target": tr.target,
-                         "t_f": metrics.completion_time(tr.t), "c7": metrics.displacement(tr.c7)} for tr in trials])
+                         "t_f": metrics.completion_time(tr.t), "c7": metrics.displacement(tr.c7),
+                         "acromion": metrics.displacement(tr.acromion)} for tr in trials])
     rows = []
     for m in MODALITIES:
         for t in TARGETS:
@@ -208,14 +216,18 @@ def in_sample(dataset_root: str | Path, model: PopulationModel, iterations: int 
             if rec.size == 0 or got.empty:
                 continue
             row: dict = {"modality": m, "target": t, "n": len(got)}
-            for k, col in enumerate(("t_f", "c7")):
-                values = got[col].to_numpy()
+            for k, col in enumerate(("t_f", "c7", "acromion")):
+                values, kept = got[col].to_numpy(), rec[:, k][np.isfinite(rec[:, k])]
+                if kept.size == 0:  # (no acromion data recorded in this cell)
+                    row.update({f"{col}_{x}": math.nan for x in ("recorded", "simulated", "above", "below")})
+                    continue
                 stat = np.median if col == "t_f" else np.mean  # as the cells of the analysis
-                row[f"{col}_recorded"], row[f"{col}_simulated"] = float(stat(rec[:, k])), float(stat(values))
-                low, high = np.percentile(rec[:, k], [1, 99])
+                row[f"{col}_recorded"], row[f"{col}_simulated"] = float(stat(kept)), float(stat(values))
+                low, high = np.percentile(kept, [1, 99])
                 row[f"{col}_above"], row[f"{col}_below"] = int((values > high).sum()), int((values < low).sum())
             row["t_f_ok"] = abs(row["t_f_simulated"] / row["t_f_recorded"] - 1.0) <= TIME_TOLERANCE
-            row["c7_ok"] = abs(row["c7_simulated"] - row["c7_recorded"]) <= max(
-                C7_TOLERANCE[0], C7_TOLERANCE[1] * row["c7_recorded"])
+            for col in ("c7", "acromion"):  # NaN (no recorded acromion) compares as not met
+                row[f"{col}_ok"] = bool(abs(row[f"{col}_simulated"] - row[f"{col}_recorded"]) <= max(
+                    C7_TOLERANCE[0], C7_TOLERANCE[1] * row[f"{col}_recorded"]))
             rows.append(row)
     return pd.DataFrame(rows), sim

@@ -1,6 +1,7 @@
 """The sEMG proportional (EP) user, one of the simulated prosthesis users of :mod:`planners.users`.
 
-The EP user is sequential: shoulder joints to the planned posture with the elbow fixed; press the
+The EP user is sequential: shoulder joints to the planned posture with the elbow fixed (the shoulder
+girdle following by its coupling, ``ArmModel.couple_girdle``); press the
 button; contract the extensor (site B) or flexor (site A) at a random level with noise until
 the elbow is within the distance the user expects the filtered command to still carry it,
 relax; press the button again; then the trunk (and, less, the shoulder) correct the hand.
@@ -111,6 +112,7 @@ def ep_reach(arm: ArmModel, iface, target, target_name: str = "target", rng: np.
     q_a = q0[sh] + delta * minimum_jerk(np.arange(1, n_a + 1) / n_a)[0][:, None]
     for k in range(1, n_a + 1):
         q[sh] = q_a[k - 1]
+        arm.couple_girdle(q)
         drive.update(q)
         if plan is None:
             drive.step(q, 0.0, emg(0.0, 0))

@@ -28,6 +28,7 @@ from planners.reach import DT, HUMAN_ELBOW, Motion, able_bodied_reach, check_rea
 from planners.subjects import ab_subject, population_subjects, resolve_model, sample_subjects
 from planners.targets import parse_targets, target_position
 from planners.ts_user import ts_reach
+from toolkit.arm.girdle import LITERATURE
 from toolkit.arm.model import ArmModel
 from toolkit.arm.prosthesis import PAPER_ELBOW, VRPROEP_ELBOW, Prosthesis
 from toolkit.arm.subject import Subject
@@ -56,7 +57,8 @@ def parse_modalities(spec) -> tuple[str, ...]:
 
 @dataclass
 class _SubjectSetup:
-    """Per subject: models (human elbow for AB, the prosthesis otherwise) and interface objects."""
+    """Per subject: models (human elbow for AB, the prosthesis otherwise; the shoulder girdle
+    coupled as ``user.girdle`` says) and interface objects."""
 
     subject: Subject
     ab: ArmModel
@@ -69,10 +71,13 @@ class _SubjectSetup:
         cls, subject: Subject, prosthesis: Prosthesis, modalities: Sequence[str], dt: float,
         user: UserParameters | None = None,
     ) -> _SubjectSetup:
+        # The user's own girdle (a subject's fit, the population's median or the literature's:
+        # its source says which); the idealised users take the literature's.
+        girdle = user.girdle if user is not None and user.girdle is not None else LITERATURE
         return cls(
             subject,
-            ArmModel.from_subject(ab_subject(subject), HUMAN_ELBOW),
-            ArmModel.from_subject(subject, prosthesis),
+            ArmModel.from_subject(ab_subject(subject), HUMAN_ELBOW, girdle=girdle),
+            ArmModel.from_subject(subject, prosthesis, girdle=girdle),
             cls.build_interfaces(subject, prosthesis, modalities, dt),
             user,
         )

@@ -29,7 +29,8 @@ world figure ``|acromion travel| - |C7 travel|`` (5-9 cm on Mid, High and Far) i
 rotation carrying the lateral acromion further than C7, which the trunk joints already model.
 
 For the population model: :func:`population_entry` summarises the subjects' fits (the median
-gains of the fitted subjects) as a plain dict under the key :data:`POPULATION_KEY`;
+gains of the fitted subjects) as a plain dict under the key :data:`POPULATION_KEY`
+(:func:`subset_entry`: the same for some of them);
 :func:`population_coupling` reads it back (a subject's own fit, else the median; the literature
 coupling, said so, without it).
 """
@@ -210,6 +211,23 @@ def population_entry(fits: Sequence[GirdleFit]) -> dict:
     return entry
 
 
+def subset_entry(entry: Mapping, names: Sequence[str]) -> dict:
+    """A :func:`population_entry` restricted to the subjects ``names`` (the median of those of
+    them that were fitted; their fallbacks' lines kept): the girdle of a population fitted on
+    them only, as leaving one subject out needs."""
+    if not entry:
+        return {}
+    done = [n for n in entry.get("fitted", []) if n in names]
+    out: dict = {"fitted": done, "subjects": {n: dict(entry["subjects"][n]) for n in done},
+                 "fallbacks": {n: line for n, line in (entry.get("fallbacks") or {}).items() if n in names}}
+    if "lines" in entry:
+        out["lines"] = {n: line for n, line in entry["lines"].items() if n in names}
+    if done:
+        for gain in ("protraction", "elevation"):
+            out[gain] = float(np.median([entry["subjects"][n][gain] for n in done]))
+    return out
+
+
 def population_coupling(model: Mapping, subject: str | None = None) -> tuple[GirdleCoupling, str]:
     """The coupling of a population model's JSON ``model`` (its :data:`POPULATION_KEY` entry) and a
     line saying where it comes from: ``subject``'s own fit when the entry holds one (a simulation
@@ -240,4 +258,4 @@ def population_coupling(model: Mapping, subject: str | None = None) -> tuple[Gir
 
 
 __all__ = ["MIN_ELEVATED", "MIN_TRIALS", "MODALITIES", "POPULATION_KEY", "GirdleFit", "GirdleTravel", "fit_girdle",
-           "measure", "population_coupling", "population_entry"]
+           "measure", "population_coupling", "population_entry", "subset_entry"]

@@ -1,7 +1,8 @@
 """The joint-space synergy (JS) user, one of the simulated prosthesis users of :mod:`planners.users`.
 
 The reach: plan a final posture by inverse kinematics (trunk weighted as in the AB reach), move
-all shoulder joints (and the planned trunk) towards it in joint space, minimum-jerk; switch the
+all shoulder joints (and the planned trunk) towards it in joint space, minimum-jerk, the shoulder
+girdle following the shoulder by its coupling (``ArmModel.couple_girdle``); switch the
 synergy on at the moment the user judges that the remaining shoulder motion will extend the
 elbow by what it needs (with timing noise), switch it off when the shoulder stops. Then the
 trunk (and, less, the shoulder) correct the remaining hand error with the elbow fixed.
@@ -82,6 +83,10 @@ def js_reach(arm: ArmModel, iface, target, target_name: str = "target", rng: np.
     # The postures too (q + qd dt step by step, as a cumulative sum adds), the elbow's column set in
     # the loop from the interface; the gyro does not depend on the elbow, so it comes at once.
     path = np.cumsum(np.vstack([q0, qd_mv * dt]), axis=0)
+    if g.girdle.size:  # the shoulder girdle follows the shoulder (its coupling), and moves the tracker
+        for row in path:
+            arm.couple_girdle(row)
+        qd_mv[:, g.girdle] = np.diff(path[:, g.girdle], axis=0) / dt
     if plan is None:
         qd_s = _gyro_path(arm, path[:-1], qd_mv, g.shoulder).tolist()
     else:  # the tracker's reading of the last step, read at the next sample as the platform's gyro

@@ -15,6 +15,7 @@ from typing import TypeGuard
 
 import numpy as np
 
+from toolkit.arm.girdle import GAIN_RANGE, LITERATURE, GirdleCoupling
 from toolkit.errors import PlannerError
 from toolkit.io import json_text
 from toolkit.io.atomic import write_atomic
@@ -76,13 +77,15 @@ class CalibrationError(PlannerError):
 class PopulationModel:
     """Fitted users: per subject the anthropometrics and per-modality parameters
     (:data:`PARAMETERS`, :data:`HINGE_PARAMETERS`), the population statistics over subjects, the
-    fallbacks taken and where the data came from."""
+    fallbacks taken, where the data came from and the shoulder girdle's fit (``girdle``: the entry
+    of :func:`planners.girdle.population_entry`; empty: the literature coupling)."""
 
     subjects: dict[str, dict] = field(default_factory=dict)
     population: dict[str, dict] = field(default_factory=dict)
     fallbacks: list[str] = field(default_factory=list)
     source: str = ""
     covariance: dict[str, dict] = field(default_factory=dict)
+    girdle: dict = field(default_factory=dict)
 
     # -- statistics --
 
@@ -152,7 +155,17 @@ class PopulationModel:
         for m in MODALITIES:
             mods[m] = {n: self.population[f"{m}.{n}"]["mean"] for n in PARAMETERS if f"{m}.{n}" in self.population}
         hinge = {n: self.population[f"hinge.{n}"]["mean"] for n in HINGE_PARAMETERS if f"hinge.{n}" in self.population}
-        return UserParameters(mods, hinge)
+        return UserParameters(mods, hinge, self.girdle_coupling())
+
+    def girdle_coupling(self, name: str | None = None) -> GirdleCoupling:
+        """The girdle coupling of subject ``name``'s own fit, else the fitted subjects' median,
+        else the literature's (:func:`planners.girdle.population_coupling`; its ``source`` says
+        which)."""
+        if not self.girdle:
+            return LITERATURE
+        from planners.girdle import POPULATION_KEY, population_coupling
+
+        return population_coupling({POPULATION_KEY: self.girdle}, name)[0]
 
     def subject_user(self, name: str) -> tuple[UserParameters, list[str]]:
         """The fitted subject ``name``'s own user, and the parameters it lacks (a modality or
@@ -169,7 +182,7 @@ class PopulationModel:
             filled += [f"{m}.{k}" for k in params if fitted.get(k) is None]
         hinge = {k: own["hinge"][k] if (own["hinge"] or {}).get(k) is not None else v for k, v in mean.hinge.items()}
         filled += [f"hinge.{k}" for k in mean.hinge if (own["hinge"] or {}).get(k) is None]
-        return UserParameters(mods, hinge), filled
+        return UserParameters(mods, hinge, self.girdle_coupling(name)), filled
 
     def sample(self, n: int, rng: np.random.Generator, sd_scale: float = 1.0):
         """``n`` users drawn from the population: each parameter independently, normal with the
@@ -220,7 +233,7 @@ class PopulationModel:
             # and derive wn, so that a drawn hinge keeps a plausible lag.
             hinge = {p: draw(f"hinge.{p}") for p in ("hinge_delay_s", "hinge_zeta", "hinge_rms_deg")}
             hinge["hinge_wn"] = 2.0 * hinge["hinge_zeta"] / hinge["hinge_delay_s"]
-            out.append((subj, UserParameters(mods, hinge)))
+            out.append((subj, UserParameters(mods, hinge, self.girdle_coupling())))
         return out
 
     # -- files --
@@ -234,6 +247,7 @@ class PopulationModel:
             "covariance": self.covariance,
             "population": self.population,
             "subjects": self.subjects,
+            "girdle": self.girdle,
         }
 
     def save(self, path: str | Path, force: bool = False) -> Path:
@@ -247,7 +261,9 @@ class PopulationModel:
         field and the value on any defect: wrong format or version, an unknown parameter or law,
         a population entry out of range (:func:`_check_entry`: finite, within :data:`PLAUSIBLE`,
         ``sd >= 0``, ``min <= mean <= max``), a covariance that is not a plausible symmetric
-        positive semi-definite 2x2 matrix (:func:`_check_covariance`), a required parameter missing."""
+        positive semi-definite 2x2 matrix (:func:`_check_covariance`), a girdle entry that is not
+        :func:`planners.girdle.population_entry`'s with gains within
+        :data:`toolkit.arm.girdle.GAIN_RANGE` (:func:`_check_girdle`), a required parameter missing."""
         if not isinstance(data, dict) or data.get("format") != "synergy-toolkit population model":
             raise CalibrationError(f"{where}: not a synergy-toolkit population model (field 'format')")
         if data.get("version") != MODEL_VERSION:
@@ -258,7 +274,8 @@ class PopulationModel:
             if not isinstance(data.get(key), dict):
                 raise CalibrationError(f"{where}: field {key!r} must be an object")
         model = cls(dict(data["subjects"]), dict(data["population"]), list(data.get("fallbacks", [])),
-                    str(data.get("source", "")), dict(data.get("covariance") or {}))
+                    str(data.get("source", "")), dict(data.get("covariance") or {}),
+                    _check_girdle(data.get("girdle"), where))
         for key, c in model.covariance.items():
             _check_covariance(key, c, where)
         for key, e in model.population.items():
@@ -349,6 +366,41 @@ def _check_entry(key, e, where: str) -> None:
         raise CalibrationError(f"{where}: population[{key!r}].n: {n!r}; accepted: an integer >= 1 (subjects fitted)")
 
 
+def _check_girdle(entry, where: str) -> dict:
+    """``entry`` (a model file's ``girdle``; None: none, the literature coupling), or
+    ``CalibrationError`` naming the file, field and value unless it is what
+    :func:`planners.girdle.population_entry` writes: ``fitted`` a list of subject names, each with
+    its gains in ``subjects``, ``protraction`` and ``elevation`` (the median, when any subject was
+    fitted) and each subject's gains finite numbers within :data:`~toolkit.arm.girdle.GAIN_RANGE`,
+    ``fallbacks`` and ``lines`` (optional) objects of subject -> line."""
+    if entry is None:
+        return {}
+    field_ = f"{where}: girdle"
+    if not isinstance(entry, dict):
+        raise CalibrationError(f"{field_}: {entry!r}; accepted: an object with 'fitted', 'subjects', 'protraction', "
+                               "'elevation', 'fallbacks'")
+    fitted, subjects = entry.get("fitted"), entry.get("subjects")
+    if not isinstance(fitted, list) or not all(isinstance(n, str) for n in fitted):
+        raise CalibrationError(f"{field_}.fitted: {fitted!r}; accepted: a list of subject names")
+    if not isinstance(subjects, dict) or sorted(subjects) != sorted(fitted):
+        raise CalibrationError(f"{field_}.subjects: {subjects!r}; accepted: an object with the gains of each "
+                               f"subject in 'fitted' ({', '.join(fitted) or 'none'})")
+    for key in ("fallbacks", "lines"):
+        lines = entry.get(key, {})
+        if not isinstance(lines, dict) or not all(isinstance(v, str) for v in lines.values()):
+            raise CalibrationError(f"{field_}.{key}: {lines!r}; accepted: an object of subject -> line")
+    gains = [(f"{field_}.subjects[{n!r}]", g) for n, g in subjects.items()]
+    if fitted:
+        gains.append((field_, entry))
+    for name, g in gains:
+        for gain, (lo, hi) in GAIN_RANGE.items():
+            value = g.get(gain) if isinstance(g, dict) else None
+            if not _is_number(value) or not lo <= value <= hi:
+                raise CalibrationError(f"{name}.{gain}: {value!r}; accepted: a gain in [{lo:g}, {hi:g}] rad per rad "
+                                       "of glenohumeral elevation")
+    return dict(entry)
+
+
 LOG_TIME = (math.log(0.01), math.log(PLAUSIBLE["s"]))
 """Range of a completion-time law's log-times (log s) in a model's covariance: 10 ms to a minute."""
 
@@ -428,10 +480,12 @@ REQUIRED = tuple(f"{m}.{p}" for m in MODALITIES for p in ("time_a", "time_b", "c
 
 @dataclass
 class UserParameters:
-    """One virtual user's behaviour: ``modalities[m][name]`` (:data:`PARAMETERS`) and ``hinge``."""
+    """One virtual user's behaviour: ``modalities[m][name]`` (:data:`PARAMETERS`), ``hinge`` and the
+    coupling of its shoulder ``girdle`` (None: the literature's, :data:`toolkit.arm.girdle.LITERATURE`)."""
 
     modalities: dict[str, dict[str, float]]
     hinge: dict[str, float]
+    girdle: GirdleCoupling | None = None
 
     def get(self, modality: str, name: str) -> float:
         return float(self.modalities[modality][name])

@@ -21,7 +21,8 @@ button again (off) and finishes with trunk and shoulder, elbow fixed, as JS/EP u
 The calibrated user (:mod:`planners.users`) aims with the arm's plane turned vertical
 (:func:`_aim_upright`), leans as planned while the synergy is on, raising the shoulder by what
 the lean's gyro reading takes from the elbow, and keeps the synergy on while the hand still
-approaches, within its planned time.
+approaches, within its planned time; its shoulder girdle follows the shoulder by the coupling
+(``ArmModel.couple_girdle``) at every sample.
 """
 
 from __future__ import annotations
@@ -129,7 +130,7 @@ def _aim_upright(arm: ArmModel, rec: Recorder, q: np.ndarray, goal: np.ndarray, 
     s = minimum_jerk(np.arange(1, n + 1) / n)[0]
     path = q + (q_goal - q) * s[:, None]
     for row in path:
-        rec.add(row, False)
+        rec.add(arm.couple_girdle(row), False)
     return path[-1].copy()
 
 
@@ -309,6 +310,8 @@ def ts_reach(arm: ArmModel, iface, target, target_name: str = "target", rng: np.
             ref = drive.step(q, gyro)
             gyro = qd_sf * g_sf + f * g_f
         q = q + qd * dt
+        if plan is not None:  # the girdle follows the shoulder (the idealised user's dls_step moves it)
+            arm.couple_girdle(q)
         q[i_e] = q_e = elbow.follow(ref)
         rec.add(q, drive.enabled)
     arm.update(q)

@@ -251,6 +251,33 @@ def test_in_sample_c7_upper_tail(in_sample_cells):
     assert cells.c7_above.sum() <= 0.02 * n
 
 
+def test_in_sample_acromion_displacement(in_sample_cells):
+    """The issue's in-sample check of the shoulder: the mean acromion displacement within
+    max(1.5 cm, 30 %) of the recorded one in at least 12 of the 16 cells."""
+    cells, _ = in_sample_cells
+    assert cells.acromion_ok.sum() >= 12
+
+
+def test_calibration_fits_each_subjects_girdle_and_its_users_take_it(shared_fit):
+    """Every shared subject's girdle is fitted (a line each); its own user takes its fit, the
+    population-mean user the median, and a population without a subject the others' median."""
+    from planners.crossval import submodel
+
+    _, model, _ = shared_fit
+    assert sorted(model.girdle["fitted"]) == sorted(model.subjects) and not model.girdle["fallbacks"]
+    for name in model.subjects:
+        own = model.subject_user(name)[0].girdle
+        assert (own.protraction, own.elevation) == tuple(model.girdle["subjects"][name].values()), name
+        assert model.girdle["lines"][name].startswith(f"{name}: girdle fitted from ")
+    median = model.user().girdle
+    assert median.protraction == pytest.approx(np.median([g["protraction"] for g in model.girdle["subjects"].values()]))
+    held = next(iter(model.subjects))
+    others = submodel(model, [n for n in model.subjects if n != held])
+    assert held not in others.girdle["fitted"]
+    assert others.user().girdle.protraction == pytest.approx(
+        np.median([g["protraction"] for n, g in model.girdle["subjects"].items() if n != held]))
+
+
 def _two_subject_copy(tmp_path):
     """The bundled data set with its S1 copied as S2 (the same trials and measurements)."""
     root = tmp_path / "data"

@@ -239,3 +239,64 @@ def test_left_girdle_is_the_mirror_image():
     for frame in ("shoulder", "acromion", "hand"):
         np.testing.assert_allclose(left.frame_position(q, frame), right.frame_position(q, frame) * [1, 1, -1],
                                    atol=1e-12)
+
+
+ACROMION_RATE = 0.2
+"""Fastest change (m/s) of the acromion-to-C7 distance a virtual user may show: the coupled girdle
+moves the acromion by a gain of at most 0.25 times the shoulder's elevation rate over a 0.12 h
+lever (at 3 rad/s, 0.17 m/s at 1.75 m); the girdle catching up at its speed limit showed
+0.7 m/s (a 2-3 cm step within a few samples)."""
+
+
+@pytest.mark.parametrize("model", ["default", None], ids=["calibrated", "idealised"])
+@pytest.mark.parametrize("modality", ["TS", "JS", "EP"])
+def test_users_move_the_acromion_smoothly_relative_to_c7(modality, model):
+    """Every sample of the prosthesis users' reaches keeps the girdle at its coupling, so the
+    acromion's distance from C7 changes at a physiological rate: no step when the corrective
+    phase starts (their joint-space paths once left the girdle behind)."""
+    from planners.experiment import simulate_reach
+
+    subject = Subject.from_vrproep(S1_DIR / "userInfo.json")
+    for target in ("mid", "far", "high"):
+        arm, motion = simulate_reach(subject, modality, target, seed=1, model=model)
+        pl = arm.placements(motion.q, ("acromion", "c7"))
+        dist = np.linalg.norm(pl["acromion"][0] - pl["c7"][0], axis=1)
+        rate = np.abs(np.diff(dist)) / np.diff(motion.t)
+        assert rate.max() < ACROMION_RATE, (target, float(rate.max()))
+        g = arm.idx_q("girdle")
+        coupled = np.array([arm.girdle_angles(q)[:2] for q in motion.q])
+        # the coupling, within the lag of a step (the idealised TS user overrides the solved shoulder rate)
+        assert np.abs(motion.q[:, g] - coupled).max() < 0.02, target
+
+
+def test_a_population_model_carries_and_checks_its_girdle(tmp_path):
+    """The model file keeps the girdle entry, users take their own fit or the median, and a bad
+    entry is refused naming the field."""
+    import json
+
+    from planners.girdle import subset_entry
+    from planners.population import CalibrationError, PopulationModel, default_model
+
+    model = default_model()
+    fits = [dataclasses.replace(fit_girdle([], Subject.from_height(1.7, name=n)), fitted=True,
+                                coupling=GirdleCoupling(p, 0.25, "fit"))
+            for n, p in (("A", -0.1), ("B", 0.1), ("C", 0.3))]
+    model.girdle = population_entry(fits)
+    again = PopulationModel.load(model.save(tmp_path / "m.json"))
+    assert again.girdle == model.girdle
+    assert again.user().girdle.protraction == pytest.approx(0.1)
+    assert "population median of 3" in again.user().girdle.source
+    assert again.girdle_coupling("C").protraction == 0.3
+    assert subset_entry(again.girdle, ["A", "C"])["protraction"] == pytest.approx(0.1)
+    assert subset_entry(again.girdle, ["A", "B"])["protraction"] == pytest.approx(0.0)
+    data = json.loads((tmp_path / "m.json").read_text())
+    for change, field in ((lambda g: g["subjects"]["C"].update(protraction=0.9), "girdle.subjects['C'].protraction"),
+                          (lambda g: g.update(elevation="high"), "girdle.elevation"),
+                          (lambda g: g.update(fitted=["A", "B"]), "girdle.subjects"),
+                          (lambda g: g.update(fallbacks=[1]), "girdle.fallbacks")):
+        bad = json.loads(json.dumps(data))
+        change(bad["girdle"])
+        with pytest.raises(CalibrationError, match=field.replace("[", r"\[").replace("]", r"\]")):
+            PopulationModel.from_dict(bad, "m.json")
+    del data["girdle"]
+    assert PopulationModel.from_dict(data).user().girdle is LITERATURE

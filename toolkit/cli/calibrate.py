@@ -70,6 +70,8 @@ def run(args) -> int:
               f"{_fmt(e.get('max')):>10}{e.get('n', 0):>4}  {e.get('unit', '')}{mark}")
     for line in model.fallbacks:
         print(f"fallback: {line}")
+    for name in model.girdle.get("fitted", []):
+        print(f"girdle: {model.girdle.get('lines', {}).get(name, name)}")
     out = model.save(out, force=args.force)
     print(f"wrote {out}")
     return 0
