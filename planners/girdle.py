@@ -43,12 +43,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from planners.population import entry_coupling
 from planners.reach import start_posture
 from toolkit.arm.girdle import BLEND, GAIN_RANGE, LITERATURE, ONSET, GirdleCoupling, glenohumeral_elevation
 from toolkit.arm.model import ArmModel
 from toolkit.arm.prosthesis import VRPROEP_ELBOW
 from toolkit.arm.subject import Subject
-from toolkit.errors import ModelError, PlannerError
+from toolkit.errors import PlannerError
 from toolkit.recordings.tracker_geometry import MIRROR, tracker_rotation
 from toolkit.recordings.trial import Trial
 
@@ -233,28 +234,12 @@ def population_coupling(model: Mapping, subject: str | None = None) -> tuple[Gir
     line saying where it comes from: ``subject``'s own fit when the entry holds one (a simulation
     of a subject the model was fitted on), else the fitted subjects' median; the literature
     coupling, said so, when the entry is missing or fitted no subject. ``PlannerError`` for an
-    entry that is not what :func:`population_entry` writes."""
+    entry that is not what :func:`population_entry` writes (:func:`planners.population.entry_coupling`)."""
     entry = model.get(POPULATION_KEY) if isinstance(model, Mapping) else None
     if entry is None:
         return LITERATURE, (f"girdle: the population model has no '{POPULATION_KEY}' entry; fallback: "
                             f"{LITERATURE.source}")
-    if not isinstance(entry, Mapping) or not isinstance(entry.get("fitted"), list):
-        raise PlannerError(f"population model '{POPULATION_KEY}': expected an object with a list 'fitted', "
-                           f"got {entry!r}")
-    if not entry["fitted"]:
-        return LITERATURE, f"girdle: no subject's girdle was fitted; fallback: {LITERATURE.source}"
-    own = (entry.get("subjects") or {}).get(subject) if subject is not None else None
-    try:
-        if own is not None:
-            cpl = GirdleCoupling(own["protraction"], own["elevation"], f"fitted to {subject}'s recordings")
-            return cpl, f"girdle: {cpl.source}"
-        cpl = GirdleCoupling(entry["protraction"], entry["elevation"],
-                             f"population median of {len(entry['fitted'])} fitted subjects")
-    except (KeyError, TypeError) as exc:
-        raise PlannerError(f"population model '{POPULATION_KEY}': missing or malformed {exc}") from None
-    except ModelError as exc:  # a gain out of range
-        raise PlannerError(f"population model '{POPULATION_KEY}': {exc}") from None
-    return cpl, f"girdle: {cpl.source} ({', '.join(map(str, entry['fitted']))})"
+    return entry_coupling(entry, subject)
 
 
 __all__ = ["MIN_ELEVATED", "MIN_TRIALS", "MODALITIES", "POPULATION_KEY", "GirdleFit", "GirdleTravel", "fit_girdle",

@@ -16,7 +16,7 @@ from typing import TypeGuard
 import numpy as np
 
 from toolkit.arm.girdle import GAIN_RANGE, LITERATURE, GirdleCoupling
-from toolkit.errors import PlannerError
+from toolkit.errors import ModelError, PlannerError
 from toolkit.io import json_text
 from toolkit.io.atomic import write_atomic
 from toolkit.io.json_text import JSONLimitError
@@ -28,6 +28,12 @@ DEFAULT_MODEL = "population_model.json"
 """File name of the shipped population model in the ``planners`` package data."""
 
 PROSTHETIC = ("TS", "JS", "EP")
+USER_GIRDLE = "literature"
+"""The shoulder girdle the virtual users take: ``"literature"`` (:data:`toolkit.arm.girdle.LITERATURE`)
+or ``"fitted"`` (a subject's own fit, else the fitted subjects' median: :meth:`PopulationModel.girdle_coupling`).
+The literature's, because it fits the recordings better (docs/fidelity.md, in-sample on S1-S9, seed 0):
+C7 in 14 of 16 cells and acromion displacement in 12 against 11 and 7 with the fits, which are made
+to the acromion's travel relative to the trunk, not to its world travel that the cells compare."""
 
 PARAMETERS: dict[str, tuple[str, str]] = {
     "time_a": ("s", "completion-time law t_f = time_a + time_b d: intercept"),
@@ -155,17 +161,17 @@ class PopulationModel:
         for m in MODALITIES:
             mods[m] = {n: self.population[f"{m}.{n}"]["mean"] for n in PARAMETERS if f"{m}.{n}" in self.population}
         hinge = {n: self.population[f"hinge.{n}"]["mean"] for n in HINGE_PARAMETERS if f"hinge.{n}" in self.population}
-        return UserParameters(mods, hinge, self.girdle_coupling())
+        return UserParameters(mods, hinge, self.user_girdle())
+
+    def user_girdle(self, name: str | None = None) -> GirdleCoupling:
+        """The girdle coupling a virtual user of this model takes (:data:`USER_GIRDLE`): the
+        literature's, or :meth:`girdle_coupling` of ``name``."""
+        return self.girdle_coupling(name) if USER_GIRDLE == "fitted" else LITERATURE
 
     def girdle_coupling(self, name: str | None = None) -> GirdleCoupling:
         """The girdle coupling of subject ``name``'s own fit, else the fitted subjects' median,
-        else the literature's (:func:`planners.girdle.population_coupling`; its ``source`` says
-        which)."""
-        if not self.girdle:
-            return LITERATURE
-        from planners.girdle import POPULATION_KEY, population_coupling
-
-        return population_coupling({POPULATION_KEY: self.girdle}, name)[0]
+        else the literature's (:func:`entry_coupling`; its ``source`` says which)."""
+        return entry_coupling(self.girdle, name)[0] if self.girdle else LITERATURE
 
     def subject_user(self, name: str) -> tuple[UserParameters, list[str]]:
         """The fitted subject ``name``'s own user, and the parameters it lacks (a modality or
@@ -182,7 +188,7 @@ class PopulationModel:
             filled += [f"{m}.{k}" for k in params if fitted.get(k) is None]
         hinge = {k: own["hinge"][k] if (own["hinge"] or {}).get(k) is not None else v for k, v in mean.hinge.items()}
         filled += [f"hinge.{k}" for k in mean.hinge if (own["hinge"] or {}).get(k) is None]
-        return UserParameters(mods, hinge, self.girdle_coupling(name)), filled
+        return UserParameters(mods, hinge, self.user_girdle(name)), filled
 
     def sample(self, n: int, rng: np.random.Generator, sd_scale: float = 1.0):
         """``n`` users drawn from the population: each parameter independently, normal with the
@@ -233,7 +239,7 @@ class PopulationModel:
             # and derive wn, so that a drawn hinge keeps a plausible lag.
             hinge = {p: draw(f"hinge.{p}") for p in ("hinge_delay_s", "hinge_zeta", "hinge_rms_deg")}
             hinge["hinge_wn"] = 2.0 * hinge["hinge_zeta"] / hinge["hinge_delay_s"]
-            out.append((subj, UserParameters(mods, hinge, self.girdle_coupling())))
+            out.append((subj, UserParameters(mods, hinge, self.user_girdle())))
         return out
 
     # -- files --
@@ -399,6 +405,30 @@ def _check_girdle(entry, where: str) -> dict:
                 raise CalibrationError(f"{name}.{gain}: {value!r}; accepted: a gain in [{lo:g}, {hi:g}] rad per rad "
                                        "of glenohumeral elevation")
     return dict(entry)
+
+
+def entry_coupling(entry, subject: str | None = None) -> tuple[GirdleCoupling, str]:
+    """The coupling of a girdle ``entry`` (:func:`planners.girdle.population_entry`) and a line
+    saying where it comes from: ``subject``'s own fit when the entry holds one, else the fitted
+    subjects' median, else (no subject fitted) the literature's, said so. ``PlannerError`` for an
+    entry that is not what ``population_entry`` writes."""
+    key = "population model 'girdle'"
+    if not isinstance(entry, dict) or not isinstance(entry.get("fitted"), list):
+        raise PlannerError(f"{key}: expected an object with a list 'fitted', got {entry!r}")
+    if not entry["fitted"]:
+        return LITERATURE, f"girdle: no subject's girdle was fitted; fallback: {LITERATURE.source}"
+    own = (entry.get("subjects") or {}).get(subject) if subject is not None else None
+    try:
+        if own is not None:
+            cpl = GirdleCoupling(own["protraction"], own["elevation"], f"fitted to {subject}'s recordings")
+            return cpl, f"girdle: {cpl.source}"
+        cpl = GirdleCoupling(entry["protraction"], entry["elevation"],
+                             f"population median of {len(entry['fitted'])} fitted subjects")
+    except (KeyError, TypeError) as exc:
+        raise PlannerError(f"{key}: missing or malformed {exc}") from None
+    except ModelError as exc:  # a gain out of range
+        raise PlannerError(f"{key}: {exc}") from None
+    return cpl, f"girdle: {cpl.source} ({', '.join(map(str, entry['fitted']))})"
 
 
 LOG_TIME = (math.log(0.01), math.log(PLAUSIBLE["s"]))

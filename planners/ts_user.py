@@ -232,6 +232,7 @@ def ts_reach(arm: ArmModel, iface, target, target_name: str = "target", rng: np.
     p_ext_l, v_ext_l, ff_l = p_ext.tolist(), v_ext.tolist(), ff_rate.tolist()
     lam2 = DAMPING**2
     sf_limits = (float(arm.lower[isf]), float(arm.upper[isf]), float(g.v_min[isf]), float(arm.velocity_limit[isf]))
+    girdle = g.girdle.tolist()
     qd_cal = np.zeros(arm.nq)  # the calibrated user's joint velocity: shoulder flexion and the planned trunk
     # The hand's chain alone: it moves every frame the loop reads, and its Jacobian's angular rows
     # are the joint axes; but the first step re-freezes the plane (the switch-on press), which
@@ -309,9 +310,12 @@ def ts_reach(arm: ArmModel, iface, target, target_name: str = "target", rng: np.
             # tracker_gyro(arm, qd), in floats from the axes of the two joints that move.
             ref = drive.step(q, gyro)
             gyro = qd_sf * g_sf + f * g_f
+        q_prev = q
         q = q + qd * dt
-        if plan is not None:  # the girdle follows the shoulder (the idealised user's dls_step moves it)
+        if plan is not None and girdle:  # the girdle follows the shoulder (the idealised user's dls_step moves it)
             arm.couple_girdle(q)
+            for i in girdle:  # and the gyro reads its motion too
+                gyro += (q[i] - q_prev[i]) / dt * (rows[3][i] * nx + rows[4][i] * ny + rows[5][i] * nz)
         q[i_e] = q_e = elbow.follow(ref)
         rec.add(q, drive.enabled)
     arm.update(q)

@@ -243,9 +243,9 @@ def test_in_sample_fit_in_distribution(in_sample_cells):
         assert cells[column].sum() <= 0.02 * n, column
 
 
-@pytest.mark.xfail(strict=True, reason="not met yet: 2.7 % of the simulated trials lie above the recordings' 99th "
-                   "percentile of C7 (docs/fidelity.md): the C7 law over-predicts Mid and the arm without a shoulder "
-                   "girdle needs more trunk on Far")
+@pytest.mark.xfail(strict=True, reason="not met yet: 2.5 % of the simulated trials lie above the recordings' 99th "
+                   "percentile of C7 (docs/fidelity.md): the C7 law over-predicts Mid, and Far takes about 30 cm of "
+                   "trunk with the girdle too")
 def test_in_sample_c7_upper_tail(in_sample_cells):
     cells, n = in_sample_cells
     assert cells.c7_above.sum() <= 0.02 * n
@@ -259,22 +259,26 @@ def test_in_sample_acromion_displacement(in_sample_cells):
 
 
 def test_calibration_fits_each_subjects_girdle_and_its_users_take_it(shared_fit):
-    """Every shared subject's girdle is fitted (a line each); its own user takes its fit, the
-    population-mean user the median, and a population without a subject the others' median."""
+    """Every shared subject's girdle is fitted (a line each); the model gives a subject its own fit
+    and the others the median, a population without a subject the others' median; the users take
+    the coupling USER_GIRDLE names (the literature's: it fits the recordings better)."""
     from planners.crossval import submodel
+    from planners.population import USER_GIRDLE
+    from toolkit.arm.girdle import LITERATURE
 
     _, model, _ = shared_fit
     assert sorted(model.girdle["fitted"]) == sorted(model.subjects) and not model.girdle["fallbacks"]
     for name in model.subjects:
-        own = model.subject_user(name)[0].girdle
+        own = model.girdle_coupling(name)
         assert (own.protraction, own.elevation) == tuple(model.girdle["subjects"][name].values()), name
         assert model.girdle["lines"][name].startswith(f"{name}: girdle fitted from ")
-    median = model.user().girdle
+        assert model.subject_user(name)[0].girdle == (own if USER_GIRDLE == "fitted" else LITERATURE)
+    median = model.girdle_coupling()
     assert median.protraction == pytest.approx(np.median([g["protraction"] for g in model.girdle["subjects"].values()]))
     held = next(iter(model.subjects))
     others = submodel(model, [n for n in model.subjects if n != held])
     assert held not in others.girdle["fitted"]
-    assert others.user().girdle.protraction == pytest.approx(
+    assert others.girdle_coupling(held).protraction == pytest.approx(
         np.median([g["protraction"] for n, g in model.girdle["subjects"].items() if n != held]))
 
 

@@ -270,8 +270,8 @@ def test_users_move_the_acromion_smoothly_relative_to_c7(modality, model):
 
 
 def test_a_population_model_carries_and_checks_its_girdle(tmp_path):
-    """The model file keeps the girdle entry, users take their own fit or the median, and a bad
-    entry is refused naming the field."""
+    """The model file keeps the girdle entry, which gives a subject its own fit and others the
+    median, and a bad entry is refused naming the field."""
     import json
 
     from planners.girdle import subset_entry
@@ -284,9 +284,10 @@ def test_a_population_model_carries_and_checks_its_girdle(tmp_path):
     model.girdle = population_entry(fits)
     again = PopulationModel.load(model.save(tmp_path / "m.json"))
     assert again.girdle == model.girdle
-    assert again.user().girdle.protraction == pytest.approx(0.1)
-    assert "population median of 3" in again.user().girdle.source
+    assert again.girdle_coupling().protraction == pytest.approx(0.1)
+    assert "population median of 3" in again.girdle_coupling().source
     assert again.girdle_coupling("C").protraction == 0.3
+    assert again.user().girdle == again.user_girdle()
     assert subset_entry(again.girdle, ["A", "C"])["protraction"] == pytest.approx(0.1)
     assert subset_entry(again.girdle, ["A", "B"])["protraction"] == pytest.approx(0.0)
     data = json.loads((tmp_path / "m.json").read_text())
@@ -299,4 +300,4 @@ def test_a_population_model_carries_and_checks_its_girdle(tmp_path):
         with pytest.raises(CalibrationError, match=field.replace("[", r"\[").replace("]", r"\]")):
             PopulationModel.from_dict(bad, "m.json")
     del data["girdle"]
-    assert PopulationModel.from_dict(data).user().girdle is LITERATURE
+    assert PopulationModel.from_dict(data).girdle_coupling("C") is LITERATURE
