@@ -29,7 +29,8 @@ world figure ``|acromion travel| - |C7 travel|`` (5-9 cm on Mid, High and Far) i
 rotation carrying the lateral acromion further than C7, which the trunk joints already model.
 
 For the population model: :func:`population_entry` summarises the subjects' fits (the median
-gains of the fitted subjects) as a plain dict under the key :data:`POPULATION_KEY`;
+gains of the fitted subjects) as a plain dict under the key :data:`POPULATION_KEY`
+(:func:`subset_entry`: the same for some of them);
 :func:`population_coupling` reads it back (a subject's own fit, else the median; the literature
 coupling, said so, without it).
 """
@@ -42,12 +43,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from planners.population import entry_coupling
 from planners.reach import start_posture
 from toolkit.arm.girdle import BLEND, GAIN_RANGE, LITERATURE, ONSET, GirdleCoupling, glenohumeral_elevation
 from toolkit.arm.model import ArmModel
 from toolkit.arm.prosthesis import VRPROEP_ELBOW
 from toolkit.arm.subject import Subject
-from toolkit.errors import ModelError, PlannerError
+from toolkit.errors import PlannerError
 from toolkit.recordings.tracker_geometry import MIRROR, tracker_rotation
 from toolkit.recordings.trial import Trial
 
@@ -210,34 +212,35 @@ def population_entry(fits: Sequence[GirdleFit]) -> dict:
     return entry
 
 
+def subset_entry(entry: Mapping, names: Sequence[str]) -> dict:
+    """A :func:`population_entry` restricted to the subjects ``names`` (the median of those of
+    them that were fitted; their fallbacks' lines kept): the girdle of a population fitted on
+    them only, as leaving one subject out needs."""
+    if not entry:
+        return {}
+    done = [n for n in entry.get("fitted", []) if n in names]
+    out: dict = {"fitted": done, "subjects": {n: dict(entry["subjects"][n]) for n in done},
+                 "fallbacks": {n: line for n, line in (entry.get("fallbacks") or {}).items() if n in names}}
+    if "lines" in entry:
+        out["lines"] = {n: line for n, line in entry["lines"].items() if n in names}
+    if done:
+        for gain in ("protraction", "elevation"):
+            out[gain] = float(np.median([entry["subjects"][n][gain] for n in done]))
+    return out
+
+
 def population_coupling(model: Mapping, subject: str | None = None) -> tuple[GirdleCoupling, str]:
     """The coupling of a population model's JSON ``model`` (its :data:`POPULATION_KEY` entry) and a
     line saying where it comes from: ``subject``'s own fit when the entry holds one (a simulation
     of a subject the model was fitted on), else the fitted subjects' median; the literature
     coupling, said so, when the entry is missing or fitted no subject. ``PlannerError`` for an
-    entry that is not what :func:`population_entry` writes."""
+    entry that is not what :func:`population_entry` writes (:func:`planners.population.entry_coupling`)."""
     entry = model.get(POPULATION_KEY) if isinstance(model, Mapping) else None
     if entry is None:
         return LITERATURE, (f"girdle: the population model has no '{POPULATION_KEY}' entry; fallback: "
                             f"{LITERATURE.source}")
-    if not isinstance(entry, Mapping) or not isinstance(entry.get("fitted"), list):
-        raise PlannerError(f"population model '{POPULATION_KEY}': expected an object with a list 'fitted', "
-                           f"got {entry!r}")
-    if not entry["fitted"]:
-        return LITERATURE, f"girdle: no subject's girdle was fitted; fallback: {LITERATURE.source}"
-    own = (entry.get("subjects") or {}).get(subject) if subject is not None else None
-    try:
-        if own is not None:
-            cpl = GirdleCoupling(own["protraction"], own["elevation"], f"fitted to {subject}'s recordings")
-            return cpl, f"girdle: {cpl.source}"
-        cpl = GirdleCoupling(entry["protraction"], entry["elevation"],
-                             f"population median of {len(entry['fitted'])} fitted subjects")
-    except (KeyError, TypeError) as exc:
-        raise PlannerError(f"population model '{POPULATION_KEY}': missing or malformed {exc}") from None
-    except ModelError as exc:  # a gain out of range
-        raise PlannerError(f"population model '{POPULATION_KEY}': {exc}") from None
-    return cpl, f"girdle: {cpl.source} ({', '.join(map(str, entry['fitted']))})"
+    return entry_coupling(entry, subject)
 
 
 __all__ = ["MIN_ELEVATED", "MIN_TRIALS", "MODALITIES", "POPULATION_KEY", "GirdleFit", "GirdleTravel", "fit_girdle",
-           "measure", "population_coupling", "population_entry"]
+           "measure", "population_coupling", "population_entry", "subset_entry"]

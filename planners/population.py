@@ -15,7 +15,8 @@ from typing import TypeGuard
 
 import numpy as np
 
-from toolkit.errors import PlannerError
+from toolkit.arm.girdle import GAIN_RANGE, LITERATURE, GirdleCoupling
+from toolkit.errors import ModelError, PlannerError
 from toolkit.io import json_text
 from toolkit.io.atomic import write_atomic
 from toolkit.io.json_text import JSONLimitError
@@ -27,6 +28,12 @@ DEFAULT_MODEL = "population_model.json"
 """File name of the shipped population model in the ``planners`` package data."""
 
 PROSTHETIC = ("TS", "JS", "EP")
+USER_GIRDLE = "literature"
+"""The shoulder girdle the virtual users take: ``"literature"`` (:data:`toolkit.arm.girdle.LITERATURE`)
+or ``"fitted"`` (a subject's own fit, else the fitted subjects' median: :meth:`PopulationModel.girdle_coupling`).
+The literature's, because it fits the recordings better (docs/fidelity.md, in-sample on S1-S9, seed 0):
+C7 in 14 of 16 cells and acromion displacement in 12 against 11 and 7 with the fits, which are made
+to the acromion's travel relative to the trunk, not to its world travel that the cells compare."""
 
 PARAMETERS: dict[str, tuple[str, str]] = {
     "time_a": ("s", "completion-time law t_f = time_a + time_b d: intercept"),
@@ -76,13 +83,15 @@ class CalibrationError(PlannerError):
 class PopulationModel:
     """Fitted users: per subject the anthropometrics and per-modality parameters
     (:data:`PARAMETERS`, :data:`HINGE_PARAMETERS`), the population statistics over subjects, the
-    fallbacks taken and where the data came from."""
+    fallbacks taken, where the data came from and the shoulder girdle's fit (``girdle``: the entry
+    of :func:`planners.girdle.population_entry`; empty: the literature coupling)."""
 
     subjects: dict[str, dict] = field(default_factory=dict)
     population: dict[str, dict] = field(default_factory=dict)
     fallbacks: list[str] = field(default_factory=list)
     source: str = ""
     covariance: dict[str, dict] = field(default_factory=dict)
+    girdle: dict = field(default_factory=dict)
 
     # -- statistics --
 
@@ -152,7 +161,17 @@ class PopulationModel:
         for m in MODALITIES:
             mods[m] = {n: self.population[f"{m}.{n}"]["mean"] for n in PARAMETERS if f"{m}.{n}" in self.population}
         hinge = {n: self.population[f"hinge.{n}"]["mean"] for n in HINGE_PARAMETERS if f"hinge.{n}" in self.population}
-        return UserParameters(mods, hinge)
+        return UserParameters(mods, hinge, self.user_girdle())
+
+    def user_girdle(self, name: str | None = None) -> GirdleCoupling:
+        """The girdle coupling a virtual user of this model takes (:data:`USER_GIRDLE`): the
+        literature's, or :meth:`girdle_coupling` of ``name``."""
+        return self.girdle_coupling(name) if USER_GIRDLE == "fitted" else LITERATURE
+
+    def girdle_coupling(self, name: str | None = None) -> GirdleCoupling:
+        """The girdle coupling of subject ``name``'s own fit, else the fitted subjects' median,
+        else the literature's (:func:`entry_coupling`; its ``source`` says which)."""
+        return entry_coupling(self.girdle, name)[0] if self.girdle else LITERATURE
 
     def subject_user(self, name: str) -> tuple[UserParameters, list[str]]:
         """The fitted subject ``name``'s own user, and the parameters it lacks (a modality or
@@ -169,7 +188,7 @@ class PopulationModel:
             filled += [f"{m}.{k}" for k in params if fitted.get(k) is None]
         hinge = {k: own["hinge"][k] if (own["hinge"] or {}).get(k) is not None else v for k, v in mean.hinge.items()}
         filled += [f"hinge.{k}" for k in mean.hinge if (own["hinge"] or {}).get(k) is None]
-        return UserParameters(mods, hinge), filled
+        return UserParameters(mods, hinge, self.user_girdle(name)), filled
 
     def sample(self, n: int, rng: np.random.Generator, sd_scale: float = 1.0):
         """``n`` users drawn from the population: each parameter independently, normal with the
@@ -220,7 +239,7 @@ class PopulationModel:
             # and derive wn, so that a drawn hinge keeps a plausible lag.
             hinge = {p: draw(f"hinge.{p}") for p in ("hinge_delay_s", "hinge_zeta", "hinge_rms_deg")}
             hinge["hinge_wn"] = 2.0 * hinge["hinge_zeta"] / hinge["hinge_delay_s"]
-            out.append((subj, UserParameters(mods, hinge)))
+            out.append((subj, UserParameters(mods, hinge, self.user_girdle())))
         return out
 
     # -- files --
@@ -234,6 +253,7 @@ class PopulationModel:
             "covariance": self.covariance,
             "population": self.population,
             "subjects": self.subjects,
+            "girdle": self.girdle,
         }
 
     def save(self, path: str | Path, force: bool = False) -> Path:
@@ -247,7 +267,9 @@ class PopulationModel:
         field and the value on any defect: wrong format or version, an unknown parameter or law,
         a population entry out of range (:func:`_check_entry`: finite, within :data:`PLAUSIBLE`,
         ``sd >= 0``, ``min <= mean <= max``), a covariance that is not a plausible symmetric
-        positive semi-definite 2x2 matrix (:func:`_check_covariance`), a required parameter missing."""
+        positive semi-definite 2x2 matrix (:func:`_check_covariance`), a girdle entry that is not
+        :func:`planners.girdle.population_entry`'s with gains within
+        :data:`toolkit.arm.girdle.GAIN_RANGE` (:func:`_check_girdle`), a required parameter missing."""
         if not isinstance(data, dict) or data.get("format") != "synergy-toolkit population model":
             raise CalibrationError(f"{where}: not a synergy-toolkit population model (field 'format')")
         if data.get("version") != MODEL_VERSION:
@@ -258,7 +280,8 @@ class PopulationModel:
             if not isinstance(data.get(key), dict):
                 raise CalibrationError(f"{where}: field {key!r} must be an object")
         model = cls(dict(data["subjects"]), dict(data["population"]), list(data.get("fallbacks", [])),
-                    str(data.get("source", "")), dict(data.get("covariance") or {}))
+                    str(data.get("source", "")), dict(data.get("covariance") or {}),
+                    _check_girdle(data.get("girdle"), where))
         for key, c in model.covariance.items():
             _check_covariance(key, c, where)
         for key, e in model.population.items():
@@ -349,6 +372,65 @@ def _check_entry(key, e, where: str) -> None:
         raise CalibrationError(f"{where}: population[{key!r}].n: {n!r}; accepted: an integer >= 1 (subjects fitted)")
 
 
+def _check_girdle(entry, where: str) -> dict:
+    """``entry`` (a model file's ``girdle``; None: none, the literature coupling), or
+    ``CalibrationError`` naming the file, field and value unless it is what
+    :func:`planners.girdle.population_entry` writes: ``fitted`` a list of subject names, each with
+    its gains in ``subjects``, ``protraction`` and ``elevation`` (the median, when any subject was
+    fitted) and each subject's gains finite numbers within :data:`~toolkit.arm.girdle.GAIN_RANGE`,
+    ``fallbacks`` and ``lines`` (optional) objects of subject -> line."""
+    if entry is None:
+        return {}
+    field_ = f"{where}: girdle"
+    if not isinstance(entry, dict):
+        raise CalibrationError(f"{field_}: {entry!r}; accepted: an object with 'fitted', 'subjects', 'protraction', "
+                               "'elevation', 'fallbacks'")
+    fitted, subjects = entry.get("fitted"), entry.get("subjects")
+    if not isinstance(fitted, list) or not all(isinstance(n, str) for n in fitted):
+        raise CalibrationError(f"{field_}.fitted: {fitted!r}; accepted: a list of subject names")
+    if not isinstance(subjects, dict) or sorted(subjects) != sorted(fitted):
+        raise CalibrationError(f"{field_}.subjects: {subjects!r}; accepted: an object with the gains of each "
+                               f"subject in 'fitted' ({', '.join(fitted) or 'none'})")
+    for key in ("fallbacks", "lines"):
+        lines = entry.get(key, {})
+        if not isinstance(lines, dict) or not all(isinstance(v, str) for v in lines.values()):
+            raise CalibrationError(f"{field_}.{key}: {lines!r}; accepted: an object of subject -> line")
+    gains = [(f"{field_}.subjects[{n!r}]", g) for n, g in subjects.items()]
+    if fitted:
+        gains.append((field_, entry))
+    for name, g in gains:
+        for gain, (lo, hi) in GAIN_RANGE.items():
+            value = g.get(gain) if isinstance(g, dict) else None
+            if not _is_number(value) or not lo <= value <= hi:
+                raise CalibrationError(f"{name}.{gain}: {value!r}; accepted: a gain in [{lo:g}, {hi:g}] rad per rad "
+                                       "of glenohumeral elevation")
+    return dict(entry)
+
+
+def entry_coupling(entry, subject: str | None = None) -> tuple[GirdleCoupling, str]:
+    """The coupling of a girdle ``entry`` (:func:`planners.girdle.population_entry`) and a line
+    saying where it comes from: ``subject``'s own fit when the entry holds one, else the fitted
+    subjects' median, else (no subject fitted) the literature's, said so. ``PlannerError`` for an
+    entry that is not what ``population_entry`` writes."""
+    key = "population model 'girdle'"
+    if not isinstance(entry, dict) or not isinstance(entry.get("fitted"), list):
+        raise PlannerError(f"{key}: expected an object with a list 'fitted', got {entry!r}")
+    if not entry["fitted"]:
+        return LITERATURE, f"girdle: no subject's girdle was fitted; fallback: {LITERATURE.source}"
+    own = (entry.get("subjects") or {}).get(subject) if subject is not None else None
+    try:
+        if own is not None:
+            cpl = GirdleCoupling(own["protraction"], own["elevation"], f"fitted to {subject}'s recordings")
+            return cpl, f"girdle: {cpl.source}"
+        cpl = GirdleCoupling(entry["protraction"], entry["elevation"],
+                             f"population median of {len(entry['fitted'])} fitted subjects")
+    except (KeyError, TypeError) as exc:
+        raise PlannerError(f"{key}: missing or malformed {exc}") from None
+    except ModelError as exc:  # a gain out of range
+        raise PlannerError(f"{key}: {exc}") from None
+    return cpl, f"girdle: {cpl.source} ({', '.join(map(str, entry['fitted']))})"
+
+
 LOG_TIME = (math.log(0.01), math.log(PLAUSIBLE["s"]))
 """Range of a completion-time law's log-times (log s) in a model's covariance: 10 ms to a minute."""
 
@@ -428,10 +510,12 @@ REQUIRED = tuple(f"{m}.{p}" for m in MODALITIES for p in ("time_a", "time_b", "c
 
 @dataclass
 class UserParameters:
-    """One virtual user's behaviour: ``modalities[m][name]`` (:data:`PARAMETERS`) and ``hinge``."""
+    """One virtual user's behaviour: ``modalities[m][name]`` (:data:`PARAMETERS`), ``hinge`` and the
+    coupling of its shoulder ``girdle`` (None: the literature's, :data:`toolkit.arm.girdle.LITERATURE`)."""
 
     modalities: dict[str, dict[str, float]]
     hinge: dict[str, float]
+    girdle: GirdleCoupling | None = None
 
     def get(self, modality: str, name: str) -> float:
         return float(self.modalities[modality][name])
