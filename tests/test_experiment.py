@@ -45,6 +45,10 @@ def test_experiment_covers_the_protocol_in_order(trials):
 
 
 def test_trials_follow_the_platform_conventions(trials):
+    # A reach whose elbow hardly needs to move may never switch the interface on, as in the
+    # recordings (S1-S9: 60 of 110 JS and 53 of 110 TS Close logs never enable); most do.
+    prosthetic = [t for t in trials if t.is_prosthetic]
+    assert sum(bool(t.enable.any()) for t in prosthetic) > len(prosthetic) / 2
     for t in trials:
         # Right arm: the acromion at larger log z than C7 (as in S1's logs).
         assert t.acromion[0, 2] > t.c7[0, 2]
@@ -55,7 +59,7 @@ def test_trials_follow_the_platform_conventions(trials):
         if t.is_prosthetic:
             assert t.elbow_angle[0] == pytest.approx(-math.pi / 2)  # qE = -q_e, rest at -90 deg
             assert np.allclose(t.elbow_velocity, np.gradient(t.elbow_angle, 1 / 90))
-            assert t.enable.dtype == bool and t.enable.any()
+            assert t.enable.dtype == bool
         else:
             assert t.elbow_angle is None and t.enable is None and "forearm" in t.trackers
         assert (t.emg is not None) == (t.modality == "EP")
