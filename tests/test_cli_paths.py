@@ -110,7 +110,8 @@ def test_one_line_escapes_control_characters_only():
 @pytest.mark.parametrize("argv, expected", [
     (["view", "--simulate", "far", "--speed", "nan"], "argument --speed: nan; accepted: a number in 0.01..100"),
     (["view", "--simulate", "far", "--speed", "0"], "argument --speed: 0; accepted"),
-    (["view", "--simulate", "far", "--stop-after", "-1"], "argument --stop-after: -1; accepted: a positive number"),
+    (["view", "--simulate", "far", "--stop-after", "-1"],
+     "argument --stop-after: -1; accepted: a number of seconds > 0"),
     (["view", "--simulate", "far", "--stop-after", "inf"], "argument --stop-after: inf; accepted"),
     (["preview", "--urdf", "x.urdf", "--duration", "0.1", "-o", "p.html"], "argument --duration: 0.1; accepted: "
      "a number in 0.5..600 s"),

@@ -223,6 +223,12 @@ def stop_on_signals(program: bool) -> Iterator[None]:
     try:
         yield
     finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
-        _state.update(stopping=False, program=False)
+        if program and _state["stopping"]:
+            # The program is ending on a signal: one more, during the interpreter's exit, still ends
+            # it at once with 128 + signum (the default action would report it killed instead).
+            for s in STOP_SIGNALS:
+                signal.signal(s, lambda signum, frame: stop_now(signum))
+        else:
+            for s, h in previous.items():
+                signal.signal(s, h)
+            _state.update(stopping=False, program=False)
