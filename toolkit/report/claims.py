@@ -27,7 +27,7 @@ absent, a unit differs under the chosen definitions, one set only, no case-study
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -49,7 +49,7 @@ CLAIM_COLUMNS = ("claim_id", "claim", "metric", "target", "comparison", "paper_v
                  "p_value", "verdict", "reason")
 """Schema of ``claims.csv``."""
 VERDICTS = ("reproduced", "not reproduced", "not comparable")
-KINDS = ("tukey", "reduction", "lowest", "below", "decreases", "case_lowest", "case_lower")
+KINDS = ("tukey", "reduction", "lowest", "below", "decreases", "slope", "joint_range", "case_lowest", "case_lower")
 
 
 def load_claims(path: str | Path | None = None) -> list[dict]:
@@ -74,6 +74,7 @@ def load_claims(path: str | Path | None = None) -> list[dict]:
             raise SynergyInputError(f"{name}: claim {c!r}: kind must be one of {', '.join(KINDS)}")
         need = {"tukey": ("pairs", "expect"), "reduction": ("a", "b", "value", "tolerance"),
                 "lowest": ("a", "among"), "below": ("threshold", "unit"), "decreases": ("modalities",),
+                "slope": ("modalities", "expect"), "joint_range": ("a", "among"),
                 "case_lowest": ("a", "among"), "case_lower": ("pairs",)}[c["kind"]]
         missing = [k for k in ("claim_id", "claim", "metric", "targets", "paper_value", *need) if k not in c]
         if missing:
@@ -135,6 +136,10 @@ def _evaluate(claim: dict, result: AnalysisResult, stats: dict, definitions: str
            "target": " ".join(claim["targets"]), "paper_value": claim["paper_value"], "measured_value": "",
            "p_value": math.nan, "verdict": "not comparable", "reason": ""}
     pop_summary = population_rows(result.summary)
+    if claim.get("untestable"):
+        out["comparison"] = "cannot be tested from the logs"
+        out["reason"] = claim["untestable"]
+        return out
     if kind == "tukey":
         word = {"lower": "<", "higher": ">", "ns": "n.s. vs"}[claim["expect"]]
         out["comparison"] = "; ".join(f"{a} {word} {b}" for a, b in claim["pairs"]) + f" (Tukey, alpha {alpha})"
@@ -159,28 +164,25 @@ def _evaluate(claim: dict, result: AnalysisResult, stats: dict, definitions: str
         out["verdict"] = _verdict(all(oks))
         return out
     if kind == "reduction":
-        a, b = claim["a"], claim["b"]
-        out["comparison"] = (f"1 - mean({', '.join(a)}) / mean({b}) = {claim['value']:.0%} +- "
-                             f"{claim['tolerance']:.0%} (population means)")
-        (target,) = claim["targets"]
-        means = _pop_means(pop_summary, column, target)
-        missing = [m for m in [*a, b] if m not in means]
-        if missing:
-            out["reason"] = f"no population values of {column} at {target} for {', '.join(missing)}"
-            return out
-        value = 1.0 - float(np.mean([means[m] for m in a])) / means[b]
-        out["measured_value"] = f"{value:.1%}"
-        if len(a) == 1:
-            got, _ = _tukey_row(stats, column, target, a[0], b)
-            if got is not None:
-                out["p_value"] = got[1]
-        out["verdict"] = _verdict(abs(value - claim["value"]) <= claim["tolerance"])
-        return out
+        return _reduction(claim, out, _pop_means(pop_summary, column, claim["targets"][0]), stats, column)
     if kind == "lowest":
-        out["comparison"] = f"{claim['a']} lowest among {', '.join(claim['among'])} (population means)"
-        cells = ((target, _pop_means(pop_summary, column, target), f"no population values of {column} at {target}")
-                 for target in claim["targets"])
+        if claim.get("pooled"):
+            out["comparison"] = (f"{claim['a']} lowest among {', '.join(claim['among'])} (population means, "
+                                 f"averaged over {', '.join(claim['targets'])})")
+            per_target = [_pop_means(pop_summary, column, t) for t in claim["targets"]]
+            pooled = {m: float(np.mean([v[m] for v in per_target])) for m in claim["among"]
+                      if all(m in v for v in per_target)}
+            cells: Iterable = [(" ".join(claim["targets"]), pooled,
+                                f"no population values of {column} at every target")]
+        else:
+            out["comparison"] = f"{claim['a']} lowest among {', '.join(claim['among'])} (population means)"
+            cells = ((target, _pop_means(pop_summary, column, target), f"no population values of {column} at {target}")
+                     for target in claim["targets"])
         return _lowest(claim, cells, out, with_value=True)
+    if kind == "slope":
+        return _slope(claim, result, column, out, alpha)
+    if kind == "joint_range":
+        return _joint_range(claim, result, out)
     if kind == "below":
         out["comparison"] = f"every modality's population mean < {claim['threshold']} {claim['unit']}"
         unit = rf.COLUMN_LABELS.get(column, ("", "", ""))[1]
@@ -242,6 +244,117 @@ def _evaluate(claim: dict, result: AnalysisResult, stats: dict, definitions: str
     return out
 
 
+def _reduction(claim: dict, out: dict, means: dict[str, float], stats: dict, column: str) -> dict:
+    """``reduction``: ``1 - mean(a) / mean(b)``, or with ``baseline`` the reduction of what exceeds
+    the baseline, ``1 - (mean(a) - mean(base)) / (mean(b) - mean(base))`` (the compensation above
+    able-bodied the paper's trunk percentages measure)."""
+    a, b, base = claim["a"], claim["b"], claim.get("baseline")
+    what = f"mean({', '.join(a)})"
+    formula = f"1 - ({what} - mean({base})) / (mean({b}) - mean({base}))" if base else f"1 - {what} / mean({b})"
+    out["comparison"] = f"{formula} = {claim['value']:.0%} +- {claim['tolerance']:.0%} (population means)"
+    (target,) = claim["targets"]
+    missing = [m for m in [*a, b, *([base] if base else [])] if m not in means]
+    if missing:
+        out["reason"] = f"no population values of {column} at {target} for {', '.join(missing)}"
+        return out
+    floor = means[base] if base else 0.0
+    if means[b] == floor:
+        out["reason"] = f"mean({b}) equals mean({base}) of {column} at {target}: no compensation to reduce"
+        return out
+    value = 1.0 - (float(np.mean([means[m] for m in a])) - floor) / (means[b] - floor)
+    out["measured_value"] = f"{value:.1%}"
+    if len(a) == 1:
+        got, _ = _tukey_row(stats, column, target, a[0], b)
+        if got is not None:
+            out["p_value"] = got[1]
+    out["verdict"] = _verdict(abs(value - claim["value"]) <= claim["tolerance"])
+    return out
+
+
+def _slope(claim: dict, result: AnalysisResult, column: str, out: dict, alpha: float) -> dict:
+    """``slope``: the linear regression over the first set's iterations (``rf.first_set_slopes``,
+    as the authors' ``time_table.csv``/``hdiff_table.csv``) per modality and target; ``expect``
+    ``negative`` (population: every slope < 0) or ``no_change`` (a case-study subject: no slope with
+    p < alpha)."""
+    case = claim.get("group") == "case"
+    subjects = result.case_studies if case else result.population
+    out["comparison"] = ("case study: no first-set slope with p < alpha" if case else
+                         "every first-set slope of the population mean < 0") + f" ({', '.join(claim['modalities'])})"
+    if not subjects:
+        out["reason"] = "no case-study subject (userInfo type 0) in the data set" if case else "no population"
+        return out
+    parts, lacking = [], []
+    for who in subjects if case else [subjects]:
+        group = [who] if case else who
+        fits, absent = rf.first_set_slopes(result.trials[result.trials["subject"].isin(group)], column)
+        parts.append(fits.assign(subject=who if case else ""))
+        lacking += absent
+    import pandas as pd
+
+    fits = pd.concat(parts, ignore_index=True)
+    fits = fits[fits["modality"].isin(claim["modalities"]) & fits["target"].isin(claim["targets"])]
+    out["measured_value"] = "; ".join(
+        f"{r.subject + ' ' if case else ''}{r.modality} {r.target}: {r.slope:.3g}/iteration (p {r.p_value:.2g})"
+        for r in fits.itertuples())
+    if lacking:
+        out["reason"] = (f"the first set (the protocol's session_1) is absent for {' '.join(lacking)}: the slopes "
+                         "need every subject's first set" + ("; shown on the others" if len(fits) else ""))
+        return out
+    need = len(claim["modalities"]) * len(claim["targets"]) * (len(subjects) if case else 1)
+    if len(fits) < need:
+        out["reason"] = f"{need - len(fits)} modality x target cell(s) without a first set of {column}"
+        return out
+    if case:
+        out["p_value"] = float(fits["p_value"].min())
+        out["verdict"] = _verdict(bool((fits["p_value"] >= alpha).all()))
+    else:
+        out["p_value"] = float(fits["p_value"].max())
+        out["verdict"] = _verdict(bool((fits["slope"] < 0).all()))
+    return out
+
+
+def _joint_range(claim: dict, result: AnalysisResult, out: dict) -> dict:
+    """``joint_range``: the shoulder and elbow ranges (deg) of each subject's mean joint path over
+    its last 10 trials; population: ``a`` has the widest population mean of both among ``among``;
+    ``group`` ``case``: the case-study subject's total range (shoulder + elbow) is below the
+    population mean in every modality of ``among``."""
+    case = claim.get("group") == "case"
+    ranges = {key: np.ptp(np.degrees(joint), axis=0) for key, (_, joint) in result.mean_paths.items()}
+    pop = set(result.population)
+    measured, oks = [], []
+    for target in claim["targets"]:
+        mean = {}
+        for m in claim["among"]:
+            got = [r for (s, mm, t), r in ranges.items() if s in pop and mm == m and t == target]
+            if not got:
+                out["reason"] = f"no population joint paths of {m} at {target}"
+                return out
+            mean[m] = np.mean(got, axis=0)
+        if not case:
+            for k, angle in enumerate(("shoulder", "elbow")):
+                widest = max(claim["among"], key=lambda m, k=k: mean[m][k])
+                oks.append(widest == claim["a"])
+                measured.append(f"{target} {angle}: widest {widest} ({mean[widest][k]:.0f} deg)")
+            continue
+        if not result.case_studies:
+            out["reason"] = "no case-study subject (userInfo type 0) in the data set"
+            return out
+        for subject in result.case_studies:
+            for m in claim["among"]:
+                if (subject, m, target) not in ranges:
+                    out["reason"] = f"{subject} has no {m} joint paths at {target}"
+                    return out
+                own = float(ranges[(subject, m, target)].sum())
+                oks.append(own < float(mean[m].sum()))
+                measured.append(f"{subject} {m} {target}: {own:.0f} vs population {float(mean[m].sum()):.0f} deg")
+    out["comparison"] = (f"case study: shoulder + elbow range below the population mean ({', '.join(claim['among'])})"
+                         if case else f"{claim['a']} widest shoulder and elbow range among {', '.join(claim['among'])}"
+                         " (population mean of each subject's mean joint path)")
+    out["measured_value"] = "; ".join(measured)
+    out["verdict"] = _verdict(all(oks))
+    return out
+
+
 def _case_cells(result: AnalysisResult, column: str,
                 targets: list[str]) -> Iterable[tuple[str, dict[str, float], str]]:
     """(where, a case-study subject's values of ``column`` by modality, what is absent if one is
@@ -284,8 +397,10 @@ def evaluate_claims(claims: list[dict], result: AnalysisResult, stats: pd.DataFr
 
 # --- what could not be tested -------------------------------------------------------------
 
-def untestable(result: AnalysisResult, stats: pd.DataFrame, claims: pd.DataFrame) -> list[str]:
-    """Plain sentences: every part of the paper's analysis this data set cannot test, and why."""
+def untestable(result: AnalysisResult, stats: pd.DataFrame, claims: pd.DataFrame,
+               missing: Sequence[str] = ()) -> list[str]:
+    """Plain sentences: every part of the paper's analysis this data set cannot test, and why;
+    ``missing``: the gaps in the logs (``toolkit.report.coverage.missing_logs``), counted here."""
     from toolkit.analysis.stats import population_rows
 
     out = []
@@ -316,5 +431,8 @@ def untestable(result: AnalysisResult, stats: pd.DataFrame, claims: pd.DataFrame
         out.append(f"{metric} not tested at {', '.join(rows['target'])}: {note}.")
     for r in claims[claims["verdict"] == "not comparable"].itertuples():
         out.append(f"Claim {r.claim_id} not comparable: {r.reason}.")
+    if missing:
+        out.append(f"{len(missing)} gap(s) in the protocol's sequence of logs (listed under Missing and skipped "
+                   "logs): the cells concerned are analysed on the logs present.")
     return out
 

@@ -28,6 +28,7 @@ from toolkit.analysis import definitions as defs
 from toolkit.analysis.dataset import AnalysisResult, analyze
 from toolkit.errors import OutputExistsError, SynergyInputError
 from toolkit.report.claims import VERDICTS, evaluate_claims, load_claims, untestable
+from toolkit.report.coverage import ITERATIONS_PER_SET, SETS, missing_logs
 from toolkit.report.figure_set import FigureCache, caption_of, report_figures
 from toolkit.runtime.executor import forked_workers
 
@@ -50,6 +51,7 @@ class Report:
     claims: pd.DataFrame
     figures: dict[str, dict] = field(default_factory=dict)
     untestable: list[str] = field(default_factory=list)
+    missing: list[str] = field(default_factory=list)
     definitions: str | dict = "paper"
     figure_cache_hits: int = 0
     model: str = "means"
@@ -85,9 +87,15 @@ def _sections(report: Report, dataset_root: str) -> list[tuple[str, str, object]
               + f" of {len(report.claims)}. Verdicts are computed from `stats.csv` and `summary.csv` of this data "
               "set; the claims and their expected outcomes are in `toolkit/report/claims.json`.", None),
         ("p", describe_model(report.model), None),
-        ("ul", "", [f"skipped {p}: {m}" for p, m in r.skipped] + [f"ignored {p}: {m}" for p, m in r.ignored]),
         ("h2", "What this data set cannot test", None),
-        ("ul", "", report.untestable or ["Nothing: every claim and figure could be evaluated."]),
+        ("ul", "", report.untestable or ["Every claim of the claims file could be evaluated on this data set; "
+                                         "the paper's analysis beyond those claims is not checked."]),
+        ("h2", "Missing and skipped logs", None),
+        ("p", f"Each subject and modality against the protocol's {len(SETS)} sets of {ITERATIONS_PER_SET} logs "
+              f"(session_{SETS[0]}..session_{SETS[-1]}, i_1..i_{ITERATIONS_PER_SET})"
+              + ("." if report.missing or r.skipped or r.ignored else ": none missing, none skipped."), None),
+        ("ul", "", report.missing + [f"skipped {p}: {m}" for p, m in r.skipped]
+         + [f"ignored {p}: {m}" for p, m in r.ignored]),
         ("h2", "Claims", None),
         ("table", "", report.claims[["claim_id", "claim", "metric", "target", "comparison", "paper_value",
                                       "measured_value", "p_value", "verdict"]]),
@@ -214,7 +222,8 @@ def build_report(dataset_root: str | Path, out_dir: str | Path, *, force: bool =
         figure_cache = FigureCache(None if cache is None else cache / "figures")
         report.figures = report_figures(result, stats, definitions, tmp / "figures", figure_cache, workers=forked)
         report.figure_cache_hits = figure_cache.hits
-        report.untestable = untestable(result, stats, claims)
+        report.missing = missing_logs(result)
+        report.untestable = untestable(result, stats, claims, report.missing)
         tables = {"trials.csv": result.trials, "summary.csv": result.summary, "stats.csv": stats,
                   "subjects.csv": result.subjects, "claims.csv": claims}
         for subject in result.case_studies:

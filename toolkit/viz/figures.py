@@ -253,6 +253,42 @@ def iteration_table(trials: pd.DataFrame, column: str) -> pd.DataFrame:
     return table.rename(columns={"cumulative": "iteration", "median": "value", "count": "n_subjects"})
 
 
+FIRST_SET = 1
+"""Session number of the protocol's first set, over which the authors' ``time_table.csv`` and
+``hdiff_table.csv`` regress (iterations 1-10 of each target)."""
+
+
+def first_set_slopes(trials: pd.DataFrame, column: str) -> tuple[pd.DataFrame, list[str]]:
+    """The authors' learning regression: per modality and target, the mean over the subjects of
+    ``trials`` of ``column`` at each iteration of the first set (rank 1-10 within the set), fitted
+    by least squares on the iteration. Returns (columns modality, target, slope, intercept (at
+    iteration 0; the authors' tables give it at iteration -20, numbering the set 21-30), p_value
+    (of the slope), n_subjects, n_iterations), and the subjects of ``trials`` without a first set."""
+    import pandas as pd
+    from scipy.stats import linregress
+
+    columns = ["modality", "target", "slope", "intercept", "p_value", "n_subjects", "n_iterations"]
+    data = trials.dropna(subset=[column])
+    first = data[data["session"] == FIRST_SET]
+    lacking = sorted(set(data["subject"]) - set(first["subject"]), key=_natural)
+    rows = []
+    if not first.empty:
+        rank = first.groupby(["subject", "modality", "target"])["iteration"].rank(method="first")
+        first = first.assign(rank=rank.astype(int))
+        curve = first.groupby(["modality", "target", "rank"])[column].agg(["mean", "count"]).reset_index()
+        for (m, t), g in curve.groupby(["modality", "target"]):
+            if len(g) < 3:
+                continue
+            fit = linregress(g["rank"].to_numpy(float), g["mean"].to_numpy(float))
+            rows.append({"modality": m, "target": t, "slope": float(fit.slope), "intercept": float(fit.intercept),
+                         "p_value": float(fit.pvalue), "n_subjects": int(g["count"].max()), "n_iterations": len(g)})
+    table = pd.DataFrame(rows, columns=columns)
+    order = {m: i for i, m in enumerate(MODALITIES)} | {t: i for i, t in enumerate(TARGETS)}
+    if not table.empty:
+        table = table.sort_values(["modality", "target"], key=lambda c: c.map(order)).reset_index(drop=True)
+    return table, lacking
+
+
 def plot_learning(trials: pd.DataFrame, column: str, path: str | Path, force: bool = False) -> dict:
     """Population median of ``column`` per cumulative iteration, one panel per target, one line per
     modality (``iteration_table``). Returns ``{"path", "column", "table", "figure"}``."""
