@@ -6,7 +6,8 @@ the paper's cell-means model by default; the report states it),
 evaluates the claims (:mod:`toolkit.report.claims`), draws the figures
 (:mod:`toolkit.report.figure_set`) and writes, as one set (a temporary folder renamed into place;
 an existing ``out_dir`` is replaced only with ``force``): ``trials.csv``, ``summary.csv``,
-``stats.csv``, ``subjects.csv``, ``claims.csv``, ``case_study_<S>.csv``, ``figures/*.png``,
+``stats.csv``, ``subjects.csv``, ``claims.csv``, ``case_study_<S>.csv``, ``figures/*.png`` (300 dpi,
+with ``.pdf`` and ``.svg`` beside each),
 ``report.md``, ``report.html``. The per-trial cache lives in ``out_dir/.cache`` and is carried
 over when the set is replaced.
 """
@@ -111,18 +112,21 @@ def _sections(report: Report, dataset_root: str) -> list[tuple[str, str, object]
                             f"Source: {source}. The {other} reading is in "
                             f"`{', '.join(d.columns(other))}` of the tables.", None))
     blocks.append(("h2", "Figures", None))
+    blocks.append(("p", "Each figure is in `figures/` as a 300-dpi PNG with vector PDF and SVG files of the same "
+                        "name; the captions are here, not in the images.", None))
+    own = {subject: [n for n in report.figures if n == f"case_study_{subject}" or n.endswith(f"_case_{subject}")]
+           for subject in cases}
     for name, info in report.figures.items():
-        if name.startswith("case_study_"):
-            continue
-        blocks.append(("figure", name, info))
+        if not any(name in names for names in own.values()):
+            blocks.append(("figure", name, info))
     for subject in cases:
         blocks.append(("h2", f"Case study {subject}", None))
         blocks.append(("p", f"{subject}'s values per modality and target against the population's subjects "
                             f"(mean, sd, n, fraction of population subjects below {subject}); no statistics: "
                             "one subject.", None))
-        info = report.figures[f"case_study_{subject}"]
-        blocks.append(("figure", f"case_study_{subject}", info))
-        blocks.append(("table", "", info["table"]))
+        for name in own[subject]:
+            blocks.append(("figure", name, report.figures[name]))
+        blocks.append(("table", "", report.figures[f"case_study_{subject}"]["table"]))
     return blocks
 
 
@@ -137,7 +141,9 @@ def _render(blocks, rules: Mapping[str, Callable[[str, Any], list[str]]]) -> lis
 
 
 def _figure_md(name: str, info: dict) -> list[str]:
-    return [f"![{name}](figures/{Path(info['path']).name})\n\n*{name}*: {caption_of(info)}\n"]
+    stem = Path(info["path"]).stem
+    return [f"![{name}](figures/{stem}.png)\n\n*{name}* ([PDF](figures/{stem}.pdf), [SVG](figures/{stem}.svg)): "
+            f"{caption_of(info)}\n"]
 
 
 def _markdown(blocks) -> str:

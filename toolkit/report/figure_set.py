@@ -1,11 +1,14 @@
 """The report's figures: which are drawn, from exactly which data, and how.
 
 :func:`report_figures` draws (through :mod:`toolkit.viz.figures` and :mod:`toolkit.viz.plots`) the
-normalised hand and joint paths per target, a bar figure per metric, the learning figures (with
-more than one set per subject) and a case-study figure per case-study subject. Each PNG and its
-caption are kept in a :class:`FigureCache` keyed by a hash of the data the figure draws, so a
-rerun on unchanged data copies them instead of drawing again; the figures still to draw are drawn
-on forked worker processes when more than one is asked for.
+normalised hand and joint paths (mean +- sd) of the population per target and of a representative
+subject at Far (:func:`representative_subject`), the paper's box plots per metric, the learning
+figures with their regression lines (with more than one set per subject) and, per case-study
+subject, its metrics, its paths at Far and its learning against the population. Each figure (PNG,
+PDF, SVG: ``toolkit.viz.publication``) and its caption are kept in a :class:`FigureCache` keyed by
+a hash of the data the figure draws, so a rerun on unchanged data copies them instead of drawing
+again; the figures still to draw are drawn on forked worker processes when more than one is asked
+for. Captions go to the report, not into the images.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from toolkit.analysis.dataset import AnalysisResult
 from toolkit.protocol import MODALITIES, TARGETS
 from toolkit.runtime.executor import map_tasks
 from toolkit.viz import figures as rf
+from toolkit.viz.publication import FORMATS, figure_paths
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -30,7 +34,7 @@ PATH_TARGETS = TARGETS
 """Targets with hand and joint path figures."""
 
 
-FIGURE_VERSION = "1"
+FIGURE_VERSION = "2"
 """Bumped whenever a figure's drawing changes: invalidates the figure cache."""
 
 
@@ -47,7 +51,7 @@ class FigureCache:
 
     def lookup(self, parts: list, path: Path) -> tuple[str, dict | None]:
         """The key of the figure ``path`` drawn from ``parts``, and its record if the cache has it
-        (the PNG then copied to ``path``), else ``None``: draw it, then :meth:`store` it."""
+        (its files then copied beside ``path``), else ``None``: draw it, then :meth:`store` it."""
         import matplotlib
 
         digest = hashlib.sha1(f"{FIGURE_VERSION}|{matplotlib.__version__}|{path.name}".encode())
@@ -56,16 +60,19 @@ class FigureCache:
         key = digest.hexdigest()
         self.used.add(key)
         if self.folder is not None:
-            png, txt = self.folder / f"{key}.png", self.folder / f"{key}.txt"
-            if png.is_file() and txt.is_file():
-                shutil.copyfile(png, path)
+            kept = {fmt: self.folder / f"{key}.{fmt}" for fmt in FORMATS}
+            txt = self.folder / f"{key}.txt"
+            if txt.is_file() and all(f.is_file() for f in kept.values()):
+                for fmt, file in figure_paths(path).items():
+                    shutil.copyfile(kept[fmt], file)
                 self.hits += 1
                 return key, {"path": path, "caption": txt.read_text(encoding="utf-8"), "cached": True}
         return key, None
 
     def store(self, key: str, path: Path, info: dict) -> None:
         if self.folder is not None:
-            shutil.copyfile(path, self.folder / f"{key}.png")
+            for fmt, file in figure_paths(path).items():
+                shutil.copyfile(file, self.folder / f"{key}.{fmt}")
             (self.folder / f"{key}.txt").write_text(caption_of(info), encoding="utf-8")
 
     def prune(self) -> None:
@@ -116,38 +123,96 @@ def _draw_figures(jobs: dict[str, tuple], cache: FigureCache, workers: int,
     return {name: out[name] for name in jobs}  # in the order of jobs
 
 
-def _path_figures(result: AnalysisResult, fig_dir: Path) -> dict[str, tuple]:
-    """Normalised hand paths and joint paths per target: the population's last 10 trials pooled."""
-    from toolkit.viz.plots import draw_hand_paths, draw_joint_paths
+def representative_subject(result: AnalysisResult, target: str = "far") -> str | None:
+    """The population subject whose mean normalised hand paths at ``target`` lie nearest the
+    population's: the smallest sum over the modalities of the RMS distance between its mean path
+    and the mean of the subjects' mean paths; among the subjects with every modality the
+    population has there. ``None`` without population paths."""
+    pop = set(result.population)
+    cells = {(s, m): hand for (s, m, t), (hand, _) in result.mean_paths.items() if t == target and s in pop}
+    mods = [m for m in MODALITIES if any(k[1] == m for k in cells)]
+    subjects = sorted({s for s, _ in cells if all((s, m) in cells for m in mods)}, key=rf._natural)
+    if not subjects:
+        return None
+    centre = {m: np.mean([cells[(s, m)] for s in subjects], axis=0) for m in mods}
+
+    def distance(s: str) -> float:
+        return float(sum(np.sqrt(np.mean(np.sum((cells[(s, m)] - centre[m]) ** 2, axis=1))) for m in mods))
+
+    return min(subjects, key=distance)
+
+
+REPRESENTATIVE_RULE = ("the population subject whose mean normalised hand paths at Far are nearest the population's "
+                       "(smallest sum over the modalities of the RMS distance between mean paths)")
+
+
+def _path_jobs(result: AnalysisResult, fig_dir: Path, rows: np.ndarray, stem: str, who: str,
+               reference: bool = False) -> dict[str, tuple]:
+    """Hand and joint path figures ``<kind>_paths_<stem>`` of the trials ``rows`` (indices into
+    ``result.trials``), per modality; ``reference``: the population's mean paths dashed beside."""
+    from toolkit.viz.plots import hand_paths_figure, joint_paths_figure
+    from toolkit.viz.publication import save_figure
 
     trials = result.trials
-    mask = (trials["group"] == "population") & trials["in_last_10"]
+    by_mod: dict[str, list[int]] = {}
+    for i in rows.tolist():
+        by_mod.setdefault(trials["modality"].iat[i], []).append(i)
+    by_mod = {m: by_mod[m] for m in MODALITIES if m in by_mod}
+    subjects = sorted(set(trials["subject"].iloc[rows]), key=rf._natural)
+    counts = ", ".join(f"{m} {len(v)}" for m, v in by_mod.items())
+    target = trials["target"].iat[int(rows[0])]
+    caption = (f"{who}: n = {len(subjects)} subject(s) ({' '.join(subjects)}), target {target}, last 10 trials per "
+               f"subject, modality and target, pooled: {counts} trials. Line: mean; band: +- 1 sd across trials "
+               "(ddof 1)" + ("; dashed: the population's mean paths." if reference else "."))
+    refs: dict[str, dict[str, np.ndarray]] = {"hand": {}, "joint": {}}
+    if reference:
+        pop = (trials["group"] == "population") & trials["in_last_10"] & (trials["target"] == target)
+        for m in by_mod:
+            idx = np.nonzero((pop & (trials["modality"] == m)).to_numpy())[0]
+            if idx.size:
+                refs["hand"][m] = np.mean([result.paths[i].hand for i in idx], axis=0)
+                refs["joint"][m] = np.mean([result.paths[i].joint for i in idx], axis=0)
+    out = {}
+    for kind, build, title in (
+            ("hand", hand_paths_figure, f"normalised hand paths, target {target}, {who}"),
+            ("joint", joint_paths_figure, f"shoulder and elbow angles, target {target}, {who}")):
+        paths = {m: np.stack([getattr(result.paths[i], kind) for i in v]) for m, v in by_mod.items()}
+        name = f"{kind}_paths_{stem}"
+        path = fig_dir / f"{name}.png"
+        parts = [caption, title, *(m.encode() + p.tobytes() for m, p in paths.items()),
+                 *(m.encode() + p.tobytes() for m, p in refs[kind].items())]
+
+        def drawn(paths=paths, build=build, title=title, path=path, ref=refs[kind] or None):
+            data, fig = build(paths, title, ref)
+            save_figure(fig, path)
+            return {"path": path, "caption": caption, "data": data, "figure": fig}
+
+        out[name] = (parts, path, drawn)
+    return out
+
+
+def _path_figures(result: AnalysisResult, fig_dir: Path) -> dict[str, tuple]:
+    """Hand and joint paths: the population's last 10 trials pooled per target, a representative
+    subject's (``REPRESENTATIVE_RULE``) and each case-study subject's at Far."""
+    trials = result.trials
+    last = trials["in_last_10"]
+    mask = (trials["group"] == "population") & last
     out = {}
     for target in PATH_TARGETS:
         rows = np.nonzero((mask & (trials["target"] == target)).to_numpy())[0]
-        if rows.size == 0:
-            continue
-        by_mod: dict[str, list[int]] = {}
-        for i in rows.tolist():
-            by_mod.setdefault(trials["modality"].iat[i], []).append(i)
-        by_mod = {m: by_mod[m] for m in MODALITIES if m in by_mod}
-        subjects = sorted(set(trials["subject"].iloc[rows]), key=rf._natural)
-        counts = ", ".join(f"{m} {len(v)}" for m, v in by_mod.items())
-        caption = (f"n = {len(subjects)} subject(s) ({' '.join(subjects)}), last 10 trials per subject, modality "
-                   f"and target, pooled: {counts} trials. Band: +- 1 sd across trials (ddof 1).")
-        hand = {m: np.stack([result.paths[i].hand for i in v]) for m, v in by_mod.items()}
-        joint = {m: np.stack([result.paths[i].joint for i in v]) for m, v in by_mod.items()}
-        for kind, paths, draw, title in (
-                ("hand", hand, draw_hand_paths, f"normalised hand paths, target {target}: mean +- sd"),
-                ("joint", joint, draw_joint_paths, f"shoulder-elbow joint paths, target {target}")):
-            name = f"{kind}_paths_{target}"
-            path = fig_dir / f"{name}.png"
-            parts = [caption, title, *(m.encode() + p.tobytes() for m, p in paths.items())]
-
-            def drawn(paths=paths, draw=draw, title=title, path=path, caption=caption):
-                return {"path": path, "caption": caption, "data": draw(paths, title, path, caption=caption)}
-
-            out[name] = (parts, path, drawn)
+        if rows.size:
+            out.update(_path_jobs(result, fig_dir, rows, target, "population"))
+    chosen = representative_subject(result)
+    far = trials["target"] == "far"
+    if chosen is not None:
+        rows = np.nonzero((mask & far & (trials["subject"] == chosen)).to_numpy())[0]
+        out.update(_path_jobs(result, fig_dir, rows, f"far_{chosen}",
+                              f"representative subject {chosen} ({REPRESENTATIVE_RULE})"))
+    for subject in result.case_studies:
+        rows = np.nonzero((last & far & (trials["subject"] == subject)).to_numpy())[0]
+        if rows.size:
+            out.update(_path_jobs(result, fig_dir, rows, f"far_case_{subject}", f"case study {subject}",
+                                  reference=True))
     return out
 
 
@@ -155,25 +220,36 @@ def report_figures(result: AnalysisResult, stats: pd.DataFrame, definitions, fig
                    cache: FigureCache, workers: int = 1) -> dict[str, dict]:
     """Every figure of the report (module notes) drawn into ``fig_dir`` or copied from ``cache``
     (pruned of the entries not used), on ``workers`` forked processes: ``{name: record}`` with
-    the PNG's ``path``, its ``caption`` or Matplotlib ``figure``, and a case study's ``table``."""
+    the PNG's ``path`` (PDF and SVG beside it), its ``caption``, its Matplotlib ``figure`` when
+    drawn, and a case study's ``table``."""
     from toolkit.analysis.stats import population_rows
 
     fig_dir.mkdir(parents=True, exist_ok=True)
     jobs = _path_figures(result, fig_dir)
     pop_summary = population_rows(result.summary)
+    pop_trials = population_rows(result.trials)
     for name, column in rf.figure_files(definitions).items():
         path = fig_dir / f"{name}.png"
         data = pop_summary[["subject", "modality", "target", "n_trials", column]].to_csv()
+        per_trial = (pop_trials.loc[pop_trials["in_last_10"], ["subject", "modality", "target", column]].to_csv()
+                     if column in pop_trials else "")
         tests = stats[(stats["metric"] == column) & (stats["test"] == "tukey")].to_csv()
-        jobs[name] = ([data, tests], path, lambda c=column, p=path: rf.plot_metric(result.summary, c, p, stats=stats))
-    pop = population_rows(result.trials)
-    if not pop.empty and pop.groupby("subject")["session"].nunique().max() > 1:
-        for column in rf.LEARNING_METRICS:
-            name = f"learning_{column}"
+        jobs[name] = ([data, per_trial, tests], path,
+                      lambda c=column, p=path: rf.plot_metric(result.summary, c, p, stats=stats, trials=result.trials))
+    several = not pop_trials.empty and pop_trials.groupby("subject")["session"].nunique().max() > 1
+    for column in rf.LEARNING_METRICS:
+        for subject in ([None] if several else []) + list(result.case_studies):
+            rows = pop_trials if subject is None else result.trials[result.trials["subject"] == subject]
+            if rows.groupby("subject")["session"].nunique().max() < 2:
+                continue
+            name = f"learning_{column}" + (f"_case_{subject}" if subject else "")
             path = fig_dir / f"{name}.png"
-            parts = [rf.iteration_table(pop, column).to_csv(),
-                     pop[["subject", "session"]].drop_duplicates().to_csv()]
-            jobs[name] = (parts, path, lambda c=column, p=path: rf.plot_learning(result.trials, c, p))
+            parts = [rf.iteration_table(rows.assign(group="population"), column).to_csv(),
+                     rows[["subject", "session", "iteration", "target", "modality", column]].to_csv(),
+                     pop_trials[["subject", "session", "iteration", "target", "modality", column]].to_csv()
+                     if subject else ""]
+            jobs[name] = (parts, path, lambda c=column, p=path, s=subject: rf.plot_learning(result.trials, c, p,
+                                                                                         subject=s))
     columns = list(rf.figure_files(definitions).values())
     tables = {}
     for subject in result.case_studies:
@@ -190,13 +266,5 @@ def report_figures(result: AnalysisResult, stats: pd.DataFrame, definitions, fig
 
 
 def caption_of(info: dict) -> str:
-    """The caption of a figure record: its ``caption``, else the text of its figure's caption."""
-    if "caption" in info:
-        return info["caption"]
-    fig = info.get("figure")
-    if fig is not None:
-        for t in fig.texts:
-            if t.get_gid() == "caption":
-                return t.get_text().replace("\n", " ")
-    return ""
-
+    """The caption of a figure record."""
+    return info.get("caption", "")

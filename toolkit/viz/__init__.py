@@ -2,8 +2,9 @@
 URDF's moving points and geometry), that scene as meshcat commands
 (:mod:`toolkit.viz.meshcat_commands`), exported as one offline HTML file (:mod:`toolkit.viz.scene`)
 or played in a live meshcat viewer on the loopback interface (:mod:`toolkit.viz.live`), trial
-figures (:mod:`toolkit.viz.plots`) and the analysis' metric, learning and case-study figures
-(:mod:`toolkit.viz.figures`).
+figures (:mod:`toolkit.viz.plots`), the analysis' metric, learning and case-study figures
+(:mod:`toolkit.viz.figures`) and the publication files every figure is written as, a 300-dpi PNG
+beside vector PDF and SVG (:mod:`toolkit.viz.publication`).
 
 May import: :mod:`toolkit.analysis`, :mod:`toolkit.recordings` and the layers below them.
 

@@ -1,29 +1,29 @@
-"""PNG figures of ``synergy analyze`` and ``synergy report``, drawn from the tables only, so what is
-plotted is what ``summary.csv`` and ``stats.csv`` say.
+"""Figures of ``synergy analyze`` and ``synergy report`` (a 300-dpi PNG, PDF and SVG each:
+:mod:`toolkit.viz.publication`), drawn from the tables only, so what is plotted is what
+``summary.csv`` and ``stats.csv`` say. Captions are returned with each figure, for the report,
+not drawn into it; every figure uses matplotlib's constrained layout, so no two texts overlap.
 
-- :func:`plot_summary`: one grouped-bar figure per metric (``FIGURES``), targets on x, one bar per
-  modality. Each bar is the mean over the population subjects of that subject's summary value
-  (``summary.csv``: the median of its last 10 completion times, the mean of its last 10 values of a
-  per-trial metric, or its path metric over the last 10 trials); error bars, with two or more
-  subjects, are the standard deviation across subjects. The y axis names exactly that statistic.
-  Brackets with ``*`` mark the Tukey comparisons of ``stats.csv`` with ``p < alpha`` (the test is
-  on the per-trial or per-subject values, log-transformed where the paper did). The caption under
-  the axes gives the subjects and the number of trials behind the bars.
+- :func:`plot_summary`: one figure per metric (``FIGURES``): the paper's box plots per target, one
+  box per modality in the order AB, EP, TS, JS (``box_values``: the last 10 trials of each
+  population subject for a per-trial metric, one value per subject for a per-cell one).
+  Brackets with ``*`` mark the Tukey comparisons of ``stats.csv`` with ``p < alpha`` (the pairs
+  of ``pairs.csv``).
 - :func:`plot_learning`: a metric per cumulative iteration (set and rank within the set), the
-  population median over subjects, one panel per target (the paper's learning figures).
+  median over subjects, one panel per target (the paper's learning figures), with the authors'
+  regression line over the first set (``first_set_slopes``); or one case-study subject's values
+  beside the population's medians.
 - :func:`plot_case_study`: a case-study subject's value per modality and target (marker) against
   the population's subjects (mean +- sd bar, and each population subject as a dot).
 
 Every function returns the numbers it drew and the matplotlib ``Figure`` (Agg canvas, no pyplot
 state), so a test can read the plotted objects back. Artists carry ``gid`` tags:
-``bar:<modality>:<target>``, ``tukey:<target>:<group1>:<group2>``, ``case:<column>:<modality>:<target>``.
+``box:<modality>:<target>``, ``tukey:<target>:<group1>:<group2>``, ``learning:<modality>:<target>``,
+``regression:<modality>:<target>:<slope>``, ``case:<column>:<modality>:<target>``.
 """
 
 from __future__ import annotations
 
-import io
 import re
-import textwrap
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -31,9 +31,9 @@ import numpy as np
 
 from toolkit.analysis import definitions as defs
 from toolkit.errors import SynergyInputError
-from toolkit.io.atomic import write_atomic
 from toolkit.protocol import MODALITIES, TARGETS
 from toolkit.runtime.executor import check_workers, map_tasks
+from toolkit.viz.publication import save_figure
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -121,86 +121,106 @@ def _significant(stats: pd.DataFrame | None, column: str) -> list[tuple[str, str
 
 
 def _figure(figsize: tuple[float, float]) -> Figure:
-    """A matplotlib figure on an Agg canvas (no pyplot); matplotlib is imported on the first
-    figure, so the module's tables (``FIGURES``...) cost nothing to import."""
+    """A matplotlib figure on an Agg canvas (no pyplot), laid out by matplotlib's constrained
+    layout so that no two texts overlap; matplotlib is imported on the first figure, so the
+    module's tables (``FIGURES``...) cost nothing to import."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=figsize)
+    fig = Figure(figsize=figsize, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
 
 
 def _save(fig: Figure, path: Path, force: bool) -> Path:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    return write_atomic(path, buf.getvalue(), force=force)
-
-
-def _caption(fig: Figure, text: str) -> None:
-    width = int(fig.get_figwidth() * 13)  # characters of 7-point text per line
-    fig.text(0.01, 0.01, "\n".join(textwrap.wrap(text, width)), fontsize=7, va="bottom", ha="left",
-             gid="caption")
+    return save_figure(fig, path, force)
 
 
 def _subjects_text(subjects: list[str]) -> str:
     return f"{len(subjects)} subject(s) ({' '.join(subjects)})" if len(subjects) <= 16 else f"{len(subjects)} subjects"
 
 
+def box_values(summary: pd.DataFrame, column: str, trials: pd.DataFrame | None = None) -> tuple[dict, str]:
+    """The values of each box of :func:`plot_metric`, ``{(modality, target): array}``, and what one
+    value is: with ``trials`` holding ``column``, each population trial among its subject's last
+    10 (the authors' tables, one row per trial); else each population subject's summary value."""
+    per_trial = trials is not None and column in trials and trials[column].notna().any()
+    if per_trial:
+        assert trials is not None
+        rows = _population(trials)
+        rows = rows[rows["in_last_10"]]
+        what = "one value per trial, the last 10 of each subject"
+    else:
+        rows = _population(summary)
+        what = f"one value per subject ({COLUMN_LABELS.get(column, (column, '', 'value'))[2]})"
+    if column not in rows:
+        raise SynergyInputError(f"summary: no column {column!r}")
+    rows = rows.dropna(subset=[column])
+    values = {(m, t): g[column].to_numpy(float) for (m, t), g in rows.groupby(["modality", "target"])}
+    return values, what
+
+
 def plot_metric(summary: pd.DataFrame, column: str, path: str | Path, stats: pd.DataFrame | None = None,
-                force: bool = False, title: str | None = None) -> dict:
-    """One grouped-bar figure of ``column`` over the population rows of ``summary`` (module notes),
-    with the significant Tukey comparisons of ``stats`` marked. Returns ``{"path", "column",
-    "mean", "std", "marks", "subjects", "n_trials", "figure"}``."""
+                force: bool = False, title: str | None = None, trials: pd.DataFrame | None = None) -> dict:
+    """The paper's box plots of ``column``: per target, one box per modality in the order AB, EP,
+    TS, JS (``box_values``), the significant Tukey pairs of ``stats`` marked by a bracket and ``*``
+    (the pairs of ``pairs.csv``). Returns ``{"path", "column", "mean", "std", "values", "marks",
+    "subjects", "n_trials", "caption", "figure"}`` (mean, std: over subjects, ``figure_data``)."""
     pop = _population(summary)
     mean, std = figure_data(pop, column)
+    values, what = box_values(summary, column, trials)
     valid = pop[pop[column].notna()] if column in pop else pop.iloc[0:0]
     subjects = sorted(set(valid["subject"]), key=_natural)
     n_trials = int(valid["n_trials"].sum()) if "n_trials" in valid else 0
     marks = _significant(stats, column)
-    fig = _figure((7.2, 4.6))
-    ax = fig.add_axes((0.13, 0.2, 0.85, 0.68))
+    fig = _figure((7.2, 4.2))
+    ax = fig.add_subplot()
     width = 0.8 / len(MODALITIES)
-    x = np.arange(len(TARGETS))
     offset = {m: (i - (len(MODALITIES) - 1) / 2) * width for i, m in enumerate(MODALITIES)}
-    top = np.nanmax(np.where(np.isnan(std), mean, mean + std)) if np.isfinite(mean).any() else 1.0
-    bottom = np.nanmin(np.where(np.isnan(std), mean, mean - std)) if np.isfinite(mean).any() else 0.0
-    for i, m in enumerate(MODALITIES):
-        if np.isnan(mean[i]).all():
-            continue
-        err = None if np.isnan(std[i]).all() else np.nan_to_num(std[i])
-        bars = ax.bar(x + offset[m], np.nan_to_num(mean[i]), width, yerr=err, color=COLORS[m], label=m, capsize=2)
-        for j, rect in enumerate(bars.patches):
-            rect.set_gid(f"bar:{m}:{TARGETS[j]}")
-            if np.isnan(mean[i, j]):
-                rect.set_visible(False)
-    span = max(top, 0) - min(bottom, 0) or 1.0
+    drawn = [v for v in values.values() if len(v)]
+    top = max((float(v.max()) for v in drawn), default=1.0)
+    bottom = min((float(v.min()) for v in drawn), default=0.0)
+    handles = {}
+    for m in MODALITIES:
+        for j, t in enumerate(TARGETS):
+            v = values.get((m, t))
+            if v is None or not len(v):
+                continue
+            box = ax.boxplot([v], positions=[j + offset[m]], widths=width * 0.85, patch_artist=True,
+                             medianprops={"color": "black", "linewidth": 1}, flierprops={"markersize": 2},
+                             manage_ticks=False)
+            box["boxes"][0].set(facecolor=COLORS[m], alpha=0.8, gid=f"box:{m}:{t}")
+            handles.setdefault(m, box["boxes"][0])
+    span = (top - bottom) or 1.0
     level: dict[str, float] = {}
     for target, g1, g2, p in marks:
         j = TARGETS.index(target)
-        y = level.get(target, max(top, 0) + 0.05 * span)
+        y = level.get(target, top + 0.06 * span)
         x1, x2 = j + offset[g1], j + offset[g2]
         ax.plot([x1, x1, x2, x2], [y, y + 0.02 * span, y + 0.02 * span, y], color="black", linewidth=0.8,
                 gid=f"tukey:{target}:{g1}:{g2}")
-        ax.text((x1 + x2) / 2, y + 0.02 * span, "*", ha="center", va="bottom", fontsize=9,
+        ax.text((x1 + x2) / 2, y + 0.015 * span, "*", ha="center", va="bottom", fontsize=9,
                 gid=f"tukeytext:{target}:{g1}:{g2}:{p:.3g}")
-        level[target] = y + 0.07 * span
+        level[target] = y + 0.11 * span
     if level:
-        ax.set_ylim(top=max(level.values()) + 0.02 * span)
-    ax.set_xticks(x, TARGETS)
-    ax.set_ylabel(axis_label(column, len(subjects)), fontsize=8)
-    ax.axhline(0, color="black", linewidth=0.5)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=8, ncols=len(MODALITIES), loc="upper left", frameon=False)
-    ax.set_title(title or f"{COLUMN_LABELS.get(column, (column,))[0]}: population, last 10 trials per target",
-                 fontsize=9)
-    err_text = "error bars: sd across subjects" if len(subjects) > 1 else "one subject: no error bars"
-    tukey_text = ("* Tukey-adjusted p < 0.05 (stats.csv)" if stats is not None else "no statistics given")
-    _caption(fig, f"n = {_subjects_text(subjects)}, {n_trials} trials behind the bars; {err_text}; "
-                  f"{tukey_text}; {len(marks)} significant pair(s) marked.")
+        ax.set_ylim(top=max(level.values()) + 0.03 * span)
+    ax.set_xticks(np.arange(len(TARGETS)), [t.capitalize() for t in TARGETS])
+    ax.set_xlim(-0.55, len(TARGETS) - 0.45)
+    quantity, unit, _ = COLUMN_LABELS.get(column, (column, "", ""))
+    ax.set_ylabel(f"{quantity} ({unit})", fontsize=8)
+    ax.grid(alpha=0.3, axis="y")
+    if handles:
+        fig.legend(list(handles.values()), list(handles), fontsize=8, ncols=len(handles), loc="outside upper right",
+                   frameon=False)
+    ax.set_title(title or f"{quantity}: population, last 10 trials per target", fontsize=9, loc="left")
+    tukey_text = ("* marks the pairs with Tukey-adjusted p < alpha (stats.csv, pairs.csv)" if stats is not None
+                  else "no statistics given")
+    caption = (f"Box plots per target, modalities AB, EP, TS, JS; each box: {what}; n = "
+               f"{_subjects_text(subjects)}, {n_trials} trials; box: quartiles, line: median, whiskers: 1.5 IQR; "
+               f"{tukey_text}; {len(marks)} pair(s) marked.")
     out = _save(fig, Path(path), force)
-    return {"path": out, "column": column, "mean": mean, "std": std, "marks": marks, "subjects": subjects,
-            "n_trials": n_trials, "figure": fig}
+    return {"path": out, "column": column, "mean": mean, "std": std, "values": values, "marks": marks,
+            "subjects": subjects, "n_trials": n_trials, "caption": caption, "figure": fig}
 
 
 def figure_files(definitions: str = "paper") -> dict[str, str]:
@@ -289,36 +309,59 @@ def first_set_slopes(trials: pd.DataFrame, column: str) -> tuple[pd.DataFrame, l
     return table, lacking
 
 
-def plot_learning(trials: pd.DataFrame, column: str, path: str | Path, force: bool = False) -> dict:
-    """Population median of ``column`` per cumulative iteration, one panel per target, one line per
-    modality (``iteration_table``). Returns ``{"path", "column", "table", "figure"}``."""
-    table = iteration_table(trials, column)
+def plot_learning(trials: pd.DataFrame, column: str, path: str | Path, force: bool = False,
+                  subject: str | None = None) -> dict:
+    """Median over subjects of ``column`` per cumulative iteration, one panel per target, one line
+    per modality (``iteration_table``), with the authors' regression line over the first set
+    (``first_set_slopes``, dashed). ``subject``: that (case-study) subject's own values, the
+    population's medians drawn thin and grey beside them. Returns ``{"path", "column", "table",
+    "slopes", "caption", "figure"}``."""
     pop = _population(trials)
-    subjects = sorted(set(pop.dropna(subset=[column])["subject"]), key=_natural)
-    several = sorted(s for s, g in pop.groupby("subject") if g["session"].nunique() > 1)
+    rows = pop if subject is None else trials[trials["subject"] == subject].assign(group="population")
+    table = iteration_table(rows, column)
+    slopes, _ = first_set_slopes(rows, column)
+    reference = iteration_table(pop, column) if subject is not None else None
+    subjects = sorted(set(rows.dropna(subset=[column])["subject"]), key=_natural)
+    several = sorted(s for s, g in rows.groupby("subject") if g["session"].nunique() > 1)
     fig = _figure((9, 6.2))
     axes = fig.subplots(2, 2, sharex=True).ravel()
-    fig.subplots_adjust(bottom=0.16, top=0.9, hspace=0.3)
     quantity, unit, _ = COLUMN_LABELS.get(column, (column, "", ""))
+    handles = {}
     for ax, target in zip(axes, TARGETS, strict=True):
         for m in MODALITIES:
-            rows = table[(table["modality"] == m) & (table["target"] == target)]
-            if rows.empty:
+            if reference is not None:
+                ref = reference[(reference["modality"] == m) & (reference["target"] == target)]
+                ax.plot(ref["iteration"], ref["value"], "-", color=COLORS[m], linewidth=0.6, alpha=0.5)
+            got = table[(table["modality"] == m) & (table["target"] == target)]
+            if got.empty:
                 continue
-            (line,) = ax.plot(rows["iteration"], rows["value"], "o-", color=COLORS[m], markersize=3, label=m)
+            (line,) = ax.plot(got["iteration"], got["value"], "o-", color=COLORS[m], markersize=3, linewidth=1)
             line.set_gid(f"learning:{m}:{target}")
-        ax.set_title(target, fontsize=9)
+            handles.setdefault(m, line)
+            fit = slopes[(slopes["modality"] == m) & (slopes["target"] == target)]
+            if len(fit):
+                x = np.arange(1, int(fit["n_iterations"].iloc[0]) + 1)
+                (reg,) = ax.plot(x, fit["intercept"].iloc[0] + fit["slope"].iloc[0] * x, "--", color=COLORS[m],
+                                 linewidth=1.6)
+                reg.set_gid(f"regression:{m}:{target}:{fit['slope'].iloc[0]:.6g}")
+        ax.set_title(target.capitalize(), fontsize=9)
         ax.grid(alpha=0.3)
     for ax in axes[::2]:
-        ax.set_ylabel(f"median over subjects ({unit})", fontsize=8)
+        ax.set_ylabel(f"{quantity} ({unit})", fontsize=8)
     for ax in axes[2:]:
         ax.set_xlabel("iteration (set 1: 1-10, set 2: 11-20, set 3: 21-30)", fontsize=8)
-    axes[0].legend(fontsize=7, frameon=False)
-    fig.suptitle(f"{quantity} ({unit}) over iterations: median over subjects of each subject's value", fontsize=10)
-    _caption(fig, f"n = {_subjects_text(subjects)}; subjects with several sets: {' '.join(several) or 'none'}; "
-                  f"each point is the median over the subjects that have that iteration.")
+    if handles:
+        fig.legend(list(handles.values()), list(handles), fontsize=8, ncols=len(handles), loc="outside upper right",
+                   frameon=False)
+    who = f"subject {subject}" if subject else "median over subjects"
+    fig.suptitle(f"{quantity} over iterations: {who}", fontsize=10, x=0.02, ha="left")
+    own = f"Case study {subject}: its own value per iteration; thin lines: the population median. " if subject else ""
+    caption = (f"{own}n = {_subjects_text(subjects)}; subjects with several sets: {' '.join(several) or 'none'}; each "
+               "point is the median over the subjects that have that iteration; dashed: least-squares line of the "
+               "mean over the subjects with a first set, over its iterations 1-10 (the authors' time_table.csv and "
+               "hdiff_table.csv slopes).")
     out = _save(fig, Path(path), force)
-    return {"path": out, "column": column, "table": table, "figure": fig}
+    return {"path": out, "column": column, "table": table, "slopes": slopes, "caption": caption, "figure": fig}
 
 
 def case_study_table(summary: pd.DataFrame, subject: str, columns: list[str]) -> pd.DataFrame:
@@ -358,8 +401,6 @@ def plot_case_study(summary: pd.DataFrame, subject: str, columns: list[str], pat
     nrows = (n + ncols - 1) // ncols
     fig = _figure((11, 2.9 * nrows + 0.8))
     axes = np.atleast_1d(fig.subplots(nrows, ncols)).ravel()
-    height = 2.9 * nrows + 0.8
-    fig.subplots_adjust(bottom=0.9 / height, top=1 - 0.75 / height, hspace=0.45)
     width = 0.8 / len(MODALITIES)
     subjects = sorted(set(pop["subject"]), key=_natural)
     for ax, column in zip(axes, columns, strict=False):
@@ -382,8 +423,8 @@ def plot_case_study(summary: pd.DataFrame, subject: str, columns: list[str], pat
     for ax in axes[n:]:
         ax.set_visible(False)
     fig.suptitle(f"case study {subject} (black diamonds) against the population", fontsize=10)
-    _caption(fig, f"Bars: mean over the population's {_subjects_text(subjects)} of each subject's value, +- sd; "
-                  f"dots: each population subject; colours: AB grey, EP orange, TS green, JS purple. "
-                  f"No statistics: one case-study subject.")
+    caption = (f"Bars: mean over the population's {_subjects_text(subjects)} of each subject's value, +- sd; "
+               f"dots: each population subject; black diamonds: {subject}; colours: AB grey, EP orange, TS green, "
+               "JS purple. No statistics: one case-study subject.")
     out = _save(fig, Path(path), force)
-    return {"path": out, "table": table, "figure": fig}
+    return {"path": out, "table": table, "caption": caption, "figure": fig}

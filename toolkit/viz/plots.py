@@ -1,6 +1,7 @@
-"""Paper-style figures of reaches to one target, per modality (matplotlib, Agg, PNG).
+"""Paper-style figures of reaches to one target, per modality (matplotlib, Agg; PNG, PDF, SVG).
 
-Each ``plot_*`` function writes one PNG atomically and returns the arrays it drew, so a caller
+Each ``plot_*`` function writes one figure (a 300-dpi PNG, and PDF and SVG beside it:
+:mod:`toolkit.viz.publication`) atomically and returns the arrays it drew, so a caller
 (or a test) can check them against the metrics they stand for:
 
 - :func:`plot_hand_paths`: mean +- std (across trials, per sample, ddof=1) of the spatially
@@ -9,7 +10,8 @@ Each ``plot_*`` function writes one PNG atomically and returns the arrays it dre
   samples (``metrics.resample`` over time). Dimensionless.
 - :func:`plot_joint_paths`: shoulder ``q_s`` vs elbow ``q_e`` (``analysis.joint_angles``: the
   platform's sagittal shoulder angle, 0 = upper arm horizontal; elbow 0 = straight, + flexion),
-  each trial resampled to 200 samples, and the mean; returned in rad, drawn in degrees.
+  each trial resampled to 200 samples, and the mean; beside it each angle over the progress,
+  mean +- std; returned in rad, drawn in degrees.
 - :func:`plot_summary`: per-trial completion time (s), hand SPARC, C7 and acromion displacement
   (m) as boxplots per modality, and per modality the path variability ``sigma_mu`` and the path
   difference ``Delta_mu`` from the mean AB path (normalised units) as bars.
@@ -21,13 +23,11 @@ rendered by the Agg canvas, so nothing global is changed.
 
 from __future__ import annotations
 
-import io
 import textwrap
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
@@ -36,11 +36,11 @@ from toolkit.analysis.subjects import POPULATION, select_subjects, subject_group
 from toolkit.analysis.tables import LAST_TRIALS
 from toolkit.analysis.trial_metrics import joint_angles
 from toolkit.errors import LogFormatError, OutputExistsError, SynergyInputError
-from toolkit.io.atomic import write_atomic
 from toolkit.protocol import MODALITIES, TARGETS
 from toolkit.recordings.trial import Trial
 from toolkit.recordings.trial_files import find_trials
 from toolkit.recordings.vrproep import iter_trials
+from toolkit.viz.publication import save_figure
 
 COLORS = {"AB": "#4d4d4d", "EP": "#d95f02", "TS": "#1b9e77", "JS": "#7570b3"}
 """One colour per modality (the same in every figure)."""
@@ -106,10 +106,7 @@ def _stats(paths: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def _save(fig: Figure, path: str | Path, force: bool) -> Path:
-    FigureCanvasAgg(fig)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=120)
-    return write_atomic(path, buf.getvalue(), force=force)
+    return save_figure(fig, path, force)
 
 
 def _title(target: str, groups: Mapping[str, list[Trial]]) -> str:
@@ -122,7 +119,8 @@ def _title(target: str, groups: Mapping[str, list[Trial]]) -> str:
 
 def plot_hand_paths(trials: Iterable[Trial], target: str, path: str | Path, force: bool = False,
                     n: int = metrics.N_SAMPLES) -> dict[str, dict[str, np.ndarray]]:
-    """Mean +- std normalised hand paths per modality for ``target``; writes a PNG to ``path``.
+    """Mean +- std normalised hand paths per modality for ``target``; writes the figure to ``path``
+    (PNG, with PDF and SVG beside it: ``toolkit.viz.publication``).
 
     Left: the reach plane (along the reach vs the largest deviation), mean path with a band of
     +- std of the deviation. Right: out-of-plane component vs normalised progress.
@@ -133,73 +131,108 @@ def plot_hand_paths(trials: Iterable[Trial], target: str, path: str | Path, forc
     return draw_hand_paths(data, _title(target, groups), path, force)
 
 
-def _caption(fig: Figure, caption: str | None) -> None:
-    if caption:
-        width = int(fig.get_figwidth() * 13)  # characters of 7-point text per line
-        fig.text(0.01, 0.01, "\n".join(textwrap.wrap(caption, width)), fontsize=7, va="bottom", gid="caption")
+def _wrapped(title: str, width: int) -> str:
+    return "\n".join(textwrap.wrap(title, width))
 
 
-def draw_hand_paths(paths: Mapping[str, np.ndarray], title: str, path: str | Path, force: bool = False,
-                    caption: str | None = None) -> dict[str, dict[str, np.ndarray]]:
-    """The figure of :func:`plot_hand_paths` from normalised paths ``{modality: (K, n, 3)}``; returns
-    ``{modality: {"paths", "mean", "std"}}`` (std across the K paths, ddof=1)."""
+def hand_paths_figure(paths: Mapping[str, np.ndarray], title: str,
+                      reference: Mapping[str, np.ndarray] | None = None) -> tuple[dict, Figure]:
+    """The figure of :func:`plot_hand_paths` from normalised paths ``{modality: (K, n, 3)}``, and
+    ``reference`` mean paths ``{modality: (n, 3)}`` drawn dashed (the population beside one
+    subject). Returns (``{modality: {"paths", "mean", "std"}}``, std across the K paths with
+    ddof=1, the figure)."""
     data = {m: _stats(np.asarray(p)) for m, p in paths.items()}
     n = next(iter(data.values()))["mean"].shape[0]
-    fig = Figure(figsize=(10, 4.2 if not caption else 4.8))
+    fig = Figure(figsize=(10, 4.4), layout="constrained")
     ax_plane, ax_out = fig.subplots(1, 2)
     s = np.linspace(0.0, 1.0, n)
     for m, d in data.items():
         mean, std = d["mean"], d["std"]
-        ax_plane.plot(mean[:, 0], mean[:, 1], color=COLORS[m], label=m)
+        ax_plane.plot(mean[:, 0], mean[:, 1], color=COLORS[m], label=m, gid=f"mean:{m}")
         ax_out.plot(s, mean[:, 2], color=COLORS[m], label=m)
         if np.all(np.isfinite(std)):
             ax_plane.fill_between(mean[:, 0], mean[:, 1] - std[:, 1], mean[:, 1] + std[:, 1],
-                                  color=COLORS[m], alpha=0.2, linewidth=0)
+                                  color=COLORS[m], alpha=0.2, linewidth=0, gid=f"band:{m}")
             ax_out.fill_between(s, mean[:, 2] - std[:, 2], mean[:, 2] + std[:, 2], color=COLORS[m], alpha=0.2,
                                 linewidth=0)
+    for m, mean in (reference or {}).items():
+        ax_plane.plot(mean[:, 0], mean[:, 1], "--", color=COLORS[m], linewidth=1, label=f"{m} population",
+                      gid=f"reference:{m}")
+        ax_out.plot(np.linspace(0.0, 1.0, len(mean)), mean[:, 2], "--", color=COLORS[m], linewidth=1)
     ax_plane.set(xlabel="along the reach (normalised)", ylabel="largest deviation (normalised)",
-                 title="reach plane: mean +- std")
+                 title="reach plane: mean +- sd")
     ax_out.set(xlabel="progress (resampled, 0..1)", ylabel="out of plane (normalised)", title="out of plane")
     for ax in (ax_plane, ax_out):
+        ax.title.set_fontsize(9)
         ax.grid(alpha=0.3)
-        ax.legend(frameon=False)
-    fig.suptitle(title)
-    fig.subplots_adjust(left=0.07, right=0.98, top=0.86, bottom=0.22 if caption else 0.12, wspace=0.25)
-    _caption(fig, caption)
+    ax_plane.legend(frameon=False, fontsize=7, ncols=2 if reference else 1)
+    fig.suptitle(_wrapped(title, 110), fontsize=10)
+    return data, fig
+
+
+def draw_hand_paths(paths: Mapping[str, np.ndarray], title: str, path: str | Path, force: bool = False,
+                    ) -> dict[str, dict[str, np.ndarray]]:
+    """:func:`hand_paths_figure` written to ``path``; returns its data."""
+    data, fig = hand_paths_figure(paths, title)
     _save(fig, path, force)
     return data
 
 
 def plot_joint_paths(trials: Iterable[Trial], target: str, path: str | Path, force: bool = False,
                      n: int = metrics.N_SAMPLES) -> dict[str, dict[str, np.ndarray]]:
-    """Shoulder vs elbow angle per modality for ``target`` (trials thin, mean thick, degrees);
-    writes a PNG. Returns ``{modality: {"paths": (K, n, 2), "mean": (n, 2), "std": (n, 2)}}`` in rad."""
+    """Shoulder and elbow angle per modality for ``target`` (mean +- sd, degrees); writes the
+    figure. Returns ``{modality: {"paths": (K, n, 2), "mean": (n, 2), "std": (n, 2)}}`` in rad."""
     groups = group_trials(trials, target)
     data = {m: np.stack([joint_paths(tr, n) for tr in g]) for m, g in groups.items()}
     return draw_joint_paths(data, f"joint paths, {_title(target, groups)}", path, force)
 
 
-def draw_joint_paths(paths: Mapping[str, np.ndarray], title: str, path: str | Path, force: bool = False,
-                     caption: str | None = None) -> dict[str, dict[str, np.ndarray]]:
-    """The figure of :func:`plot_joint_paths` from joint paths ``{modality: (K, n, 2)}`` rad."""
+def joint_paths_figure(paths: Mapping[str, np.ndarray], title: str,
+                       reference: Mapping[str, np.ndarray] | None = None) -> tuple[dict, Figure]:
+    """Joint paths ``{modality: (K, n, 2)}`` rad: left, elbow against shoulder (each trial thin,
+    the mean thick, ``reference`` means dashed); right, the shoulder and the elbow angle over the
+    resampled progress, mean +- sd (ddof=1) bands. Degrees. Returns (data as
+    :func:`hand_paths_figure`, the figure)."""
     data = {m: _stats(np.asarray(p)) for m, p in paths.items()}
-    fig = Figure(figsize=(5.5, 4.8 if not caption else 5.6))
-    ax = fig.subplots()
+    fig = Figure(figsize=(11, 4.4), layout="constrained")
+    ax, ax_s, ax_e = fig.subplots(1, 3, width_ratios=(1.3, 1, 1))
     for m, d in data.items():
         deg = np.degrees(d["paths"])
         # One collection per modality: hundreds of separate lines are slow to draw.
-        ax.add_collection(LineCollection(list(deg), colors=COLORS[m], alpha=0.25, linewidths=0.8))
-        mean = np.degrees(d["mean"])
-        ax.plot(mean[:, 0], mean[:, 1], color=COLORS[m], linewidth=2.2, label=f"{m} mean")
+        ax.add_collection(LineCollection(list(deg), colors=COLORS[m], alpha=0.2, linewidths=0.6))
+        mean, std = np.degrees(d["mean"]), np.degrees(d["std"])
+        ax.plot(mean[:, 0], mean[:, 1], color=COLORS[m], linewidth=2.2, label=m)
         ax.plot(mean[0, 0], mean[0, 1], "o", color=COLORS[m], markersize=4)
+        s = np.linspace(0.0, 1.0, len(mean))
+        for k, axis in enumerate((ax_s, ax_e)):
+            axis.plot(s, mean[:, k], color=COLORS[m], label=m)
+            if np.all(np.isfinite(std)):
+                axis.fill_between(s, mean[:, k] - std[:, k], mean[:, k] + std[:, k], color=COLORS[m], alpha=0.2,
+                                  linewidth=0, gid=f"band:{m}:{'shoulder' if k == 0 else 'elbow'}")
+    for m, mean_rad in (reference or {}).items():
+        mean = np.degrees(mean_rad)
+        ax.plot(mean[:, 0], mean[:, 1], "--", color=COLORS[m], linewidth=1, label=f"{m} population",
+                gid=f"reference:{m}")
+        s = np.linspace(0.0, 1.0, len(mean))
+        for k, axis in enumerate((ax_s, ax_e)):
+            axis.plot(s, mean[:, k], "--", color=COLORS[m], linewidth=1)
     ax.set(xlabel="shoulder q_s (deg, 0 = upper arm horizontal)", ylabel="elbow q_e (deg, 0 = straight)",
-           title=title)
-    ax.title.set_fontsize(9)
-    ax.grid(alpha=0.3)
-    ax.legend(frameon=False, fontsize=8)
+           title="elbow against shoulder")
+    ax_s.set(xlabel="progress (resampled, 0..1)", ylabel="shoulder q_s (deg)", title="shoulder: mean +- sd")
+    ax_e.set(xlabel="progress (resampled, 0..1)", ylabel="elbow q_e (deg)", title="elbow: mean +- sd")
+    for axis in (ax, ax_s, ax_e):
+        axis.title.set_fontsize(9)
+        axis.grid(alpha=0.3)
+    ax.legend(frameon=False, fontsize=7, ncols=2 if reference else 1)
     ax.autoscale_view()
-    fig.subplots_adjust(left=0.13, right=0.97, top=0.9, bottom=0.2 if caption else 0.11)
-    _caption(fig, caption)
+    fig.suptitle(_wrapped(title, 120), fontsize=10)
+    return data, fig
+
+
+def draw_joint_paths(paths: Mapping[str, np.ndarray], title: str, path: str | Path, force: bool = False,
+                     ) -> dict[str, dict[str, np.ndarray]]:
+    """:func:`joint_paths_figure` written to ``path``; returns its data."""
+    data, fig = joint_paths_figure(paths, title)
     _save(fig, path, force)
     return data
 
@@ -233,7 +266,7 @@ def plot_summary(trials: Iterable[Trial], target: str, path: str | Path, force: 
         m: metrics.path_difference(ab, metrics.mean_path(p)) if ab is not None and m != "AB" else float("nan")
         for m, p in paths.items()}
     mods = list(groups)
-    fig = Figure(figsize=(12, 6.5))
+    fig = Figure(figsize=(12, 6.5), layout="constrained")
     axes = fig.subplots(2, 3).ravel()
     for ax, (key, label) in zip(axes, BOXPLOT_METRICS.items(), strict=False):
         box = ax.boxplot([data[key][m] for m in mods], patch_artist=True, medianprops={"color": "black"})
@@ -252,8 +285,7 @@ def plot_summary(trials: Iterable[Trial], target: str, path: str | Path, force: 
         ax.set_xticks(range(len(mods)), mods)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3, axis="y")
-    fig.suptitle(f"metric summary, {_title(target, groups)}")
-    fig.tight_layout()
+    fig.suptitle(_wrapped(f"metric summary, {_title(target, groups)}", 130))
     _save(fig, path, force)
     return data
 
