@@ -147,9 +147,10 @@ REPRESENTATIVE_RULE = ("the population subject whose mean normalised hand paths 
 
 
 def _path_jobs(result: AnalysisResult, fig_dir: Path, rows: np.ndarray, stem: str, who: str,
-               reference: bool = False) -> dict[str, tuple]:
+               reference: bool = False, why: str = "") -> dict[str, tuple]:
     """Hand and joint path figures ``<kind>_paths_<stem>`` of the trials ``rows`` (indices into
-    ``result.trials``), per modality; ``reference``: the population's mean paths dashed beside."""
+    ``result.trials``), per modality, titled by ``who`` (``why``, in the caption only, says how it
+    was chosen); ``reference``: the population's mean paths dashed beside."""
     from toolkit.viz.plots import hand_paths_figure, joint_paths_figure
     from toolkit.viz.publication import save_figure
 
@@ -161,9 +162,10 @@ def _path_jobs(result: AnalysisResult, fig_dir: Path, rows: np.ndarray, stem: st
     subjects = sorted(set(trials["subject"].iloc[rows]), key=rf._natural)
     counts = ", ".join(f"{m} {len(v)}" for m, v in by_mod.items())
     target = trials["target"].iat[int(rows[0])]
-    caption = (f"{who}: n = {len(subjects)} subject(s) ({' '.join(subjects)}), target {target}, last 10 trials per "
-               f"subject, modality and target, pooled: {counts} trials. Line: mean; band: +- 1 sd across trials "
-               "(ddof 1)" + ("; dashed: the population's mean paths." if reference else "."))
+    chosen = f" ({why})" if why else ""
+    caption = (f"{who}{chosen}: n = {len(subjects)} subject(s) ({' '.join(subjects)}), target {target}, "
+               f"last 10 trials per subject, modality and target, pooled: {counts} trials. Line: mean; "
+               "band: +- 1 sd across trials (ddof 1)" + ("; dashed: the population's means." if reference else "."))
     refs: dict[str, dict[str, np.ndarray]] = {"hand": {}, "joint": {}}
     if reference:
         pop = (trials["group"] == "population") & trials["in_last_10"] & (trials["target"] == target)
@@ -206,8 +208,8 @@ def _path_figures(result: AnalysisResult, fig_dir: Path) -> dict[str, tuple]:
     far = trials["target"] == "far"
     if chosen is not None:
         rows = np.nonzero((mask & far & (trials["subject"] == chosen)).to_numpy())[0]
-        out.update(_path_jobs(result, fig_dir, rows, f"far_{chosen}",
-                              f"representative subject {chosen} ({REPRESENTATIVE_RULE})"))
+        out.update(_path_jobs(result, fig_dir, rows, f"far_{chosen}", f"representative subject {chosen}",
+                              why=REPRESENTATIVE_RULE))
     for subject in result.case_studies:
         rows = np.nonzero((last & far & (trials["subject"] == subject)).to_numpy())[0]
         if rows.size:
