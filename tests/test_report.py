@@ -60,14 +60,16 @@ def test_report_writes_every_figure_and_a_claims_table(shared_report):
     assert not list(out.parent.glob(".rep.*"))  # no temporary folder left beside it
 
 
-def _bars(fig) -> dict[tuple[str, str], float]:
+def _boxes(fig) -> dict[tuple[str, str], tuple[float, float]]:
+    """(modality, target) -> (lower, upper quartile) of each box drawn."""
     out = {}
     for ax in fig.axes:
         for patch in ax.patches:
             gid = patch.get_gid() or ""
-            if gid.startswith("bar:") and patch.get_visible():
+            if gid.startswith("box:"):
                 _, m, t = gid.split(":")
-                out[(m, t)] = patch.get_height()
+                ys = patch.get_path().vertices[:, 1]
+                out[(m, t)] = (float(ys.min()), float(ys.max()))
     return out
 
 
@@ -77,27 +79,49 @@ def _brackets(fig) -> set[tuple[str, str, str]]:
 
 
 @pytest.mark.realdata
-def test_bar_figures_carry_the_numbers_of_summary_and_stats_csv(shared_report):
+def test_box_figures_carry_the_numbers_of_trials_summary_and_stats_csv(shared_report):
     out = shared_report.out_dir
     summary = pd.read_csv(out / "summary.csv")
+    trials = pd.read_csv(out / "trials.csv")
     stats = pd.read_csv(out / "stats.csv")
     population = summary[summary["group"] == "population"]
+    last = trials[(trials["group"] == "population") & trials["in_last_10"]]
     for name, (column, _) in FIGURES.items():
-        fig = shared_report.figures[name]["figure"]
-        bars = _bars(fig)
-        expected = population.groupby(["modality", "target"])[column].mean().dropna()
-        assert set(bars) == set(expected.index), name
-        for key, value in expected.items():
-            assert bars[key] == pytest.approx(value, rel=1e-9), (name, key)
+        info = shared_report.figures[name]
+        fig = info["figure"]
+        rows = last if column in last and last[column].notna().any() else population
+        expected = {key: np.percentile(g[column].dropna(), [25, 75])
+                    for key, g in rows.groupby(["modality", "target"]) if g[column].notna().any()}
+        boxes = _boxes(fig)
+        assert set(boxes) == set(expected), name
+        for key, quartiles in expected.items():
+            assert boxes[key] == pytest.approx(tuple(quartiles), rel=1e-9, abs=1e-12), (name, key)
         tukey = stats[(stats["metric"] == column) & (stats["test"] == "tukey") & (stats["significant"] == True)]  # noqa: E712
         assert _brackets(fig) == {(r.target, r.group1, r.group2) for r in tukey.itertuples()}, name
-        axis = fig.axes[0].get_ylabel()
-        n = population["subject"].nunique()
-        assert f"mean over {n} subjects" in axis or n == 1
-        caption = next(t.get_text() for t in fig.texts if t.get_gid() == "caption").replace("\n", " ")
+        caption = info["caption"]
         valid = population[population[column].notna()]
         assert f"{int(valid['n_trials'].sum())} trials" in caption
         assert " ".join(sorted(valid["subject"].unique())) in caption
+        assert ("one value per trial" in caption) == (rows is last)
+
+
+@pytest.mark.realdata
+def test_report_on_the_shared_data_says_what_it_cannot_test(shared_report):
+    md = (shared_report.out_dir / "report.md").read_text()
+    assert "Nothing" not in md
+    claims = shared_report.claims.set_index("claim_id")
+    for cid in ("C08", "C09"):
+        assert claims.loc[cid, "verdict"] == "not comparable"
+    assert "within 4 cm" in claims.loc["C09", "reason"]
+    for cid in ("C46", "C47"):  # the first set is S1's only
+        assert claims.loc[cid, "verdict"] == "not comparable" and "absent for S2" in claims.loc[cid, "reason"]
+    section = md[md.index("## Missing and skipped logs"):md.index("## Claims")]
+    for subject in [s for s in shared_report.result.population if s != "S1"]:
+        assert f"{subject} AB EP TS JS: set(s) session_1, session_2 absent" in section
+    assert "S1 " not in section
+    cannot = md[md.index("## What this data set cannot test"):md.index("## Missing and skipped logs")]
+    for r in shared_report.claims[shared_report.claims["verdict"] == "not comparable"].itertuples():
+        assert f"Claim {r.claim_id} not comparable" in cannot
 
 
 @pytest.mark.realdata
@@ -341,7 +365,7 @@ def test_figures_drawn_on_two_processes_are_those_of_one(tmp_path):
     for name, info in one.figures.items():
         assert set(two.figures[name]) == set(info), name
         if "figure" in info:
-            assert _bars(two.figures[name]["figure"]) == _bars(info["figure"]), name
+            assert _boxes(two.figures[name]["figure"]) == _boxes(info["figure"]), name
     assert (tmp_path / "two" / "report.md").read_text() == (tmp_path / "one" / "report.md").read_text()
 
 

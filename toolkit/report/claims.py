@@ -323,7 +323,7 @@ def _joint_range(claim: dict, result: AnalysisResult, out: dict) -> dict:
     pop = set(result.population)
     measured, oks = [], []
     for target in claim["targets"]:
-        mean = {}
+        mean: dict[str, np.ndarray] = {}
         for m in claim["among"]:
             got = [r for (s, mm, t), r in ranges.items() if s in pop and mm == m and t == target]
             if not got:
@@ -332,7 +332,7 @@ def _joint_range(claim: dict, result: AnalysisResult, out: dict) -> dict:
             mean[m] = np.mean(got, axis=0)
         if not case:
             for k, angle in enumerate(("shoulder", "elbow")):
-                widest = max(claim["among"], key=lambda m, k=k: mean[m][k])
+                widest = max(claim["among"], key=lambda m: float(mean[m][k]))
                 oks.append(widest == claim["a"])
                 measured.append(f"{target} {angle}: widest {widest} ({mean[widest][k]:.0f} deg)")
             continue

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -180,7 +180,7 @@ def plot_metric(summary: pd.DataFrame, column: str, path: str | Path, stats: pd.
     drawn = [v for v in values.values() if len(v)]
     top = max((float(v.max()) for v in drawn), default=1.0)
     bottom = min((float(v.min()) for v in drawn), default=0.0)
-    handles = {}
+    handles: dict[str, Any] = {}
     for m in MODALITIES:
         for j, t in enumerate(TARGETS):
             v = values.get((m, t))
@@ -326,7 +326,7 @@ def plot_learning(trials: pd.DataFrame, column: str, path: str | Path, force: bo
     fig = _figure((9, 6.2))
     axes = fig.subplots(2, 2, sharex=True).ravel()
     quantity, unit, _ = COLUMN_LABELS.get(column, (column, "", ""))
-    handles = {}
+    handles: dict[str, Any] = {}
     for ax, target in zip(axes, TARGETS, strict=True):
         for m in MODALITIES:
             if reference is not None:
