@@ -326,9 +326,12 @@ def test_cli_report_is_written_as_a_set_and_never_clobbered(tmp_path, capsys):
 def test_claims_data_names_known_metrics_modalities_and_targets():
     columns = set(FIGURES[name][0] for name in FIGURES) | {"hand_path_difference_iter"}
     for claim in load_claims():
-        assert claim["metric"] in columns, claim["claim_id"]
+        # a joint-range claim reads the mean joint paths, not a table column
+        assert claim["metric"] == "joint_range_deg" if claim["kind"] == "joint_range" else claim["metric"] in columns, \
+            claim["claim_id"]
         named = [m for pair in claim.get("pairs", []) for m in pair] + list(claim.get("among", []))
         named += claim.get("a", []) if isinstance(claim.get("a"), list) else [claim.get("a")] if "a" in claim else []
+        named += [claim["baseline"]] if "baseline" in claim else []
         assert set(named) <= set(MODALITIES), claim["claim_id"]
 
 
