@@ -10,8 +10,8 @@ Each ``plot_*`` function writes one figure (a 300-dpi PNG, and PDF and SVG besid
   samples (``metrics.resample`` over time). Dimensionless.
 - :func:`plot_joint_paths`: shoulder ``q_s`` vs elbow ``q_e`` (``analysis.joint_angles``: the
   platform's sagittal shoulder angle, 0 = upper arm horizontal; elbow 0 = straight, + flexion),
-  each trial resampled to 200 samples, and the mean; beside it each angle over the progress,
-  mean +- std; returned in rad, drawn in degrees.
+  each trial resampled to 200 samples (drawn thin up to ``TRIAL_LINES`` per modality), and the
+  mean; beside it each angle over the progress, mean +- std; returned in rad, drawn in degrees.
 - :func:`plot_summary`: per-trial completion time (s), hand SPARC, C7 and acromion displacement
   (m) as boxplots per modality, and per modality the path variability ``sigma_mu`` and the path
   difference ``Delta_mu`` from the mean AB path (normalised units) as bars.
@@ -187,19 +187,24 @@ def plot_joint_paths(trials: Iterable[Trial], target: str, path: str | Path, for
     return draw_joint_paths(data, f"joint paths, {_title(target, groups)}", path, force)
 
 
+TRIAL_LINES = 40
+"""At most this many trials per modality are drawn thin behind a joint path's mean: more (a
+population pooled) would only blur it and weigh down the vector files."""
+
+
 def joint_paths_figure(paths: Mapping[str, np.ndarray], title: str,
                        reference: Mapping[str, np.ndarray] | None = None) -> tuple[dict, Figure]:
-    """Joint paths ``{modality: (K, n, 2)}`` rad: left, elbow against shoulder (each trial thin,
-    the mean thick, ``reference`` means dashed); right, the shoulder and the elbow angle over the
-    resampled progress, mean +- sd (ddof=1) bands. Degrees. Returns (data as
-    :func:`hand_paths_figure`, the figure)."""
+    """Joint paths ``{modality: (K, n, 2)}`` rad: left, elbow against shoulder (each trial thin
+    when K <= ``TRIAL_LINES``, the mean thick, ``reference`` means dashed); right, the shoulder
+    and the elbow angle over the resampled progress, mean +- sd (ddof=1) bands. Degrees. Returns
+    (data as :func:`hand_paths_figure`, the figure)."""
     data = {m: _stats(np.asarray(p)) for m, p in paths.items()}
     fig = Figure(figsize=(11, 4.4), layout="constrained")
     ax, ax_s, ax_e = fig.subplots(1, 3, width_ratios=(1.3, 1, 1))
     for m, d in data.items():
         deg = np.degrees(d["paths"])
-        # One collection per modality: hundreds of separate lines are slow to draw.
-        ax.add_collection(LineCollection(list(deg), colors=COLORS[m], alpha=0.2, linewidths=0.6))
+        if len(deg) <= TRIAL_LINES:  # one collection per modality: separate lines are slow to draw
+            ax.add_collection(LineCollection(list(deg), colors=COLORS[m], alpha=0.2, linewidths=0.6))
         mean, std = np.degrees(d["mean"]), np.degrees(d["std"])
         ax.plot(mean[:, 0], mean[:, 1], color=COLORS[m], linewidth=2.2, label=m)
         ax.plot(mean[0, 0], mean[0, 1], "o", color=COLORS[m], markersize=4)

@@ -36,6 +36,11 @@ def save_figure(fig: Figure, path: str | Path, force: bool = False) -> Path:
     if fig.canvas is None or not isinstance(fig.canvas, FigureCanvasAgg):
         FigureCanvasAgg(fig)
     out = figure_paths(path)
+    if fig.get_layout_engine() is not None:
+        # Lay the figure out once (in inches and points, the same at every dpi) and keep it: each
+        # savefig would otherwise run the constrained layout again.
+        fig.draw_without_rendering()
+        fig.set_layout_engine("none")
     with matplotlib.rc_context({"svg.hashsalt": "synergy", "svg.fonttype": "none", "pdf.fonttype": 42}):
         for fmt, file in out.items():
             buf = io.BytesIO()
