@@ -10,17 +10,29 @@ the quoted claim, its metric (a column under the paper's definitions, mapped by
   ``p_value`` column is the deciding one (the largest for a significance claim, the smallest for
   an n.s. claim).
 - ``reduction``: ``1 - mean(a) / mean(b)``, means over the population subjects of the summary
-  values (the bars of the figures; for SPARC, both negative, the reduction of its magnitude),
-  reproduced when within ``tolerance`` (absolute, 0.10 = 10 points) of the paper's value.
-- ``lowest``: ``a`` has the lowest population mean among ``among`` at every listed target.
+  values (for SPARC, both negative, the reduction of its magnitude); with ``baseline`` the
+  reduction of what exceeds it, ``1 - (mean(a) - mean(base)) / (mean(b) - mean(base))`` (the
+  paper's trunk percentages: the compensation above AB). Reproduced when within ``tolerance``
+  (absolute, 0.10 = 10 points) of the paper's value.
+- ``lowest``: ``a`` has the lowest population mean among ``among`` at every listed target; with
+  ``pooled`` (a sentence that names no target) the lowest of the means averaged over the targets.
 - ``below``: every modality's population mean is below ``threshold`` (in ``unit``) at every target.
 - ``decreases``: the population median per cumulative iteration (``toolkit.viz.figures.iteration_table``),
   averaged over the listed modalities and the targets, has a negative Spearman correlation with the
   iteration at ``p < alpha``; needs more than one set per subject.
+- ``slope``: the authors' learning regression (``toolkit.viz.figures.first_set_slopes``, their
+  ``time_table.csv``/``hdiff_table.csv``) per modality and target over the first set; ``expect``
+  ``negative``: every population slope < 0; with ``group`` ``case``: no case-study slope with
+  ``p < alpha``. Needs every subject's first set.
+- ``joint_range``: the shoulder and elbow ranges of each subject's mean joint path; ``a`` widest
+  in both (population means), or with ``group`` ``case`` the case-study subject's total range
+  below the population's in every modality of ``among``.
 - ``case_lowest`` / ``case_lower``: on a case-study subject's own values (no statistics).
 
-``not comparable`` says why: the metric could not be tested (stats note), a modality or target is
-absent, a unit differs under the chosen definitions, one set only, no case-study subject.
+A claim with an ``untestable`` reason is ``not comparable`` on every data set (terminal error: the
+logs hold no target positions). Otherwise ``not comparable`` says why: the metric could not be
+tested (stats note), a modality or target is absent, a unit differs under the chosen definitions,
+one set only, a first set absent, no case-study subject.
 :func:`untestable` says, in sentences, everything the data set cannot test.
 """
 

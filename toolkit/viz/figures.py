@@ -76,7 +76,8 @@ FIGURES: dict[str, tuple[str, str]] = {
     "hand_path_difference": ("hand_path_difference", "hand path difference from AB (normalised)"),
     "joint_path_difference": ("joint_path_difference_rad", "joint path difference from AB (rad)"),
 }
-"""Figure name -> (summary column under the paper's definitions, short label). File ``<name>.png``;
+"""Figure name -> (summary column under the paper's definitions, short label). Files ``<name>.png``,
+``.pdf``, ``.svg``;
 under ``definitions="scripts"`` a switched metric's figure draws its scripts column."""
 COLORS = {"AB": "#4d4d4d", "EP": "#d95f02", "TS": "#1b9e77", "JS": "#7570b3"}
 LEARNING_METRICS = ("completion_time_s", "hand_path_difference_iter")
@@ -230,8 +231,8 @@ def figure_files(definitions: str = "paper") -> dict[str, str]:
 
 def plot_summary(summary: pd.DataFrame, out_dir: str | Path, force: bool = False,
                  stats: pd.DataFrame | None = None, definitions: str = "paper", workers: int = 1) -> dict[str, dict]:
-    """Every figure of ``FIGURES`` as ``out_dir/<name>.png`` (atomic each; ``OutputExistsError`` on an
-    existing file unless ``force``). Returns, per figure, what :func:`plot_metric` drew.
+    """Every figure of ``FIGURES`` as ``out_dir/<name>.png`` with ``.pdf`` and ``.svg`` beside it
+    (atomic each; ``OutputExistsError`` on an existing file unless ``force``). Returns, per figure, what :func:`plot_metric` drew.
     ``workers`` > 1: drawn in that many local processes, the same files; the records then carry no
     ``"figure"`` (a Matplotlib figure stays in the process that drew it)."""
     out_dir = Path(out_dir)
