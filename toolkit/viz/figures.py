@@ -232,9 +232,10 @@ def figure_files(definitions: str = "paper") -> dict[str, str]:
 def plot_summary(summary: pd.DataFrame, out_dir: str | Path, force: bool = False,
                  stats: pd.DataFrame | None = None, definitions: str = "paper", workers: int = 1) -> dict[str, dict]:
     """Every figure of ``FIGURES`` as ``out_dir/<name>.png`` with ``.pdf`` and ``.svg`` beside it
-    (atomic each; ``OutputExistsError`` on an existing file unless ``force``). Returns, per figure, what :func:`plot_metric` drew.
-    ``workers`` > 1: drawn in that many local processes, the same files; the records then carry no
-    ``"figure"`` (a Matplotlib figure stays in the process that drew it)."""
+    (atomic each; ``OutputExistsError`` on an existing file unless ``force``). Returns, per figure,
+    what :func:`plot_metric` drew. ``workers`` > 1: drawn in that many local processes, the same
+    files; the records then carry no ``"figure"`` (a Matplotlib figure stays in the process that
+    drew it)."""
     out_dir = Path(out_dir)
     names = figure_files(definitions)
     if check_workers(workers) == 1:
