@@ -19,6 +19,7 @@ from toolkit.analysis.tables import TRIAL_COLUMNS
 from toolkit.cli import main
 from toolkit.errors import LogFormatError
 from toolkit.viz.figures import FIGURES, figure_data, plot_summary
+from toolkit.viz.publication import FORMATS
 
 HERE = Path(__file__).resolve().parent
 SMALL = HERE / "data" / "vrproep"
@@ -390,7 +391,7 @@ def test_cli_processes_option_gives_the_same_tables(tmp_path):
         outs[p] = {path.name: path.read_bytes() for path in sorted(out.iterdir()) if path.is_file()}
     # tables, and figures drawn in worker processes with P = 3: the same bytes
     assert {*outs["1"]} == {"trials.csv", "summary.csv", "stats.csv", "pairs.csv", "subjects.csv",
-                            *(f"{f}.png" for f in FIGURES)}
+                            *(f"{f}.{fmt}" for f in FIGURES for fmt in FORMATS)}
     assert outs["1"] == outs["3"]
     assert outs["1"]["trials.csv"].count(b"\n") == 72 + 1
 
