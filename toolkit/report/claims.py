@@ -444,7 +444,8 @@ def untestable(result: AnalysisResult, stats: pd.DataFrame, claims: pd.DataFrame
     for r in claims[claims["verdict"] == "not comparable"].itertuples():
         out.append(f"Claim {r.claim_id} not comparable: {r.reason}.")
     if missing:
-        out.append(f"{len(missing)} gap(s) in the protocol's sequence of logs (listed under Missing and skipped "
-                   "logs): the cells concerned are analysed on the logs present.")
+        out.append(f"Logs of the protocol's sequence are absent ({len(missing)} line(s) under Missing and skipped "
+                   "logs): every statistic and figure uses the logs present, and the claims that need an absent set "
+                   "say so.")
     return out
 
