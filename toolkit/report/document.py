@@ -6,7 +6,8 @@ the paper's cell-means model by default; the report states it),
 evaluates the claims (:mod:`toolkit.report.claims`), draws the figures
 (:mod:`toolkit.report.figure_set`) and writes, as one set (a temporary folder renamed into place;
 an existing ``out_dir`` is replaced only with ``force``): ``trials.csv``, ``summary.csv``,
-``stats.csv``, ``subjects.csv``, ``claims.csv``, ``case_study_<S>.csv``, ``figures/*.png``,
+``stats.csv``, ``subjects.csv``, ``claims.csv``, ``case_study_<S>.csv``, ``figures/*.png`` (300 dpi,
+with ``.pdf`` and ``.svg`` beside each),
 ``report.md``, ``report.html``. The per-trial cache lives in ``out_dir/.cache`` and is carried
 over when the set is replaced.
 """
@@ -28,6 +29,7 @@ from toolkit.analysis import definitions as defs
 from toolkit.analysis.dataset import AnalysisResult, analyze
 from toolkit.errors import OutputExistsError, SynergyInputError
 from toolkit.report.claims import VERDICTS, evaluate_claims, load_claims, untestable
+from toolkit.report.coverage import ITERATIONS_PER_SET, SETS, missing_logs
 from toolkit.report.figure_set import FigureCache, caption_of, report_figures
 from toolkit.runtime.executor import forked_workers
 
@@ -50,6 +52,7 @@ class Report:
     claims: pd.DataFrame
     figures: dict[str, dict] = field(default_factory=dict)
     untestable: list[str] = field(default_factory=list)
+    missing: list[str] = field(default_factory=list)
     definitions: str | dict = "paper"
     figure_cache_hits: int = 0
     model: str = "means"
@@ -85,9 +88,15 @@ def _sections(report: Report, dataset_root: str) -> list[tuple[str, str, object]
               + f" of {len(report.claims)}. Verdicts are computed from `stats.csv` and `summary.csv` of this data "
               "set; the claims and their expected outcomes are in `toolkit/report/claims.json`.", None),
         ("p", describe_model(report.model), None),
-        ("ul", "", [f"skipped {p}: {m}" for p, m in r.skipped] + [f"ignored {p}: {m}" for p, m in r.ignored]),
         ("h2", "What this data set cannot test", None),
-        ("ul", "", report.untestable or ["Nothing: every claim and figure could be evaluated."]),
+        ("ul", "", report.untestable or ["Every claim of the claims file could be evaluated on this data set; "
+                                         "the paper's analysis beyond those claims is not checked."]),
+        ("h2", "Missing and skipped logs", None),
+        ("p", f"Each subject and modality against the protocol's {len(SETS)} sets of {ITERATIONS_PER_SET} logs "
+              f"(session_{SETS[0]}..session_{SETS[-1]}, i_1..i_{ITERATIONS_PER_SET})"
+              + ("." if report.missing or r.skipped or r.ignored else ": none missing, none skipped."), None),
+        ("ul", "", report.missing + [f"skipped {p}: {m}" for p, m in r.skipped]
+         + [f"ignored {p}: {m}" for p, m in r.ignored]),
         ("h2", "Claims", None),
         ("table", "", report.claims[["claim_id", "claim", "metric", "target", "comparison", "paper_value",
                                       "measured_value", "p_value", "verdict"]]),
@@ -103,18 +112,21 @@ def _sections(report: Report, dataset_root: str) -> list[tuple[str, str, object]
                             f"Source: {source}. The {other} reading is in "
                             f"`{', '.join(d.columns(other))}` of the tables.", None))
     blocks.append(("h2", "Figures", None))
+    blocks.append(("p", "Each figure is in `figures/` as a 300-dpi PNG with vector PDF and SVG files of the same "
+                        "name; the captions are here, not in the images.", None))
+    own = {subject: [n for n in report.figures if n == f"case_study_{subject}" or n.endswith(f"_case_{subject}")]
+           for subject in cases}
     for name, info in report.figures.items():
-        if name.startswith("case_study_"):
-            continue
-        blocks.append(("figure", name, info))
+        if not any(name in names for names in own.values()):
+            blocks.append(("figure", name, info))
     for subject in cases:
         blocks.append(("h2", f"Case study {subject}", None))
         blocks.append(("p", f"{subject}'s values per modality and target against the population's subjects "
                             f"(mean, sd, n, fraction of population subjects below {subject}); no statistics: "
                             "one subject.", None))
-        info = report.figures[f"case_study_{subject}"]
-        blocks.append(("figure", f"case_study_{subject}", info))
-        blocks.append(("table", "", info["table"]))
+        for name in own[subject]:
+            blocks.append(("figure", name, report.figures[name]))
+        blocks.append(("table", "", report.figures[f"case_study_{subject}"]["table"]))
     return blocks
 
 
@@ -129,7 +141,9 @@ def _render(blocks, rules: Mapping[str, Callable[[str, Any], list[str]]]) -> lis
 
 
 def _figure_md(name: str, info: dict) -> list[str]:
-    return [f"![{name}](figures/{Path(info['path']).name})\n\n*{name}*: {caption_of(info)}\n"]
+    stem = Path(info["path"]).stem
+    return [f"![{name}](figures/{stem}.png)\n\n*{name}* ([PDF](figures/{stem}.pdf), [SVG](figures/{stem}.svg)): "
+            f"{caption_of(info)}\n"]
 
 
 def _markdown(blocks) -> str:
@@ -214,7 +228,8 @@ def build_report(dataset_root: str | Path, out_dir: str | Path, *, force: bool =
         figure_cache = FigureCache(None if cache is None else cache / "figures")
         report.figures = report_figures(result, stats, definitions, tmp / "figures", figure_cache, workers=forked)
         report.figure_cache_hits = figure_cache.hits
-        report.untestable = untestable(result, stats, claims)
+        report.missing = missing_logs(result)
+        report.untestable = untestable(result, stats, claims, report.missing)
         tables = {"trials.csv": result.trials, "summary.csv": result.summary, "stats.csv": stats,
                   "subjects.csv": result.subjects, "claims.csv": claims}
         for subject in result.case_studies:
