@@ -248,6 +248,14 @@ _GOOD = {"claim_id": "X1", "claim": "TS is faster than EP", "metric": "completio
     ({"targets": "far"}, r"claim X1: targets: 'far'; accepted: a non-empty list of close, mid, far, high"),
     ({"metric": "speed"}, r"claim X1: metric: 'speed' is not a column"),
     ({"kind": "lowest", "a": "XX", "among": ["EP", "TS"]}, r"claim X1: a: 'XX'; accepted: one of among"),
+    ({"kind": "slope", "modalities": ["TS"], "expect": "down"}, r"claim X1: expect: 'down'; accepted: negative, "),
+    ({"kind": "slope", "modalities": [], "expect": "negative"}, r"claim X1: modalities: \[\]; accepted: a non-empty"),
+    ({"kind": "joint_range", "metric": "joint_range_deg", "a": "TS", "among": ["EP", "JS"]},
+     r"claim X1: a: 'TS'; accepted: one of among"),
+    ({"kind": "tukey", "metric": "joint_range_deg"}, r"claim X1: metric: 'joint_range_deg' is not a column"),
+    ({"group": "everyone"}, r"claim X1: group: 'everyone'; accepted: population, case"),
+    ({"kind": "reduction", "a": ["TS"], "b": "EP", "value": 0.2, "tolerance": 0.1, "baseline": "EP"},
+     r"claim X1: baseline: 'EP'; accepted: one of"),
 ])
 def test_a_bad_claim_value_is_one_line_naming_file_claim_and_field(tmp_path, change, message):
     path = tmp_path / "claims.json"

@@ -102,6 +102,15 @@ EXPECT = ("lower", "higher", "ns")
 """Accepted ``expect`` of a ``tukey`` claim."""
 
 
+SLOPE_EXPECT = ("negative", "no_change")
+"""A ``slope`` claim's ``expect``: every population slope < 0, or no slope of a case study differs from 0."""
+GROUPS = ("population", "case")
+"""A claim's optional ``group``: whose trials it reads, the population (default) or the case study."""
+DERIVED_METRICS = {"joint_range": "joint_range_deg"}
+"""Metrics a claim kind computes itself rather than reads from a table: the range of the mean
+joint paths (deg) of a ``joint_range`` claim."""
+
+
 def _claim_problem(c: dict) -> str | None:
     """What is wrong with the values of claim ``c`` (its fields present), as ``"field: value;
     accepted"``, or None: every value is checked before any analysis runs."""
@@ -124,14 +133,18 @@ def _claim_problem(c: dict) -> str | None:
         if not isinstance(c[field], str) or not c[field]:
             return f"{field}: {c[field]!r}; accepted: a non-empty string"
     known = set(TRIAL_COLUMNS) | set(SUMMARY_COLUMNS)
-    if c["metric"] not in known:
-        return f"metric: {c['metric']!r} is not a column of the trials or summary table"
+    derived = DERIVED_METRICS.get(str(c.get("kind")))
+    if c["metric"] not in known and c["metric"] != derived:
+        also = f" (nor {derived!r}, which a {c.get('kind')} claim computes)" if derived else ""
+        return f"metric: {c['metric']!r} is not a column of the trials or summary table{also}"
     targets = c["targets"]
     if not isinstance(targets, list) or not targets:
         return f"targets: {targets!r}; accepted: a non-empty list of {', '.join(TARGETS)}"
     bad = [t for t in targets if not isinstance(t, str) or t not in TARGETS]
     if bad:
         return f"target(s) {bad} not in {TARGETS}"
+    if "group" in c and c["group"] not in GROUPS:
+        return f"group: {c['group']!r}; accepted: {', '.join(GROUPS)}"
     kind = c["kind"]
     if kind in ("tukey", "case_lower"):
         problem = pair_list("pairs", c["pairs"])
@@ -144,6 +157,8 @@ def _claim_problem(c: dict) -> str | None:
             return problem
         if c["b"] not in MODALITIES:
             return f"b: {c['b']!r}; accepted: one of {', '.join(MODALITIES)}"
+        if "baseline" in c and (c["baseline"] not in MODALITIES or c["baseline"] in (*c["a"], c["b"])):
+            return f"baseline: {c['baseline']!r}; accepted: one of {', '.join(MODALITIES)}, not a or b"
         for field in ("value", "tolerance"):
             if not number(c[field]) or (field == "tolerance" and c[field] < 0):
                 return (f"{field}: {c[field]!r}; accepted: a number (a fraction: 0.2 for 20 %)"
@@ -151,7 +166,11 @@ def _claim_problem(c: dict) -> str | None:
         if len(targets) != 1:
             return f"targets: {targets!r}; a reduction claim is about one target"
         return None
-    if kind in ("lowest", "case_lowest"):
+    if kind == "slope":
+        if c["expect"] not in SLOPE_EXPECT:
+            return f"expect: {c['expect']!r}; accepted: {', '.join(SLOPE_EXPECT)}"
+        return modality_list("modalities", c["modalities"])
+    if kind in ("lowest", "case_lowest", "joint_range"):
         problem = modality_list("among", c["among"])
         if problem is None and c["a"] not in c["among"]:
             problem = f"a: {c['a']!r}; accepted: one of among ({', '.join(c['among'])})"
