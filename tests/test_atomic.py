@@ -45,6 +45,12 @@ def test_a_ctrl_c_during_publishing_arrives_after_the_whole_set(tmp_path, monkey
         real_replace(src, dst)
 
     monkeypatch.setattr(atomic.os, "replace", replace)
-    with pytest.raises(KeyboardInterrupt):
-        atomic.publish_files(stage, out)
+    # Python's own Ctrl-C handler, whatever an earlier test in this worker process left installed
+    # (under SIG_DFL the held signal would end the process, as it would a program without one).
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            atomic.publish_files(stage, out)
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert sorted(p.name for p in out.iterdir()) == ["a.csv", "b.csv", "c.png"]  # none left behind
