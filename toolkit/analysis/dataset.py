@@ -30,7 +30,6 @@ from toolkit.analysis.subjects import (
     CASE_STUDY,
     POPULATION,
     SUBJECT_COLUMNS,
-    natural_key,
     select_subjects,
     subject_rows,
 )
@@ -40,7 +39,7 @@ from toolkit.errors import CacheWarning, DataQualityWarning, LogFormatError, Syn
 from toolkit.io.atomic import write_atomic
 from toolkit.protocol import TARGETS
 from toolkit.recordings.log_key import log_key
-from toolkit.recordings.trial_files import find_trials
+from toolkit.recordings.trial_files import find_trials, natural_key
 from toolkit.recordings.vrproep import read_trials
 from toolkit.runtime.executor import (
     check_executor,

@@ -27,9 +27,10 @@ import pandas as pd
 
 from toolkit.analysis import definitions as defs
 from toolkit.analysis.stats import AUTHORS_NAMES, SCRIPTS_METRICS, STAT_METRICS, VERSUS_AB
-from toolkit.analysis.subjects import CASE_STUDY, POPULATION, natural_key
+from toolkit.analysis.subjects import CASE_STUDY, POPULATION
 from toolkit.errors import SynergyInputError
 from toolkit.protocol import MODALITIES, TARGETS
+from toolkit.recordings.trial_files import natural_key
 
 KEYS = ("sub_num", "case_nm", "target")
 """The columns every table has before its metric column."""

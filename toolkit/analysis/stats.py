@@ -47,7 +47,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import re
 import warnings
 
 import numpy as np
@@ -61,6 +60,7 @@ from threadpoolctl import threadpool_limits
 from toolkit.analysis import definitions as defs
 from toolkit.errors import SynergyInputError
 from toolkit.protocol import MODALITIES, TARGETS
+from toolkit.recordings.trial_files import natural_key
 from toolkit.runtime.executor import check_workers, map_tasks
 
 STAT_METRICS: dict[str, tuple[str, bool]] = {
@@ -218,7 +218,7 @@ def _test_one(data: pd.DataFrame, metric: str, log: bool, target: str, alpha: fl
     dropped = len(data) - len(d)
     note = [f"{dropped} missing value(s) left out"] if dropped else []
     modalities = [m for m in MODALITIES if m in set(d["modality"])]
-    subjects = sorted(set(d["subject"]), key=_natural)
+    subjects = sorted(set(d["subject"]), key=natural_key)
     base.update(n_obs=len(d), n_subjects=len(subjects), subjects=" ".join(subjects))
     if len(modalities) < 2:
         return [_row(**base, test="none", note="; ".join(note + ["fewer than 2 modalities"]))]
@@ -264,10 +264,6 @@ def _test_one(data: pd.DataFrame, metric: str, log: bool, target: str, alpha: fl
                          p_value=p_value, significant=bool(p_value < alpha) if math.isfinite(p_value) else ""))
     rows += [_row(**base, test="tukey", term="modality", **r) for r in tukey_glm(fit, modalities, alpha)]
     return rows
-
-
-def _natural(text: str) -> tuple:
-    return tuple(int(tok) if tok.isdigit() else tok for tok in re.split(r"(\d+)", str(text)))
 
 
 def population_rows(table: pd.DataFrame) -> pd.DataFrame:

@@ -9,13 +9,13 @@ summary rows. :func:`subject_groups` says, per subject, the type read and where 
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from toolkit.errors import LogFormatError, SynergyInputError
 from toolkit.io import json_text
 from toolkit.io.json_text import JSONLimitError
+from toolkit.recordings.trial_files import natural_key
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -26,11 +26,6 @@ SUBJECT_TYPES = {2: "able-bodied", 0: "case study"}
 """``type`` of a VRProEP ``userInfo.json`` -> what the subject is."""
 SUBJECT_COLUMNS = ("subject", "type", "group", "n_trials", "type_source")
 """Schema of ``AnalysisResult.subjects`` (``subjects.csv``)."""
-
-
-def natural_key(text: str) -> tuple:
-    """Sort key of a name in natural order: S2 before S10."""
-    return tuple(int(tok) if tok.isdigit() else tok for tok in re.split(r"(\d+)", str(text)))
 
 
 def _names(option: str, value) -> list[str]:

@@ -66,8 +66,9 @@ def parse_trial_path(path: str | Path) -> TrialFile:
 
 
 @functools.lru_cache(maxsize=4096)  # the same i_<n>.csv names recur in every session folder
-def _natural_key(text: str) -> tuple:
-    return tuple(int(tok) if tok.isdigit() else tok for tok in re.split(r"(\d+)", text))
+def natural_key(text: str) -> tuple:
+    """Sort key of a name in natural order: S2 before S10, i_9 before i_10."""
+    return tuple(int(tok) if tok.isdigit() else tok for tok in re.split(r"(\d+)", str(text)))
 
 
 class TrialFiles(list):
@@ -95,7 +96,7 @@ def _scandir(folder: Path) -> list[os.DirEntry]:
             entries = list(it)
     except OSError as exc:
         raise LogFormatError(f"{folder}: cannot list the folder ({exc.strerror})") from None
-    return sorted(entries, key=lambda e: _natural_key(e.name))
+    return sorted(entries, key=lambda e: natural_key(e.name))
 
 
 def find_trials(dataset_root: str | Path) -> TrialFiles:
@@ -144,7 +145,7 @@ def find_trials(dataset_root: str | Path) -> TrialFiles:
             )
         seen[key] = f.path
     order = {m: k for k, m in enumerate(MODALITIES)}
-    found.sort(key=lambda f: (_natural_key(f.subject), order[f.modality], f.session, f.iteration))
+    found.sort(key=lambda f: (natural_key(f.subject), order[f.modality], f.session, f.iteration))
     return TrialFiles(found, ignored)
 
 

@@ -23,6 +23,7 @@ import numpy as np
 
 from toolkit.analysis.dataset import AnalysisResult
 from toolkit.protocol import MODALITIES, TARGETS
+from toolkit.recordings.trial_files import natural_key
 from toolkit.runtime.executor import map_tasks
 from toolkit.viz import figures as rf
 from toolkit.viz.publication import FORMATS, figure_paths
@@ -131,7 +132,7 @@ def representative_subject(result: AnalysisResult, target: str = "far") -> str |
     pop = set(result.population)
     cells = {(s, m): hand for (s, m, t), (hand, _) in result.mean_paths.items() if t == target and s in pop}
     mods = [m for m in MODALITIES if any(k[1] == m for k in cells)]
-    subjects = sorted({s for s, _ in cells if all((s, m) in cells for m in mods)}, key=rf._natural)
+    subjects = sorted({s for s, _ in cells if all((s, m) in cells for m in mods)}, key=natural_key)
     if not subjects:
         return None
     centre = {m: np.mean([cells[(s, m)] for s in subjects], axis=0) for m in mods}
@@ -159,7 +160,7 @@ def _path_jobs(result: AnalysisResult, fig_dir: Path, rows: np.ndarray, stem: st
     for i in rows.tolist():
         by_mod.setdefault(trials["modality"].iat[i], []).append(i)
     by_mod = {m: by_mod[m] for m in MODALITIES if m in by_mod}
-    subjects = sorted(set(trials["subject"].iloc[rows]), key=rf._natural)
+    subjects = sorted(set(trials["subject"].iloc[rows]), key=natural_key)
     counts = ", ".join(f"{m} {len(v)}" for m, v in by_mod.items())
     target = trials["target"].iat[int(rows[0])]
     chosen = f" ({why})" if why else ""

@@ -23,7 +23,6 @@ state), so a test can read the plotted objects back. Artists carry ``gid`` tags:
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -32,6 +31,7 @@ import numpy as np
 from toolkit.analysis import definitions as defs
 from toolkit.errors import SynergyInputError
 from toolkit.protocol import MODALITIES, TARGETS
+from toolkit.recordings.trial_files import natural_key
 from toolkit.runtime.executor import check_workers, map_tasks
 from toolkit.viz.publication import save_figure
 
@@ -171,7 +171,7 @@ def plot_metric(summary: pd.DataFrame, column: str, path: str | Path, stats: pd.
     mean, std = figure_data(pop, column)
     values, what = box_values(summary, column, trials)
     valid = pop[pop[column].notna()] if column in pop else pop.iloc[0:0]
-    subjects = sorted(set(valid["subject"]), key=_natural)
+    subjects = sorted(set(valid["subject"]), key=natural_key)
     n_trials = int(valid["n_trials"].sum()) if "n_trials" in valid else 0
     marks = _significant(stats, column)
     fig = _figure((7.2, 4.2))
@@ -253,10 +253,6 @@ def _drawn_elsewhere(task: tuple) -> dict:
     return info
 
 
-def _natural(text: str) -> tuple:
-    return tuple(int(tok) if tok.isdigit() else tok for tok in re.split(r"(\d+)", str(text)))
-
-
 def iteration_table(trials: pd.DataFrame, column: str) -> pd.DataFrame:
     """Population median over subjects of ``column`` per modality, target and cumulative
     iteration ``(set index - 1) * 10 + rank within the set``, sets numbered by the sorted
@@ -292,7 +288,7 @@ def first_set_slopes(trials: pd.DataFrame, column: str) -> tuple[pd.DataFrame, l
     columns = ["modality", "target", "slope", "intercept", "p_value", "n_subjects", "n_iterations"]
     data = trials.dropna(subset=[column])
     first = data[data["session"] == FIRST_SET]
-    lacking = sorted(set(data["subject"]) - set(first["subject"]), key=_natural)
+    lacking = sorted(set(data["subject"]) - set(first["subject"]), key=natural_key)
     rows = []
     if not first.empty:
         rank = first.groupby(["subject", "modality", "target"])["iteration"].rank(method="first")
@@ -323,7 +319,7 @@ def plot_learning(trials: pd.DataFrame, column: str, path: str | Path, force: bo
     table = iteration_table(rows, column)
     slopes, _ = first_set_slopes(rows, column)
     reference = iteration_table(pop, column) if subject is not None else None
-    subjects = sorted(set(rows.dropna(subset=[column])["subject"]), key=_natural)
+    subjects = sorted(set(rows.dropna(subset=[column])["subject"]), key=natural_key)
     several = sorted(s for s, g in rows.groupby("subject") if g["session"].nunique() > 1)
     fig = _figure((9, 6.2))
     axes = fig.subplots(2, 2, sharex=True).ravel()
@@ -404,7 +400,7 @@ def plot_case_study(summary: pd.DataFrame, subject: str, columns: list[str], pat
     fig = _figure((11, 2.9 * nrows + 0.8))
     axes = np.atleast_1d(fig.subplots(nrows, ncols)).ravel()
     width = 0.8 / len(MODALITIES)
-    subjects = sorted(set(pop["subject"]), key=_natural)
+    subjects = sorted(set(pop["subject"]), key=natural_key)
     for ax, column in zip(axes, columns, strict=False):
         for i, m in enumerate(MODALITIES):
             for j, t in enumerate(TARGETS):
