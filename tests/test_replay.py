@@ -286,3 +286,13 @@ def test_hinge_response_refuses_a_delay_that_is_not_a_positive_time(jac, delay):
     _, trials = jac
     with pytest.raises(SynergyInputError, match="delay"):
         hinge_response(np.zeros(trials[0].n), trials[0], delay)
+
+
+def test_hinge_rms_deg_refuses_a_pool_whose_counts_differ_as_agreement_does(jac):
+    _, trials = jac
+    refs = [np.zeros(t.n) for t in trials[:2]]
+    for f in (agreement, hinge_rms_deg):
+        with pytest.raises(SynergyInputError, match=f"{f.__name__}: 2 replayed arrays for 1 trials"):
+            f(refs, trials[:1])
+        with pytest.raises(SynergyInputError, match=f"{f.__name__}: trial must be a Trial"):
+            f(refs, ["a", "b"])

@@ -237,10 +237,9 @@ def _errors_at(replayed: np.ndarray, qE: np.ndarray, lag: int) -> np.ndarray:
     return a[ok] - b[ok]
 
 
-def agreement(replayed: np.ndarray | Sequence[np.ndarray], trial: Trial | Sequence[Trial],
-              max_lag: int = 15) -> Agreement:
-    """Agreement (:class:`Agreement`) of replayed references with the logged ``qE``; pass lists
-    to pool several trials (one common lag for the pool)."""
+def _pooled(caller: str, replayed, trial) -> tuple[Sequence | np.ndarray, Sequence[Trial]]:
+    """``(arrays, trials)`` of one trial or a pool of them, checked alike for :func:`agreement`
+    and :func:`hinge_rms_deg`."""
     trials: Sequence[Trial]
     arrays: Sequence | np.ndarray
     if isinstance(trial, Trial):
@@ -248,9 +247,17 @@ def agreement(replayed: np.ndarray | Sequence[np.ndarray], trial: Trial | Sequen
     else:
         trials, arrays = trial, replayed
     if not all(isinstance(t, Trial) for t in trials):
-        raise SynergyInputError("agreement: trial must be a Trial or a sequence of Trials")
+        raise SynergyInputError(f"{caller}: trial must be a Trial or a sequence of Trials")
     if len(trials) != len(arrays) or not trials:
-        raise SynergyInputError(f"agreement: {len(arrays)} replayed arrays for {len(trials)} trials")
+        raise SynergyInputError(f"{caller}: {len(arrays)} replayed arrays for {len(trials)} trials")
+    return arrays, trials
+
+
+def agreement(replayed: np.ndarray | Sequence[np.ndarray], trial: Trial | Sequence[Trial],
+              max_lag: int = 15) -> Agreement:
+    """Agreement (:class:`Agreement`) of replayed references with the logged ``qE``; pass lists
+    to pool several trials (one common lag for the pool)."""
+    arrays, trials = _pooled("agreement", replayed, trial)
     if isinstance(max_lag, bool) or not isinstance(max_lag, (int, np.integer)) or max_lag < 0:
         raise SynergyInputError(f"max_lag: expected an integer >= 0, got {max_lag!r}")
     shortest = min(t.n for t in trials)
@@ -323,8 +330,7 @@ def hinge_rms_deg(replayed: np.ndarray | Sequence[np.ndarray], trial: Trial | Se
                   delay: float = HINGE_DELAY) -> float:
     """RMS (deg) of the logged ``qE`` against :func:`hinge_response` over the replayed samples,
     pooled over the trials when lists are given."""
-    trials: Sequence[Trial] = [trial] if isinstance(trial, Trial) else trial
-    arrays: Sequence | np.ndarray = [replayed] if isinstance(trial, Trial) else replayed
+    arrays, trials = _pooled("hinge_rms_deg", replayed, trial)
     errors = []
     for r, t in zip(arrays, trials, strict=True):
         y = hinge_response(r, t, delay)
