@@ -91,9 +91,16 @@ def excluded_samples(p: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, tuple[st
     bad = absurd | dropout
     jump = np.zeros(n, dtype=bool)
     good = np.flatnonzero(~bad)
+    smooth = True
     if good.size:
         step = np.diff(t)
         dt = float(np.median(step)) if step.size and np.median(step) > 0 else 1.0 / 90.0
+        # While no sample is a jump, the walk below steps from each good sample to the next: when no
+        # such step is too fast (a clean log, nearly always) none is a jump, checked here at once.
+        steps = np.linalg.norm(np.diff(p[good], axis=0), axis=1)
+        gaps = np.maximum(np.abs(np.diff(t[good])), dt * np.diff(good))
+        smooth = bool(np.all(steps <= MAX_SPEED_M_S * gaps))
+    if not smooth:
         # From the sample nearest the channel's median position, forwards and backwards: a sample is a
         # jump when reached from the last accepted one faster than the bound (so a bad first sample
         # does not turn the rest of the log into jumps).
