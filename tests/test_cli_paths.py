@@ -15,7 +15,8 @@ from pathlib import Path
 import pytest
 
 from tests.conftest import DATA, ROOT, one_error
-from toolkit.cli import main, one_line
+from toolkit.cli import main
+from toolkit.cli.printing import one_line
 
 
 @pytest.fixture
@@ -90,6 +91,16 @@ def test_non_ascii_and_undecodable_paths_are_printed_safely(tmp_path, env):
     text = done.stdout.decode("ascii")  # nothing but ASCII reaches the stream
     assert "UnicodeEncodeError" not in done.stderr.decode("ascii", "replace")
     assert text.startswith("wrote ") and "\\udcff" in text and text.count("\n") == 1, text
+
+
+def test_a_written_path_with_control_characters_is_printed_on_one_line(tmp_path):
+    out = tmp_path / "arm\n\x1b[31mred.urdf"  # a newline and a terminal escape in the name
+    done = _run(["urdf", "-o", os.fsencode(out)], {})
+    assert done.returncode == 0, done.stderr
+    assert out.is_file()
+    text = done.stdout.decode()
+    assert text.count("\n") == 1 and "\x1b" not in text, text
+    assert text.startswith(f"wrote {tmp_path}/arm\\n\\x1b[31mred.urdf (subject "), text
 
 
 @pytest.mark.parametrize("env", ENCODINGS, ids=["PYTHONIOENCODING=ascii", "C locale"])

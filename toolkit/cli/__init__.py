@@ -21,6 +21,7 @@ import os
 import signal
 import sys
 
+from toolkit.cli.printing import one_line
 from toolkit.errors import SynergyError
 from toolkit.runtime.stop_signals import exit_status, set_label, signal_name, stop_on_signals
 
@@ -68,12 +69,6 @@ def _quiet_broken_pipe() -> int:
     except (OSError, ValueError):
         pass
     return EXIT_PIPE
-
-
-def one_line(text: str) -> str:
-    """``text`` with its control characters (a newline or escape in a file name) written as
-    backslash escapes: a message stays one line."""
-    return "".join(c if c.isprintable() or c == " " else c.encode("unicode_escape").decode("ascii") for c in text)
 
 
 @contextlib.contextmanager

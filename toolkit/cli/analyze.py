@@ -13,6 +13,7 @@ import sys
 from collections.abc import Sequence
 
 from toolkit.cli import checks
+from toolkit.cli.printing import one_line
 
 OUTPUTS = ("trials.csv", "summary.csv", "stats.csv", "pairs.csv", "subjects.csv")
 PAPER_TABLES = "paper_tables"
@@ -137,6 +138,6 @@ def run(args: argparse.Namespace) -> int:
           f"{' '.join(result.case_studies) or 'none'}; definitions {describe(args.definitions)}; model {args.model}; "
           f"{len(result.skipped)} skipped")
     for path in [out / name for name in OUTPUTS] + [out / f["path"].name for f in figures.values()]:
-        print(f"wrote {path}")
-    print(f"wrote {out / PAPER_TABLES}/ ({len(exported)} tables in the authors' format)")
+        print(one_line(f"wrote {path}"))
+    print(one_line(f"wrote {out / PAPER_TABLES}/ ({len(exported)} tables in the authors' format)"))
     return 0

@@ -24,6 +24,7 @@ import argparse
 import math
 
 from toolkit.cli import checks
+from toolkit.cli.printing import one_line
 from toolkit.errors import OutputExistsError
 
 
@@ -74,7 +75,7 @@ def run(args) -> int:
     for name in model.girdle.get("fitted", []):
         print(f"girdle: {model.girdle.get('lines', {}).get(name, name)}")
     out = model.save(out, force=args.force)
-    print(f"wrote {out}")
+    print(one_line(f"wrote {out}"))
     return 0
 
 
@@ -98,5 +99,5 @@ def _cross_validate(args, model, out) -> int:
     print(f"{'all':<16}{len(table):>3}{f'{table.t_f_ok.sum()} | {table.t_f_ceiling_ok.sum()}':>12}{'':>20}"
           f"{f'{table.c7_ok.sum()} | {table.c7_ceiling_ok.sum()}':>12}")
     written = write_atomic(out, table.to_csv(index=False, float_format="%.6g"), force=args.force)
-    print(f"wrote {written}")
+    print(one_line(f"wrote {written}"))
     return 0

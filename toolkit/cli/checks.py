@@ -296,7 +296,7 @@ def remove_leftovers(folder: str | Path, prefix: str | None = None) -> None:
     """Remove the staging folders in ``folder`` that an ended run left (killed, or stopped at once
     by a second signal; :func:`toolkit.io.atomic.remove_stale`), one line on stderr for each;
     ``prefix`` (default: ``staged_output``'s) names them."""
-    from toolkit.cli import one_line
+    from toolkit.cli.printing import one_line
     from toolkit.io.atomic import STAGING, remove_stale
 
     for stale, pid in remove_stale(folder, STAGING if prefix is None else prefix):

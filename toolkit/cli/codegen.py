@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 
 from toolkit.cli import checks
+from toolkit.cli.printing import one_line
 from toolkit.cli.urdf import PROSTHESES, add_subject_arguments, subject_from_args
 from toolkit.errors import SynergyInputError
 
@@ -42,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
     paths = generate_c(model, args.output, name=args.function_name, gain=args.gain, damping=args.damping,
                        dt=1.0 / args.rate, force=args.force)
     for path in paths:
-        print(f"wrote {path}")
+        print(one_line(f"wrote {path}"))
     print(f"subject {subject.name!r}: l_u {subject.l_u:.4f} m, l_l {subject.l_l:.4f} m, {subject.side} side; "
           f"compile with: cc -O2 -c {paths[0].name} (C99, needs -lm)")
     return 0

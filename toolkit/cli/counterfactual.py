@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from toolkit.cli import checks
+from toolkit.cli.printing import one_line
 from toolkit.protocol import MODALITIES
 
 OUTPUTS = ("stretches.csv", "summary.csv")
@@ -185,5 +186,5 @@ def run(args: argparse.Namespace) -> int:
         publish_files(stage, out, force=args.force)
     print(summary_table(rows))
     for p in written:
-        print(f"wrote {p}")
+        print(one_line(f"wrote {p}"))
     return 0

@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 from toolkit.cli import checks
+from toolkit.cli.printing import one_line
 from toolkit.cli.stream import add_network_option, sigterm_interrupts
 from toolkit.errors import OutputExistsError
 
@@ -104,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
         modality = MODALITY[args.interface]
         for path in write_session(args.output, result.recorded, modality, subject, user,
                                   subject.trial_side(modality)):
-            print(f"wrote {path}")
+            print(one_line(f"wrote {path}"))
     if args.reference_out is not None:
-        print(f"wrote {write_atomic(args.reference_out, reference_csv(result), force=args.force)}")
+        print(one_line(f"wrote {write_atomic(args.reference_out, reference_csv(result), force=args.force)}"))
     return 0

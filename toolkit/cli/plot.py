@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 
 from toolkit.cli import checks
+from toolkit.cli.printing import one_line
 from toolkit.protocol import TARGETS
 
 
@@ -42,5 +43,5 @@ def run(args: argparse.Namespace) -> int:
     print(f"{len(trials)} trials to target {args.target}: " + ", ".join(f"{m} {n}" for m, n in counts.items())
           + f"; subjects {who}")
     for name, path in plots.plot_trials(trials, args.target, args.output, force=args.force).items():
-        print(f"wrote {path} ({name})")
+        print(one_line(f"wrote {path} ({name})"))
     return 0

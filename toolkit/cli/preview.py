@@ -13,6 +13,7 @@ from pathlib import Path
 
 from toolkit.arm.prosthesis import PAPER_ELBOW, VRPROEP_ELBOW
 from toolkit.cli import checks
+from toolkit.cli.printing import one_line
 from toolkit.cli.urdf import add_subject_arguments, subject_from_args
 from toolkit.errors import LogFormatError, SynergyInputError
 from toolkit.protocol import MODALITIES, TARGETS
@@ -111,6 +112,6 @@ def run(args: argparse.Namespace) -> int:
         what = (f"simulated {modality} reach to {args.simulate} ({len(motion.t)} samples, "
                 f"{motion.t[-1] - motion.t[0]:.2f} s); subject {subject.name!r}")
     size = path.stat().st_size
-    print(f"wrote {path} ({size / 1e6:.2f} MB, {time.perf_counter() - start:.2f} s): {what}")
+    print(one_line(f"wrote {path} ({size / 1e6:.2f} MB, {time.perf_counter() - start:.2f} s): {what}"))
     print("open it in a browser (works offline); add #t=SECONDS to the URL to pause at a time")
     return 0

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from toolkit.cli import checks
+from toolkit.cli.printing import one_line
 from toolkit.errors import LogFormatError, OutputExistsError, SynergyInputError
 from toolkit.io.atomic import write_atomic
 from toolkit.recordings.subject_files import read_subject
@@ -80,5 +81,5 @@ def run(args: argparse.Namespace) -> int:
                        for t, q, r, e in zip(trial.t.tolist(), logged.tolist(), ref.tolist(),
                                              on.tolist(), strict=True))
         out = write_atomic(args.output, "t,qE,ref,enabled\n" + rows, force=args.force)
-        print(f"wrote {out}")
+        print(one_line(f"wrote {out}"))
     return 0

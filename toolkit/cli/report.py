@@ -9,6 +9,7 @@ from pathlib import Path
 
 from toolkit.cli import checks
 from toolkit.cli.analyze import add_model_option, add_selection_options, importing_meanwhile, progress_bar
+from toolkit.cli.printing import one_line
 
 
 def add_parser(sub) -> None:
@@ -58,5 +59,6 @@ def run(args: argparse.Namespace) -> int:
     print("claims: " + ", ".join(f"{counts.get(v, 0)} {v}" for v in VERDICTS))
     for line in report.untestable:
         print(f"cannot test: {line}")
-    print(f"wrote {report.out_dir}/ (report.md, report.html, claims.csv, stats.csv, {len(report.figures)} figures)")
+    print(one_line(f"wrote {report.out_dir}/ (report.md, report.html, claims.csv, stats.csv, "
+                   f"{len(report.figures)} figures)"))
     return 0

@@ -28,6 +28,7 @@ from pathlib import Path
 
 from toolkit.cli import checks
 from toolkit.cli.analyze import progress_bar
+from toolkit.cli.printing import one_line
 from toolkit.cli.urdf import add_subject_arguments, subject_from_args
 from toolkit.errors import OutputExistsError, SynergyError, SynergyInputError
 from toolkit.io.atomic import publish_tree, staged_output, write_atomic
@@ -220,7 +221,7 @@ def run(args) -> int:
     users_text = "idealised users" if model is None else f"users from {args.model or 'the shipped population model'}"
     for subject, dest in zip(subjects, dests, strict=True):
         own = [r for _, r in sorted(rows[subject.name], key=lambda x: x[0])]
-        print(f"wrote {len(own)} trials of subject {subject.name!r} (h = {subject.height:.3f} m, {users_text}) "
-              f"to {dest}")
+        print(one_line(f"wrote {len(own)} trials of subject {subject.name!r} (h = {subject.height:.3f} m, "
+                       f"{users_text}) to {dest}"))
         print(summary_table(own))
     return 0

@@ -11,6 +11,7 @@ import sys
 
 from toolkit.cli import checks
 from toolkit.cli.analyze import add_model_option
+from toolkit.cli.printing import one_line
 
 OUTPUTS = ("pairs.csv", "anova.csv")
 
@@ -49,5 +50,5 @@ def run(args: argparse.Namespace) -> int:
     for r in anova[anova["term"] == ""].itertuples():
         print(f"not computable: {r.metric} at {r.target}: {r.note}", file=sys.stderr)
     for name in OUTPUTS:
-        print(f"wrote {out / name}")
+        print(one_line(f"wrote {out / name}"))
     return 0

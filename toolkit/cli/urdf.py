@@ -11,6 +11,7 @@ from toolkit.arm.prosthesis import PAPER_ELBOW, VRPROEP_ELBOW
 from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
 from toolkit.arm.urdf import write_urdf
 from toolkit.cli import checks
+from toolkit.cli.printing import one_line
 
 PROSTHESES = {"paper": PAPER_ELBOW, "vrproep": VRPROEP_ELBOW}
 
@@ -94,6 +95,6 @@ def run(args: argparse.Namespace) -> int:
     prosthesis = dataclasses.replace(base, **changes)
     path = write_urdf(subject, checks.output_file(args.output), prosthesis=prosthesis, force=args.force)
     elbow = f"{math.degrees(prosthesis.elbow_min):.0f}..{math.degrees(prosthesis.elbow_max):.0f} deg"
-    print(f"wrote {path} (subject {subject.name!r}: l_u {subject.l_u:.4f} m, l_l {subject.l_l:.4f} m, "
-          f"{subject.side} side, elbow {elbow})")
+    print(one_line(f"wrote {path} (subject {subject.name!r}: l_u {subject.l_u:.4f} m, l_l {subject.l_l:.4f} m, "
+          f"{subject.side} side, elbow {elbow})"))
     return 0
