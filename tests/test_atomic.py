@@ -54,3 +54,43 @@ def test_a_ctrl_c_during_publishing_arrives_after_the_whole_set(tmp_path, monkey
     finally:
         signal.signal(signal.SIGINT, previous)
     assert sorted(p.name for p in out.iterdir()) == ["a.csv", "b.csv", "c.png"]  # none left behind
+
+
+def test_a_replaced_tree_is_removed_even_when_ctrl_c_comes_during_its_removal(tmp_path, monkeypatch):
+    import shutil
+    import signal
+
+    from toolkit.io import atomic
+
+    dest, staged = tmp_path / "out" / "tree", tmp_path / "out" / "new"
+    for folder, text in ((dest, "old"), (staged, "new")):
+        folder.mkdir(parents=True)
+        (folder / "a.csv").write_text(text)
+    real_rmtree = shutil.rmtree
+
+    def rmtree(path, *args, **kwargs):
+        signal.raise_signal(signal.SIGINT)  # Ctrl-C while the replaced tree is being removed
+        real_rmtree(path, *args, **kwargs)
+
+    monkeypatch.setattr(atomic.shutil, "rmtree", rmtree)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            atomic.publish_tree(staged, dest, force=True)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert (dest / "a.csv").read_text() == "new"
+    assert sorted(p.name for p in dest.parent.iterdir()) == ["tree"]  # no copy of the old tree
+
+
+def test_a_replaced_tree_left_by_a_killed_run_is_a_stale_staging_folder(tmp_path):
+    import subprocess
+    import sys
+
+    from toolkit.io.atomic import STAGING, remove_stale
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    left = tmp_path / f"{STAGING}{int(dead.stdout)}-abc" / "tree"  # as publish_tree names it
+    left.mkdir(parents=True)
+    assert [p.name for p, _ in remove_stale(tmp_path)] == [left.parent.name]
+    assert list(tmp_path.iterdir()) == []

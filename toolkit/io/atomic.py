@@ -106,9 +106,15 @@ def publish_tree(staged: str | Path, dest: str | Path, force: bool = False) -> P
     old = None
     with sigint_held():
         if dest.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{dest.name}.old-", dir=dest.parent))
+            # The replaced tree waits in a staging folder of this run: removed below, by the stop
+            # handler if a second signal ends the run at once, or by a later run's remove_stale
+            # in that folder if this one is killed.
+            old = Path(tempfile.mkdtemp(prefix=staging_prefix(STAGING), dir=dest.parent))
+            register_staging(old)
             os.replace(dest, old / dest.name)
         os.replace(staged, dest)
     if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+        with sigint_held():  # a Ctrl-C waits for the removal; a second one ends the run at once
+            shutil.rmtree(old, ignore_errors=True)
+            unregister_staging(old)
     return dest
