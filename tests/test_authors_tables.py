@@ -4,10 +4,10 @@ tables ``synergy analyze`` exports in the authors' format (``paper_tables/``).
 
 Rows are matched by subject, modality, target and trial order (the authors' rows of a cell keep
 the order of the logs of ``session_3``, by file index; ours: the last 10 trials by session and
-iteration). What is reached, and why some tolerances are loose, is in docs/analysis.md ("The
-authors' tables, trial by trial"): time, C7, shoulder and joint path variability are exact to
-the tables' rounding; the planar hand path (``NormalizePaths``) and the tables' smoothness inputs
-are not published, and the best reconstruction found leaves the rest short of exact.
+iteration). What is reached is in docs/analysis.md ("The authors' tables, trial by trial"):
+every table but the joint smoothness is exact to the tables' rounding; the input of the tables'
+joint smoothness (``CalculateSmoothnessPerIteration``) is not published, and the best found leaves
+it short of exact.
 """
 
 from __future__ import annotations
@@ -72,21 +72,18 @@ def _agreement(theirs: np.ndarray, ours: np.ndarray) -> tuple[float, float, floa
 
 
 @pytest.mark.parametrize("name", ["time_full_table_cat.csv", "d_c7_table_cat.csv", "d_sh_table_cat.csv",
-                                  "v_j_table_cat.csv"])
+                                  "v_j_table_cat.csv", "v_h_table_cat.csv", "hdiff_full_table_cat.csv",
+                                  "s_h_table_cat.csv"])
 def test_exact_metrics_match_the_tables_to_their_rounding(matched, name):
     theirs, ours = matched[name]
     # the tables carry 5 significant digits; time is the log's own last time stamp
     np.testing.assert_allclose(ours, theirs, rtol=1e-4, atol=6e-5)
 
 
-# What the best reconstruction reaches (docs/analysis.md), with a small margin: (r, median rel. diff)
-# for the path metrics, (r, median abs. diff) for smoothness. Short of the issue's targets (r >= 0.97
-# and <= 3 %; r >= 0.95 and <= 0.03): NormalizePaths and CalculateSmoothnessPerIteration are unpublished.
+# What the best input found reaches (docs/analysis.md), with a small margin: (r, median abs. diff).
+# Short of the issue's target (r >= 0.95 and <= 0.03): CalculateSmoothnessPerIteration is unpublished.
 REACHED = {
-    "v_h_table_cat.csv": (0.93, 0.15),
-    "hdiff_full_table_cat.csv": (0.92, 0.24),
-    "s_h_table_cat.csv": (0.96, 0.08),
-    "s_j_table_cat.csv": (0.90, 0.10),
+    "s_j_table_cat.csv": (0.91, 0.095),
 }
 
 
@@ -96,7 +93,7 @@ def test_reconstructed_metrics_agree_with_the_tables(matched, name):
     r, rel, absolute = _agreement(theirs, ours)
     min_r, max_median = REACHED[name]
     assert r >= min_r, (name, r)
-    assert (absolute if name.startswith("s_") else rel) <= max_median, (name, rel, absolute)
+    assert absolute <= max_median, (name, rel, absolute)
 
 
 def test_exported_tables_have_the_authors_files_columns_and_row_order(analysed, matched):

@@ -13,15 +13,16 @@ metric                 paper (column)                              scripts (colu
 =====================  ==========================================  ==============================================
 shoulder displacement  |SH(t_end) - SH(t_0)|, m                    |SH(t_end) - SH(t_0)| - |C7(t_end) - C7(t_0)|, m
                        (``acromion_displacement_m``)               (``acromion_minus_c7_m``)
-smoothness             SPARC of the 3-D hand speed; of |(dq_s/dt,  SPARC of the hand speed in the reach's vertical
-                       dq_e/dt)| (``hand_sparc``, ``joint_sparc``)  plane; of |(aDotUA, qDotE)|, the logged rates
+smoothness             SPARC of the 3-D hand speed; of |(dq_s/dt,  SPARC of the speed of the planar hand path (in
+                       dq_e/dt)| (``hand_sparc``, ``joint_sparc``)  the target's frame); of |(aDotUA, qDotE)|, the
+                                                                   logged rates
                                                                    (``hand_sparc_scripts``, ``joint_sparc_scripts``)
 path variability       mean_n sqrt(sum_d var_k x_kd(n)) (RMS        hypot(mean_n sd_x(n), mean_n sd_y(n)) of the
                        distance from the mean path, all coords)    raw-length paths padded with their last sample
                                                                    (``*_path_variability_xy``)
-path difference        sum_n |mean AB(n) - mean PC(n)| of the      per iteration k of the last 10: hypot(sum_n
-                       mean paths (``hand_path_difference``)       |x_AB,k - x_PC,k|, sum_n |y_AB,k - y_PC,k|) over
-                                                                   the PC trial's raw samples
+path difference        sum_n |mean AB(n) - mean PC(n)| of the      per iteration k of the last 10: sum_n |x_AB,k -
+                       mean paths (``hand_path_difference``)       x_PC,k| over the PC trial's raw samples (their
+                                                                   norm(sum_x, sum_y) is |sum_x| in MATLAB)
                                                                    (``hand_path_difference_iter``)
 terminal error         |p(t_f) - p_d|, m (``terminal_error_m``)    |p(t_f) - p_d| / |p_d - p(0)| in the sagittal
                                                                    plane: normalised units (``terminal_error_norm``)
@@ -29,18 +30,21 @@ terminal error         |p(t_f) - p_d|, m (``terminal_error_m``)    |p(t_f) - p_d
 
 ``p_d`` is the target estimate of ``analysis`` (targets are not logged): the median end point of
 the subject's last 10 AB trials at that target. The scripts' paths are the raw logged samples
-(no resampling): the hand path of ``metrics.vertical_plane_path``, the joint path ``gS``, ``qE`` of
-``trial_metrics.scripts_joint_angles``.
+(no resampling): the hand path of ``trial_metrics.scripts_hand_path``, the joint path ``gS``,
+``qE`` of ``trial_metrics.scripts_joint_angles``.
 
 What the published scripts leave open, and how it was settled against the authors' tables
 (S1-S9, per trial; docs/analysis.md has the numbers): the planar hand path comes from
-``NormalizePaths``, which is not published. Of the frames tried (the log's x-y plane, the 3-D
-reach frame, shoulder- or C7-based directions, the direction-of-motion angle of
-``SetDirectionOfMotionFrameOffset.m`` at the start) the vertical plane through the start and end
-of the reach agrees best, but not exactly. The tables' smoothness (``CalculateSmoothnessPerIteration``,
-not published) is of rates, not of the coordinates that ``CalculateIndividualSmoothness.m``
-passes (coordinates: r = 0.41 hand, 0.19 joints); for the joints the logged rates agree better
-than differenced angles. The joint path variability reproduces the tables to 1e-5.
+``NormalizePaths``, which is not published. Their tables are reproduced to their five digits by
+``metrics.target_frame_path``: the reach from its start, turned towards the protocol's target
+placed by the subject's arm length and height (``metrics.scripts_target``), the first coordinate
+divided by the target's distance, the second in metres. With that path the hand path variability,
+the per-iteration path difference (of the first coordinate alone: ``norm(sum_x, sum_y)`` of two
+scalars is ``|sum_x|`` in MATLAB) and the hand smoothness (forward differences of the path over the
+log's time step) are exact. The tables' joint smoothness (``CalculateSmoothnessPerIteration``, not
+published) is not: of the inputs tried, the logged rates agree best (differenced angles and the
+coordinates that ``CalculateIndividualSmoothness.m`` passes agree worse). The joint path
+variability reproduces the tables to 1e-5.
 """
 
 from __future__ import annotations
@@ -78,8 +82,9 @@ SWITCHED: dict[str, Definition] = {d.name: d for d in (
         "smoothness", "hand and joint smoothness (SPARC)",
         ("hand_sparc", "joint_sparc"), ("hand_sparc_scripts", "joint_sparc_scripts"),
         "SPARC of the 3-D hand speed and of the joint speed |(dq_s/dt, dq_e/dt)| over the whole log",
-        "SPARC of the hand speed in the vertical plane of the reach (start to end), and of |(aDotUA, qDotE)|, "
-        "the logged shoulder and elbow rates (AB: gDotE - gDotUA)",
+        "SPARC of the speed (forward differences) of the planar hand path in the target's frame "
+        "(metrics.target_frame_path), and of |(aDotUA, qDotE)|, the logged shoulder and elbow rates "
+        "(AB: gDotE - gDotUA)",
         "paper, Data Gathering and Analysis: spectral arc length of the hand and joint speed profiles",
         "StatsAnalysis/GenerateTables.m: S_Hand_new_pi, S_qSE_new_pi of CalculateSmoothnessPerIteration (not "
         "published); inputs settled against the tables",
@@ -111,9 +116,10 @@ SWITCHED: dict[str, Definition] = {d.name: d for d in (
         ("hand_path_difference",), ("hand_path_difference_iter",),
         "sum over samples of |mean AB path - mean prosthetic path| (eq. handDiff), on the mean paths of "
         "the last 10 trials",
-        "per iteration k of the last 10: hypot(sum_n |x_AB,k - x_PC,k|, sum_n |y_AB,k - y_PC,k|) over the "
-        "prosthetic trial's raw samples (the AB path padded with its last), the prosthetic trial against the "
-        "AB trial of the same rank in the same set; the summary is their mean",
+        "per iteration k of the last 10: sum_n |x_AB,k - x_PC,k| over the prosthetic trial's raw samples of "
+        "the planar hand path (the AB path padded with its last; the script's norm(sum_x, sum_y) of two "
+        "scalars is |sum_x| in MATLAB), the prosthetic trial against the AB trial of the same rank in the "
+        "same set; the summary is their mean",
         "paper, eq. (handDiff)",
         "Scripts/Process/CalculateDifferencePerIteration.m: handPathDiffTotalNorm",
     ),

@@ -13,7 +13,7 @@ Definitions, and where they depart from the published MATLAB scripts:
 - ``resample``: anti-aliasing FIR low-pass, then linear interpolation onto ``n`` samples.
 - ``path_variability`` and ``path_difference`` work on any number of coordinates; the z
   component of the difference uses both paths' z (the scripts subtracted the AB x).
-- The ``*_xy`` variants, ``vertical_plane_path`` and ``pad_paths`` are the authors' scripts'
+- The ``*_xy`` variants, ``target_frame_path`` and ``pad_paths`` are the authors' scripts'
   forms: raw samples, trials of different lengths padded with their last sample.
 """
 
@@ -35,7 +35,9 @@ KAISER_BETA = 20.0
 UP = (0.0, 1.0, 0.0)
 """Vertical axis of the VRProEP log world frame: fixes the sign of the reach plane's second axis."""
 FORWARD = (-1.0, 0.0, 0.0)
-"""Where the subject faces in the VRProEP log world frame (``vertical_plane_path`` of a vertical reach)."""
+"""Where the subject faces in the VRProEP log world frame."""
+RIGHT = (0.0, 0.0, 1.0)
+"""The subject's right in the VRProEP log world frame (Unity's left-handed world)."""
 
 
 def _array(name: str, value, ndim: tuple[int, ...], min_len: int = 1) -> np.ndarray:
@@ -282,25 +284,72 @@ def path_difference(path_a, path_b) -> float:
     return float(np.abs(d).sum() if d.ndim == 1 else np.linalg.norm(d, axis=1).sum())
 
 
-def vertical_plane_path(path, up=UP, forward=FORWARD) -> np.ndarray:
-    """The authors' planar hand path (``xData_Hand_new``, ``yData_Hand_new`` of ``Scripts/Process``;
-    made by their unpublished ``NormalizePaths``, see ``toolkit.analysis.definitions``) as
-    reconstructed here: the reach (N, 3) in the vertical plane through its start and end (first
-    axis the horizontal direction from the start to the end, or ``forward`` for a reach straight
-    up or down; second ``up``), then rotated and scaled in that plane so the start is (0, 0) and
-    the end (1, 0). (N, 2), dimensionless."""
+SCRIPTS_TARGETS = {
+    "close": (0.25, 0.10, 0.12),
+    "mid": (0.5, 0.10, -0.12),
+    "far": (1.0, 0.10, 0.0),
+    "high": (0.5, 0.35, 0.0),
+}
+"""Each target's offset from the start of the reach as the authors' scripts place it: forward in arm
+lengths (upper arm + forearm + hand / 2), up in heights, to the right in metres. The protocol's
+target positions (``../shared/docs/method.md`` section 5: forward 0.75, 1.0, 1.5, 1.0 arm lengths,
+up 0.65 or 0.9 heights, right +-0.12 m) less a start at 0.5 arm lengths and 0.55 heights; found
+from the authors' tables (``target_frame_path``)."""
+
+
+def _length(name: str, value) -> float:
+    """``value`` as a positive finite length (m), else ``SynergyInputError`` naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not (
+            math.isfinite(value) and value > 0):
+        raise SynergyInputError(f"{name}: expected a positive length in metres, got {value!r}")
+    return float(value)
+
+
+def scripts_target(target: str, arm_length: float, height: float) -> tuple[np.ndarray, float]:
+    """The target offset (3,) (m: forward, up, right) of ``SCRIPTS_TARGETS`` for a subject's arm
+    length and height (m), and the length (m) the scripts divide the first coordinate of the planar
+    path by: the forward-vertical distance ``hypot(forward, up)``, but for ``high`` the height
+    alone (what the authors' tables show: on S1-S9 High's distance is 0.64-0.77 m, their tables
+    are made with ``0.35 h``, 0.57-0.68 m)."""
+    if target not in SCRIPTS_TARGETS:
+        raise SynergyInputError(f"target: {target!r} is not one of {', '.join(SCRIPTS_TARGETS)}")
+    forward, up, right = SCRIPTS_TARGETS[target]
+    offset = np.array([forward * _length("arm_length", arm_length), up * _length("height", height), right])
+    return offset, float(offset[1] if target == "high" else math.hypot(offset[0], offset[1]))
+
+
+def target_frame_path(path, offset=None, scale=None) -> np.ndarray:
+    """The authors' planar hand path (``xData_Hand_new``, ``yData_Hand_new`` of ``Scripts/Process``,
+    made by their unpublished ``NormalizePaths``) as their tables show it (exact to their five
+    digits on S1-S9: docs/analysis.md). ``path`` (N, 3) in the VRProEP log world, from its start, in
+    the subject's frame (forward ``-x``, up ``y``, right ``z``), is turned by the azimuth
+    ``psi = atan2(right, forward)`` and the elevation ``phi = atan2(up, forward)`` of the target
+    ``offset`` (3,) (m, forward, up, right; ``scripts_target``): the elevation over the forward
+    component, not over the horizontal distance, as the scripts do. The first coordinate, along
+    ``(cos phi cos psi, sin phi, cos phi sin psi)``, is divided by ``scale`` (m); the second, along
+    ``(-sin phi cos psi, cos phi, -sin phi sin psi)``, stays in metres. ``offset`` ``None``: the
+    reach's own end stands in for the target; ``scale`` ``None``: ``hypot(forward, up)`` of the
+    offset. (N, 2)."""
     p = _array("path", path, (2,), min_len=2)
     if p.shape[1] != 3:
         raise SynergyInputError(f"path: expected (N, 3) positions, got shape {p.shape}")
-    up = _array("up", up, (1,))
-    up = up / np.linalg.norm(up)
-    d = p - p[0]
-    across = d[-1] - (d[-1] @ up) * up
-    if np.linalg.norm(across) <= 1e-9 * max(float(np.abs(p).max()), 1.0):
-        forward = _array("forward", forward, (1,))
-        across = forward - (forward @ up) * up
-    across /= np.linalg.norm(across)
-    return normalise_path(np.column_stack([d @ across, d @ up]))
+    frame = np.array([FORWARD, UP, RIGHT])
+    d = (p - p[0]) @ frame.T
+    if offset is None:
+        offset = d[-1]
+    o = _array("offset", offset, (1,))
+    if o.shape != (3,):
+        raise SynergyInputError(f"offset: expected a 3-D offset (forward, up, right), got shape {o.shape}")
+    if scale is None:
+        scale = math.hypot(o[0], o[1])
+        if scale <= 1e-9 * max(float(np.abs(p).max()), 1.0):
+            raise SynergyInputError("path: start and end of the reach coincide, cannot normalise")
+    else:
+        scale = _length("scale", scale)
+    psi, phi = math.atan2(o[2], o[0]), math.atan2(o[1], o[0])
+    along = np.array([math.cos(phi) * math.cos(psi), math.sin(phi), math.cos(phi) * math.sin(psi)])
+    across = np.array([-math.sin(phi) * math.cos(psi), math.cos(phi), -math.sin(phi) * math.sin(psi)])
+    return np.column_stack([d @ along / scale, d @ across])
 
 
 def pad_paths(paths) -> np.ndarray:
@@ -335,8 +384,10 @@ def path_difference_xy(path_a, path_b) -> float:
     """``Delta_mu`` of one iteration as the authors compute it
     (``Scripts/Process/CalculateDifferencePerIteration.m``): over the samples of ``path_b`` (the
     prosthetic trial), ``path_a`` (the AB trial) padded with its last sample or cut to that length,
-    the per-axis sums of the absolute differences of the first two coordinates, combined as a
-    Euclidean norm, ``hypot(sum_n |x_a - x_b|, sum_n |y_a - y_b|)``. Paths (n_a, d), (n_b, d), d >= 2."""
+    the sum of the absolute differences of the first coordinate, ``sum_n |x_a - x_b|``. The script
+    writes ``norm(sum_x, sum_y)``, but MATLAB's ``norm(v, p)`` of a scalar ``v`` is ``|v|`` whatever
+    the ``p``: the y sum drops out (the authors' tables agree, docs/analysis.md). Paths (n_a, d),
+    (n_b, d), d >= 2."""
     a = _array("path_a", path_a, (2,))
     b = _array("path_b", path_b, (2,))
     if a.shape[1] != b.shape[1] or a.shape[1] < 2:
@@ -344,9 +395,8 @@ def path_difference_xy(path_a, path_b) -> float:
             f"path_a, path_b: expected (n, d >= 2) paths of the same d, got {a.shape} and {b.shape}"
         )
     n = b.shape[0]
-    a = np.concatenate([a[:n], np.repeat(a[-1:], max(n - a.shape[0], 0), axis=0)])
-    sums = np.abs(a[:, :2] - b[:, :2]).sum(axis=0)
-    return float(np.hypot(sums[0], sums[1]))
+    a = np.concatenate([a[:n, 0], np.repeat(a[-1, 0], max(n - a.shape[0], 0))])
+    return float(np.abs(a - b[:, 0]).sum())
 
 
 def displacement(position) -> float:

@@ -28,8 +28,8 @@ paper's analysis (method.md section 6), as applied to logs in which targets are 
   prosthetic paths are compared with, and averaged like, right-arm AB paths.
 
 - The authors' scripts' forms (``toolkit.analysis.definitions``), on the raw samples:
-  ``hand_sparc_scripts``, SPARC of the hand speed in the vertical plane of the reach
-  (``metrics.vertical_plane_path``); ``joint_sparc_scripts``, SPARC of ``|(aDotUA, qDotE)|``, the
+  ``hand_sparc_scripts``, SPARC of the speed of the scripts' planar hand path (``scripts_hand_path``),
+  forward differences over the log's time step; ``joint_sparc_scripts``, SPARC of ``|(aDotUA, qDotE)|``, the
   logged shoulder and elbow rates (AB: ``qDotE = gDotE - gDotUA``, as ``LoadSubjectData.m``); and
   the raw-length paths ``TrialPaths.raw`` for their path variability and difference: the planar
   hand path and the scripts' joint angles ``gS``, ``qE`` (``scripts_joint_angles``).
@@ -47,17 +47,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from toolkit.analysis import metrics
 from toolkit.errors import LogFormatError, SynergyError
 from toolkit.protocol import TARGETS
+from toolkit.recordings.subject_files import subject_in
 from toolkit.recordings.tracker_quality import bridged
 from toolkit.recordings.trial import Trial
 
-ANALYSIS_VERSION = "4"  # 2: left-arm joint angles, per-trial arm from userInfo.json; 3: left hand paths mirrored;
-# 4: tracker dropouts and jumps bridged, the scripts' smoothness and raw-length paths
+ANALYSIS_VERSION = "5"  # 2: left-arm joint angles, per-trial arm from userInfo.json; 3: left hand paths mirrored;
+# 4: tracker dropouts and jumps bridged, the scripts' smoothness and raw-length paths; 5: the scripts' hand path
+# towards the protocol's target
 """Bumped whenever a per-trial definition changes: invalidates caches."""
 
 TRIAL_SCALARS = (
@@ -73,7 +76,7 @@ TRIAL_SCALARS = (
 class TrialPaths:
     """Normalised hand path (n, 3), joint path (n, 2) rad [q_s, q_e], final and release hand
     positions (3,) m in the log world frame, of one trial; ``raw`` (N, 4), one row per logged
-    sample, the authors' scripts' paths: planar hand path (``metrics.vertical_plane_path``) and
+    sample, the authors' scripts' paths: planar hand path (``scripts_hand_path``) and
     ``gS``, ``qE`` rad (``scripts_joint_angles``)."""
 
     hand: np.ndarray
@@ -121,6 +124,20 @@ def scripts_joint_angles(trial: Trial) -> tuple[np.ndarray, np.ndarray]:
     return g_s, -trial.trackers["forearm"].angles[:, 2] + g_s + np.pi / 2
 
 
+def scripts_hand_path(trial: Trial) -> np.ndarray:
+    """The scripts' planar hand path (N, 2) of a trial (``metrics.target_frame_path``), as logged (no
+    mirroring of left-arm trials): towards its target of ``metrics.SCRIPTS_TARGETS``, placed by the
+    arm length (``l_u + l_l``) and height of the subject's ``userInfo.json`` (the layout's
+    ``Raw/<S>``); for a log outside the layout or without that file, towards the reach's own end."""
+    source = Path(trial.source) if trial.source is not None else None
+    in_layout = bool(trial.subject) and source is not None and len(source.parents) > 4
+    subject = subject_in(source.parents[4]) if in_layout and source is not None else None
+    if subject is None:
+        return metrics.target_frame_path(trial.hand)
+    return metrics.target_frame_path(trial.hand, *metrics.scripts_target(trial.target, subject.l_u + subject.l_l,
+                                                                         subject.height))
+
+
 def _scripts_joint_rates(trial: Trial) -> np.ndarray:
     """``|(aDotUA, qDotE)|`` (rad/s) per sample: the logged shoulder rate the platform used and the
     logged elbow rate (AB: ``gDotE - gDotUA``, ``LoadSubjectData.m``)."""
@@ -160,7 +177,7 @@ def trial_metrics(trial: Trial, n: int = metrics.N_SAMPLES) -> tuple[dict[str, f
         hand_path, joint_path = both[:, :3], both[:, 3:]
         joint_speed = metrics.speed(joint, t)
         joint_sparc = metrics.sparc(joint_speed, fs) if joint_speed.max() > 0 else 0.0
-        plane = metrics.vertical_plane_path(hand)
+        plane = scripts_hand_path(trial)
         joint_rates = _scripts_joint_rates(trial)
         values = {
             "completion_time_s": metrics.completion_time(t),
@@ -176,7 +193,7 @@ def trial_metrics(trial: Trial, n: int = metrics.N_SAMPLES) -> tuple[dict[str, f
             "target_index": float(TARGETS.index(trial.target)),
             "hand_start_x": float(hand[0, 0]), "hand_start_y": float(hand[0, 1]),
             "hand_start_z": float(hand[0, 2]),
-            "hand_sparc_scripts": metrics.sparc(metrics.speed(plane, t), fs),
+            "hand_sparc_scripts": metrics.sparc(np.linalg.norm(np.diff(plane, axis=0), axis=1) * fs, fs),
             "joint_sparc_scripts": metrics.sparc(joint_rates, fs) if joint_rates.max() > 0 else 0.0,
             "quality_bits": float(quality.bits), "quality_excluded_samples": float(excluded.size),
             "quality_first_sample": float(excluded[0]) if excluded.size else math.nan,

@@ -45,12 +45,19 @@ def write_subject(subject: Subject, path: str | Path, force: bool = False) -> Pa
 def subject_side(subject_dir: Path, modality: str) -> str | None:
     """The arm of a ``modality`` trial of the subject in ``subject_dir`` (its ``userInfo.json``,
     ``Subject.trial_side``), ``None`` when the folder has no ``userInfo.json``."""
-    info = subject_dir / "userInfo.json"
+    subject = subject_in(subject_dir)
+    return None if subject is None else subject.trial_side(modality)
+
+
+def subject_in(subject_dir: Path) -> Subject | None:
+    """The subject of ``subject_dir/userInfo.json`` (read once while the file is unchanged), ``None``
+    when the folder has no ``userInfo.json``."""
+    info = Path(subject_dir) / "userInfo.json"
     try:
         st = info.stat()
     except OSError:
         return None
-    return _read_subject_cached(str(info), st.st_size, st.st_mtime_ns).trial_side(modality)
+    return _read_subject_cached(str(info), st.st_size, st.st_mtime_ns)
 
 
 @functools.lru_cache(maxsize=64)
