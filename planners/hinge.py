@@ -35,16 +35,32 @@ class HingeFit:
 @functools.lru_cache(maxsize=256)
 def follower_matrices(wn: float, zeta: float, dt: float = DT) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation ``x+ = A x + B ref`` of the follower, state (angle,
-    rate): ``x'' = wn^2 (ref - x) - 2 zeta wn x'``."""
-    from scipy.linalg import expm
-
-    m = np.zeros((3, 3))
-    m[0, 1] = 1.0
-    m[1, 0] = -wn * wn
-    m[1, 1] = -2.0 * zeta * wn
-    m[1, 2] = wn * wn
-    e = expm(m * dt)
-    a, b = e[:2, :2].copy(), e[:2, 2].copy()
+    rate): ``x'' = wn^2 (ref - x) - 2 zeta wn x'``. ``A = exp(M dt)`` for the 2x2 ``M`` of the
+    follower in closed form (``c0 I + c1 M`` by the eigenvalues of ``M``: real for ``zeta > 1``,
+    the slow one as ``wn^2`` over the fast one, which the fits' ``zeta`` of 100 and ``wn`` of
+    thousands of rad/s need; complex below; a series near ``zeta = 1``), and ``B = (I - A) e_1``
+    (the state settles at ``(ref, 0)``)."""
+    w2, s = wn * wn, -zeta * wn  # det M and half its trace
+    q2 = w2 * (zeta * zeta - 1.0)  # (half the eigenvalues' difference)^2
+    if q2 * dt * dt > 1e-4:  # two real eigenvalues
+        fast = s - math.sqrt(q2)
+        slow = w2 / fast
+        e_s, e_f = math.exp(slow * dt), math.exp(fast * dt)
+        gap = slow - fast
+        a00, a01 = (slow * e_f - fast * e_s) / gap, (e_s - e_f) / gap
+        a11 = (slow * e_s - fast * e_f) / gap
+    else:  # complex, or nearly equal: exp(s t) (cosh(x) I + t sinh(x) / x (M - s I)), x^2 = q2 t^2
+        x2, es = q2 * dt * dt, math.exp(s * dt)
+        if x2 < -1e-4:
+            x = math.sqrt(-x2)
+            ch, shc = math.cos(x), math.sin(x) / x
+        else:
+            ch, shc = 1.0 + x2 / 2.0 + x2 * x2 / 24.0, 1.0 + x2 / 6.0 + x2 * x2 / 120.0
+        a01 = es * dt * shc
+        a00 = es * ch - s * a01
+        a11 = a00 + 2.0 * s * a01
+    a = np.array([[a00, a01], [-w2 * a01, a11]])
+    b = np.array([1.0 - a00, w2 * a01])
     a.flags.writeable = b.flags.writeable = False  # cached: shared by every caller
     return a, b
 
@@ -78,7 +94,11 @@ def _hinge_segments(trials: Sequence[Trial], subject) -> list[tuple[np.ndarray, 
 
 
 def _follow(segments, wn: float, zeta: float) -> np.ndarray:
-    """Residuals (rad) of the follower against the logged qE, all segments at once."""
+    """Residuals (rad) of the follower against the logged qE, all segments at once: the angle
+    ``y`` of ``x+ = A x + B ref`` obeys ``y_k - tr(A) y_(k-1) + det(A) y_(k-2) = b1 ref_(k-1) +
+    b2 ref_(k-2)`` (Cayley-Hamilton), filtered from the first two samples on by ``lfilter``."""
+    from scipy.signal import lfilter
+
     a, b = follower_matrices(wn, zeta)
     n = max(s[0].shape[0] for s in segments)
     ref = np.zeros((len(segments), n))
@@ -87,11 +107,15 @@ def _follow(segments, wn: float, zeta: float) -> np.ndarray:
         ref[i, : r.shape[0]] = r
         ref[i, r.shape[0]:] = r[-1]
         log[i, : q.shape[0]] = q
-    x = np.array([[s[2] for s in segments], [s[3] for s in segments]])
+    y0 = np.array([s[2] for s in segments])
+    y1 = a[0, 0] * y0 + a[0, 1] * np.array([s[3] for s in segments]) + b[0] * ref[:, 0]
+    tr, det = a[0, 0] + a[1, 1], a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+    b1, b2 = b[0], a[0, 0] * b[0] + a[0, 1] * b[1] - tr * b[0]
+    zi = np.column_stack([b2 * ref[:, 0] + tr * y1 - det * y0, -det * y1])
     pred = np.empty_like(ref)
-    for k in range(n):
-        pred[:, k] = x[0]
-        x = a @ x + np.outer(b, ref[:, k])
+    pred[:, 0], pred[:, 1] = y0, y1
+    if n > 2:
+        pred[:, 2:] = lfilter([b1, b2, 0.0], [1.0, -tr, det], ref[:, 1:-1], axis=1, zi=zi)[0]
     e = (pred - log)[:, 1:]
     return e[np.isfinite(e)]
 

@@ -45,6 +45,22 @@ def test_hinge_fit_recovers_a_known_follower(wn, zeta):
     assert fit.delay == pytest.approx(2 * zeta / wn, rel=0.03)
 
 
+@pytest.mark.parametrize("wn", [1.0, 25.0, 300.0, 2700.0])
+@pytest.mark.parametrize("zeta", [0.05, 0.7, 1.0 - 1e-7, 1.0, 1.0 + 1e-7, 1.5, 100.0])
+def test_follower_matrices_are_the_exact_discretisation(wn, zeta):
+    """The closed form against SciPy's matrix exponential of the augmented system, under-,
+    critically and over-damped (the fits' zeta of 100 with wn in the thousands)."""
+    from scipy.linalg import expm
+
+    m = np.zeros((3, 3))
+    m[0, 1], m[1, 0], m[1, 1], m[1, 2] = 1.0, -wn * wn, -2.0 * zeta * wn, wn * wn
+    e = expm(m / 90.0)
+    a, b = follower_matrices(wn, zeta)
+    scale = max(1.0, float(np.abs(e).max()))
+    np.testing.assert_allclose(a, e[:2, :2], atol=1e-10 * scale)
+    np.testing.assert_allclose(b, e[:2, 2], atol=1e-10 * scale)
+
+
 def test_follower_settles_on_a_held_reference():
     ref = np.full(400, -0.4)
     y = _follow(ref, 40.0, 0.9, (-1.5, 0.0))
