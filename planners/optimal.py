@@ -189,7 +189,11 @@ def optimal_reach(
     opti.set_initial(Q, q_init.T)
     opti.set_initial(R, r_init[None, :])
     opti.solver(
-        "ipopt", {"print_time": False}, {"print_level": 0, "max_iter": max_iter, "tol": 1e-6, "sb": "yes"}
+        # expand: the problem's MX graph as SX (a third of the Hessian's time); the adaptive
+        # barrier update: 20-50 iterations where the monotone one took 500-900 (Far, Mid), to a
+        # cost as low or lower (the trunk's C7 travel the same to 1e-5 m).
+        "ipopt", {"print_time": False, "expand": True},
+        {"print_level": 0, "max_iter": max_iter, "tol": 1e-6, "sb": "yes", "mu_strategy": "adaptive"},
     )
     try:
         sol = opti.solve()
