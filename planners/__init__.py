@@ -2,8 +2,9 @@
 reach, and a simulated experiment producing trials in the VRProEP log layout.
 
 Modules, each importing only those before it: :mod:`planners.targets` (table of method.md
-section 5); :mod:`planners.population` (the fitted population model and one user's parameters; the
-shipped model, ``population_model.json``, is the default of the simulated experiment);
+section 5); :mod:`planners.user_parameters` (one virtual user's parameters);
+:mod:`planners.population` (the fitted population model; the shipped model,
+``population_model.json``, is the default of the simulated experiment);
 :mod:`planners.hinge` (the platform's elbow hinge, fitted); :mod:`planners.behaviour` (a fitted
 user turned into one reach's plan); :mod:`planners.reach` (minimum-jerk AB reach by differential
 IK on :class:`toolkit.arm.model.ArmModel`, and ``Motion``); the simulated prosthesis users, driving

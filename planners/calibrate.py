@@ -47,6 +47,9 @@ numbers are available to the simulation for any subject and target:
   its final position to the end of the log.
 - **Elbow speed** ``elbow_speed`` (rad/s, prosthetic modalities): the median over trials of the
   peak logged hinge speed ``|qDotE|``.
+- **Recorded ranges** (the subject's ``ranges[modality][target]``): the lowest and highest
+  ``t_f`` (s) and C7 displacement (m) of the target's trials, which
+  :attr:`PopulationModel.ranges` pools over the subjects and the users' draws stay within.
 - **Hinge** (pooled over the subject's TS and JS trials): the logged ``qE`` as a second-order
   follower ``qE'' = wn^2 (ref - qE) - 2 zeta wn qE'`` of the reference that
   :func:`toolkit.recordings.replay.replay` rebuilds from the logged inputs (held while the interface is off),
@@ -85,7 +88,7 @@ import numpy as np
 
 from planners.features import trial_features
 from planners.hinge import fit_hinge
-from planners.population import PROSTHETIC, REQUIRED, CalibrationError, PopulationModel, default_model
+from planners.population import PROSTHETIC, RANGE_QUANTITIES, REQUIRED, CalibrationError, PopulationModel, default_model
 from toolkit.protocol import MODALITIES, TARGETS
 from toolkit.recordings.trial import Trial
 
@@ -167,8 +170,8 @@ def last_per_cell(files) -> list:
 
 
 def fit_subject(subject, trials: Sequence[Trial], ab_ends: dict[str, np.ndarray] | None = None) -> dict:
-    """Per-modality parameters (:data:`PARAMETERS`) and the hinge of one subject from its trials
-    (any number per modality and target). ``ab_ends[target]`` is the terminal-error reference (log
+    """Per-modality parameters (:data:`PARAMETERS`), recorded ranges and the hinge of one subject
+    from its trials (any number per modality and target). ``ab_ends[target]`` is the terminal-error reference (log
     world, m); without it the terminal error is left out."""
     feats: dict[tuple[str, str], list[dict]] = {}
     for tr in trials:
@@ -177,6 +180,7 @@ def fit_subject(subject, trials: Sequence[Trial], ab_ends: dict[str, np.ndarray]
             f["terminal_error"] = float(np.linalg.norm(tr.hand[-1] - ab_ends[tr.target]))
         feats.setdefault((tr.modality, tr.target), []).append(f)
     mods: dict[str, dict[str, float | None]] = {}
+    ranges: dict[str, dict[str, dict[str, list[float]]]] = {}
     notes: list[str] = []
     for m in MODALITIES:
         cells = {t: feats[(m, t)] for t in TARGETS if (m, t) in feats}
@@ -236,6 +240,8 @@ def fit_subject(subject, trials: Sequence[Trial], ab_ends: dict[str, np.ndarray]
         if not math.isfinite(p["timing_sd"]):
             notes.append(f"{m}: one trial per target; the within-cell spreads timing_sd, c7_sd not fitted")
         mods[m] = {k: (None if not math.isfinite(v) else v) for k, v in p.items()}
+        ranges[m] = {t: {q: [float(min(f[q] for f in fs)), float(max(f[q] for f in fs))] for q in RANGE_QUANTITIES}
+                     for t, fs in cells.items()}
     hinge: dict[str, float | None] = {}
     try:
         fit = fit_hinge(trials, subject)
@@ -257,6 +263,7 @@ def fit_subject(subject, trials: Sequence[Trial], ab_ends: dict[str, np.ndarray]
             "hand_ratio": subject.hand_length / subject.height,
         },
         "modalities": mods,
+        "ranges": ranges,
         "hinge": hinge,
         "n_trials": len(trials),
         "notes": notes,
@@ -267,13 +274,15 @@ def calibrate(
     dataset_root: str | Path,
     subjects: Sequence[str] | None = None,
     fallback: PopulationModel | None | str = "default",
+    selected: list | None = None,
 ) -> PopulationModel:
     """Fit a :class:`PopulationModel` on the VRProEP data set at ``dataset_root`` (the last
     :data:`LAST_TRIALS` trials per subject, modality and target; ``subjects`` restricts the
     subject folders). What the data cannot support (no AB trials, a modality missing, one
     subject: no spread) is taken from ``fallback`` (``"default"``: the shipped model; ``None``:
     left out, then ``CalibrationError`` if a required parameter is missing) and listed in
-    ``fallbacks``. ``CalibrationError`` / ``LogFormatError`` name what is wrong."""
+    ``fallbacks``. ``selected``: the data set's :func:`last_per_cell`, if already read (the logs
+    are then not read again). ``CalibrationError`` / ``LogFormatError`` name what is wrong."""
     from toolkit.recordings.subject_files import find_user_info, read_subject
     from toolkit.recordings.trial_files import find_trials
 
@@ -286,7 +295,9 @@ def calibrate(
             raise CalibrationError(f"subjects: {', '.join(sorted(unknown))} not found under {root / 'Raw'}")
         files = [f for f in files if f.subject in wanted]
     by_subject: dict[str, list] = {}
-    for key, trial in last_per_cell(files):
+    wanted_names = {f.subject for f in files}
+    for key, trial in (last_per_cell(files) if selected is None else
+                       [(k, t) for k, t in selected if k[0] in wanted_names]):
         by_subject.setdefault(key[0], []).append(trial)
     from planners.girdle import fit_girdle, population_entry
 

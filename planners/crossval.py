@@ -140,13 +140,15 @@ def with_ceiling(table):
     return out
 
 
-def recorded_trials(root: str | Path) -> dict[tuple[str, str, str], list[tuple[float, float, float]]]:
+def recorded_trials(root: str | Path, selected: list | None = None
+                    ) -> dict[tuple[str, str, str], list[tuple[float, float, float]]]:
     """(subject, modality, target) -> (t_f (s), C7 displacement (m), acromion displacement (m; NaN
-    without acromion data)) of each of the last LAST_TRIALS trials, as the calibration reads them."""
+    without acromion data)) of each of the last LAST_TRIALS trials, as the calibration reads them
+    (``selected``: :func:`planners.calibrate.last_per_cell` of ``root``, if already read)."""
     from toolkit.recordings.trial_files import find_trials
 
     out: dict[tuple[str, str, str], list[tuple[float, float, float]]] = {}
-    for key, t in last_per_cell(find_trials(Path(root))):
+    for key, t in (last_per_cell(find_trials(Path(root))) if selected is None else selected):
         acromion = float(np.linalg.norm(t.acromion[-1] - t.acromion[0])) if "acromion" in t.trackers else math.nan
         out.setdefault(key, []).append((float(t.t[-1] - t.t[0]), float(np.linalg.norm(t.c7[-1] - t.c7[0])),
                                         acromion))

@@ -18,9 +18,9 @@ import numpy as np
 
 from planners.corrective import corrective_phase
 from planners.interface_driver import InterfaceDriver
-from planners.population import UserParameters
 from planners.posture import final_posture
 from planners.reach import DT, HOLD, Motion, geometry, minimum_jerk
+from planners.user_parameters import UserParameters
 from planners.users import begin, idle, reaction_samples
 from toolkit.arm.model import ArmModel
 

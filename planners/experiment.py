@@ -23,11 +23,12 @@ import numpy as np
 from planners.ep_user import ep_reach
 from planners.js_user import js_reach
 from planners.log_frame import motion_to_trial
-from planners.population import PopulationModel, UserParameters
+from planners.population import PopulationModel
 from planners.reach import DT, HUMAN_ELBOW, Motion, able_bodied_reach, check_reachable
 from planners.subjects import ab_subject, population_subjects, resolve_model, sample_subjects
 from planners.targets import parse_targets, target_position
 from planners.ts_user import ts_reach
+from planners.user_parameters import UserParameters
 from toolkit.arm.girdle import LITERATURE
 from toolkit.arm.model import ArmModel
 from toolkit.arm.prosthesis import PAPER_ELBOW, VRPROEP_ELBOW, Prosthesis
@@ -249,7 +250,7 @@ def run_experiment(
     ``model`` (:func:`planners.subjects.resolve_model`): the calibrated virtual users (:mod:`planners.calibrate`),
     by default the shipped population model fitted on the shared S1-S9 logs; given Subjects
     behave as its population-mean user unless ``users`` (one
-    :class:`~planners.population.UserParameters` per subject) says otherwise. ``None``: the
+    :class:`~planners.user_parameters.UserParameters` per subject) says otherwise. ``None``: the
     idealised users of :mod:`planners.reach` and :mod:`planners.users`. ``prosthesis`` (default
     :func:`default_prosthesis`): the elbow of the prosthetic modalities.
 

@@ -15,12 +15,13 @@ from typing import TypeGuard
 
 import numpy as np
 
+from planners.user_parameters import UserParameters
 from toolkit.arm.girdle import GAIN_RANGE, LITERATURE, GirdleCoupling
 from toolkit.errors import ModelError, PlannerError
 from toolkit.io import json_text
 from toolkit.io.atomic import write_atomic
 from toolkit.io.json_text import JSONLimitError
-from toolkit.protocol import MODALITIES
+from toolkit.protocol import MODALITIES, TARGETS
 
 DT = 1.0 / 90.0
 MODEL_VERSION = 1
@@ -69,6 +70,9 @@ HINGE_PARAMETERS: dict[str, tuple[str, str]] = {
 }
 ANTHROPOMETRY = ("height", "upper_arm_ratio", "forearm_ratio", "hand_ratio")
 """Anthropometric figures per subject: height (m) and segment lengths / height."""
+RANGE_QUANTITIES = {"t_f": "s", "c7": "m"}
+"""The per-trial quantities whose recorded range per modality and target a model keeps (unit):
+completion time and C7 displacement, the two the per-reach draws give (:mod:`planners.behaviour`)."""
 
 
 class CalibrationError(PlannerError):
@@ -92,6 +96,10 @@ class PopulationModel:
     source: str = ""
     covariance: dict[str, dict] = field(default_factory=dict)
     girdle: dict = field(default_factory=dict)
+    ranges: dict[str, dict[str, dict[str, list[float]]]] = field(default_factory=dict)
+    """Per modality, target and quantity (:data:`RANGE_QUANTITIES`): the ``[lowest, highest]``
+    value over the fitted subjects' trials (each subject's own under its ``"ranges"``); the
+    users' per-reach draws stay within it (:func:`planners.behaviour.bounded_factor`)."""
 
     # -- statistics --
 
@@ -143,6 +151,14 @@ class PopulationModel:
                     cov[f"{m}.{law}"] = {"mean": arr.mean(axis=0).tolist(),
                                          "cov": np.cov(arr.T, ddof=1).tolist()}
         self.covariance = cov
+        ranges: dict[str, dict[str, dict[str, list[float]]]] = {}
+        for sub in self.subjects.values():
+            for m, targets in (sub.get("ranges") or {}).items():
+                for t, quantities in targets.items():
+                    for q, (lo, hi) in quantities.items():
+                        have = ranges.setdefault(m, {}).setdefault(t, {}).setdefault(q, [lo, hi])
+                        have[:] = [min(have[0], lo), max(have[1], hi)]
+        self.ranges = ranges
 
     # -- users --
 
@@ -161,7 +177,7 @@ class PopulationModel:
         for m in MODALITIES:
             mods[m] = {n: self.population[f"{m}.{n}"]["mean"] for n in PARAMETERS if f"{m}.{n}" in self.population}
         hinge = {n: self.population[f"hinge.{n}"]["mean"] for n in HINGE_PARAMETERS if f"hinge.{n}" in self.population}
-        return UserParameters(mods, hinge, self.user_girdle())
+        return UserParameters(mods, hinge, self.user_girdle(), self.ranges)
 
     def user_girdle(self, name: str | None = None) -> GirdleCoupling:
         """The girdle coupling a virtual user of this model takes (:data:`USER_GIRDLE`): the
@@ -188,7 +204,7 @@ class PopulationModel:
             filled += [f"{m}.{k}" for k in params if fitted.get(k) is None]
         hinge = {k: own["hinge"][k] if (own["hinge"] or {}).get(k) is not None else v for k, v in mean.hinge.items()}
         filled += [f"hinge.{k}" for k in mean.hinge if (own["hinge"] or {}).get(k) is None]
-        return UserParameters(mods, hinge, self.user_girdle(name)), filled
+        return UserParameters(mods, hinge, self.user_girdle(name), self.ranges), filled
 
     def sample(self, n: int, rng: np.random.Generator, sd_scale: float = 1.0):
         """``n`` users drawn from the population: each parameter independently, normal with the
@@ -239,7 +255,7 @@ class PopulationModel:
             # and derive wn, so that a drawn hinge keeps a plausible lag.
             hinge = {p: draw(f"hinge.{p}") for p in ("hinge_delay_s", "hinge_zeta", "hinge_rms_deg")}
             hinge["hinge_wn"] = 2.0 * hinge["hinge_zeta"] / hinge["hinge_delay_s"]
-            out.append((subj, UserParameters(mods, hinge, self.user_girdle())))
+            out.append((subj, UserParameters(mods, hinge, self.user_girdle(), self.ranges)))
         return out
 
     # -- files --
@@ -254,6 +270,7 @@ class PopulationModel:
             "population": self.population,
             "subjects": self.subjects,
             "girdle": self.girdle,
+            "ranges": self.ranges,
         }
 
     def save(self, path: str | Path, force: bool = False) -> Path:
@@ -269,7 +286,9 @@ class PopulationModel:
         ``sd >= 0``, ``min <= mean <= max``), a covariance that is not a plausible symmetric
         positive semi-definite 2x2 matrix (:func:`_check_covariance`), a girdle entry that is not
         :func:`planners.girdle.population_entry`'s with gains within
-        :data:`toolkit.arm.girdle.GAIN_RANGE` (:func:`_check_girdle`), a required parameter missing."""
+        :data:`toolkit.arm.girdle.GAIN_RANGE` (:func:`_check_girdle`), a recorded range that is not
+        ``[lowest, highest]`` within :data:`PLAUSIBLE` (:func:`_check_ranges`), a required parameter
+        missing."""
         if not isinstance(data, dict) or data.get("format") != "synergy-toolkit population model":
             raise CalibrationError(f"{where}: not a synergy-toolkit population model (field 'format')")
         if data.get("version") != MODEL_VERSION:
@@ -281,7 +300,7 @@ class PopulationModel:
                 raise CalibrationError(f"{where}: field {key!r} must be an object")
         model = cls(dict(data["subjects"]), dict(data["population"]), list(data.get("fallbacks", [])),
                     str(data.get("source", "")), dict(data.get("covariance") or {}),
-                    _check_girdle(data.get("girdle"), where))
+                    _check_girdle(data.get("girdle"), where), _check_ranges(data.get("ranges"), where))
         for key, c in model.covariance.items():
             _check_covariance(key, c, where)
         for key, e in model.population.items():
@@ -407,6 +426,37 @@ def _check_girdle(entry, where: str) -> dict:
     return dict(entry)
 
 
+def _check_ranges(entry, where: str) -> dict:
+    """``entry`` (a model file's ``ranges``; None: none), or ``CalibrationError`` naming the file,
+    field and value unless it maps modalities to protocol targets to quantities of
+    :data:`RANGE_QUANTITIES` to ``[lowest, highest]``: finite, ``0 <= lowest <= highest``, within
+    :data:`PLAUSIBLE` for the quantity's unit."""
+    if entry is None:
+        return {}
+    accepted = (f"an object modality ({', '.join(MODALITIES)}) -> target ({', '.join(TARGETS)}) -> quantity "
+                f"({', '.join(RANGE_QUANTITIES)}) -> [lowest, highest]")
+    if not isinstance(entry, dict):
+        raise CalibrationError(f"{where}: ranges: {entry!r}; accepted: {accepted}")
+    for m, targets in entry.items():
+        if m not in MODALITIES or not isinstance(targets, dict):
+            raise CalibrationError(f"{where}: ranges[{m!r}]: {targets!r}; accepted: {accepted}")
+        for t, quantities in targets.items():
+            if t not in TARGETS or not isinstance(quantities, dict):
+                raise CalibrationError(f"{where}: ranges[{m!r}][{t!r}]: {quantities!r}; accepted: {accepted}")
+            for q, value in quantities.items():
+                unit = RANGE_QUANTITIES.get(q) if isinstance(q, str) else None
+                if unit is None:
+                    raise CalibrationError(f"{where}: ranges[{m!r}][{t!r}][{q!r}]: not a quantity; accepted: "
+                                           f"{', '.join(RANGE_QUANTITIES)}")
+                ok = isinstance(value, list) and len(value) == 2 and all(_is_number(v) for v in value)
+                if not ok or not 0.0 <= value[0] <= value[1] <= PLAUSIBLE[unit]:
+                    raise CalibrationError(f"{where}: ranges[{m!r}][{t!r}][{q!r}]: {value!r}; accepted: "
+                                           f"[lowest, highest] with 0 <= lowest <= highest <= "
+                                           f"{PLAUSIBLE[unit]:g} {unit}")
+    return {m: {t: {q: [float(v) for v in r] for q, r in qs.items()} for t, qs in ts.items()}
+            for m, ts in entry.items()}
+
+
 def entry_coupling(entry, subject: str | None = None) -> tuple[GirdleCoupling, str]:
     """The coupling of a girdle ``entry`` (:func:`planners.girdle.population_entry`) and a line
     saying where it comes from: ``subject``'s own fit when the entry holds one, else the fitted
@@ -499,46 +549,10 @@ def _law_coefficients(x, law: str) -> dict[str, float]:
     return {"c7_a": math.exp(x[0]), "c7_b": float(x[1])}
 
 
-MIN_LOG_SD = 0.05
-"""Smallest within-cell s.d. of log C7 a user's spread law gives (the recorded Far cells: 0.08-0.12)."""
-
 REQUIRED = tuple(f"{m}.{p}" for m in MODALITIES for p in ("time_a", "time_b", "c7_a", "c7_b", "reaction")) + tuple(
     f"{m}.{p}" for m in ("TS", "JS") for p in ("on_share", "tail")
 ) + ("hinge.hinge_wn", "hinge.hinge_zeta", "hinge.hinge_delay_s", "hinge.hinge_rms_deg")
 """Parameters every model must hold (the simulated users read them)."""
-
-
-@dataclass
-class UserParameters:
-    """One virtual user's behaviour: ``modalities[m][name]`` (:data:`PARAMETERS`), ``hinge`` and the
-    coupling of its shoulder ``girdle`` (None: the literature's, :data:`toolkit.arm.girdle.LITERATURE`)."""
-
-    modalities: dict[str, dict[str, float]]
-    hinge: dict[str, float]
-    girdle: GirdleCoupling | None = None
-
-    def get(self, modality: str, name: str) -> float:
-        return float(self.modalities[modality][name])
-
-    def completion_time(self, modality: str, d: float) -> float:
-        m = self.modalities[modality]
-        return float(m["time_a"] + m["time_b"] * d)
-
-    def c7(self, modality: str, r: float) -> float:
-        m = self.modalities[modality]
-        return float(m["c7_a"] * math.exp(m["c7_b"] * (r - 1.0)))
-
-    def c7_spread(self, modality: str, r: float, side: str = "upper") -> float:
-        """Within-cell spread (a normal's s.d.) of log C7 at ``r`` above the median, ``c7_sd +
-        c7_sd_b (r - 1)``, or below it (``side="lower"``: ``c7_sd_low + c7_sd_low_b (r - 1)``, the
-        upper one if not fitted), at least :data:`MIN_LOG_SD` (0 if the model has no spread; a
-        missing slope is 0)."""
-        m = self.modalities[modality]
-        key = "c7_sd_low" if side == "lower" and m.get("c7_sd_low") is not None else "c7_sd"
-        sd = float(m.get(key) or 0.0) + float(m.get(f"{key}_b") or 0.0) * (r - 1.0)
-        return max(sd, MIN_LOG_SD) if m.get(key) else 0.0
-
-
 
 
 def default_model() -> PopulationModel:

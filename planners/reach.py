@@ -23,7 +23,7 @@ Modelling assumptions (a planner, not a model of human motor control):
   ``numpy.random.Generator``.
 - After the hand stops, the log runs ``HOLD`` s more (the platform logged ~0.3 s past release).
 
-With ``user=`` (a calibrated :class:`planners.population.UserParameters`, the default of
+With ``user=`` (a calibrated :class:`planners.user_parameters.UserParameters`, the default of
 :func:`planners.experiment.run_experiment`) the duration, reaction, aim scatter, path bow and
 the trunk's participation come from the fitted laws instead (:mod:`planners.behaviour`): the
 trunk flexes by the angle that moves C7 by the planned displacement, in time with the hand, and
@@ -518,7 +518,7 @@ def able_bodied_reach(
     """Able-bodied reach from ``q0`` (default :func:`start_posture`) to the standing-frame point
     ``target`` (3,) m: minimum-jerk straight hand path, joint motion by weighted CLIK (module
     docstring). ``rng=None`` gives the nominal reach (no variability). ``user``
-    (:class:`planners.population.UserParameters`) replaces the idealised timing, trunk and
+    (:class:`planners.user_parameters.UserParameters`) replaces the idealised timing, trunk and
     variability by the calibrated ones (:mod:`planners.behaviour`): the hand rests for the
     reaction time, the movement lasts what the completion-time law leaves, the trunk flexes by
     the planned C7 displacement in time with the hand."""
@@ -541,7 +541,7 @@ def able_bodied_reach(
         timing = float(np.exp(rng.normal(0.0, 0.1)))
     dist = float(np.linalg.norm(aim - p0))
     duration = (AB_TIME[0] + AB_TIME[1] * dist) * timing
-    n_rest, theta, onset = 0, 0.0, TRUNK_ONSET
+    n_rest, theta, onset, joins = 0, 0.0, TRUNK_ONSET, True
     if user is not None:
         from planners.behaviour import plan_reach
 
@@ -550,7 +550,7 @@ def able_bodied_reach(
         d = float(np.linalg.norm(target - p0))
         g = geometry(arm)
         plan = plan_reach(user, "AB", d, float(np.linalg.norm(target - arm.position("shoulder"))) / (g.l_u + g.l_l),
-                          rng)
+                          rng, target_name)
         if rng is not None:  # the calibrated scatter replaces the idealised one drawn above
             aim = target + (aim - target) / 0.004 * plan.aim_sd
             bump = bump / 0.012 * plan.bump_sd
@@ -562,6 +562,12 @@ def able_bodied_reach(
         duration = plan.total - rest - HOLD
         theta = planned_trunk(arm, q0, plan.trunk_c7)
         onset = CALIBRATED_TRUNK_ONSET
+        # Beyond its planned lean the trunk joins only if that lean leaves the target out of the
+        # arm's reach: joining where the hand's path passes near the arm's reach leaned it further
+        # than planned and flexed the elbow back at the end (S9 Far: C7 0.55 m for a planned 0.37 m).
+        q_end = q0.copy()
+        q_end[int(g.trunk[0])] += theta
+        joins = float(np.linalg.norm(target - arm.frame_position(q_end, "shoulder"))) > g.reach
     n_move = max(int(round(duration / dt)), 2)
     n = n_move + 1 + int(round(HOLD / dt))
 
@@ -578,7 +584,7 @@ def able_bodied_reach(
     trunk = geometry(model).trunk
 
     def weights(arm: ArmModel, p_d):
-        w[trunk] = trunk_weight(arm, p_d, onset)  # dls_step does not modify w
+        w[trunk] = trunk_weight(arm, p_d, onset) if joins else 0.0  # dls_step does not modify w
         return w
 
     feed = None

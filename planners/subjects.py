@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from planners.population import PopulationModel, UserParameters, default_model
+from planners.population import PopulationModel, default_model
+from planners.user_parameters import UserParameters
 from toolkit.arm.subject import Subject
 from toolkit.errors import PlannerError
 

@@ -35,7 +35,6 @@ import numpy as np
 from planners.behaviour import MIN_CORRECTION
 from planners.corrective import corrective_phase
 from planners.interface_driver import InterfaceDriver, cross3, unit
-from planners.population import UserParameters
 from planners.reach import (
     CALIBRATED_TRUNK_ONSET,
     DAMPING,
@@ -51,6 +50,7 @@ from planners.reach import (
     planned_trunk,
     trunk_weight,
 )
+from planners.user_parameters import UserParameters
 from planners.users import (
     MAX_CORRECTION,
     REACH_MARGIN,

@@ -1,6 +1,6 @@
 """Simulated prosthesis users (TS, JS, EP) that drive the toolkit's online interfaces.
 
-Two kinds of user: the **calibrated** user (``user=`` a :class:`planners.population.UserParameters`,
+Two kinds of user: the **calibrated** user (``user=`` a :class:`planners.user_parameters.UserParameters`,
 what :func:`planners.experiment.run_experiment` uses by default, fitted on recorded people) and
 the **idealised** user (``user=None``), described below first. The calibrated user is the
 idealised one with these changes (:mod:`planners.behaviour` turns the parameters into one reach's
@@ -72,7 +72,7 @@ target_name="target", rng=None, dt=DT, user=None) -> Motion``: ``arm`` the subje
 prosthetic elbow, ``iface`` the subject's interface object of that modality (reset at the start of
 the reach), ``target`` the standing-frame point (3,) m (``PlannerError`` naming ``target_name`` if
 out of reach even with the trunk), ``rng`` the reach's generator, ``dt`` the sample time (s) and
-``user`` the calibrated user's :class:`planners.population.UserParameters` (None: idealised).
+``user`` the calibrated user's :class:`planners.user_parameters.UserParameters` (None: idealised).
 
 Behaviour, one module per modality (all durations scale with a per-reach log-normal timing factor,
 all noise from the caller's seeded ``numpy.random.Generator``; ``rng=None`` gives the nominal
@@ -94,8 +94,8 @@ import numpy as np
 
 from planners.behaviour import Hinge, ReachPlan, plan_reach
 from planners.interface_driver import InterfaceDriver
-from planners.population import UserParameters
 from planners.reach import Motion, check_reachable, clik_velocity, dls_step, geometry, start_posture
+from planners.user_parameters import UserParameters
 from toolkit.arm.model import ArmModel
 
 REACH_MARGIN = 5.0 * math.pi / 180.0
@@ -209,16 +209,17 @@ class Elbow:
 
 
 def _plan(arm: ArmModel, user: UserParameters | None, modality: str, q0: np.ndarray, target: np.ndarray,
-          rng: np.random.Generator | None) -> ReachPlan | None:
-    """The calibrated :class:`planners.behaviour.ReachPlan` of this reach (None for the idealised
-    user), from the Start geometry of ``arm`` at ``q0``."""
+          rng: np.random.Generator | None, target_name: str) -> ReachPlan | None:
+    """The calibrated :class:`planners.behaviour.ReachPlan` of this reach to ``target`` (the
+    protocol target ``target_name``; None for the idealised user), from the Start geometry of
+    ``arm`` at ``q0``."""
     if user is None:
         return None
     g = geometry(arm)
     arm.update(q0)
     d = float(np.linalg.norm(target - arm.position("hand")))
     r = float(np.linalg.norm(target - arm.position("shoulder"))) / (g.l_u + g.l_l)
-    plan = plan_reach(user, modality, d, r, rng)
+    plan = plan_reach(user, modality, d, r, rng, target_name)
     return replace(plan, trunk_c7=max(plan.trunk_c7, reach_lean(arm, q0, target)))
 
 
@@ -265,7 +266,7 @@ def begin(
     q0 = start_posture(arm)
     q_e0 = float(q0[geometry(arm).elbow])
     iface.reset(q_e0=q_e0)
-    plan = _plan(arm, user, modality, q0, target, rng)
+    plan = _plan(arm, user, modality, q0, target, rng, target_name)
     return target, timing, q0, Recorder(q0), plan, Elbow(user, q_e0, dt)
 
 

@@ -74,10 +74,12 @@ def exact_step_check():
 @pytest.fixture(scope="session")
 def shared_fit():
     """``(root, model, recorded)``: the shared VRProEP logs, the population model calibrated on all
-    their subjects (once per session: a minute) and their trials' recorded completion times and C7
-    displacements (:func:`planners.crossval.recorded_trials`)."""
-    from planners.calibrate import calibrate
+    their subjects (once per session: 15-20 s) and their trials' recorded completion times and C7
+    displacements (:func:`planners.crossval.recorded_trials`), from one reading of the logs."""
+    from planners.calibrate import calibrate, last_per_cell
     from planners.crossval import recorded_trials
+    from toolkit.recordings.trial_files import find_trials
 
     root = require_shared("data", "vrproep")
-    return root, calibrate(root, fallback=None), recorded_trials(root)
+    selected = last_per_cell(find_trials(root))
+    return root, calibrate(root, fallback=None, selected=selected), recorded_trials(root, selected)

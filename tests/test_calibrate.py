@@ -132,6 +132,14 @@ def test_model_file_round_trips_and_bad_files_are_named(tmp_path):
         PopulationModel.load(bad)
     with pytest.raises(CalibrationError, match="not found"):
         PopulationModel.load(tmp_path / "none.json")
+    assert again.ranges == model.ranges and again.ranges["TS"]["far"]["c7"][1] > 0
+    for bad_range in ({"XX": {}}, {"TS": {"far": {"c7": [0.3, 0.1]}}}, {"TS": {"far": {"c7": [0.1, float("nan")]}}},
+                      {"TS": {"far": {"speed": [0.1, 0.2]}}}, {"TS": {"far": {"t_f": [1.0, 100.0]}}}):
+        data = json.loads(path.read_text())
+        data["ranges"] = bad_range
+        bad.write_text(json.dumps(data))
+        with pytest.raises(CalibrationError, match=r"bad.json: ranges"):
+            PopulationModel.load(bad)
 
 
 def test_sampled_population_spreads_like_the_model():
@@ -168,6 +176,18 @@ def test_shared_logs_give_plausible_parameters(shared_fit):
         if f"{m}.c7_b" in pop:
             # Trunk participation grows with the target's distance relative to the arm's reach.
             assert pop[f"{m}.c7_b"]["mean"] > 0, m
+    # The recorded range of each cell is its trials' lowest and highest value, pooled over the
+    # subjects; the population of a subset pools the subset's.
+    from planners.crossval import submodel
+
+    _, _, recorded = shared_fit
+    names = list(model.subjects)
+    for (subject_name, m, t), rows in recorded.items():
+        assert model.subjects[subject_name]["ranges"][m][t]["c7"] == [min(r[1] for r in rows), max(r[1] for r in rows)]
+    for sub in (model, submodel(model, names[1:])):
+        for m, t, k in (("TS", "far", 1), ("AB", "close", 0)):
+            values = [r[k] for n in sub.subjects for r in recorded[(n, m, t)]]
+            assert sub.ranges[m][t]["c7" if k else "t_f"] == pytest.approx([min(values), max(values)], abs=1e-12)
     # Prosthetic users are slower than able-bodied ones at a typical 0.4 m reach.
     if "AB.time_a" in pop:
         ab = pop["AB.time_a"]["mean"] + 0.4 * pop["AB.time_b"]["mean"]
@@ -242,7 +262,7 @@ def in_sample_cells(shared_fit):
     cells, sim = in_sample(root, full, iterations=10, processes=2, recorded=recorded)
     print(cells.round(3).to_string())
     assert len(cells) == len(TARGETS) * 4 and len(sim) == cells.n.sum() == len(full.subjects) * 16 * 10
-    return cells, len(sim)
+    return cells, len(sim), sim, full
 
 
 def test_in_sample_fit_in_distribution(in_sample_cells):
@@ -252,25 +272,38 @@ def test_in_sample_fit_in_distribution(in_sample_cells):
     max(1.5 cm, 30 %) in all but two, and at most 2 % of the simulated trials beyond the
     recordings' own 1st and 99th percentiles (completion time both sides, C7 below; above:
     the next test)."""
-    cells, n = in_sample_cells
+    cells, n, _, _ = in_sample_cells
     assert cells.t_f_ok.all()
     assert cells.c7_ok.sum() >= len(cells) - 2
     for column in ("t_f_above", "t_f_below", "c7_below"):
         assert cells[column].sum() <= 0.02 * n, column
 
 
-@pytest.mark.xfail(strict=True, reason="not met yet: 2.5 % of the simulated trials lie above the recordings' 99th "
-                   "percentile of C7 (docs/fidelity.md): the C7 law over-predicts Mid, and Far takes about 30 cm of "
-                   "trunk with the girdle too")
 def test_in_sample_c7_upper_tail(in_sample_cells):
-    cells, n = in_sample_cells
+    cells, n, _, _ = in_sample_cells
     assert cells.c7_above.sum() <= 0.02 * n
+
+
+def test_in_sample_trials_stay_within_the_recorded_ranges(in_sample_cells):
+    """No implausible trial: every simulated completion time within its cell's recorded range (to
+    a sample: the plan's bounded draw, in whole samples), and the able-bodied users' C7
+    displacement too (their trunk moves as planned: before, a fast reach to Far leaned S9 0.55 m
+    where the recordings' largest is 0.40 m); the prosthetic users' corrective phase may add
+    trunk, the largest C7 of all stays within the largest recorded."""
+    _, _, sim, model = in_sample_cells
+    for (m, t), group in sim.groupby(["modality", "target"]):
+        lo, hi = model.ranges[m][t]["t_f"]
+        assert group.t_f.between(lo - 1 / 90, hi + 1 / 90).all(), (m, t)
+        if m == "AB":
+            lo, hi = model.ranges[m][t]["c7"]
+            assert group.c7.between(lo - 1e-3, hi + 1e-3).all(), (t, group.c7.min(), group.c7.max())
+    assert sim.c7.max() <= max(model.ranges[m][t]["c7"][1] for m in model.ranges for t in model.ranges[m])
 
 
 def test_in_sample_acromion_displacement(in_sample_cells):
     """The issue's in-sample check of the shoulder: the mean acromion displacement within
     max(1.5 cm, 30 %) of the recorded one in at least 12 of the 16 cells."""
-    cells, _ = in_sample_cells
+    cells, _, _, _ = in_sample_cells
     assert cells.acromion_ok.sum() >= 12
 
 

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from planners.behaviour import TAIL, Hinge, plan_reach, tail_sd, trunk_flexion
+from planners.behaviour import TAIL, Hinge, bounded_factor, plan_reach, tail_mean, tail_sd, trunk_flexion
 from planners.calibrate import reach_geometry
 from planners.experiment import run_experiment, simulate_reach
 from planners.log_frame import motion_to_trial
@@ -77,6 +77,69 @@ def test_plan_draws_the_fitted_spread(user):
     assert np.mean(c7) == pytest.approx(user.c7("TS", 1.0), rel=0.03)
     spread = max(user.c7_spread("TS", 1.0), user.c7_spread("TS", 1.0, "lower"))
     assert np.max(np.abs(np.log(c7 / user.c7("TS", 1.0)))) <= TAIL * spread + 0.1
+
+
+def test_bounded_draws_stay_within_the_recorded_range_and_keep_the_law_as_the_mean():
+    up, low, law = 0.4, 0.3, 0.1
+    # Unbounded, or with a range the draws never reach, it is the split log-normal of before.
+    for bound in (None, (0.001, 10.0)):
+        a, b = np.random.default_rng(2), np.random.default_rng(2)
+        for _ in range(200):
+            z = float(b.normal())
+            while abs(z) > TAIL:
+                z = float(b.normal())
+            assert bounded_factor(a, up, low, law, bound, mean_one=True) == pytest.approx(
+                math.exp(z * (low if z < 0 else up)) / tail_mean(up, low), rel=1e-12)
+    # A range that cuts the upper tail: every draw inside it, the mean still the law's (the law
+    # is the cells' mean), the draws' order kept (each a quantile of the truncated normal).
+    bound = (0.05, 0.14)
+    rng = np.random.default_rng(3)
+    f = np.array([bounded_factor(rng, up, low, law, bound, mean_one=True) for _ in range(6000)])
+    assert np.all(law * f >= bound[0] - 1e-12) and np.all(law * f <= bound[1] + 1e-12)
+    assert np.mean(f) == pytest.approx(1.0, abs=0.01)
+    assert (law * f).max() > 0.135  # the tail up to the bound, not piled below it
+    # A completion time (median law, no mean) below the recorded range: all within it; a law far
+    # beyond what the draws reach gives the range's nearer end.
+    g = np.array([bounded_factor(rng, 0.1, 0.1, 2.0, (2.1, 3.0)) for _ in range(500)])
+    assert np.all(2.0 * g >= 2.1 - 1e-12) and np.all(2.0 * g <= 3.0)
+    assert bounded_factor(rng, 0.1, 0.1, 5.0, (2.1, 3.0)) * 5.0 == pytest.approx(3.0)
+    assert bounded_factor(rng, 0.0, 0.0, 0.5, (2.1, 3.0)) * 0.5 == pytest.approx(2.1)
+
+
+def test_plans_stay_within_the_models_recorded_ranges(user):
+    rng = np.random.default_rng(4)
+    for modality, name in (("TS", "mid"), ("JS", "far"), ("AB", "close")):
+        d, r = reach_geometry(DEFAULT_SUBJECT, name)
+        plans = [plan_reach(user, modality, d, r, rng, name) for _ in range(300)]
+        t_lo, t_hi = user.recorded_range(modality, name, "t_f")
+        c_lo, c_hi = user.recorded_range(modality, name, "c7")
+        assert all(t_lo - 1e-9 <= p.total <= t_hi + 1e-9 for p in plans), modality
+        assert all(c_lo - 1e-9 <= p.trunk_c7 <= c_hi + 1e-9 for p in plans), modality
+    assert user.recorded_range("TS", "target", "c7") is None  # not a protocol target: unbounded
+
+
+def test_calibrated_ab_trunk_moves_as_planned_when_that_reaches(user):
+    """A lean that brings Far within the arm's reach is all the calibrated AB user's trunk does:
+    no lateral bend or rotation, flexion only rising (before, the trunk joined wherever the hand's
+    path passed near the arm's reach and a fast reach leaned 0.55 m for a planned 0.37 m)."""
+    from dataclasses import replace
+
+    from planners.reach import HUMAN_ELBOW, able_bodied_reach
+    from planners.targets import target_position
+    from toolkit.arm.model import ArmModel
+
+    arm = ArmModel.from_subject(DEFAULT_SUBJECT, HUMAN_ELBOW)
+    ab = dict(user.modalities["AB"], c7_a=user.get("AB", "c7_a") * 1.6, time_a=0.5)  # a deep, fast lean
+    keen = replace(user, modalities={**user.modalities, "AB": ab})
+    target = target_position(DEFAULT_SUBJECT, "far")
+    top = user.recorded_range("AB", "far", "c7")[1]
+    for seed in range(6):
+        m = able_bodied_reach(arm, target, "far", np.random.default_rng(seed), user=keen)
+        trunk = m.q[:, arm.idx_q("trunk")]
+        assert np.all(trunk[:, 1:] == 0.0) and np.all(np.diff(trunk[:, 0]) >= 0.0), seed
+        c7 = np.linalg.norm(arm.frame_position(m.q[-1], "c7") - arm.frame_position(m.q[0], "c7"))
+        assert c7 <= top + 1e-3, seed
+        assert np.linalg.norm(arm.frame_position(m.q[-1], "hand") - target) < 0.03, seed
 
 
 def test_simulated_ts_and_js_trials_replay_like_recorded_ones():
