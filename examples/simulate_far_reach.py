@@ -9,11 +9,11 @@ import numpy as np
 from planners.ep_user import ep_reach
 from planners.js_user import js_reach
 from planners.optimal import optimal_reach, resimulate
-from planners.reach import HUMAN_ELBOW, able_bodied_reach, geometry
+from planners.reach import able_bodied_reach, geometry
 from planners.targets import target_position
 from planners.ts_user import ts_reach
 from toolkit.arm.model import ArmModel
-from toolkit.arm.prosthesis import PAPER_ELBOW
+from toolkit.arm.prosthesis import HUMAN_ELBOW, PAPER_ELBOW
 from toolkit.arm.subject import DEFAULT_SUBJECT
 from toolkit.synergy import interfaces
 

@@ -102,9 +102,10 @@ MIN_TARGETS = 3
 
 def reach_geometry(subject, target: str) -> tuple[float, float]:
     """``(d, r)`` of the module docstring for ``subject`` and target name ``target``."""
-    from planners.reach import HUMAN_ELBOW, start_posture
+    from planners.reach import start_posture
     from planners.targets import arm_length, target_position
     from toolkit.arm.model import ArmModel
+    from toolkit.arm.prosthesis import HUMAN_ELBOW
 
     key = (subject.height, subject.upper_arm_length, subject.forearm_length, subject.hand_length, subject.side, target)
     if key not in _GEOMETRY:

@@ -24,14 +24,14 @@ from planners.ep_user import ep_reach
 from planners.js_user import js_reach
 from planners.log_frame import motion_to_trial
 from planners.population import PopulationModel
-from planners.reach import DT, HUMAN_ELBOW, Motion, able_bodied_reach, check_reachable
+from planners.reach import DT, Motion, able_bodied_reach, check_reachable
 from planners.subjects import ab_subject, population_subjects, resolve_model, sample_subjects
 from planners.targets import parse_targets, target_position
 from planners.ts_user import ts_reach
 from planners.user_parameters import UserParameters
 from toolkit.arm.girdle import LITERATURE
 from toolkit.arm.model import ArmModel
-from toolkit.arm.prosthesis import PAPER_ELBOW, VRPROEP_ELBOW, Prosthesis
+from toolkit.arm.prosthesis import HUMAN_ELBOW, PAPER_ELBOW, VRPROEP_ELBOW, Prosthesis
 from toolkit.arm.subject import Subject
 from toolkit.errors import PlannerError
 from toolkit.protocol import MODALITIES, TARGETS

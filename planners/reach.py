@@ -16,7 +16,7 @@ Modelling assumptions (a planner, not a model of human motor control):
 - The trunk joins only when the arm alone cannot reach: its weight is ``TRUNK_WEIGHT_MIN`` while
   the desired hand point is within ``TRUNK_ONSET`` of the arm's reach from the current shoulder,
   and rises smoothly to 1 as that distance reaches the arm's reach.
-- The elbow of an able-bodied subject is a human joint (:data:`HUMAN_ELBOW`, 0..150 deg).
+- The elbow of an able-bodied subject is a human joint (:data:`toolkit.arm.prosthesis.HUMAN_ELBOW`, 0..150 deg).
 - Duration grows linearly with distance (``AB_TIME``), scaled per reach by a log-normal timing
   factor; a per-reach aim error (target perceived a few mm off) and a smooth lateral deviation
   of the path give the iteration-to-iteration variability, all from the caller's seeded
@@ -41,15 +41,10 @@ from scipy.spatial.transform import Rotation
 
 from toolkit.arm.girdle import ONSET, glenohumeral_elevation
 from toolkit.arm.model import ArmModel
-from toolkit.arm.prosthesis import Prosthesis
 from toolkit.errors import PlannerError
 
 DT = 1.0 / 90.0
 """Sample time of the VR platform's physics step (s)."""
-HUMAN_ELBOW = Prosthesis(
-    elbow_min=0.0, elbow_max=150.0 * math.pi / 180.0, elbow_velocity_limit=10.0, name="human-elbow"
-)
-"""The able-bodied elbow as a joint of the same model: 0..150 deg (AAOS active flexion)."""
 START_ELBOW = math.pi / 2
 """Elbow flexion at Start (rad)."""
 START_UPPER_ARM_FLEXION = 2.0 * math.pi / 180.0

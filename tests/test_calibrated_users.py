@@ -124,9 +124,10 @@ def test_calibrated_ab_trunk_moves_as_planned_when_that_reaches(user):
     path passed near the arm's reach and a fast reach leaned 0.55 m for a planned 0.37 m)."""
     from dataclasses import replace
 
-    from planners.reach import HUMAN_ELBOW, able_bodied_reach
+    from planners.reach import able_bodied_reach
     from planners.targets import target_position
     from toolkit.arm.model import ArmModel
+    from toolkit.arm.prosthesis import HUMAN_ELBOW
 
     arm = ArmModel.from_subject(DEFAULT_SUBJECT, HUMAN_ELBOW)
     ab = dict(user.modalities["AB"], c7_a=user.get("AB", "c7_a") * 1.6, time_a=0.5)  # a deep, fast lean

@@ -9,11 +9,12 @@ import pytest
 
 from planners.experiment import parse_modalities, run_experiment
 from planners.log_frame import from_log, motion_to_trial, to_log
-from planners.reach import HUMAN_ELBOW, START_UPPER_ARM_FLEXION, able_bodied_reach, geometry
+from planners.reach import START_UPPER_ARM_FLEXION, able_bodied_reach, geometry
 from planners.subjects import sample_subjects
 from planners.targets import target_position
 from toolkit.analysis import metrics
 from toolkit.arm.model import ArmModel
+from toolkit.arm.prosthesis import HUMAN_ELBOW
 from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
 from toolkit.cli import main
 from toolkit.errors import PlannerError

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from planners.girdle import MIN_TRIALS, fit_girdle, measure, population_coupling, population_entry
-from planners.reach import HUMAN_ELBOW, able_bodied_reach, dls_step
+from planners.reach import able_bodied_reach, dls_step
 from planners.targets import target_position
 from tests.conftest import DATA, require_shared
 from toolkit.arm.girdle import (
@@ -24,6 +24,7 @@ from toolkit.arm.girdle import (
     ramp,
 )
 from toolkit.arm.model import ArmModel
+from toolkit.arm.prosthesis import HUMAN_ELBOW
 from toolkit.arm.subject import Subject
 from toolkit.errors import ModelError, PlannerError
 from toolkit.recordings.vrproep import read_trials

@@ -9,7 +9,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planners.reach import (
-    HUMAN_ELBOW,
     START_UPPER_ARM_ABDUCTION,
     START_UPPER_ARM_FLEXION,
     able_bodied_reach,
@@ -20,6 +19,7 @@ from planners.reach import (
 from planners.targets import TARGET_NAMES, target_position
 from tests.conftest import require_shared
 from toolkit.arm.model import ArmModel
+from toolkit.arm.prosthesis import HUMAN_ELBOW
 from toolkit.arm.subject import DEFAULT_SUBJECT, Subject
 from toolkit.errors import PlannerError
 from toolkit.recordings.reconstruct import reconstruct

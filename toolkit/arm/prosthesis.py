@@ -85,3 +85,8 @@ PAPER_ELBOW = Prosthesis()
 VRPROEP_ELBOW = Prosthesis(
     elbow_min=0.0, elbow_max=145.0 * _DEG, elbow_velocity_limit=20.0, name="vrproep-elbow"
 )
+# An able-bodied subject's elbow as a joint of the same model (AB reaches, AB reconstructions):
+# 0..150 deg, the AAOS range of active flexion.
+HUMAN_ELBOW = Prosthesis(
+    elbow_min=0.0, elbow_max=150.0 * _DEG, elbow_velocity_limit=10.0, name="human-elbow"
+)

@@ -62,11 +62,11 @@ import numpy as np
 import pinocchio as pin
 
 from toolkit.arm.model import ArmModel
-from toolkit.arm.prosthesis import VRPROEP_ELBOW, Prosthesis
+from toolkit.arm.prosthesis import HUMAN_ELBOW, VRPROEP_ELBOW, Prosthesis
 from toolkit.arm.subject import Subject
 from toolkit.errors import LogFormatError, SynergyInputError
 from toolkit.protocol import SIMULATED
-from toolkit.recordings.reconstruction_model import HUMAN_ELBOW, PELVIS_JOINTS, reconstruction_model
+from toolkit.recordings.reconstruction_model import PELVIS_JOINTS, reconstruction_model
 from toolkit.recordings.tracker_calibration import (
     TrackerProblem,
     calibrate_arm,
@@ -203,7 +203,7 @@ def model_for(subject: Subject, trial: Trial, prosthesis: Prosthesis = VRPROEP_E
     """:func:`~toolkit.recordings.reconstruction_model.reconstruction_model` on the arm the trial
     used (``trial.side``, which the reader takes from the subject: :meth:`Subject.trial_side`);
     ``LogFormatError`` when the subject did this modality with the other arm. AB trials get
-    :data:`~toolkit.recordings.reconstruction_model.HUMAN_ELBOW`."""
+    :data:`~toolkit.arm.prosthesis.HUMAN_ELBOW`."""
     if not isinstance(subject, Subject):
         raise SynergyInputError(f"subject: expected a toolkit Subject, got {type(subject).__name__}")
     side = trial.side

@@ -3,8 +3,6 @@ translations (:data:`PELVIS_JOINTS`), and the human elbow of able-bodied (AB) tr
 
 from __future__ import annotations
 
-import math
-
 from toolkit.arm.model import ArmModel
 from toolkit.arm.prosthesis import VRPROEP_ELBOW, Prosthesis
 from toolkit.arm.subject import Subject
@@ -50,6 +48,3 @@ def reconstruction_model(subject: Subject, prosthesis: Prosthesis = VRPROEP_ELBO
                     urdf=text)
 
 
-HUMAN_ELBOW = Prosthesis(elbow_min=0.0, elbow_max=math.radians(150.0), elbow_velocity_limit=10.0,
-                         name="human-elbow")
-"""The elbow of AB reconstructions: 0..150 deg (AAOS flexion)."""
