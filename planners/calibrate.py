@@ -279,7 +279,7 @@ def calibrate(
 ) -> PopulationModel:
     """Fit a :class:`PopulationModel` on the VRProEP data set at ``dataset_root`` (the last
     :data:`LAST_TRIALS` trials per subject, modality and target; ``subjects`` restricts the
-    subject folders). What the data cannot support (no AB trials, a modality missing, one
+    subject folders; a case-study subject is left out, with a line in ``fallbacks``). What the data cannot support (no AB trials, a modality missing, one
     subject: no spread) is taken from ``fallback`` (``"default"``: the shipped model; ``None``:
     left out, then ``CalibrationError`` if a required parameter is missing) and listed in
     ``fallbacks``. ``selected``: the data set's :func:`last_per_cell`, if already read (the logs
@@ -295,6 +295,14 @@ def calibrate(
         if unknown:
             raise CalibrationError(f"subjects: {', '.join(sorted(unknown))} not found under {root / 'Raw'}")
         files = [f for f in files if f.subject in wanted]
+    # A case study (VRProEP type 0) is not of the population: the published one did his AB trials
+    # with the sound, other arm. Left out as the analysis leaves him out of the statistics.
+    case_studies = sorted(name for name in {f.subject for f in files}
+                          if name and read_subject(find_user_info(root / "Raw" / name)).is_case_study)
+    if case_studies and len(case_studies) == len({f.subject for f in files}):
+        raise CalibrationError(f"{root}: every selected subject is a case study ({', '.join(case_studies)}: type "
+                               "in userInfo.json not 2); the population model is fitted on able-bodied subjects")
+    files = [f for f in files if f.subject not in case_studies]
     by_subject: dict[str, list] = {}
     wanted_names = {f.subject for f in files}
     for key, trial in (last_per_cell(files) if selected is None else
@@ -304,6 +312,8 @@ def calibrate(
 
     model = PopulationModel(source=f"{root} (subjects {', '.join(sorted(by_subject))}; last {LAST_TRIALS} "
                                    f"trials per target and modality)")
+    model.fallbacks += [f"{name}: case study (type in userInfo.json not 2), left out of the population fit"
+                        for name in case_studies]
     girdles = []
     for name, trials in by_subject.items():
         if not name:

@@ -341,6 +341,17 @@ def _two_subject_copy(tmp_path):
     return root
 
 
+def test_a_case_study_is_left_out_of_the_population_and_said_so(tmp_path):
+    root = _two_subject_copy(tmp_path)
+    info = root / "Raw/S2/userInfo.json"
+    info.write_text(info.read_text().replace('"type":2', '"type":0'))  # S2 is now a case study
+    model = calibrate(root)
+    assert list(model.subjects) == ["S1"]
+    assert any(line.startswith("S2: case study") and "left out" in line for line in model.fallbacks)
+    with pytest.raises(CalibrationError, match="every selected subject is a case study .S2"):
+        calibrate(root, subjects=["S2"])
+
+
 def test_cross_validate_writes_each_cell_beside_its_ceiling(tmp_path, capsys):
     import pandas as pd
 
