@@ -93,6 +93,20 @@ def sparc(speed, fs: float, fc: float = 10.0, amp_th: float = 0.05, padlevel: in
     points; the band runs from 0 Hz up to ``fc`` and is cut to the last frequency whose magnitude
     is at least ``amp_th`` of the peak. Dimensionless, negative; more negative = less smooth."""
     v = _array("speed", speed, (1,), min_len=2)
+    return _sparc_rows(v[None, :], fs, fc, amp_th, padlevel, ["speed"])[0]
+
+
+def sparcs(speeds, fs: float, fc: float = 10.0, amp_th: float = 0.05, padlevel: int = 4) -> list[float]:
+    """``sparc`` of each row of ``speeds`` (k, N), profiles of one length (e.g. the hand and joint
+    speeds of one trial): the spectra in one FFT call, the same values as ``sparc`` row by row."""
+    v = _array("speeds", speeds, (2,))
+    if v.shape[1] < 2:
+        raise SynergyInputError(f"speeds: needs at least 2 samples, got {v.shape[1]}")
+    return _sparc_rows(v, fs, fc, amp_th, padlevel, [f"speeds row {k}" for k in range(v.shape[0])])
+
+
+def _sparc_rows(v: np.ndarray, fs, fc, amp_th, padlevel, names: list[str]) -> list[float]:
+    """``sparc`` of each row of the checked profiles ``v`` (k, N); ``names`` name the rows in errors."""
     for name, value in (("fs", fs), ("fc", fc)):
         try:
             ok = not isinstance(value, bool) and math.isfinite(float(value)) and float(value) > 0
@@ -104,23 +118,27 @@ def sparc(speed, fs: float, fc: float = 10.0, amp_th: float = 0.05, padlevel: in
         raise SynergyInputError(f"amp_th: expected a fraction in (0, 1), got {amp_th!r}")
     if isinstance(padlevel, bool) or not isinstance(padlevel, (int, np.integer)) or not 0 <= padlevel <= 10:
         raise SynergyInputError(f"padlevel: expected an integer in [0, 10], got {padlevel!r}")
-    nfft = 2 ** (int(math.ceil(math.log2(v.shape[0]))) + int(padlevel))
-    magnitude = np.abs(np.fft.rfft(v, nfft))
-    peak = magnitude.max()
-    if peak == 0:
-        raise SynergyInputError("speed: all zero, smoothness is undefined for a still signal")
-    magnitude /= peak
-    f = np.arange(magnitude.shape[0]) * (float(fs) / nfft)
+    nfft = 2 ** (int(math.ceil(math.log2(v.shape[1]))) + int(padlevel))
+    magnitudes = np.abs(np.fft.rfft(v, nfft, axis=1))  # each row as its own rfft, to the bit
+    peaks = magnitudes.max(axis=1)
+    for name, peak in zip(names, peaks.tolist(), strict=True):
+        if peak == 0:
+            raise SynergyInputError(f"{name}: all zero, smoothness is undefined for a still signal")
+    f = np.arange(magnitudes.shape[1]) * (float(fs) / nfft)
     band = f <= float(fc)
-    f, magnitude = f[band], magnitude[band]
-    above = np.nonzero(magnitude >= amp_th)[0]
-    # The band keeps every bin from the first to the last one above the threshold (the
-    # authors' code), so gaps below the threshold inside the band still count.
-    f, magnitude = f[above[0] : above[-1] + 1], magnitude[above[0] : above[-1] + 1]
-    if f.shape[0] < 2:
-        return 0.0
-    df = np.diff(f) / (f[-1] - f[0])
-    return -float(np.sum(np.sqrt(df**2 + np.diff(magnitude) ** 2)))
+    f = f[band]
+    magnitudes = magnitudes[:, band] / peaks[:, None]
+    # The band keeps every bin from the first to the last one above the threshold (the authors'
+    # code), so gaps below the threshold inside the band still count.
+    above = magnitudes >= amp_th
+    firsts = np.argmax(above, axis=1).tolist()
+    lasts = np.where(above.any(axis=1), above.shape[1] - np.argmax(above[:, ::-1], axis=1), firsts).tolist()
+    # Each row's arc: the terms elementwise for all rows, each row's sum over its own band
+    # (np.sum of the same contiguous run as before: the same rounding).
+    df = np.diff(f)[None, :] / np.array([f[b - 1] - f[a] if b - a >= 2 else 1.0
+                                         for a, b in zip(firsts, lasts, strict=True)])[:, None]
+    arcs = np.sqrt(df**2 + np.diff(magnitudes, axis=1) ** 2)
+    return [-float(np.sum(arc[a:b - 1])) if b - a >= 2 else 0.0 for arc, a, b in zip(arcs, firsts, lasts, strict=True)]
 
 
 def reach_frame(path, end=None, up=UP) -> tuple[np.ndarray, np.ndarray, float]:
@@ -162,7 +180,8 @@ def reach_frame(path, end=None, up=UP) -> tuple[np.ndarray, np.ndarray, float]:
     else:
         proj = dev @ e2
         e2 *= 1.0 if proj[np.argmax(np.abs(proj))] >= 0 else -1.0
-    return origin, np.vstack([e1, e2, np.cross(e1, e2)]), length
+    (a1, a2, a3), (b1, b2, b3) = e1.tolist(), e2.tolist()  # e1 x e2, as np.cross computes it
+    return origin, np.array([e1, e2, [a2 * b3 - a3 * b2, a3 * b1 - a1 * b3, a1 * b2 - a2 * b1]]), length
 
 
 def normalise_path(path, end=None, up=UP) -> np.ndarray:

@@ -150,7 +150,6 @@ def trial_metrics(trial: Trial, n: int = metrics.N_SAMPLES) -> tuple[dict[str, f
     hand = trial.hand
     joint = np.column_stack(joint_angles(trial))
     try:
-        hand_speed = metrics.speed(hand, t)
         k = metrics.release_index(hand, t)
         # Hand and joint paths resampled together: the same filter and instants, one call.
         hand_norm = metrics.normalise_path(hand)
@@ -158,14 +157,23 @@ def trial_metrics(trial: Trial, n: int = metrics.N_SAMPLES) -> tuple[dict[str, f
             hand_norm[:, 2] = -hand_norm[:, 2]
         both = metrics.resample(np.column_stack([hand_norm, joint]), n, t=t)
         hand_path, joint_path = both[:, :3], both[:, 3:]
-        joint_speed = metrics.speed(joint, t)
-        joint_sparc = metrics.sparc(joint_speed, fs) if joint_speed.max() > 0 else 0.0
         plane = metrics.vertical_plane_path(hand)
+        # The velocities of the hand, the joints and the planar path in one call (column by column,
+        # the same numbers), and the four smoothness spectra in one FFT call.
+        velocity = metrics.velocity(np.column_stack([hand, joint, plane]), t)
+        hand_speed = np.linalg.norm(velocity[:, :3], axis=1)
+        joint_speed = np.linalg.norm(velocity[:, 3:5], axis=1)
         joint_rates = _scripts_joint_rates(trial)
+        moving = [joint_speed.max() > 0, joint_rates.max() > 0]  # a still joint signal's smoothness is 0
+        speeds = [hand_speed, np.linalg.norm(velocity[:, 5:], axis=1)]
+        smoothness = iter(metrics.sparcs(np.stack(speeds + [s for s, m in zip((joint_speed, joint_rates), moving,
+                                                                                   strict=True) if m]), fs))
+        hand_sparc, hand_sparc_scripts = next(smoothness), next(smoothness)
+        joint_sparc, joint_sparc_scripts = (next(smoothness) if m else 0.0 for m in moving)
         values = {
             "completion_time_s": metrics.completion_time(t),
             "release_time_s": float(t[k] - t[0]) if k is not None else math.nan,
-            "hand_sparc": metrics.sparc(hand_speed, fs),
+            "hand_sparc": hand_sparc,
             "c7_displacement_m": metrics.displacement(trial.c7),
             "acromion_displacement_m": metrics.displacement(trial.acromion),
             "joint_sparc": joint_sparc,
@@ -176,8 +184,8 @@ def trial_metrics(trial: Trial, n: int = metrics.N_SAMPLES) -> tuple[dict[str, f
             "target_index": float(TARGETS.index(trial.target)),
             "hand_start_x": float(hand[0, 0]), "hand_start_y": float(hand[0, 1]),
             "hand_start_z": float(hand[0, 2]),
-            "hand_sparc_scripts": metrics.sparc(metrics.speed(plane, t), fs),
-            "joint_sparc_scripts": metrics.sparc(joint_rates, fs) if joint_rates.max() > 0 else 0.0,
+            "hand_sparc_scripts": hand_sparc_scripts,
+            "joint_sparc_scripts": joint_sparc_scripts,
             "quality_bits": float(quality.bits), "quality_excluded_samples": float(excluded.size),
             "quality_first_sample": float(excluded[0]) if excluded.size else math.nan,
             "quality_last_sample": float(excluded[-1]) if excluded.size else math.nan,

@@ -81,6 +81,31 @@ def sample_list(idx: np.ndarray) -> str:
     return f"sample{'s' if idx.size > 1 else ''} {shown}"
 
 
+def _time_step(t: np.ndarray) -> float:
+    """The log's median time step, s (1/90 s when it is not positive), the shortest time a jump check
+    allows between two samples."""
+    step = np.diff(t)
+    dt = float(np.median(step)) if step.size else 0.0
+    return dt if dt > 0 else 1.0 / 90.0
+
+
+def _clean(positions: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Per channel of ``positions`` (channels, n, 3), whether :func:`excluded_samples` finds nothing
+    there, for all channels at once: every coordinate finite and within :data:`MAX_COORDINATE_M`, no
+    sample at the origin, and no step between consecutive samples faster than :data:`MAX_SPEED_M_S`
+    over ``max(|dt|, median step)``, the test ``excluded_samples`` makes when every sample is good
+    (within ``|dt|`` alone, the common case, the median is not needed)."""
+    with np.errstate(invalid="ignore", over="ignore"):  # a channel with inf or NaN is not clean
+        credible = (np.abs(positions) <= MAX_COORDINATE_M).all(axis=(1, 2))  # NaN compares False
+        origin = (positions == 0.0).all(axis=2).any(axis=1)
+        steps = np.sqrt((np.square(positions[:, 1:] - positions[:, :-1])).sum(axis=2))
+        gaps = np.abs(t[1:] - t[:-1])
+        slow = steps <= MAX_SPEED_M_S * gaps
+        if not slow.all():
+            slow = steps <= MAX_SPEED_M_S * np.maximum(gaps, _time_step(t))
+        return credible & ~origin & slow.all(axis=1)
+
+
 def excluded_samples(p: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
     """Samples of the positions ``p`` (n, 3), m, at times ``t`` (n,), s, to exclude, and their kinds."""
     p = np.asarray(p, dtype=float)
@@ -93,8 +118,7 @@ def excluded_samples(p: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, tuple[st
     good = np.flatnonzero(~bad)
     smooth = True
     if good.size:
-        step = np.diff(t)
-        dt = float(np.median(step)) if step.size and np.median(step) > 0 else 1.0 / 90.0
+        dt = _time_step(t)
         # While no sample is a jump, the walk below steps from each good sample to the next: when no
         # such step is too fast (a clean log, nearly always) none is a jump, checked here at once.
         steps = np.linalg.norm(np.diff(p[good], axis=0), axis=1)
@@ -133,7 +157,13 @@ def bridged(trial: Trial) -> tuple[Trial, Quality]:
     channels = {"hand": trial.hand, **{name: tk.position for name, tk in trial.trackers.items()}}
     samples: dict[str, np.ndarray] = {}
     kinds: dict[str, tuple[str, ...]] = {}
-    for name, p in channels.items():
+    # The channels found clean together (nearly always all of them) need no sample-by-sample look.
+    positions = [np.asarray(p, dtype=float) for p in channels.values()]
+    together = all(p.shape == (t.shape[0], 3) for p in positions)
+    clean = _clean(np.stack(positions), t) if together else np.zeros(len(positions), dtype=bool)
+    for (name, p), ok in zip(channels.items(), clean.tolist(), strict=True):
+        if ok:
+            continue
         idx, found = excluded_samples(p, t)
         if idx.size == 0:
             continue

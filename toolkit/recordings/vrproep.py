@@ -41,6 +41,11 @@ BATCH_BYTES = 8 << 20
 buffers take some three times as much)."""
 _ITER_BATCH = 60  # logs per read_trials call of iter_trials: a pandas call costs about 13 M instructions, a log 5 M
 _FOREARM = tracker_columns(TRACKER_SUFFIX["forearm"])  # AB's own columns
+_LAYOUT = {modality: frozenset(names) for modality, names in COLUMNS.items()}
+_TRACKED_COLUMNS = {modality: tuple(name for tracker in TRACKERS_OF[modality]
+                                    for name in tracker_columns(TRACKER_SUFFIX[tracker])) + HAND_COLUMNS
+                    for modality in COLUMNS}
+"""Per modality, the columns of its trackers (``TRACKERS_OF`` order) and then of the hand."""
 
 
 def _enable_value(cell: str) -> float:
@@ -178,6 +183,7 @@ def read_trials(paths: Iterable[str | os.PathLike]) -> list[Trial | LogFormatErr
     paths = _path_list(paths)
     out: list[Trial | LogFormatError | None] = [None] * len(paths)
     groups: dict[tuple[bytes, str], list[tuple[int, Path, TrialFile, str, bytes]]] = {}
+    sizes: dict[tuple[bytes, str], int] = {}  # bytes of each group's logs
     for k, csv_path in enumerate(paths):
         try:
             path, info, side = _trial_file(csv_path, None, None, None)
@@ -192,10 +198,11 @@ def read_trials(paths: Iterable[str | os.PathLike]) -> list[Trial | LogFormatErr
                 b"+" in body and (body.startswith(b"+") or b",+" in body or b"\n+" in body)):
             continue
         key = (raw[:end], info.modality)
-        logs = groups.setdefault(key, [])
-        logs.append((k, path, info, side, body))
-        if sum(len(log[-1]) for log in logs) >= BATCH_BYTES:  # long recordings: bounded memory
+        groups.setdefault(key, []).append((k, path, info, side, body))
+        sizes[key] = sizes.get(key, 0) + len(body)
+        if sizes[key] >= BATCH_BYTES:  # long recordings: bounded memory
             _read_group(*key, groups.pop(key), out)
+            del sizes[key]
     for (header, modality), logs in groups.items():
         _read_group(header, modality, logs, out)
     for k, result in enumerate(out):
@@ -336,15 +343,16 @@ def _trial(path: Path, info: TrialFile, side: str, col: dict[str, int], data: np
     modality = info.modality
     enable_col = col.get("enable")
     t = data[:, col["t"]]
-    dt = np.diff(t)
-    if dt.size and not (dt > 0).all():
-        k = int(np.argmax(dt <= 0)) + 1
-        raise LogFormatError(
-            f"{path}: column t must increase; line {k + 2} has t={t[k]:g} after t={t[k - 1]:g}"
-        )
-    if dt.size:
+    dt = t[1:] - t[:-1]
+    low, high = PLATFORM_DT / DT_TOLERANCE, PLATFORM_DT * DT_TOLERANCE
+    if dt.size and not (dt.min() >= low and dt.max() <= high):  # else t increases and its median step is fine
+        if not (dt > 0).all():
+            k = int(np.argmax(dt <= 0)) + 1
+            raise LogFormatError(
+                f"{path}: column t must increase; line {k + 2} has t={t[k]:g} after t={t[k - 1]:g}"
+            )
         spacing = float(np.median(dt))
-        if not PLATFORM_DT / DT_TOLERANCE <= spacing <= PLATFORM_DT * DT_TOLERANCE:
+        if not low <= spacing <= high:
             raise LogFormatError(
                 f"{path}: column t has a median spacing of {spacing:.6g}, expected about 1/90 s "
                 f"(accepted {PLATFORM_DT / DT_TOLERANCE:.4g}..{PLATFORM_DT * DT_TOLERANCE:.4g} s): "
@@ -361,15 +369,12 @@ def _trial(path: Path, info: TrialFile, side: str, col: dict[str, int], data: np
             f"{path}: column loc is {loc[0]:g}; accepted 0 (close), 1 (mid), 2 (far), 3 (high)"
         )
 
-    def cols(names_: tuple[str, ...]) -> np.ndarray:
-        return data[:, [col[n] for n in names_]]
-
-    trackers = {}
-    for name in TRACKERS_OF[modality]:
-        block = cols(tracker_columns(TRACKER_SUFFIX[name]))
-        trackers[name] = Tracker(position=block[:, 6:9], angles=block[:, 3:6], angular_velocity=block[:, 0:3])
-    hand = cols(HAND_COLUMNS)
-    layout = set(COLUMNS[modality])
+    # The trackers' channels and the hand's in one indexing call, each tracker's three a view of it.
+    block = data[:, [col[name] for name in _TRACKED_COLUMNS[modality]]]
+    trackers = {name: Tracker(position=block[:, 9 * k + 6:9 * k + 9], angles=block[:, 9 * k + 3:9 * k + 6],
+                              angular_velocity=block[:, 9 * k:9 * k + 3])
+                for k, name in enumerate(TRACKERS_OF[modality])}
+    hand = block[:, 9 * len(trackers):]
     prosthetic = modality != "AB"
     return Trial(
         modality=modality,
@@ -380,12 +385,13 @@ def _trial(path: Path, info: TrialFile, side: str, col: dict[str, int], data: np
         trackers=trackers,
         elbow_angle=data[:, col["qE"]].copy() if prosthetic else None,
         elbow_velocity=data[:, col["qDotE"]].copy() if prosthetic else None,
-        emg=cols(("emgA", "emgB")) if modality == "EP" else None,
+        emg=data[:, [col["emgA"], col["emgB"]]] if modality == "EP" else None,
         enable=data[:, enable_col] != 0 if prosthetic else None,
         subject=info.subject,
         session=info.session,
         iteration=info.iteration,
         source=path,
-        extra={name: data[:, k].copy() for name, k in col.items() if name not in layout},
+        extra={name: data[:, k].copy() for name, k in col.items() if name not in _LAYOUT[modality]}
+        if len(col) > len(_LAYOUT[modality]) else {},
         side=side,
     )
