@@ -270,7 +270,8 @@ def analyze(dataset_root: str | Path, skip_bad: bool = False, cache_dir: str | P
     cache_dir = Path(cache_dir) if cache_dir is not None else None
     cached = _load_cache(cache_dir)
     infos: dict[str, int] = {}
-    keys = [log_key(f.path, infos) for f in files]
+    # Without a cache a trial needs no key beyond its path (no stat of every log).
+    keys = [log_key(f.path, infos) for f in files] if cache_dir is not None else [str(f.path) for f in files]
     results: dict[str, tuple[dict[str, float], TrialPaths]] = {}
     todo = []
     for f, key in zip(files, keys, strict=True):

@@ -125,9 +125,8 @@ def _sparc_rows(v: np.ndarray, fs, fc, amp_th, padlevel, names: list[str]) -> li
         if peak == 0:
             raise SynergyInputError(f"{name}: all zero, smoothness is undefined for a still signal")
     f = np.arange(magnitudes.shape[1]) * (float(fs) / nfft)
-    band = f <= float(fc)
-    f = f[band]
-    magnitudes = magnitudes[:, band] / peaks[:, None]
+    f = f[:int(np.count_nonzero(f <= float(fc)))]  # the band, from 0 Hz: f increases
+    magnitudes = magnitudes[:, :f.shape[0]] / peaks[:, None]
     # The band keeps every bin from the first to the last one above the threshold (the authors'
     # code), so gaps below the threshold inside the band still count.
     above = magnitudes >= amp_th
@@ -223,8 +222,34 @@ def antialias_taps(n_in: int, n_out: int) -> np.ndarray:
     # scipy.signal.firwin(2 half + 1, 1 / r, window=("kaiser", beta)), written out with numpy (equal
     # to 1e-16, a test checks): importing scipy.signal costs a second in every process.
     cutoff = 1.0 / r
-    taps = cutoff * np.sinc(cutoff * np.arange(-half, half + 1)) * np.kaiser(2 * half + 1, KAISER_BETA)
+    taps = cutoff * np.sinc(cutoff * np.arange(-half, half + 1)) * _kaiser(2 * half + 1)
     return taps / taps.sum()
+
+
+@lru_cache(maxsize=256)
+def _kaiser(length: int) -> np.ndarray:
+    """``np.kaiser(length, KAISER_BETA)`` (read-only): a few lengths serve every log length."""
+    return _read_only(np.kaiser(length, KAISER_BETA))
+
+
+@lru_cache(maxsize=1024)
+def _ramp(m: int) -> np.ndarray:
+    """``arange(m) / (m - 1)`` (read-only): the fraction of the span at each of ``m`` samples."""
+    return _read_only(np.arange(m) / (m - 1))
+
+
+@lru_cache(maxsize=1024)
+def _output_grid(m: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """For ``n`` instants evenly spaced over ``m`` samples: the sample before each and the fraction
+    of the step to the next (n, 1), read-only."""
+    positions = np.arange(n) * ((m - 1.0) / (n - 1))
+    i0 = np.minimum(positions.astype(np.intp), m - 2)
+    return _read_only(i0), _read_only((positions - i0)[:, None])
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
 
 
 def resample(x, n: int = N_SAMPLES, t=None) -> np.ndarray:
@@ -246,22 +271,22 @@ def resample(x, n: int = N_SAMPLES, t=None) -> np.ndarray:
     m = y.shape[0]
     if t is not None:
         t = _times(t, m)
-        uniform = t[0] + (t[-1] - t[0]) * (np.arange(m) / (m - 1))
+        uniform = t[0] + (t[-1] - t[0]) * _ramp(m)
         if np.abs(t - uniform).max() > 1e-6 * (t[-1] - t[0]):
             y = np.column_stack([np.interp(uniform, t, col) for col in y.T])
     if m > n:
-        s = (np.arange(m) / (m - 1))[:, None]
-        line = y[0] + s * (y[-1] - y[0])
+        line = y[0] + _ramp(m)[:, None] * (y[-1] - y[0])
         taps = antialias_taps(m, n)
         half = taps.shape[0] // 2
         rest = y - line  # zero at both ends: odd reflection about them is a sign flip
         rest = np.concatenate([-rest[half:0:-1], rest, -rest[-2:-half - 2:-1]])
-        # Symmetric taps: the convolution is a dot product with each window, all columns at once.
-        windows = np.lib.stride_tricks.sliding_window_view(rest, taps.shape[0], axis=0)
+        # Symmetric taps: the convolution is a dot product with each window, all columns at once
+        # (rest's windows along its first axis, as sliding_window_view makes them).
+        windows = np.lib.stride_tricks.as_strided(rest, (m, rest.shape[1], taps.shape[0]),
+                                                  (rest.strides[0], rest.strides[1], rest.strides[0]),
+                                                  writeable=False)
         y = windows @ taps + line
-    positions = np.arange(n) * ((m - 1.0) / (n - 1))
-    i0 = np.minimum(positions.astype(np.intp), m - 2)
-    frac = (positions - i0)[:, None]
+    i0, frac = _output_grid(m, n)
     out = y[i0] * (1.0 - frac) + y[i0 + 1] * frac
     out[-1] = y[-1]
     return out[:, 0] if flat else out

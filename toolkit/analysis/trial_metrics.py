@@ -162,21 +162,18 @@ def trial_metrics(trial: Trial, n: int = metrics.N_SAMPLES) -> tuple[dict[str, f
         # the same numbers), and the four smoothness spectra in one FFT call.
         velocity = metrics.velocity(np.column_stack([hand, joint, plane]), t)
         hand_speed = np.linalg.norm(velocity[:, :3], axis=1)
-        joint_speed = np.linalg.norm(velocity[:, 3:5], axis=1)
-        joint_rates = _scripts_joint_rates(trial)
-        moving = [joint_speed.max() > 0, joint_rates.max() > 0]  # a still joint signal's smoothness is 0
-        speeds = [hand_speed, np.linalg.norm(velocity[:, 5:], axis=1)]
-        smoothness = iter(metrics.sparcs(np.stack(speeds + [s for s, m in zip((joint_speed, joint_rates), moving,
-                                                                                   strict=True) if m]), fs))
-        hand_sparc, hand_sparc_scripts = next(smoothness), next(smoothness)
-        joint_sparc, joint_sparc_scripts = (next(smoothness) if m else 0.0 for m in moving)
+        speeds = {"hand_sparc": hand_speed, "hand_sparc_scripts": np.linalg.norm(velocity[:, 5:], axis=1),
+                  "joint_sparc": np.linalg.norm(velocity[:, 3:5], axis=1),
+                  "joint_sparc_scripts": _scripts_joint_rates(trial)}
+        # A still joint signal's smoothness is 0 (the hand moves: normalise_path refused a still one).
+        moving = [name for name, s in speeds.items() if name.startswith("hand") or s.max() > 0]
+        arcs = metrics.sparcs(np.stack([speeds[name] for name in moving]), fs)
+        smoothness = dict.fromkeys(speeds, 0.0) | dict(zip(moving, arcs, strict=True))
         values = {
             "completion_time_s": metrics.completion_time(t),
             "release_time_s": float(t[k] - t[0]) if k is not None else math.nan,
-            "hand_sparc": hand_sparc,
             "c7_displacement_m": metrics.displacement(trial.c7),
             "acromion_displacement_m": metrics.displacement(trial.acromion),
-            "joint_sparc": joint_sparc,
             "hand_path_length_m": float(np.linalg.norm(np.diff(hand, axis=0), axis=1).sum()),
             "reach_length_m": float(np.linalg.norm(hand[-1] - hand[0])),
             "peak_hand_speed_m_s": float(hand_speed.max()),
@@ -184,8 +181,7 @@ def trial_metrics(trial: Trial, n: int = metrics.N_SAMPLES) -> tuple[dict[str, f
             "target_index": float(TARGETS.index(trial.target)),
             "hand_start_x": float(hand[0, 0]), "hand_start_y": float(hand[0, 1]),
             "hand_start_z": float(hand[0, 2]),
-            "hand_sparc_scripts": hand_sparc_scripts,
-            "joint_sparc_scripts": joint_sparc_scripts,
+            **smoothness,
             "quality_bits": float(quality.bits), "quality_excluded_samples": float(excluded.size),
             "quality_first_sample": float(excluded[0]) if excluded.size else math.nan,
             "quality_last_sample": float(excluded[-1]) if excluded.size else math.nan,

@@ -274,10 +274,11 @@ def _read_group(header: bytes, modality: str, logs: list, out: list) -> None:
             return
         frame.insert(enable_col, enable_col, enabled)
     data = frame.to_numpy(dtype=np.float64)
+    finite = np.isfinite(data).all(axis=1)
     start = 0
     for (k, path, info, side, _), n in zip(logs, rows, strict=True):
-        block, start = data[start:start + n], start + n
-        if np.isfinite(block).all():
+        block, ok, start = data[start:start + n], finite[start:start + n].all(), start + n
+        if ok:
             try:
                 out[k] = _trial(path, info, side, col, block)
             except LogFormatError as exc:
