@@ -161,9 +161,9 @@ def trial_metrics(trial: Trial, n: int = metrics.N_SAMPLES) -> tuple[dict[str, f
         # The velocities of the hand, the joints and the planar path in one call (column by column,
         # the same numbers), and the four smoothness spectra in one FFT call.
         velocity = metrics.velocity(np.column_stack([hand, joint, plane]), t)
-        hand_speed = np.linalg.norm(velocity[:, :3], axis=1)
-        speeds = {"hand_sparc": hand_speed, "hand_sparc_scripts": np.linalg.norm(velocity[:, 5:], axis=1),
-                  "joint_sparc": np.linalg.norm(velocity[:, 3:5], axis=1),
+        hand_speed = metrics.row_norms(velocity[:, :3])
+        speeds = {"hand_sparc": hand_speed, "hand_sparc_scripts": metrics.row_norms(velocity[:, 5:]),
+                  "joint_sparc": metrics.row_norms(velocity[:, 3:5]),
                   "joint_sparc_scripts": _scripts_joint_rates(trial)}
         # A still joint signal's smoothness is 0 (the hand moves: normalise_path refused a still one).
         moving = [name for name, s in speeds.items() if name.startswith("hand") or s.max() > 0]
@@ -174,7 +174,7 @@ def trial_metrics(trial: Trial, n: int = metrics.N_SAMPLES) -> tuple[dict[str, f
             "release_time_s": float(t[k] - t[0]) if k is not None else math.nan,
             "c7_displacement_m": metrics.displacement(trial.c7),
             "acromion_displacement_m": metrics.displacement(trial.acromion),
-            "hand_path_length_m": float(np.linalg.norm(np.diff(hand, axis=0), axis=1).sum()),
+            "hand_path_length_m": float(metrics.row_norms(hand[1:] - hand[:-1]).sum()),
             "reach_length_m": float(np.linalg.norm(hand[-1] - hand[0])),
             "peak_hand_speed_m_s": float(hand_speed.max()),
             "n_samples": float(trial.n),

@@ -98,7 +98,8 @@ def _clean(positions: np.ndarray, t: np.ndarray) -> np.ndarray:
     with np.errstate(invalid="ignore", over="ignore"):  # a channel with inf or NaN is not clean
         credible = (np.abs(positions) <= MAX_COORDINATE_M).all(axis=(1, 2))  # NaN compares False
         origin = (positions == 0.0).all(axis=2).any(axis=1)
-        steps = np.sqrt((np.square(positions[:, 1:] - positions[:, :-1])).sum(axis=2))
+        d = positions[:, 1:] - positions[:, :-1]
+        steps = np.sqrt(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1] + d[..., 2] * d[..., 2])  # norm(d, axis=2)
         gaps = np.abs(t[1:] - t[:-1])
         slow = steps <= MAX_SPEED_M_S * gaps
         if not slow.all():
