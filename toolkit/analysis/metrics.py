@@ -368,8 +368,11 @@ def pad_paths(paths) -> np.ndarray:
         raise SynergyInputError("paths: no paths given")
     if len({a.shape[1] for a in arrays}) > 1:
         raise SynergyInputError(f"paths: coordinates differ: {sorted({a.shape[1] for a in arrays})}")
-    n = max(a.shape[0] for a in arrays)
-    return np.stack([np.concatenate([a, np.repeat(a[-1:], n - a.shape[0], axis=0)]) for a in arrays])
+    out = np.empty((len(arrays), max(a.shape[0] for a in arrays), arrays[0].shape[1]))
+    for k, a in enumerate(arrays):
+        out[k, :a.shape[0]] = a
+        out[k, a.shape[0]:] = a[-1]
+    return out
 
 
 def path_variability_xy(paths) -> float:
@@ -400,9 +403,11 @@ def path_difference_xy(path_a, path_b) -> float:
         raise SynergyInputError(
             f"path_a, path_b: expected (n, d >= 2) paths of the same d, got {a.shape} and {b.shape}"
         )
-    n = b.shape[0]
-    a = np.concatenate([a[:n], np.repeat(a[-1:], max(n - a.shape[0], 0), axis=0)])
-    sums = np.abs(a[:, :2] - b[:, :2]).sum(axis=0)
+    m = min(a.shape[0], b.shape[0])
+    d = np.empty((b.shape[0], 2))
+    d[:m] = a[:m, :2] - b[:m, :2]
+    d[m:] = a[-1, :2] - b[m:, :2]  # a padded with its last sample
+    sums = np.abs(d).sum(axis=0)
     return float(np.hypot(sums[0], sums[1]))
 
 

@@ -159,6 +159,7 @@ def summary_table(trials: pd.DataFrame, paths: list[TrialPaths]) -> tuple[
     torder = {t: k for k, t in enumerate(TARGETS)}
     groups = sorted(grouped.indices.items(), key=lambda kv: (kv[0][0], order[kv[0][1]], torder[kv[0][2]]))
     positions = last.index.to_numpy()
+    cells = agg.to_dict("index")
     mean_paths: dict[tuple[str, str, str], tuple[np.ndarray, np.ndarray]] = {}
     rows = []
     for key, pos in groups:
@@ -168,7 +169,7 @@ def summary_table(trials: pd.DataFrame, paths: list[TrialPaths]) -> tuple[
         mean_paths[key] = (hand.mean(axis=0), joint.mean(axis=0))
         several = len(idx) > 1
         rows.append({
-            "subject": key[0], "modality": key[1], "target": key[2], **agg.loc[key].to_dict(),
+            "subject": key[0], "modality": key[1], "target": key[2], **cells[key],
             "hand_path_variability": metrics.path_variability(hand) if several else math.nan,
             "joint_path_variability_rad": metrics.path_variability(joint) if several else math.nan,
             "hand_path_variability_xy": metrics.path_variability_xy([paths[i].raw[:, :2] for i in idx])
