@@ -36,7 +36,7 @@ from toolkit.errors import (
 )
 from toolkit.recordings.counterfactual_dataset import run_dataset, trial_result
 from toolkit.recordings.replay import agreement, replay
-from toolkit.recordings.tracker_quality import MAX_SPEED_M_S, bridged
+from toolkit.recordings.tracker_quality import MAX_SPEED_M_S, bridged, excluded_samples
 from toolkit.recordings.trial import Tracker
 from toolkit.recordings.vrproep import read_trial
 from toolkit.report.claims import load_claims
@@ -202,6 +202,22 @@ def test_any_finite_rows_give_finite_metrics_or_a_named_flag(start, rows, channe
     assert values["quality_bits"] == quality.bits
     if moved and values["quality_bits"] == 0:  # unflagged: the rows were a credible motion
         assert np.all(np.abs(block) <= 10.0) and not np.any(np.all(block == 0.0, axis=1))
+
+
+def test_a_repeated_time_stamp_is_no_jump_and_a_fast_step_still_is():
+    # The channels found clean at once (every step within the speed bound over its own time step or,
+    # failing that, the median step) and the sample-by-sample walk agree.
+    t = _BASE.t.copy()
+    t[5:] -= t[5] - t[4]  # sample 5 logged at sample 4's time: a step of 0 s
+    repeated = dataclasses_replace(_BASE, t=t)
+    _, quality = bridged(repeated)
+    assert quality.bits == 0 and all(excluded_samples(p, t)[0].size == 0
+                                     for p in [repeated.hand, *(tk.position for tk in repeated.trackers.values())])
+    hand = _BASE.hand.copy()
+    hand[30:] += [0.5, 0.0, 0.0]  # 0.5 m in one step of 1/90 s: 45 m/s
+    _, quality = bridged(dataclasses_replace(repeated, hand=hand))
+    assert list(quality.samples) == ["hand"] and quality.kinds["hand"] == ("jump",)
+    assert np.array_equal(quality.samples["hand"], excluded_samples(hand, t)[0])
 
 
 def dataclasses_replace(trial, **kw):

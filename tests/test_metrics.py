@@ -314,3 +314,29 @@ def test_velocity_equals_numpy_gradient_on_uneven_times(seed):
     p = rng.normal(size=(50, 3))
     np.testing.assert_allclose(metrics.velocity(p, t), np.gradient(p, t, axis=0), rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(metrics.velocity(p[:, 0], t), np.gradient(p[:, 0], t), rtol=1e-12, atol=1e-12)
+
+
+# --- batched forms: the same floats as one by one -------------------------------------------
+
+def test_sparcs_of_rows_are_sparc_of_each_row_to_the_bit():
+    rng = np.random.default_rng(4)
+    speeds = np.abs(rng.normal(size=(4, 237))) + min_jerk_speed(2.36)[None, :237]
+    assert metrics.sparcs(speeds, fs=90.0) == [metrics.sparc(v, fs=90.0) for v in speeds]
+    # A band of one bin (fc below the bin spacing, 1/1024 Hz here) has an arc of 0, as sparc says of it.
+    flat = np.ones((1, 64))
+    assert metrics.sparcs(flat, fs=1.0, fc=1e-4) == [metrics.sparc(flat[0], fs=1.0, fc=1e-4)] == [0.0]
+
+
+@pytest.mark.parametrize(("bad", "match"), [(np.ones(10), "speeds"), (np.ones((2, 1)), "2 samples"),
+                                            (np.vstack([np.ones(20), np.zeros(20)]), "speeds row 1: all zero")])
+def test_sparcs_refuses_what_is_not_rows_of_moving_speeds(bad, match):
+    with pytest.raises(SynergyInputError, match=match):
+        metrics.sparcs(bad, fs=90.0)
+
+
+@pytest.mark.parametrize("d", [1, 2, 3, 7])
+def test_row_norms_are_numpys_norms_to_the_bit(d):
+    x = np.random.default_rng(d).normal(size=(5000, d)) * np.logspace(-3, 3, 5000)[:, None]
+    assert np.array_equal(metrics.row_norms(x), np.linalg.norm(x, axis=1))
+    with pytest.raises(SynergyInputError, match="1 <= d < 8"):
+        metrics.row_norms(np.ones((3, 8)))
