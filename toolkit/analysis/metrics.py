@@ -64,6 +64,19 @@ def _times(t, n: int) -> np.ndarray:
     return t
 
 
+def row_norms(x) -> np.ndarray:
+    """Euclidean norm of each row of ``x`` (N, d), d < 8: the same floats as
+    ``np.linalg.norm(x, axis=1)`` (whose sum over so few columns runs left to right too), in a
+    third of its time."""
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim != 2 or not 0 < x.shape[1] < 8:
+        raise SynergyInputError(f"x: expected (N, d) rows with 1 <= d < 8, got shape {x.shape}")
+    total = x[:, 0] * x[:, 0]
+    for j in range(1, x.shape[1]):
+        total += x[:, j] * x[:, j]
+    return np.sqrt(total)
+
+
 def velocity(position, t) -> np.ndarray:
     """Velocity (N, d) of positions ``position`` (N, d) sampled at times ``t`` (N,): second-order
     central differences inside (the non-uniform-spacing formula), first-order one-sided at the
@@ -85,7 +98,7 @@ def velocity(position, t) -> np.ndarray:
 def speed(position, t) -> np.ndarray:
     """Speed (N,) = |velocity|, in the positions' unit per second."""
     v = velocity(position, t)
-    return np.abs(v) if v.ndim == 1 else np.linalg.norm(v, axis=1)
+    return np.abs(v) if v.ndim == 1 else row_norms(v)
 
 
 def sparc(speed, fs: float, fc: float = 10.0, amp_th: float = 0.05, padlevel: int = 4) -> float:
@@ -95,6 +108,20 @@ def sparc(speed, fs: float, fc: float = 10.0, amp_th: float = 0.05, padlevel: in
     points; the band runs from 0 Hz up to ``fc`` and is cut to the last frequency whose magnitude
     is at least ``amp_th`` of the peak. Dimensionless, negative; more negative = less smooth."""
     v = _array("speed", speed, (1,), min_len=2)
+    return _sparc_rows(v[None, :], fs, fc, amp_th, padlevel, ["speed"])[0]
+
+
+def sparcs(speeds, fs: float, fc: float = 10.0, amp_th: float = 0.05, padlevel: int = 4) -> list[float]:
+    """``sparc`` of each row of ``speeds`` (k, N), profiles of one length (e.g. the hand and joint
+    speeds of one trial): the spectra in one FFT call, the same values as ``sparc`` row by row."""
+    v = _array("speeds", speeds, (2,))
+    if v.shape[1] < 2:
+        raise SynergyInputError(f"speeds: needs at least 2 samples, got {v.shape[1]}")
+    return _sparc_rows(v, fs, fc, amp_th, padlevel, [f"speeds row {k}" for k in range(v.shape[0])])
+
+
+def _sparc_rows(v: np.ndarray, fs, fc, amp_th, padlevel, names: list[str]) -> list[float]:
+    """``sparc`` of each row of the checked profiles ``v`` (k, N); ``names`` name the rows in errors."""
     for name, value in (("fs", fs), ("fc", fc)):
         try:
             ok = not isinstance(value, bool) and math.isfinite(float(value)) and float(value) > 0
@@ -106,23 +133,26 @@ def sparc(speed, fs: float, fc: float = 10.0, amp_th: float = 0.05, padlevel: in
         raise SynergyInputError(f"amp_th: expected a fraction in (0, 1), got {amp_th!r}")
     if isinstance(padlevel, bool) or not isinstance(padlevel, (int, np.integer)) or not 0 <= padlevel <= 10:
         raise SynergyInputError(f"padlevel: expected an integer in [0, 10], got {padlevel!r}")
-    nfft = 2 ** (int(math.ceil(math.log2(v.shape[0]))) + int(padlevel))
-    magnitude = np.abs(np.fft.rfft(v, nfft))
-    peak = magnitude.max()
-    if peak == 0:
-        raise SynergyInputError("speed: all zero, smoothness is undefined for a still signal")
-    magnitude /= peak
-    f = np.arange(magnitude.shape[0]) * (float(fs) / nfft)
-    band = f <= float(fc)
-    f, magnitude = f[band], magnitude[band]
-    above = np.nonzero(magnitude >= amp_th)[0]
-    # The band keeps every bin from the first to the last one above the threshold (the
-    # authors' code), so gaps below the threshold inside the band still count.
-    f, magnitude = f[above[0] : above[-1] + 1], magnitude[above[0] : above[-1] + 1]
-    if f.shape[0] < 2:
-        return 0.0
-    df = np.diff(f) / (f[-1] - f[0])
-    return -float(np.sum(np.sqrt(df**2 + np.diff(magnitude) ** 2)))
+    nfft = 2 ** (int(math.ceil(math.log2(v.shape[1]))) + int(padlevel))
+    magnitudes = np.abs(np.fft.rfft(v, nfft, axis=1))  # each row as its own rfft, to the bit
+    peaks = magnitudes.max(axis=1)
+    for name, peak in zip(names, peaks.tolist(), strict=True):
+        if peak == 0:
+            raise SynergyInputError(f"{name}: all zero, smoothness is undefined for a still signal")
+    f = np.arange(magnitudes.shape[1]) * (float(fs) / nfft)
+    f = f[:int(np.count_nonzero(f <= float(fc)))]  # the band, from 0 Hz: f increases
+    magnitudes = magnitudes[:, :f.shape[0]] / peaks[:, None]
+    # The band keeps every bin from the first to the last one above the threshold (the authors'
+    # code), so gaps below the threshold inside the band still count.
+    above = magnitudes >= amp_th
+    firsts = np.argmax(above, axis=1).tolist()
+    lasts = np.where(above.any(axis=1), above.shape[1] - np.argmax(above[:, ::-1], axis=1), firsts).tolist()
+    # Each row's arc: the terms elementwise for all rows, each row's sum over its own band
+    # (np.sum of the same contiguous run as before: the same rounding).
+    df = np.diff(f)[None, :] / np.array([f[b - 1] - f[a] if b - a >= 2 else 1.0
+                                         for a, b in zip(firsts, lasts, strict=True)])[:, None]
+    arcs = np.sqrt(df**2 + np.diff(magnitudes, axis=1) ** 2)
+    return [-float(np.sum(arc[a:b - 1])) if b - a >= 2 else 0.0 for arc, a, b in zip(arcs, firsts, lasts, strict=True)]
 
 
 def reach_frame(path, end=None, up=UP) -> tuple[np.ndarray, np.ndarray, float]:
@@ -164,7 +194,8 @@ def reach_frame(path, end=None, up=UP) -> tuple[np.ndarray, np.ndarray, float]:
     else:
         proj = dev @ e2
         e2 *= 1.0 if proj[np.argmax(np.abs(proj))] >= 0 else -1.0
-    return origin, np.vstack([e1, e2, np.cross(e1, e2)]), length
+    (a1, a2, a3), (b1, b2, b3) = e1.tolist(), e2.tolist()  # e1 x e2, as np.cross computes it
+    return origin, np.array([e1, e2, [a2 * b3 - a3 * b2, a3 * b1 - a1 * b3, a1 * b2 - a2 * b1]]), length
 
 
 def normalise_path(path, end=None, up=UP) -> np.ndarray:
@@ -206,8 +237,34 @@ def antialias_taps(n_in: int, n_out: int) -> np.ndarray:
     # scipy.signal.firwin(2 half + 1, 1 / r, window=("kaiser", beta)), written out with numpy (equal
     # to 1e-16, a test checks): importing scipy.signal costs a second in every process.
     cutoff = 1.0 / r
-    taps = cutoff * np.sinc(cutoff * np.arange(-half, half + 1)) * np.kaiser(2 * half + 1, KAISER_BETA)
+    taps = cutoff * np.sinc(cutoff * np.arange(-half, half + 1)) * _kaiser(2 * half + 1)
     return taps / taps.sum()
+
+
+@lru_cache(maxsize=256)
+def _kaiser(length: int) -> np.ndarray:
+    """``np.kaiser(length, KAISER_BETA)`` (read-only): a few lengths serve every log length."""
+    return _read_only(np.kaiser(length, KAISER_BETA))
+
+
+@lru_cache(maxsize=1024)
+def _ramp(m: int) -> np.ndarray:
+    """``arange(m) / (m - 1)`` (read-only): the fraction of the span at each of ``m`` samples."""
+    return _read_only(np.arange(m) / (m - 1))
+
+
+@lru_cache(maxsize=1024)
+def _output_grid(m: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """For ``n`` instants evenly spaced over ``m`` samples: the sample before each and the fraction
+    of the step to the next (n, 1), read-only."""
+    positions = np.arange(n) * ((m - 1.0) / (n - 1))
+    i0 = np.minimum(positions.astype(np.intp), m - 2)
+    return _read_only(i0), _read_only((positions - i0)[:, None])
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.flags.writeable = False
+    return a
 
 
 def resample(x, n: int = N_SAMPLES, t=None) -> np.ndarray:
@@ -229,22 +286,22 @@ def resample(x, n: int = N_SAMPLES, t=None) -> np.ndarray:
     m = y.shape[0]
     if t is not None:
         t = _times(t, m)
-        uniform = t[0] + (t[-1] - t[0]) * (np.arange(m) / (m - 1))
+        uniform = t[0] + (t[-1] - t[0]) * _ramp(m)
         if np.abs(t - uniform).max() > 1e-6 * (t[-1] - t[0]):
             y = np.column_stack([np.interp(uniform, t, col) for col in y.T])
     if m > n:
-        s = (np.arange(m) / (m - 1))[:, None]
-        line = y[0] + s * (y[-1] - y[0])
+        line = y[0] + _ramp(m)[:, None] * (y[-1] - y[0])
         taps = antialias_taps(m, n)
         half = taps.shape[0] // 2
         rest = y - line  # zero at both ends: odd reflection about them is a sign flip
         rest = np.concatenate([-rest[half:0:-1], rest, -rest[-2:-half - 2:-1]])
-        # Symmetric taps: the convolution is a dot product with each window, all columns at once.
-        windows = np.lib.stride_tricks.sliding_window_view(rest, taps.shape[0], axis=0)
+        # Symmetric taps: the convolution is a dot product with each window, all columns at once
+        # (rest's windows along its first axis, as sliding_window_view makes them).
+        windows = np.lib.stride_tricks.as_strided(rest, (m, rest.shape[1], taps.shape[0]),
+                                                  (rest.strides[0], rest.strides[1], rest.strides[0]),
+                                                  writeable=False)
         y = windows @ taps + line
-    positions = np.arange(n) * ((m - 1.0) / (n - 1))
-    i0 = np.minimum(positions.astype(np.intp), m - 2)
-    frac = (positions - i0)[:, None]
+    i0, frac = _output_grid(m, n)
     out = y[i0] * (1.0 - frac) + y[i0 + 1] * frac
     out[-1] = y[-1]
     return out[:, 0] if flat else out
@@ -360,8 +417,11 @@ def pad_paths(paths) -> np.ndarray:
         raise SynergyInputError("paths: no paths given")
     if len({a.shape[1] for a in arrays}) > 1:
         raise SynergyInputError(f"paths: coordinates differ: {sorted({a.shape[1] for a in arrays})}")
-    n = max(a.shape[0] for a in arrays)
-    return np.stack([np.concatenate([a, np.repeat(a[-1:], n - a.shape[0], axis=0)]) for a in arrays])
+    out = np.empty((len(arrays), max(a.shape[0] for a in arrays), arrays[0].shape[1]))
+    for k, a in enumerate(arrays):
+        out[k, :a.shape[0]] = a
+        out[k, a.shape[0]:] = a[-1]
+    return out
 
 
 def path_variability_xy(paths) -> float:
@@ -394,9 +454,11 @@ def path_difference_xy(path_a, path_b) -> float:
         raise SynergyInputError(
             f"path_a, path_b: expected (n, d >= 2) paths of the same d, got {a.shape} and {b.shape}"
         )
-    n = b.shape[0]
-    a = np.concatenate([a[:n, 0], np.repeat(a[-1, 0], max(n - a.shape[0], 0))])
-    return float(np.abs(a - b[:, 0]).sum())
+    n, m = b.shape[0], min(a.shape[0], b.shape[0])
+    d = np.empty(n)
+    d[:m] = a[:m, 0] - b[:m, 0]
+    d[m:] = a[-1, 0] - b[m:, 0]  # a padded with its last sample
+    return float(np.abs(d).sum())
 
 
 def displacement(position) -> float:
@@ -429,11 +491,11 @@ def release_index(hand, t, stop_speed: float = RELEASE_SPEED, radius: float = RE
     """
     h = _array("hand", hand, (2,), min_len=2)
     t = _times(t, h.shape[0])
-    step = np.linalg.norm(np.diff(h, axis=0), axis=1) / np.diff(t)
+    step = row_norms(h[1:] - h[:-1]) / (t[1:] - t[:-1])
     kernel = np.ones(window) / window
     trailing = np.convolve(step, kernel, mode="full")[: step.shape[0]]
     trailing[: window - 1] = np.inf  # incomplete windows
-    near = np.linalg.norm(h[1:] - h[-1], axis=1) < radius
+    near = row_norms(h[1:] - h[-1]) < radius
     hits = np.nonzero((trailing < stop_speed) & near)[0]
     return int(hits[0]) + 1 if hits.size else None
 

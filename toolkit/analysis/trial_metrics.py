@@ -167,7 +167,6 @@ def trial_metrics(trial: Trial, n: int = metrics.N_SAMPLES) -> tuple[dict[str, f
     hand = trial.hand
     joint = np.column_stack(joint_angles(trial))
     try:
-        hand_speed = metrics.speed(hand, t)
         k = metrics.release_index(hand, t)
         # Hand and joint paths resampled together: the same filter and instants, one call.
         hand_norm = metrics.normalise_path(hand)
@@ -175,26 +174,32 @@ def trial_metrics(trial: Trial, n: int = metrics.N_SAMPLES) -> tuple[dict[str, f
             hand_norm[:, 2] = -hand_norm[:, 2]
         both = metrics.resample(np.column_stack([hand_norm, joint]), n, t=t)
         hand_path, joint_path = both[:, :3], both[:, 3:]
-        joint_speed = metrics.speed(joint, t)
-        joint_sparc = metrics.sparc(joint_speed, fs) if joint_speed.max() > 0 else 0.0
         plane = scripts_hand_path(trial)
-        joint_rates = _scripts_joint_rates(trial)
+        # The velocities of the hand and the joints in one call (column by column, the same numbers),
+        # and three smoothness spectra in one FFT call; the scripts' hand input is the forward
+        # differences of the planar path, one sample shorter.
+        velocity = metrics.velocity(np.column_stack([hand, joint]), t)
+        hand_speed = metrics.row_norms(velocity[:, :3])
+        speeds = {"hand_sparc": hand_speed, "joint_sparc": metrics.row_norms(velocity[:, 3:5]),
+                  "joint_sparc_scripts": _scripts_joint_rates(trial)}
+        # A still joint signal's smoothness is 0 (the hand moves: normalise_path refused a still one).
+        moving = [name for name, s in speeds.items() if name.startswith("hand") or s.max() > 0]
+        arcs = metrics.sparcs(np.stack([speeds[name] for name in moving]), fs)
+        smoothness = dict.fromkeys(speeds, 0.0) | dict(zip(moving, arcs, strict=True))
+        smoothness["hand_sparc_scripts"] = metrics.sparc(metrics.row_norms(plane[1:] - plane[:-1]) * fs, fs)
         values = {
             "completion_time_s": metrics.completion_time(t),
             "release_time_s": float(t[k] - t[0]) if k is not None else math.nan,
-            "hand_sparc": metrics.sparc(hand_speed, fs),
             "c7_displacement_m": metrics.displacement(trial.c7),
             "acromion_displacement_m": metrics.displacement(trial.acromion),
-            "joint_sparc": joint_sparc,
-            "hand_path_length_m": float(np.linalg.norm(np.diff(hand, axis=0), axis=1).sum()),
+            "hand_path_length_m": float(metrics.row_norms(hand[1:] - hand[:-1]).sum()),
             "reach_length_m": float(np.linalg.norm(hand[-1] - hand[0])),
             "peak_hand_speed_m_s": float(hand_speed.max()),
             "n_samples": float(trial.n),
             "target_index": float(TARGETS.index(trial.target)),
             "hand_start_x": float(hand[0, 0]), "hand_start_y": float(hand[0, 1]),
             "hand_start_z": float(hand[0, 2]),
-            "hand_sparc_scripts": metrics.sparc(np.linalg.norm(np.diff(plane, axis=0), axis=1) * fs, fs),
-            "joint_sparc_scripts": metrics.sparc(joint_rates, fs) if joint_rates.max() > 0 else 0.0,
+            **smoothness,
             "quality_bits": float(quality.bits), "quality_excluded_samples": float(excluded.size),
             "quality_first_sample": float(excluded[0]) if excluded.size else math.nan,
             "quality_last_sample": float(excluded[-1]) if excluded.size else math.nan,
