@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -81,3 +82,21 @@ def shared_fit():
 
     root = require_shared("data", "vrproep")
     return root, calibrate(root, fallback=None), recorded_trials(root)
+
+
+@pytest.fixture(scope="session")
+def shared_analysis(tmp_path_factory):
+    """``(result, seed)``: :func:`toolkit.analysis.dataset.analyze` of the shared VRProEP logs
+    (once per session), and ``seed(out)``, which copies the per-trial cache that run wrote into
+    ``out/.cache``: a ``synergy analyze`` of the shared logs into ``out`` then takes every trial
+    from it (the cache is keyed by the logs' paths, sizes and times, not by the output folder)."""
+    from toolkit.analysis.dataset import analyze
+
+    cache = tmp_path_factory.mktemp("shared-analysis") / "cache"
+    result = analyze(require_shared("data", "vrproep"), cache_dir=cache, workers=2)
+
+    def seed(out: Path) -> Path:
+        shutil.copytree(cache, Path(out) / ".cache")
+        return Path(out)
+
+    return result, seed

@@ -56,8 +56,8 @@ def point(row: dict[str, str], suffix: str) -> tuple[float, float, float]:
 
 
 @pytest.fixture(scope="module")
-def shared_result():
-    return analyze(shared_root(), workers=2)
+def shared_result(shared_analysis):
+    return shared_analysis[0]
 
 
 # --- the shared S1 data, end to end --------------------------------------------------------
@@ -163,8 +163,8 @@ def test_normalised_mean_hand_paths_run_from_origin_to_unit_x(shared_result):
 
 
 @pytest.mark.realdata
-def test_cli_analyze_on_shared_data_writes_tables_and_figures(tmp_path):
-    out = tmp_path / "results"
+def test_cli_analyze_on_shared_data_writes_tables_and_figures(tmp_path, shared_analysis):
+    out = shared_analysis[1](tmp_path / "results")  # the trials from the session's cache: the tables and figures here
     assert main(["analyze", str(shared_root()), "-o", str(out)]) == 0
     for name in ("trials.csv", "summary.csv", "stats.csv", "pairs.csv", *(f"{n}.png" for n in FIGURES)):
         assert (out / name).stat().st_size > 0
@@ -227,25 +227,30 @@ def test_corrupt_cache_is_ignored_and_rewritten(small_tree, tmp_path):
     assert analyze(small_tree, cache_dir=cache).cache_hits == 6
 
 
-def test_figures_plot_exactly_the_summary_values(small_tree, tmp_path):
-    result = analyze(small_tree)
-    drawn = plot_summary(result.summary, tmp_path / "fig")
+@pytest.fixture(scope="module")
+def small_figures(tmp_path_factory):
+    """``(summary, drawn)``: the small tree's summary and its figures drawn in this process."""
+    summary = analyze(SMALL).summary
+    return summary, plot_summary(summary, tmp_path_factory.mktemp("figures") / "one")
+
+
+def test_figures_plot_exactly_the_summary_values(small_figures):
+    summary, drawn = small_figures
     for name, (column, _) in FIGURES.items():
         info = drawn[name]
         assert info["path"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-        for _, row in result.summary.iterrows():
+        for _, row in summary.iterrows():
             i = ["AB", "EP", "TS", "JS"].index(row["modality"])
             j = TARGET.index(row["target"])
             if not np.isnan(row[column]):  # path differences are not defined for AB
                 assert info["mean"][i, j] == row[column]
-        mean, _ = figure_data(result.summary, column)
+        mean, _ = figure_data(summary, column)
         np.testing.assert_array_equal(mean, info["mean"])
 
 
-def test_figures_drawn_in_worker_processes_are_the_same_files(small_tree, tmp_path):
-    result = analyze(small_tree)
-    serial = plot_summary(result.summary, tmp_path / "one")
-    parallel = plot_summary(result.summary, tmp_path / "two", workers=2)
+def test_figures_drawn_in_worker_processes_are_the_same_files(small_figures, tmp_path):
+    summary, serial = small_figures
+    parallel = plot_summary(summary, tmp_path / "two", workers=2)
     assert list(parallel) == list(serial) == list(FIGURES)
     for name, info in parallel.items():
         assert "figure" not in info and "figure" in serial[name]
@@ -257,12 +262,16 @@ def test_figures_drawn_in_worker_processes_are_the_same_files(small_tree, tmp_pa
 
 def test_cli_refuses_to_overwrite_without_force(small_tree, tmp_path, capsys):
     out = tmp_path / "out"
-    assert main(["analyze", str(small_tree), "-o", str(out), "--no-cache"]) == 0
+    out.mkdir()
+    (out / "completion_time.png").write_bytes(b"mine")  # --no-figures: an earlier figure is not in the way
+    assert main(["analyze", str(small_tree), "-o", str(out), "--no-cache", "--no-figures"]) == 0
     assert not (out / ".cache").exists()
+    assert [p.name for p in out.glob("*.png")] == ["completion_time.png"]  # the tables only
+    assert (out / "completion_time.png").read_bytes() == b"mine"
     before = (out / "trials.csv").read_bytes()
     assert main(["analyze", str(small_tree), "-o", str(out)]) == 2
     assert "exists; pass --force" in capsys.readouterr().err
-    assert main(["analyze", str(small_tree), "-o", str(out), "--force"]) == 0
+    assert main(["analyze", str(small_tree), "-o", str(out), "--force", "--no-figures"]) == 0
     assert (out / "trials.csv").read_bytes() == before
 
 
@@ -345,7 +354,7 @@ def test_cli_skip_bad_reports_the_skipped_file(small_tree, tmp_path, capsys):
     _rewrite(path, _nan_cell)
     assert main(["analyze", str(small_tree), "-o", str(tmp_path / "o")]) == 2
     assert str(path) in capsys.readouterr().err
-    assert main(["analyze", str(small_tree), "-o", str(tmp_path / "o2"), "--skip-bad"]) == 0
+    assert main(["analyze", str(small_tree), "-o", str(tmp_path / "o2"), "--skip-bad", "--no-figures"]) == 0
     assert f"skipped {path}" in capsys.readouterr().err
 
 

@@ -30,11 +30,12 @@ COLUMNS = {name: (AUTHORS_NAMES[paper], column_for(paper, "scripts"), SOURCES[co
 
 
 @pytest.fixture(scope="module")
-def analysed(tmp_path_factory):
-    """The output folder of ``synergy analyze`` on S1-S9 with the scripts' definitions."""
+def analysed(tmp_path_factory, shared_analysis):
+    """The output folder of ``synergy analyze`` on S1-S9 with the scripts' definitions (the trials
+    from the session's cache of the shared logs; tables only: no test here reads a figure)."""
     raw = require_shared("data", "vrproep")
-    out = tmp_path_factory.mktemp("s1-s9")
-    assert main(["analyze", str(raw), "-o", str(out), "--subjects", ",".join(SUBJECTS), "--no-cache",
+    out = shared_analysis[1](tmp_path_factory.mktemp("s1-s9"))
+    assert main(["analyze", str(raw), "-o", str(out), "--subjects", ",".join(SUBJECTS), "--no-figures",
                  "--definitions", "scripts"]) == 0
     return out
 

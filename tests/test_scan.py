@@ -62,7 +62,7 @@ def test_ignored_entries_reach_the_analysis_result_and_the_cli_stderr(tree, tmp_
     (backup / "i_1.csv").write_text("")
     result = analyze(tree)
     assert [p for p, _ in result.ignored] == [backup]
-    assert main(["analyze", str(tree), "-o", str(tmp_path / "out"), "--no-cache"]) == 0
+    assert main(["analyze", str(tree), "-o", str(tmp_path / "out"), "--no-cache", "--no-figures"]) == 0
     err = capsys.readouterr().err
     assert f"ignored {backup}" in err
 
@@ -147,7 +147,7 @@ def test_cli_analyze_reports_a_broken_link_in_one_line(tree, tmp_path, capsys):
     err = capsys.readouterr().err
     errors = [line for line in err.split("\n") if "error" in line]
     assert len(errors) == 1 and str(path) in errors[0] and "Traceback" not in err
-    assert main(["analyze", str(tree), "-o", str(tmp_path / "out2"), "--skip-bad"]) == 0
+    assert main(["analyze", str(tree), "-o", str(tmp_path / "out2"), "--skip-bad", "--no-figures"]) == 0
     assert f"skipped {path}" in capsys.readouterr().err
 
 

@@ -1,9 +1,9 @@
 """``synergy analyze``: the paper's analysis of a folder of VRProEP logs -> trials.csv, summary.csv,
 subjects.csv, stats.csv, pairs.csv (the Tukey comparisons, the authors' metric names), PNG
-figures and paper_tables/ (the authors' tables, ``Population/<name>_table_cat.csv`` and
-``CaseStudy/...``, for their notebook or ``synergy stats``). Statistics use the population
-(able-bodied subjects by default; --model means, the paper's model on each subject's cell means);
-case-study subjects keep their own summary rows."""
+figures (unless --no-figures) and paper_tables/ (the authors' tables,
+``Population/<name>_table_cat.csv`` and ``CaseStudy/...``, for their notebook or ``synergy
+stats``). Statistics use the population (able-bodied subjects by default; --model means, the
+paper's model on each subject's cell means); case-study subjects keep their own summary rows."""
 
 from __future__ import annotations
 
@@ -19,7 +19,8 @@ PAPER_TABLES = "paper_tables"
 """The folder of the authors' tables (``toolkit.analysis.paper_tables``) in the output folder."""
 _LATER = ("pandas", "toolkit.analysis.stats", "matplotlib.figure", "matplotlib.backends.backend_agg")
 """What the tables, statistics and figures import (about a second and a half), imported while the
-workers compute: the workers are forked before any of it, which they do not need."""
+workers compute: the workers are forked before any of it, which they do not need (the last two:
+the figures', not imported with ``--no-figures``)."""
 
 
 def add_selection_options(p) -> None:
@@ -73,6 +74,9 @@ def add_parser(sub) -> None:
     p.add_argument("dataset_root", type=checks.path, metavar="DATASET_ROOT", help="folder holding Raw/<Subject>/...")
     p.add_argument("-o", "--output", type=checks.path, required=True, metavar="DIR", help="output folder")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    p.add_argument("--no-figures", action="store_true",
+                   help="tables and statistics only, no figures (on a large data set they take longer than the "
+                        "analysis; figures of an earlier run in DIR are left as they are)")
     checks.add_reading_options(p)
     add_selection_options(p)
     add_model_option(p)
@@ -92,14 +96,15 @@ def run(args: argparse.Namespace) -> int:
     checks.input_folder(args.dataset_root, "DATASET_ROOT")
     checks.output_outside_input(args.output, {"data set DATASET_ROOT": args.dataset_root})
     out = checks.output_folder(args.output)
-    planned = [out / name for name in OUTPUTS] + [out / f"{name}.png" for name in FIGURES] + [out / PAPER_TABLES]
+    planned = ([out / name for name in OUTPUTS] + [out / f"{name}.png" for name in FIGURES if not args.no_figures]
+               + [out / PAPER_TABLES])
     existing = [p for p in planned if p.exists()]
     if existing and not args.force:  # fail before the work, not after
         raise OutputExistsError(f"{existing[0]}: exists; pass --force to overwrite")
     freeze_heap()
     result = analyze(args.dataset_root, skip_bad=args.skip_bad,
                      cache_dir=None if args.no_cache else out / ".cache",
-                     progress=importing_meanwhile(_LATER, progress_bar()),
+                     progress=importing_meanwhile(_LATER[:2] if args.no_figures else _LATER, progress_bar()),
                      subjects=args.subjects, exclude=args.exclude, pool_case_studies=args.pool_case_studies,
                      workers=args.processes)
     from toolkit.analysis.paper_tables import paper_tables
@@ -119,8 +124,8 @@ def run(args: argparse.Namespace) -> int:
     with staged_output(out) as stage:  # the outputs appear together, or (error, Ctrl-C) not at all
         for name, table in zip(OUTPUTS, tables, strict=True):
             write_atomic(stage / name, table.to_csv(index=False, float_format="%.10g"))
-        figures = plot_summary(result.summary, stage, stats=stats, definitions=args.definitions,
-                               workers=workers)
+        figures = {} if args.no_figures else plot_summary(result.summary, stage, stats=stats,
+                                                          definitions=args.definitions, workers=workers)
         exported = paper_tables(result.trials, result.summary, args.definitions)
         for name, table in exported.items():
             (stage / PAPER_TABLES / name).parent.mkdir(parents=True, exist_ok=True)
