@@ -1,7 +1,7 @@
 """More bad input and Ctrl-C at the command line: view's options checked as preview's, a Ctrl-C
-during the start-up imports (held, then exit 130 with no output), demo's outputs staged and
-published as a set (an earlier run's need --force), calibrate's -o checked before the fit, empty
-values (``-o ''``, ``S1,``) refused, and codegen's constants held to documented ranges."""
+during the start-up imports (held, then exit 130 with no output), demo's outputs staged (an
+interrupted run leaves none; the set and --force: test_demo.py), calibrate's -o checked before
+the fit, empty values (``-o ''``, ``S1,``) refused, and codegen's constants held to documented ranges."""
 
 from __future__ import annotations
 
@@ -91,7 +91,7 @@ def test_a_ctrl_c_while_the_subcommands_are_imported_exits_130(tmp_path, monkeyp
     assert _files(tmp_path) == []
 
 
-# --- 3. demo: staged, published as a set, --force -----------------------------------------------
+# --- 3. demo: staged (the set and --force: test_demo.py) ----------------------------------------
 
 def _children(pid: int) -> list[int]:
     out = []
@@ -116,26 +116,6 @@ def test_an_interrupted_demo_exits_130_and_leaves_none_of_its_files(tmp_path):
     assert proc.returncode == 130, err
     assert "Traceback" not in err and err.strip().splitlines()[-1] == "synergy demo: interrupted"
     assert _files(out) == [] and (not out.exists() or list(out.iterdir()) == [])  # no staging folder either
-
-
-def test_demo_refuses_an_earlier_run_s_outputs_and_force_replaces_them_as_a_set(tmp_path, capsys):
-    from toolkit.recordings.trial_files import find_trials
-
-    out = tmp_path / "dm"
-    assert main(["demo", "-o", str(out), "--iterations", "3"]) == 0
-    mine = out / "notes.txt"
-    mine.write_text("mine")
-    before = {p: (out / p).read_bytes() for p in _files(out)}
-    capsys.readouterr()
-    assert main(["demo", "-o", str(out), "--iterations", "1", "--seed", "5"]) == 2
-    assert "pass --force" in one_error(capsys, "demo")
-    assert {p: (out / p).read_bytes() for p in _files(out)} == before  # nothing touched
-    assert main(["demo", "-o", str(out), "--iterations", "1", "--seed", "5", "--force"]) == 0
-    trials = find_trials(out / "sim")
-    assert sorted((f.modality, f.iteration) for f in trials) == [("AB", 1), ("EP", 1), ("JS", 1), ("TS", 1)]
-    assert mine.read_text() == "mine"  # not the demo's: kept
-    assert not list(out.rglob(".*"))  # no staging or old-tree folder left
-    assert (out / "preview.html").read_bytes() != before["preview.html"]  # seed 5's reach, not seed 0's
 
 
 def test_make_demo_passes_force_so_it_runs_twice():
