@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 import pandas as pd
+import psutil
 import pytest
 
 from tests.conftest import DATA, ROOT
@@ -47,8 +48,9 @@ def _start(argv: list[str]) -> subprocess.Popen:
 
 
 def _interrupt(proc: subprocess.Popen, n_workers: int, times: int, deadline: float = 60.0,
-               settle: float = 1.0) -> tuple[float, list]:
-    """Wait until the command runs its pool, send SIGINT ``times``; (seconds to exit, worker pids)."""
+               settle: float = 1.0, ready=None) -> tuple[float, list]:
+    """Wait until the command runs its pool, then ``settle`` seconds or until ``ready(workers)``,
+    and send SIGINT ``times``; (seconds to exit, worker pids)."""
     start = time.monotonic()
     workers: list[int] = []
     while len(workers) < n_workers:
@@ -56,7 +58,12 @@ def _interrupt(proc: subprocess.Popen, n_workers: int, times: int, deadline: flo
         assert time.monotonic() - start < deadline, "the pool never started"
         workers = _children(proc.pid)
         time.sleep(0.05)
-    time.sleep(settle)  # let some work finish
+    if ready is None:
+        time.sleep(settle)  # let some work finish
+    while ready is not None and not ready(workers):
+        assert proc.poll() is None, f"finished before the interrupt: {proc.communicate()}"
+        assert time.monotonic() - start < deadline, "the workers never got to work"
+        time.sleep(0.02)
     assert proc.poll() is None
     sent = time.monotonic()
     for _ in range(times):
@@ -64,6 +71,26 @@ def _interrupt(proc: subprocess.Popen, n_workers: int, times: int, deadline: flo
         time.sleep(0.1)
     proc.wait(timeout=10)
     return time.monotonic() - sent, workers
+
+
+def _cpu(pids: list[int]) -> float:
+    """CPU seconds the processes ``pids`` have used."""
+    return sum(sum(psutil.Process(pid).cpu_times()[:2]) for pid in pids)
+
+
+def _worked(seconds: float, library: str):
+    """``ready`` for :func:`_interrupt`: once every worker has loaded ``library`` (what its first
+    task imports), true when they have used ``seconds`` more CPU between them: a measure of work
+    done, whatever the machine's load (a fixed sleep on a loaded machine may see none)."""
+    base: list[float] = []
+
+    def ready(workers: list[int]) -> bool:
+        if not base:
+            if not all(library in Path(f"/proc/{pid}/maps").read_text() for pid in workers):
+                return False
+            base.append(_cpu(workers))
+        return _cpu(workers) >= base[0] + seconds
+    return ready
 
 
 def _tree(root: Path, per_log: int) -> Path:
@@ -96,8 +123,8 @@ def test_interrupted_analyze_exits_130_keeps_finished_trials_and_the_rerun_compl
     assert sorted(p.name for p in out.iterdir()) == [".cache"]  # no output, no staging folder
     assert list((out / ".cache").glob("trial-metrics-*.npz"))
 
-    # The rerun in this process (its libraries are loaded: no second start-up to wait for).
-    assert main(["analyze", str(big_tree), "-o", str(out)]) == 0, capsys.readouterr().err
+    # The rerun in this process (its libraries are loaded: no second start-up to wait for), tables only.
+    assert main(["analyze", str(big_tree), "-o", str(out), "--no-figures"]) == 0, capsys.readouterr().err
     hits = int(re.search(r"400 trials \((\d+) from cache\)", capsys.readouterr().out).group(1))
     assert hits > 0  # all 400 when the Ctrl-C came after the trials, during the statistics
     assert {"trials.csv", "summary.csv", "stats.csv"} <= {p.name for p in out.iterdir()}
@@ -126,12 +153,12 @@ def test_analyze_interrupted_in_its_statistics_or_figures_leaves_the_previous_ou
 
 
 def test_interrupted_counterfactual_exits_130_keeps_finished_trials_and_the_rerun_completes(tmp_path, capsys):
-    # 120 trials: on an idle machine 2 workers need ~10 s, so the Ctrl-C 4 s after they start lands mid-run
-    # (with 24 trials an idle CI machine finished them all before it).
-    tree, out = _tree(tmp_path / "data", 60), tmp_path / "cf"
+    # 48 trials of about 0.17 s of CPU each: the Ctrl-C once the workers, pinocchio imported, have
+    # used 1.5 s between them lands after a few trials and long before the last.
+    tree, out = _tree(tmp_path / "data", 24), tmp_path / "cf"
     argv = ["counterfactual", str(tree), "--synergy", "planar,general", "-o", str(out)]
     proc = _start(argv)
-    elapsed, workers = _interrupt(proc, 2, 1, settle=4.0)  # the workers import pinocchio first
+    elapsed, workers = _interrupt(proc, 2, 1, ready=_worked(1.5, "pinocchio"))
     err = proc.stderr.read()
     assert proc.returncode == 130, err
     assert elapsed < 2.0
@@ -139,12 +166,12 @@ def test_interrupted_counterfactual_exits_130_keeps_finished_trials_and_the_reru
     assert all(_ended(pid) for pid in workers)
     assert sorted(p.name for p in out.iterdir()) == [".cache"]  # no output, no staging folder
     cached = json.loads(next((out / ".cache").glob("counterfactual-*.json")).read_text())
-    assert 0 < len(cached) < 120  # the trials finished before the Ctrl-C, not the rest
+    assert 0 < len(cached) < 48  # the trials finished before the Ctrl-C, not the rest
 
     assert main(argv) == 0, capsys.readouterr().err  # the rerun, in this process
     assert {"stretches.csv", "summary.csv"} <= {p.name for p in out.iterdir()}
     rows = pd.read_csv(out / "stretches.csv")
-    assert rows.groupby(["modality", "iteration"]).ngroups == 120  # every trial, cached or not
+    assert rows.groupby(["modality", "iteration"]).ngroups == 48  # every trial, cached or not
 
 
 def test_interrupted_report_exits_130_leaves_no_output_and_the_rerun_completes(tmp_path, capsys):
