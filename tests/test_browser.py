@@ -5,7 +5,10 @@ the network; and the live viewer's page, loaded from its 127.0.0.1 URL, shows th
 
 Needs ``/usr/bin/chromium`` (Debian package ``chromium``): skipped with a reason when absent,
 failed instead when the ``CI`` environment variable is set. No server is started: the page is
-opened as ``file://``; every Chromium run is a child process waited for (killed on timeout).
+opened as ``file://``. One Chromium, a child process driven over the DevTools protocol on a pipe
+(no port), takes the module's screenshots, each in a tab of its own, as ``--screenshot
+--virtual-time-budget`` takes them (the same pixels); the network checks run a Chromium of their
+own with ``--log-net-log``. Every Chromium is waited for (killed on timeout).
 """
 
 from __future__ import annotations
@@ -14,8 +17,10 @@ import base64
 import json
 import os
 import re
+import select
 import shutil
 import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
@@ -52,33 +57,124 @@ def chromium() -> str:
     return path
 
 
-def screenshot(chromium: str, page: Path, out: Path, fragment: str = "", net_log: Path | None = None) -> np.ndarray:
+class Browser:
+    """A headless Chromium driven over the DevTools protocol on a pipe (``--remote-debugging-pipe``:
+    commands on its fd 3, replies and events on its fd 4, JSON messages ending in NUL)."""
+
+    TIMEOUT = 90.0
+    """Seconds a screenshot may take before the test fails (and Chromium is killed)."""
+
+    def __init__(self, path: str, profile: Path) -> None:
+        commands_r, commands_w = os.pipe()
+        replies_r, replies_w = os.pipe()
+
+        def pipes() -> None:  # in the child, before exec: its fds 3 and 4
+            os.dup2(commands_r, 3)
+            os.dup2(replies_w, 4)
+
+        self.proc = subprocess.Popen([path, *FLAGS, f"--user-data-dir={profile}", "--remote-debugging-pipe",
+                                      "about:blank"], pass_fds=(3, 4), preexec_fn=pipes,
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        os.close(commands_r)
+        os.close(replies_w)
+        self.commands, self.replies = commands_w, replies_r
+        self.pending, self.events, self.last_id = b"", [], 0
+
+    def _message(self, deadline: float) -> dict:
+        while b"\0" not in self.pending:
+            left = deadline - time.monotonic()
+            assert left > 0 and select.select([self.replies], [], [], left)[0], "Chromium did not answer in time"
+            chunk = os.read(self.replies, 1 << 20)
+            assert chunk, "Chromium closed its DevTools pipe"
+            self.pending += chunk
+        message, self.pending = self.pending.split(b"\0", 1)
+        return json.loads(message)
+
+    def send(self, method: str, session: str | None = None, deadline: float | None = None, **params) -> dict:
+        """The result of one DevTools command (events that arrive meanwhile are kept)."""
+        self.last_id += 1
+        message = {"id": self.last_id, "method": method, "params": params}
+        if session is not None:
+            message["sessionId"] = session
+        os.write(self.commands, json.dumps(message).encode() + b"\0")
+        deadline = deadline if deadline is not None else time.monotonic() + self.TIMEOUT
+        while True:
+            reply = self._message(deadline)
+            if reply.get("id") == self.last_id:
+                assert "error" not in reply, (method, reply["error"])
+                return reply["result"]
+            self.events.append(reply)
+
+    def wait_for(self, event: str, session: str, deadline: float) -> None:
+        while not any(e.get("method") == event and e.get("sessionId") == session for e in self.events):
+            self.events.append(self._message(deadline))
+        self.events = [e for e in self.events if e.get("sessionId") != session]
+
+    def capture(self, url: str, out: Path) -> np.ndarray:
+        """RGB screenshot (H, W, 3) of ``url`` in a new tab of ``SIZE``, after its load and then 3 s
+        of virtual time (what ``--virtual-time-budget=3000`` waits for); also written to ``out``."""
+        deadline = time.monotonic() + self.TIMEOUT
+        tab = self.send("Target.createTarget", deadline=deadline, url="about:blank")["targetId"]
+        session = self.send("Target.attachToTarget", deadline=deadline, targetId=tab, flatten=True)["sessionId"]
+        self.send("Emulation.setDeviceMetricsOverride", session, deadline, width=SIZE[0], height=SIZE[1],
+                  deviceScaleFactor=1, mobile=False)
+        self.send("Page.enable", session, deadline)
+        self.send("Page.navigate", session, deadline, url=url)
+        self.wait_for("Page.loadEventFired", session, deadline)
+        self.send("Emulation.setVirtualTimePolicy", session, deadline, policy="pauseIfNetworkFetchesPending",
+                  budget=3000)
+        self.wait_for("Emulation.virtualTimeBudgetExpired", session, deadline)
+        png = self.send("Page.captureScreenshot", session, deadline, format="png")["data"]
+        self.send("Target.closeTarget", deadline=deadline, targetId=tab)
+        out.write_bytes(base64.b64decode(png))
+        return np.asarray(Image.open(out).convert("RGB"))
+
+    def close(self) -> None:
+        try:
+            self.send("Browser.close", deadline=time.monotonic() + 10)
+            self.proc.wait(timeout=30)
+        except (AssertionError, OSError, subprocess.TimeoutExpired):
+            pass
+        finally:
+            if self.proc.poll() is None:
+                self.proc.kill()
+                self.proc.wait()
+            os.close(self.commands)
+            os.close(self.replies)
+
+
+@pytest.fixture(scope="module")
+def browser(chromium, tmp_path_factory):
+    """The module's one Chromium (:class:`Browser`)."""
+    running = Browser(chromium, tmp_path_factory.mktemp("chromium") / "profile")
+    yield running
+    running.close()
+
+
+def screenshot(browser: Browser, page: Path, out: Path, fragment: str = "") -> np.ndarray:
     """RGB screenshot (H, W, 3) of ``page`` opened as file://, after 3 s of virtual time."""
-    return screenshots(chromium, [(page, out, fragment, net_log)])[0]
+    return browser.capture(page.resolve().as_uri() + fragment, out)
 
 
-def screenshots(chromium: str, shots: list[tuple]) -> list[np.ndarray]:
-    """:func:`screenshot` of each ``(page, out, fragment[, net_log])``, the Chromium runs side by
-    side (a run mostly waits on its own processes: two take about the time of one)."""
-    runs = []
+def screenshots(browser: Browser, shots: list[tuple]) -> list[np.ndarray]:
+    """:func:`screenshot` of each ``(page, out, fragment)``."""
+    return [screenshot(browser, page, out, fragment) for page, out, fragment in shots]
+
+
+def net_logged_screenshot(chromium: str, page: Path, out: Path, net_log: Path, fragment: str = "") -> None:
+    """A Chromium of its own takes the screenshot of ``page`` (``--screenshot``, 3 s of virtual
+    time) and logs its network activity to ``net_log``."""
+    args = [chromium, *FLAGS, f"--user-data-dir={out.parent / ('profile_' + out.stem)}", f"--screenshot={out}",
+            f"--window-size={SIZE[0]},{SIZE[1]}", "--virtual-time-budget=3000", f"--log-net-log={net_log}"]
+    run = subprocess.Popen([*args, page.resolve().as_uri() + fragment], stdout=subprocess.DEVNULL,
+                           stderr=subprocess.DEVNULL)
     try:
-        for page, out, fragment, *net_log in shots:
-            args = [chromium, *FLAGS, f"--user-data-dir={out.parent / ('profile_' + out.stem)}",
-                    f"--screenshot={out}", f"--window-size={SIZE[0]},{SIZE[1]}", "--virtual-time-budget=3000"]
-            if net_log and net_log[0] is not None:
-                args.append(f"--log-net-log={net_log[0]}")
-            runs.append(subprocess.Popen([*args, page.resolve().as_uri() + fragment], stdout=subprocess.DEVNULL,
-                                         stderr=subprocess.DEVNULL))
-        for run in runs:
-            run.wait(timeout=90)
+        run.wait(timeout=90)
     finally:
-        for run in runs:
-            if run.poll() is None:
-                run.kill()
-                run.wait()
-    for page, out, *_ in shots:
-        assert out.exists(), f"Chromium wrote no screenshot of {page}"
-    return [np.asarray(Image.open(out).convert("RGB")) for _, out, *_ in shots]
+        if run.poll() is None:
+            run.kill()
+            run.wait()
+    assert out.exists(), f"Chromium wrote no screenshot of {page}"
 
 
 def hue_mask(img: np.ndarray, color: int, tol_deg: float = 12.0, min_sat: float = 0.45) -> np.ndarray:
@@ -121,9 +217,9 @@ def simulated(tmp_path_factory):
     return out, page
 
 
-def test_arm_is_drawn_and_two_animation_frames_differ(chromium, simulated):
+def test_arm_is_drawn_and_two_animation_frames_differ(browser, simulated):
     out, page = simulated
-    first, last = screenshots(chromium, [(page, out / "t0.png", "#t=0&legend=0"),
+    first, last = screenshots(browser, [(page, out / "t0.png", "#t=0&legend=0"),
                                          (page, out / "t1.png", "#t=1.5&legend=0")])
     assert first.shape == last.shape == (SIZE[1], SIZE[0], 3)
     for img in (first, last):
@@ -140,10 +236,10 @@ def test_arm_is_drawn_and_two_animation_frames_differ(chromium, simulated):
     assert hue_mask(last, skeleton.AIM_COLOR, tol_deg=6, min_sat=0.6).sum() > 100
 
 
-def test_recorded_trial_shows_trackers_and_prosthesis(chromium, tmp_path):
+def test_recorded_trial_shows_trackers_and_prosthesis(browser, tmp_path):
     trial = read_trial(S1 / "Data" / "Jac" / "Motion" / "session_3" / "i_1.csv")
     page = scene.export_preview(read_subject(S1 / "userInfo.json"), trial, tmp_path / "rec.html")
-    img = screenshot(chromium, page, tmp_path / "rec.png", "#t=3&legend=0")
+    img = screenshot(browser, page, tmp_path / "rec.png", "#t=3&legend=0")
     assert hue_mask(img, skeleton.TRACKER_COLOR).sum() > 300
     assert hue_mask(img, skeleton.PROSTHESIS_COLOR).sum() > 800
 
@@ -151,7 +247,7 @@ def test_recorded_trial_shows_trackers_and_prosthesis(chromium, tmp_path):
 def test_exported_page_makes_no_network_request(chromium, simulated, tmp_path):
     out, page = simulated
     log = tmp_path / "net.json"
-    screenshot(chromium, page, tmp_path / "net.png", "#t=0.5", net_log=log)
+    net_logged_screenshot(chromium, page, tmp_path / "net.png", log, "#t=0.5")
     assert page_requests(log) == []
 
 
@@ -162,7 +258,7 @@ def test_network_check_catches_a_page_that_fetches(chromium, tmp_path):
     page.write_text('<html><body><img src="http://127.0.0.1:9/x.png">'
                     '<script>fetch("https://127.0.0.1:9/y").catch(() => 0)</script></body></html>')
     log = tmp_path / "net.json"
-    screenshot(chromium, page, tmp_path / "fetches.png", net_log=log)
+    net_logged_screenshot(chromium, page, tmp_path / "fetches.png", log)
     assert set(page_requests(log)) == {"http://127.0.0.1:9/x.png", "https://127.0.0.1:9/y"}
 
 
@@ -180,26 +276,26 @@ def empty_twin(page: str) -> str:
     return page[:block.start(1)] + "\n" + ",\n".join(f'"{b}"' for b in kept) + "\n" + page[block.end(1):]
 
 
-def drawn_mask(chromium: str, page_text: str, out: Path, name: str, fragment: str,
+def drawn_mask(browser: Browser, page_text: str, out: Path, name: str, fragment: str,
                also: tuple = ()) -> tuple[np.ndarray, list[np.ndarray]]:
     """Pixels (H, W) that differ between the page and its empty twin, and the screenshots of the
     ``also`` shots (as for :func:`screenshots`), taken beside them."""
     page, twin = out / f"{name}.html", out / f"{name}_twin.html"
     page.write_text(page_text)
     twin.write_text(empty_twin(page_text))
-    a, b, *others = screenshots(chromium, [(page, out / f"{name}.png", fragment),
+    a, b, *others = screenshots(browser, [(page, out / f"{name}.png", fragment),
                                            (twin, out / f"{name}_twin.png", fragment), *also])
     return np.abs(a.astype(int) - b.astype(int)).sum(axis=2) > 30, others
 
 
-def test_toolkit_preview_draws_the_models_geometry_against_an_empty_twin(chromium, simulated):
+def test_toolkit_preview_draws_the_models_geometry_against_an_empty_twin(browser, simulated):
     out, page = simulated
     twin = out / "twin.html"
     twin.write_text(empty_twin(page.read_text()))
     shot = out / "t0.png"  # taken by test_arm_is_drawn_... when it ran first
     drawn = (np.asarray(Image.open(shot).convert("RGB")) if shot.exists()
-             else screenshot(chromium, page, shot, "#t=0&legend=0")).astype(int)
-    empty = screenshot(chromium, twin, out / "twin.png", "#t=0&legend=0").astype(int)
+             else screenshot(browser, page, shot, "#t=0&legend=0")).astype(int)
+    empty = screenshot(browser, twin, out / "twin.png", "#t=0&legend=0").astype(int)
     assert (np.abs(drawn - empty).sum(axis=2) > 30).sum() > 10000
     assert hue_mask(empty.astype(np.uint8), skeleton.PROSTHESIS_COLOR).sum() < 20
 
@@ -213,13 +309,13 @@ def _urdf_page(model, geom, up: str, color: int | None = None) -> str:
     return scene.page_html(meshcat_commands.build_scene(sk), model.name)
 
 
-def test_static_preview_of_human_description_draws_its_stl_meshes(chromium, tmp_path):
+def test_static_preview_of_human_description_draws_its_stl_meshes(browser, tmp_path):
     model, visual = load_urdf_geometry(ROBOTS / "human_description/robots/human.urdf")
-    mask, _ = drawn_mask(chromium, _urdf_page(model, visual, "y"), tmp_path, "human", "#legend=0")
+    mask, _ = drawn_mask(browser, _urdf_page(model, visual, "y"), tmp_path, "human", "#legend=0")
     assert mask.sum() > 3000, f"{mask.sum()} pixels drawn by the model"
 
 
-def test_static_preview_of_a_ur5_draws_its_dae_meshes_where_its_collision_meshes_are(chromium, tmp_path):
+def test_static_preview_of_a_ur5_draws_its_dae_meshes_where_its_collision_meshes_are(browser, tmp_path):
     """Drawn in one strong colour, the UR5's DAE visuals differ from an empty twin of the page and
     cover about the same pixels as its STL collision meshes (same pose, same camera): every part
     is drawn, where it belongs."""
@@ -229,7 +325,7 @@ def test_static_preview_of_a_ur5_draws_its_dae_meshes_where_its_collision_meshes
     page = tmp_path / "ur5_collision.html"
     page.write_text(_urdf_page(model, collision, "z", skeleton.AIM_COLOR))
     also = [(page, tmp_path / "ur5_collision.png", "#legend=0")]
-    drawn, (collision_shot,) = drawn_mask(chromium, _urdf_page(model, visual, "z", skeleton.AIM_COLOR), tmp_path,
+    drawn, (collision_shot,) = drawn_mask(browser, _urdf_page(model, visual, "z", skeleton.AIM_COLOR), tmp_path,
                                           "ur5", "#legend=0", also=also)
     assert drawn.sum() > 3000, f"{drawn.sum()} pixels drawn by the model"
     visual_mask = hue_mask(np.asarray(Image.open(tmp_path / "ur5.png").convert("RGB")), skeleton.AIM_COLOR, min_sat=0.3)
@@ -238,22 +334,14 @@ def test_static_preview_of_a_ur5_draws_its_dae_meshes_where_its_collision_meshes
     assert visual_mask.sum() > 3000 and iou > 0.8, f"visual vs collision silhouettes: IoU {iou:.2f}"
 
 
-def test_live_viewer_page_from_its_loopback_url_shows_the_model(chromium, tmp_path):
+def test_live_viewer_page_from_its_loopback_url_shows_the_model(browser, tmp_path):
     model = ArmModel.from_subject(DEFAULT_SUBJECT)
     t = np.arange(0, 1.0 + 1e-9, 1 / 30)
     q = np.tile(model.neutral(), (t.size, 1))
     with LiveViewer() as viewer:
         assert viewer.url.startswith("http://127.0.0.1:")
         viewer.show(skeleton.model_skeleton(model, t, q)).frame(0.0)
-        shown = live_screenshot(chromium, viewer.url, tmp_path / "live.png")
+        shown = browser.capture(viewer.url, tmp_path / "live.png")
     # meshcat's empty page has no orange at all (grey grid, white-blue background).
     assert hue_mask(shown, skeleton.PROSTHESIS_COLOR).sum() > 500
     assert hue_mask(shown, skeleton.HUMAN_COLOR).sum() > 3000
-
-
-def live_screenshot(chromium: str, url: str, out: Path) -> np.ndarray:
-    args = [chromium, *FLAGS, f"--user-data-dir={out.parent / ('profile_' + out.stem)}", f"--screenshot={out}",
-            f"--window-size={SIZE[0]},{SIZE[1]}", "--virtual-time-budget=3000", url]
-    subprocess.run(args, capture_output=True, timeout=90, check=False)
-    assert out.exists(), f"Chromium wrote no screenshot of {url}"
-    return np.asarray(Image.open(out).convert("RGB"))
