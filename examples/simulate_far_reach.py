@@ -49,5 +49,6 @@ report(
     arm,
     ep_reach(arm, interfaces.EMGProportional(subject, PAPER_ELBOW, 1 / 90), target, "far", rng),
 )
-opt = optimal_reach(arm, target, init=heuristic)
+# 15 intervals of 0.13 s: the default 30 give the same C7 travel (to 0.1 mm) and hand error in twice the time.
+opt = optimal_reach(arm, target, init=heuristic, n=15)
 report("TS optimal", arm, resimulate(arm, opt, subject, PAPER_ELBOW))
