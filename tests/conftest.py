@@ -100,3 +100,17 @@ def shared_analysis(tmp_path_factory):
         return Path(out)
 
     return result, seed
+
+
+@pytest.fixture(scope="session")
+def dask_cluster():
+    """A Dask ``LocalCluster`` on the loopback, started once per session (each test makes a client
+    of its own): one worker process with two threads, forked from this one (a spawned worker would
+    spend seconds importing the toolkit again); the tasks still travel pickled over TCP."""
+    distributed = pytest.importorskip("distributed")
+    import dask
+
+    with dask.config.set({"distributed.worker.multiprocessing-method": "fork"}), distributed.LocalCluster(
+            n_workers=1, threads_per_worker=2, processes=True, host="127.0.0.1", dashboard_address=None,
+            protocol="tcp") as cluster:
+        yield cluster

@@ -159,29 +159,20 @@ def test_the_log_of_a_trial_is_formatted_where_it_ran(serial_trials):
         assert log.summary == summary_row(trial, by_name[trial.subject])
 
 
-def test_experiment_is_bit_identical_on_a_dask_local_cluster(serial_trials):
-    distributed = pytest.importorskip("distributed")
-    import dask
+def test_experiment_is_bit_identical_on_a_dask_local_cluster(serial_trials, dask_cluster):
+    import distributed
 
-    # One worker process with two threads, forked from this one (a spawned worker would spend
-    # seconds importing the toolkit again); the tasks still travel pickled over TCP.
-    fork = dask.config.set({"distributed.worker.multiprocessing-method": "fork"})
-    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=True, host="127.0.0.1",
-                                       dashboard_address=None, protocol="tcp")
-    with fork, cluster, distributed.Client(cluster) as client:
+    with distributed.Client(dask_cluster) as client:
         trials = run_experiment(SUBJECTS, "far", "ab,ts,ep", 1, seed=11, executor=client.get_executor())
         (address,) = client.scheduler_info()["workers"]
     assert address.startswith("tcp://127.0.0.1:")
     assert_same_trials(serial_trials, trials)
 
 
-def test_cli_simulate_on_a_dask_cluster_writes_the_local_runs_logs(tmp_path, capsys, monkeypatch):
+def test_cli_simulate_on_a_dask_cluster_writes_the_local_runs_logs(tmp_path, capsys, monkeypatch, dask_cluster):
     """--scheduler: the logs are formatted on the cluster's workers and written here, byte for
     byte those of the local run; a local disk error is reported as such, not as the cluster's."""
-    distributed = pytest.importorskip("distributed")
     import errno
-
-    import dask
 
     import toolkit.cli.simulate as simulate_cli
     from toolkit.cli import main
@@ -190,19 +181,15 @@ def test_cli_simulate_on_a_dask_cluster_writes_the_local_runs_logs(tmp_path, cap
             "--iterations", "2", "--seed", "3"]
     assert main([*argv, "-o", str(tmp_path / "local")]) == 0
     local_text = capsys.readouterr().out
-    fork = dask.config.set({"distributed.worker.multiprocessing-method": "fork"})
-    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=True, host="127.0.0.1",
-                                       dashboard_address=None, protocol="tcp")
-    with fork, cluster:
-        assert main([*argv, "--scheduler", cluster.scheduler_address, "-o", str(tmp_path / "dask")]) == 0
-        dask_text = capsys.readouterr().out
+    assert main([*argv, "--scheduler", dask_cluster.scheduler_address, "-o", str(tmp_path / "dask")]) == 0
+    dask_text = capsys.readouterr().out
 
-        def full(path, data, force=False):
-            raise OSError(errno.ENOSPC, "No space left on device", str(path))
-        monkeypatch.setattr(simulate_cli, "write_atomic", full)
-        assert main([*argv, "--scheduler", cluster.scheduler_address, "-o", str(tmp_path / "full")]) == 2
-        err = capsys.readouterr().err
-        assert "no space left on the device" in err and "cluster" not in err, err
+    def full(path, data, force=False):
+        raise OSError(errno.ENOSPC, "No space left on device", str(path))
+    monkeypatch.setattr(simulate_cli, "write_atomic", full)
+    assert main([*argv, "--scheduler", dask_cluster.scheduler_address, "-o", str(tmp_path / "full")]) == 2
+    err = capsys.readouterr().err
+    assert "no space left on the device" in err and "cluster" not in err, err
     assert dask_text.replace(str(tmp_path / "dask"), "OUT") == local_text.replace(str(tmp_path / "local"), "OUT")
     local = sorted(p.relative_to(tmp_path / "local") for p in (tmp_path / "local").rglob("*") if p.is_file())
     assert len(local) == 5  # userInfo.json and 4 logs
@@ -218,16 +205,12 @@ def test_analysis_is_identical_on_any_executor():
     assert serial.summary.equals(threaded.summary)
 
 
-def test_analysis_is_identical_on_a_dask_local_cluster():
+def test_analysis_is_identical_on_a_dask_local_cluster(dask_cluster):
     """The batches of logs (``read_trials`` in the worker) travel to a Dask worker and back."""
-    distributed = pytest.importorskip("distributed")
-    import dask
+    import distributed
 
     serial = analyze(DATA / "vrproep", workers=1)
-    fork = dask.config.set({"distributed.worker.multiprocessing-method": "fork"})
-    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=True, host="127.0.0.1",
-                                       dashboard_address=None, protocol="tcp")
-    with fork, cluster, distributed.Client(cluster) as client:
+    with distributed.Client(dask_cluster) as client:
         remote = analyze(DATA / "vrproep", executor=client.get_executor())
     assert serial.trials.equals(remote.trials)
     assert serial.summary.equals(remote.summary)

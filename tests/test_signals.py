@@ -219,17 +219,13 @@ def test_sigterm_stops_view_and_its_server(tmp_path):
     assert not any(p.is_running() and p.status() != psutil.STATUS_ZOMBIE for p in server)
 
 
-def test_simulate_on_a_dask_cluster_stops_on_sigterm_and_its_tasks_are_cancelled(tmp_path):
-    distributed = pytest.importorskip("distributed")
-    import dask
+def test_simulate_on_a_dask_cluster_stops_on_sigterm_and_its_tasks_are_cancelled(tmp_path, dask_cluster):
+    import distributed
 
     out = tmp_path / "sim"
-    fork = dask.config.set({"distributed.worker.multiprocessing-method": "fork"})
-    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=True, host="127.0.0.1",
-                                       dashboard_address=None, protocol="tcp")
-    with fork, cluster, distributed.Client(cluster) as client:
+    with distributed.Client(dask_cluster) as client:
         proc = _start(["simulate", "--name", "Ann", "--target", "all", "--modality", "all", "--iterations", "30",
-                       "--scheduler", cluster.scheduler_address, "-o", str(out)])
+                       "--scheduler", dask_cluster.scheduler_address, "-o", str(out)])
         _wait_for(proc, lambda: any(out.glob(".synergy-staging-*/Raw/Ann/Data/*/Motion/session_1/i_*.csv")),
                   "wrote a log")
         _one_line(_stop(proc), "simulate", signal.SIGTERM)
