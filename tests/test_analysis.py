@@ -37,17 +37,14 @@ _ENDS: dict = {}
 
 
 def read_ends(path: Path) -> tuple[dict[str, str], dict[str, str], int]:
-    """The first and last rows of a log (by the header's names) and its row count, read with the
-    csv module (blank lines skipped, as ``csv.DictReader`` does); a log is read once per session."""
+    """The first and last rows of a log (by the header's names, parsed with the csv module) and its
+    row count (its lines, blank ones skipped as ``csv.DictReader`` does: a log's numeric fields hold
+    no line break); a log is read once per session."""
     if path not in _ENDS:
         with open(path, newline="") as fh:
-            reader = csv.reader(fh)
-            header = next(reader)
-            first, last, n = None, None, 0
-            for row in reader:
-                if row:
-                    first, last, n = first or row, row, n + 1
-        _ENDS[path] = dict(zip(header, first, strict=True)), dict(zip(header, last, strict=True)), n
+            lines = [line for line in fh if line.rstrip("\r\n")]
+        header, first, last = (next(csv.reader([line])) for line in (lines[0], lines[1], lines[-1]))
+        _ENDS[path] = dict(zip(header, first, strict=True)), dict(zip(header, last, strict=True)), len(lines) - 1
     return _ENDS[path]
 
 
@@ -163,10 +160,12 @@ def test_normalised_mean_hand_paths_run_from_origin_to_unit_x(shared_result):
 
 
 @pytest.mark.realdata
-def test_cli_analyze_on_shared_data_writes_tables_and_figures(tmp_path, shared_analysis):
-    out = shared_analysis[1](tmp_path / "results")  # the trials from the session's cache: the tables and figures here
-    assert main(["analyze", str(shared_root()), "-o", str(out)]) == 0
-    for name in ("trials.csv", "summary.csv", "stats.csv", "pairs.csv", *(f"{n}.png" for n in FIGURES)):
+def test_cli_analyze_on_shared_data_writes_the_tables(tmp_path, shared_analysis):
+    # The trials from the session's cache, no figures: every figure file analyze writes is checked in
+    # test_cli_processes_option_gives_the_same_tables, and test_report draws them on the shared data.
+    out = shared_analysis[1](tmp_path / "results")
+    assert main(["analyze", str(shared_root()), "-o", str(out), "--no-figures"]) == 0
+    for name in ("trials.csv", "summary.csv", "stats.csv", "pairs.csv"):
         assert (out / name).stat().st_size > 0
     # the paper's model on S1-S9: cell means, (4 - 1) x (9 - 1) residual df; pairs.csv in the authors' names
     stats = pd.read_csv(out / "stats.csv")
@@ -413,7 +412,7 @@ def test_cli_processes_option_gives_the_same_tables(tmp_path):
     # tables, and figures drawn in worker processes with P = 3: the same bytes
     assert {*outs["1"]} == {"trials.csv", "summary.csv", "stats.csv", "pairs.csv", "subjects.csv",
                             *(f"{f}.{fmt}" for f in FIGURES for fmt in FORMATS)}
-    assert outs["1"] == outs["3"]
+    assert outs["1"] == outs["3"] and all(outs["1"].values())  # none empty
     assert outs["1"]["trials.csv"].count(b"\n") == 72 + 1
 
 
