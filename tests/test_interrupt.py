@@ -60,10 +60,11 @@ def _interrupt(proc: subprocess.Popen, n_workers: int, times: int, deadline: flo
         time.sleep(0.05)
     if ready is None:
         time.sleep(settle)  # let some work finish
-    while ready is not None and not ready(workers):
-        assert proc.poll() is None, f"finished before the interrupt: {proc.communicate()}"
-        assert time.monotonic() - start < deadline, "the workers never got to work"
-        time.sleep(0.02)
+    else:
+        while not ready(workers):
+            assert proc.poll() is None, f"finished before the interrupt: {proc.communicate()}"
+            assert time.monotonic() - start < deadline, "the workers never got to work"
+            time.sleep(0.02)
     assert proc.poll() is None
     sent = time.monotonic()
     for _ in range(times):
