@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -83,3 +84,35 @@ def shared_fit():
     root = require_shared("data", "vrproep")
     selected = last_per_cell(find_trials(root))
     return root, calibrate(root, fallback=None, selected=selected), recorded_trials(root, selected)
+
+
+@pytest.fixture(scope="session")
+def shared_analysis(tmp_path_factory):
+    """``(result, seed)``: :func:`toolkit.analysis.dataset.analyze` of the shared VRProEP logs
+    (once per session), and ``seed(out)``, which copies the per-trial cache that run wrote into
+    ``out/.cache``: a ``synergy analyze`` of the shared logs into ``out`` then takes every trial
+    from it (the cache is keyed by the logs' paths, sizes and times, not by the output folder)."""
+    from toolkit.analysis.dataset import analyze
+
+    cache = tmp_path_factory.mktemp("shared-analysis") / "cache"
+    result = analyze(require_shared("data", "vrproep"), cache_dir=cache, workers=2)
+
+    def seed(out: Path) -> Path:
+        shutil.copytree(cache, Path(out) / ".cache")
+        return Path(out)
+
+    return result, seed
+
+
+@pytest.fixture(scope="session")
+def dask_cluster():
+    """A Dask ``LocalCluster`` on the loopback, started once per session (each test makes a client
+    of its own): one worker process with two threads, forked from this one (a spawned worker would
+    spend seconds importing the toolkit again); the tasks still travel pickled over TCP."""
+    distributed = pytest.importorskip("distributed")
+    import dask
+
+    with dask.config.set({"distributed.worker.multiprocessing-method": "fork"}), distributed.LocalCluster(
+            n_workers=1, threads_per_worker=2, processes=True, host="127.0.0.1", dashboard_address=None,
+            protocol="tcp") as cluster:
+        yield cluster

@@ -37,17 +37,14 @@ _ENDS: dict = {}
 
 
 def read_ends(path: Path) -> tuple[dict[str, str], dict[str, str], int]:
-    """The first and last rows of a log (by the header's names) and its row count, read with the
-    csv module (blank lines skipped, as ``csv.DictReader`` does); a log is read once per session."""
+    """The first and last rows of a log (by the header's names, parsed with the csv module) and its
+    row count (its lines, blank ones skipped as ``csv.DictReader`` does: a log's numeric fields hold
+    no line break); a log is read once per session."""
     if path not in _ENDS:
         with open(path, newline="") as fh:
-            reader = csv.reader(fh)
-            header = next(reader)
-            first, last, n = None, None, 0
-            for row in reader:
-                if row:
-                    first, last, n = first or row, row, n + 1
-        _ENDS[path] = dict(zip(header, first, strict=True)), dict(zip(header, last, strict=True)), n
+            lines = [line for line in fh if line.rstrip("\r\n")]
+        header, first, last = (next(csv.reader([line])) for line in (lines[0], lines[1], lines[-1]))
+        _ENDS[path] = dict(zip(header, first, strict=True)), dict(zip(header, last, strict=True)), len(lines) - 1
     return _ENDS[path]
 
 
@@ -56,8 +53,8 @@ def point(row: dict[str, str], suffix: str) -> tuple[float, float, float]:
 
 
 @pytest.fixture(scope="module")
-def shared_result():
-    return analyze(shared_root(), workers=2)
+def shared_result(shared_analysis):
+    return shared_analysis[0]
 
 
 # --- the shared S1 data, end to end --------------------------------------------------------
@@ -163,10 +160,12 @@ def test_normalised_mean_hand_paths_run_from_origin_to_unit_x(shared_result):
 
 
 @pytest.mark.realdata
-def test_cli_analyze_on_shared_data_writes_tables_and_figures(tmp_path):
-    out = tmp_path / "results"
-    assert main(["analyze", str(shared_root()), "-o", str(out)]) == 0
-    for name in ("trials.csv", "summary.csv", "stats.csv", "pairs.csv", *(f"{n}.png" for n in FIGURES)):
+def test_cli_analyze_on_shared_data_writes_the_tables(tmp_path, shared_analysis):
+    # The trials from the session's cache, no figures: every figure file analyze writes is checked in
+    # test_cli_processes_option_gives_the_same_tables, and test_report draws them on the shared data.
+    out = shared_analysis[1](tmp_path / "results")
+    assert main(["analyze", str(shared_root()), "-o", str(out), "--no-figures"]) == 0
+    for name in ("trials.csv", "summary.csv", "stats.csv", "pairs.csv"):
         assert (out / name).stat().st_size > 0
     # the paper's model on S1-S9: cell means, (4 - 1) x (9 - 1) residual df; pairs.csv in the authors' names
     stats = pd.read_csv(out / "stats.csv")
@@ -227,25 +226,30 @@ def test_corrupt_cache_is_ignored_and_rewritten(small_tree, tmp_path):
     assert analyze(small_tree, cache_dir=cache).cache_hits == 6
 
 
-def test_figures_plot_exactly_the_summary_values(small_tree, tmp_path):
-    result = analyze(small_tree)
-    drawn = plot_summary(result.summary, tmp_path / "fig")
+@pytest.fixture(scope="module")
+def small_figures(tmp_path_factory):
+    """``(summary, drawn)``: the small tree's summary and its figures drawn in this process."""
+    summary = analyze(SMALL).summary
+    return summary, plot_summary(summary, tmp_path_factory.mktemp("figures") / "one")
+
+
+def test_figures_plot_exactly_the_summary_values(small_figures):
+    summary, drawn = small_figures
     for name, (column, _) in FIGURES.items():
         info = drawn[name]
         assert info["path"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-        for _, row in result.summary.iterrows():
+        for _, row in summary.iterrows():
             i = ["AB", "EP", "TS", "JS"].index(row["modality"])
             j = TARGET.index(row["target"])
             if not np.isnan(row[column]):  # path differences are not defined for AB
                 assert info["mean"][i, j] == row[column]
-        mean, _ = figure_data(result.summary, column)
+        mean, _ = figure_data(summary, column)
         np.testing.assert_array_equal(mean, info["mean"])
 
 
-def test_figures_drawn_in_worker_processes_are_the_same_files(small_tree, tmp_path):
-    result = analyze(small_tree)
-    serial = plot_summary(result.summary, tmp_path / "one")
-    parallel = plot_summary(result.summary, tmp_path / "two", workers=2)
+def test_figures_drawn_in_worker_processes_are_the_same_files(small_figures, tmp_path):
+    summary, serial = small_figures
+    parallel = plot_summary(summary, tmp_path / "two", workers=2)
     assert list(parallel) == list(serial) == list(FIGURES)
     for name, info in parallel.items():
         assert "figure" not in info and "figure" in serial[name]
@@ -257,12 +261,16 @@ def test_figures_drawn_in_worker_processes_are_the_same_files(small_tree, tmp_pa
 
 def test_cli_refuses_to_overwrite_without_force(small_tree, tmp_path, capsys):
     out = tmp_path / "out"
-    assert main(["analyze", str(small_tree), "-o", str(out), "--no-cache"]) == 0
+    out.mkdir()
+    (out / "completion_time.png").write_bytes(b"mine")  # --no-figures: an earlier figure is not in the way
+    assert main(["analyze", str(small_tree), "-o", str(out), "--no-cache", "--no-figures"]) == 0
     assert not (out / ".cache").exists()
+    assert [p.name for p in out.glob("*.png")] == ["completion_time.png"]  # the tables only
+    assert (out / "completion_time.png").read_bytes() == b"mine"
     before = (out / "trials.csv").read_bytes()
     assert main(["analyze", str(small_tree), "-o", str(out)]) == 2
     assert "exists; pass --force" in capsys.readouterr().err
-    assert main(["analyze", str(small_tree), "-o", str(out), "--force"]) == 0
+    assert main(["analyze", str(small_tree), "-o", str(out), "--force", "--no-figures"]) == 0
     assert (out / "trials.csv").read_bytes() == before
 
 
@@ -345,7 +353,7 @@ def test_cli_skip_bad_reports_the_skipped_file(small_tree, tmp_path, capsys):
     _rewrite(path, _nan_cell)
     assert main(["analyze", str(small_tree), "-o", str(tmp_path / "o")]) == 2
     assert str(path) in capsys.readouterr().err
-    assert main(["analyze", str(small_tree), "-o", str(tmp_path / "o2"), "--skip-bad"]) == 0
+    assert main(["analyze", str(small_tree), "-o", str(tmp_path / "o2"), "--skip-bad", "--no-figures"]) == 0
     assert f"skipped {path}" in capsys.readouterr().err
 
 
@@ -404,7 +412,7 @@ def test_cli_processes_option_gives_the_same_tables(tmp_path):
     # tables, and figures drawn in worker processes with P = 3: the same bytes
     assert {*outs["1"]} == {"trials.csv", "summary.csv", "stats.csv", "pairs.csv", "subjects.csv",
                             *(f"{f}.{fmt}" for f in FIGURES for fmt in FORMATS)}
-    assert outs["1"] == outs["3"]
+    assert outs["1"] == outs["3"] and all(outs["1"].values())  # none empty
     assert outs["1"]["trials.csv"].count(b"\n") == 72 + 1
 
 
