@@ -94,3 +94,18 @@ def test_a_replaced_tree_left_by_a_killed_run_is_a_stale_staging_folder(tmp_path
     left.mkdir(parents=True)
     assert [p.name for p, _ in remove_stale(tmp_path)] == [left.parent.name]
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_stop_signal_right_after_the_rename_is_not_turned_into_a_missing_file_error(tmp_path, monkeypatch):
+    from toolkit.io import atomic
+
+    real_replace = os.replace
+
+    def replace_then_stop(src, dst):
+        real_replace(src, dst)
+        raise KeyboardInterrupt  # the signal's handler runs as the rename returns
+
+    monkeypatch.setattr(atomic.os, "replace", replace_then_stop)
+    with pytest.raises(KeyboardInterrupt):
+        write_atomic(tmp_path / "a.csv", "x")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv"]

@@ -39,7 +39,10 @@ def write_atomic(path: str | Path, data: str | bytes, force: bool = False) -> Pa
             fh.write(data)
         os.replace(tmp, path)
     except BaseException:
-        os.unlink(tmp)
+        # Also reached by a stop signal just after the rename, when tmp is already path: the
+        # signal, not a FileNotFoundError, must go on.
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
         raise
     return path
 
