@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -140,6 +141,52 @@ def scenario_dataset(tmp: Path) -> dict:
     proc = online(tmp, "-o", tmp / "session", "--reference-out", tmp / "ref.csv")
     stream = subprocess.run(synergy("stream", ROOT / "tests/data/vrproep", "--modality", "TS", "--name", "T",
                                     "--speed", SPEED), capture_output=True, text=True, env=ENV, timeout=90)
+    return {"online": finish(proc), "stream": {"rc": stream.returncode, "err": stream.stderr}}
+
+
+CUT = 250
+"""Where the marked data set cuts i_1: its row 249 is in an enabled stretch."""
+
+
+def marked_dataset(tmp: Path) -> Path:
+    """A small TS data set of S1's logs (a copy): i_1; i_2, i_1's first CUT rows (it ends with the
+    interface on); i_3, i_1 from row CUT (it starts on); i_30."""
+    root = tmp / "data" / "Raw" / "S1"
+    folder = root / "Data/Jac/Motion/session_3"
+    folder.mkdir(parents=True)
+    for name in ("userInfo.json", "avatarInfo.json"):
+        shutil.copy(S1 / name, root)
+    head, *rows = LOG.read_text().splitlines(keepends=True)
+    for name, part in (("i_1", rows), ("i_2", rows[:CUT]), ("i_3", rows[CUT:])):
+        (folder / f"{name}.csv").write_text(head + "".join(part))
+    shutil.copy(S1 / "Data/Jac/Motion/session_3/i_30.csv", folder)
+    return tmp / "data"
+
+
+def scenario_markers(tmp: Path) -> dict:
+    """``synergy stream`` of :func:`marked_dataset` into ``synergy online --markers``."""
+    data = marked_dataset(tmp)
+    proc = online(tmp, "--markers", "T", "-o", tmp / "session", "--reference-out", tmp / "ref.csv")
+    stream = subprocess.run(synergy("stream", data, "--name", "T", "--speed", SPEED), capture_output=True, text=True,
+                            env=ENV, timeout=90)
+    return {"online": finish(proc), "stream": {"rc": stream.returncode, "err": stream.stderr}}
+
+
+def scenario_general(tmp: Path, model: str = "user") -> dict:
+    """``synergy stream --joints`` of the TS log into ``synergy online --interface general`` on the
+    subject's model, from its userInfo.json (``model`` "user") or as a URDF (``"urdf"``)."""
+    if model == "urdf":
+        done = subprocess.run(synergy("urdf", "--user", USER, "--prosthesis", "vrproep", "-o", tmp / "S1.urdf"),
+                              capture_output=True, text=True, env=ENV, timeout=60)
+        assert done.returncode == 0, done.stderr
+        which = ("--urdf", str(tmp / "S1.urdf"))
+    else:
+        which = ("--user", str(USER))
+    proc = subprocess.Popen(synergy("online", "--interface", "general", *which, "--in", "T", "--reference-out",
+                                    tmp / "ref.csv"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV, cwd=tmp)
+    stream = subprocess.run(synergy("stream", LOG, "--joints", "--name", "T", "--speed", SPEED), capture_output=True,
+                            text=True, env=ENV, timeout=90)
     return {"online": finish(proc), "stream": {"rc": stream.returncode, "err": stream.stderr}}
 
 

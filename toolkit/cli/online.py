@@ -1,10 +1,11 @@
 """``synergy online``: run an elbow interface on a lab's live Lab Streaming Layer streams, publish
 its reference as an LSL stream and record the session as VRProEP logs (``-o DIR``) that
-``analyze``, ``replay`` and ``report`` read. Streams are named by ``--in`` (a name, a name prefix
-before ``-``, or a type); channels are found by their labels (the log's column names). The
-elbow is held, and the reason said, while an input is stale, out of order or not finite. Ends
-when the streams end, after ``--duration``, or on Ctrl-C/SIGTERM, then writes the session.
-Streams stay on this machine unless ``--network lab``."""
+``analyze``, ``replay`` and ``report`` read: one log per trial marked by ``--markers``, else per
+trial where ``t`` starts again. Streams are named by ``--in`` (a name, a name prefix before
+``-``, or a type); channels are found by their labels (the log's column names; the general
+interface's joints by the model's joint names). The elbow is held, and the reason said, while an
+input is stale, out of order or not finite. Ends when the streams end, after ``--duration``, or on
+Ctrl-C/SIGTERM, then writes the session. Streams stay on this machine unless ``--network lab``."""
 
 from __future__ import annotations
 
@@ -17,16 +18,22 @@ from pathlib import Path
 
 from toolkit.cli import checks
 from toolkit.cli.stream import add_network_option, sigterm_interrupts
-from toolkit.errors import OutputExistsError
+from toolkit.errors import OutputExistsError, SynergyInputError
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("online", help="run an interface on live LSL streams and record the session",
                        description=__doc__)
-    p.add_argument("--interface", choices=("ts", "js", "ep"), required=True, help="the elbow interface")
-    p.add_argument("--user", type=checks.path, required=True, metavar="USERINFO", help="the subject's userInfo.json")
+    p.add_argument("--interface", choices=("ts", "js", "ep", "general"), required=True,
+                   help="the elbow interface (general: the frame-Jacobian synergy on joint-angle channels)")
+    p.add_argument("--user", type=checks.path, metavar="USERINFO",
+                   help="the subject's userInfo.json (needed but with --interface general --urdf and no -o)")
+    p.add_argument("--urdf", type=checks.path, metavar="PATH",
+                   help="with --interface general: the model to step (default: the subject's, from --user)")
     p.add_argument("--in", dest="inputs", action="append", required=True, metavar="N",
                    help="input streams: a name, a name prefix (N-...), or a type; repeat for more")
+    p.add_argument("--markers", metavar="NAME",
+                   help="a marker stream (trial_start [target] / trial_end): one session log per marked trial")
     p.add_argument("-o", "--output", type=checks.path, metavar="DIR",
                    help="write the session as VRProEP logs under DIR/Raw/<subject>/...")
     p.add_argument("--reference-out", type=checks.csv_path, metavar="FILE.csv",
@@ -50,9 +57,10 @@ def add_parser(sub) -> None:
 
 
 @contextlib.contextmanager
-def _viewer(args: argparse.Namespace, subject):
-    """``on_step`` for :func:`toolkit.streams.online.run_online` that shows the subject's model
-    (``shoulder_flexion = q_s + pi/2``, the elbow at the reference), or None without ``--view``."""
+def _viewer(args: argparse.Namespace, subject, model):
+    """``on_step`` for :func:`toolkit.streams.online.run_online` that shows the interface's posture
+    (:meth:`Drive.posture <toolkit.streams.drive.Drive.posture>`) on the subject's model (the
+    general interface's own model), or None without ``--view``."""
     if not args.view:
         yield None
         return
@@ -60,18 +68,20 @@ def _viewer(args: argparse.Namespace, subject):
     from toolkit.arm.prosthesis import VRPROEP_ELBOW
     from toolkit.viz.live import LiveViewer
 
-    arm = ArmModel.from_subject(subject, VRPROEP_ELBOW)
+    arm = model if model is not None else ArmModel.from_subject(subject, VRPROEP_ELBOW)
     q = arm.neutral()
-    shoulder, elbow = int(arm.idx_q("shoulder_flexion")[0]), int(arm.idx_q("elbow_flexion")[0])
+    index = {name: int(arm.idx_q([name])[0]) for name in arm.joint_names}
     with LiveViewer(port=args.port) as viewer:
         print(f"live viewer at {viewer.url} (127.0.0.1 only)", flush=True)
         last = [-math.inf]
 
-        def show(q_s: float, q_e: float) -> None:
+        def show(drive) -> None:
             now = time.monotonic()
             if now - last[0] >= 1 / 30:  # a frame costs milliseconds: not every sample
                 last[0] = now
-                q[shoulder], q[elbow] = q_s + 0.5 * math.pi, q_e
+                for name, angle in drive.posture().items():
+                    if name in index:
+                        q[index[name]] = angle
                 viewer.display(arm.model, arm.visual_model, q)
 
         yield show
@@ -80,31 +90,48 @@ def _viewer(args: argparse.Namespace, subject):
 def run(args: argparse.Namespace) -> int:
     from toolkit.io.atomic import write_atomic
     from toolkit.recordings.subject_files import read_subject
-    from toolkit.streams.online import MODALITY, reference_csv, run_online
+    from toolkit.streams.drive import MODALITY
+    from toolkit.streams.online import reference_csv, run_online
     from toolkit.streams.session import check_subject_files, write_session
 
-    user = checks.input_file(args.user, "--user")
-    subject = read_subject(user)
+    if args.urdf is not None and args.interface != "general":
+        raise SynergyInputError(f"--urdf: the {args.interface} interface steps the subject's planar model (--user); "
+                                "a URDF is read by --interface general only")
+    if args.user is None and (args.interface != "general" or args.urdf is None or args.output is not None):
+        raise SynergyInputError("--user: the subject's userInfo.json is needed (but with --interface general --urdf "
+                                "and no -o)")
+    user = checks.input_file(args.user, "--user") if args.user is not None else None
+    subject = read_subject(user) if user is not None else None
+    model = None
+    if args.urdf is not None:
+        from toolkit.streams.general import urdf_model
+
+        model = urdf_model(checks.input_file(args.urdf, "--urdf"))
     if args.output is not None:
+        assert subject is not None and user is not None
         checks.output_folder(args.output)
         check_subject_files(Path(args.output), subject, user)
     if args.reference_out is not None:
         checks.output_file(args.reference_out, "--reference-out")
         if Path(args.reference_out).exists() and not args.force:
             raise OutputExistsError(f"{args.reference_out}: exists; pass --force to overwrite")
-    with sigterm_interrupts(), _viewer(args, subject) as show:
-        result = run_online(args.interface, subject, args.inputs, record=args.output is not None,
-                            duration=args.duration, timeout=args.timeout, wait=args.wait, target=args.target,
-                            out_name=args.out, network=args.network,
+    with sigterm_interrupts(), _viewer(args, subject, model) as show:
+        result = run_online(args.interface, subject, args.inputs, model=model, markers=args.markers,
+                            record=args.output is not None, duration=args.duration, timeout=args.timeout,
+                            wait=args.wait, target=args.target, out_name=args.out, network=args.network,
                             say=lambda text: print(text, file=sys.stderr), on_step=show)
     if not result.reference:
         print("no sample was stepped: nothing to write")
         return 0
     if args.output is not None:
+        assert subject is not None and user is not None
         modality = MODALITY[args.interface]
-        for path in write_session(args.output, result.recorded, modality, subject, user,
-                                  subject.trial_side(modality)):
-            print(f"wrote {path}")
+        if result.pieces == [] or not result.recorded:
+            print("no trial was recorded: no session written")
+        else:
+            for path in write_session(args.output, result.recorded, modality, subject, user,
+                                      subject.trial_side(modality), result.pieces):
+                print(f"wrote {path}")
     if args.reference_out is not None:
         print(f"wrote {write_atomic(args.reference_out, reference_csv(result), force=args.force)}")
     return 0

@@ -1,6 +1,8 @@
 """``synergy stream``: publish recorded VRProEP logs as live Lab Streaming Layer streams, in real
 time or ``--speed`` times faster: a lab's sensors simulated, for demos, tests and dry runs of
-``synergy online``. Streams stay on this machine unless ``--network lab``."""
+``synergy online``. The trials are marked on ``N-markers`` (``trial_start <target>`` /
+``trial_end``); ``--joints`` adds each log's reconstructed joint angles, the general interface's
+inputs. Streams stay on this machine unless ``--network lab``."""
 
 from __future__ import annotations
 
@@ -31,6 +33,8 @@ def add_parser(sub) -> None:
     p.add_argument("--modality", choices=("EP", "TS", "JS"),
                    help="with a DATASET: the modality whose trials to publish (required if it holds several)")
     p.add_argument("--speed", type=checks.seconds, default=1.0, metavar="X", help="times real time (default 1)")
+    p.add_argument("--joints", action="store_true",
+                   help="also publish the joint angles reconstructed from the trackers (for --interface general)")
     p.add_argument("--wait", type=checks.seconds, default=10.0, metavar="S",
                    help="wait up to S s for a consumer on every stream before publishing (default 10)")
     add_network_option(p)
@@ -55,7 +59,8 @@ def sigterm_interrupts():
         signal.signal(signal.SIGTERM, previous)
 
 
-def _trials(args: argparse.Namespace) -> list:
+def _trials(args: argparse.Namespace) -> tuple[list, list]:
+    """The trials to publish and their subjects."""
     from toolkit.cli.replay import _user_path
     from toolkit.recordings.subject_files import read_subject
     from toolkit.recordings.trial_files import find_trials
@@ -75,20 +80,24 @@ def _trials(args: argparse.Namespace) -> list:
         if len(subjects) > 1:
             raise LogFormatError(f"{source}: trials of {len(subjects)} subjects; streams carry one subject's trials "
                                  "(point at one subject's data set)")
-        return [read_trial(f.path, subject=read_subject(_user_path(args, f.path))) for f in files]
+        people = [read_subject(_user_path(args, f.path)) for f in files]
+        return [read_trial(f.path, subject=s) for f, s in zip(files, people, strict=True)], people
     path = checks.input_file(source, "LOG")
-    trial = read_trial(path, subject=read_subject(_user_path(args, path)))
+    subject = read_subject(_user_path(args, path))
+    trial = read_trial(path, subject=subject)
     if not trial.is_prosthetic:
         raise LogFormatError(f"{path}: an AB (able-bodied) trial has no elbow interface to stream for")
-    return [trial]
+    return [trial], [subject]
 
 
 def run(args: argparse.Namespace) -> int:
+    from toolkit.streams.layout import joint_columns
     from toolkit.streams.publish import publish
 
-    trials = _trials(args)
+    trials, subjects = _trials(args)
+    joints = [joint_columns(t, s) for t, s in zip(trials, subjects, strict=True)] if args.joints else None
     with sigterm_interrupts():
         rows = publish(trials, args.name, speed=args.speed, wait=args.wait, network=args.network,
-                       say=lambda text: print(text, file=sys.stderr))
+                       say=lambda text: print(text, file=sys.stderr), joints=joints)
     print(f"published {rows} samples of {len(trials)} trial(s) on {args.name}-*")
     return 0

@@ -66,20 +66,26 @@ class Input:
         return self.rate <= 0 or ts - self.latest_ts <= timeout
 
 
-def open_inputs(pylsl, infos, network: str, timeout: float = 5.0) -> list[Input]:
-    """An :class:`Input` per resolved stream, connected (``recover=False``: a stream whose
-    outlet closes is lost, which ends a session; with ``network="lab"`` timestamps are mapped
-    onto this machine's clock)."""
+def open_inlet(pylsl, info, network: str, timeout: float = 5.0):
+    """``(inlet, full info)`` of the resolved stream ``info``, connected (``recover=False``: a
+    stream whose outlet closes is lost, which ends a session when it is an input; with
+    ``network="lab"`` timestamps are mapped onto this machine's clock)."""
     flags = pylsl.proc_clocksync if network == "lab" else 0
+    inlet = pylsl.StreamInlet(info, max_buflen=360, max_chunklen=1, recover=False, processing_flags=flags)
+    try:
+        full = inlet.info(timeout)
+        inlet.open_stream(timeout)
+    except (TimeoutError, RuntimeError) as exc:  # pylsl's timeout and lost-stream errors
+        raise SynergyInputError(f"stream {info.name()!r} ({lsl.where(info)}): cannot connect within "
+                                f"{timeout:g} s ({exc}); is its outlet still running?") from None
+    return inlet, full
+
+
+def open_inputs(pylsl, infos, network: str, timeout: float = 5.0) -> list[Input]:
+    """An :class:`Input` per resolved stream (:func:`open_inlet`)."""
     inputs = []
     for info in infos:
-        inlet = pylsl.StreamInlet(info, max_buflen=360, max_chunklen=1, recover=False, processing_flags=flags)
-        try:
-            full = inlet.info(timeout)
-            inlet.open_stream(timeout)
-        except (TimeoutError, RuntimeError) as exc:  # pylsl's timeout and lost-stream errors
-            raise SynergyInputError(f"stream {info.name()!r} ({lsl.where(info)}): cannot connect within "
-                                    f"{timeout:g} s ({exc}); is its outlet still running?") from None
+        inlet, full = open_inlet(pylsl, info, network, timeout)
         inputs.append(Input(inlet, full, lsl.labels(full)))
     return inputs
 

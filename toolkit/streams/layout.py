@@ -9,6 +9,12 @@ button that a log's ``enable`` column implies.
 - ``N-elbow`` (type ``Elbow``): ``qE``, ``qDotE``, the measured prosthetic elbow.
 - ``N-emg`` (type ``EMG``, EP logs only): ``emgA``, ``emgB``.
 - ``N-button`` (type ``Button``): ``button``, 1 while the enable button is held down.
+- ``N-markers`` (type ``Markers``, strings, irregular): ``trial_start <target>`` at each trial's
+  first sample, ``trial_end`` at its last (:mod:`toolkit.streams.markers`).
+
+With ``--joints`` the motion stream also carries the joint angles of the log as
+:mod:`toolkit.recordings.reconstruct` rebuilds them (:func:`joint_columns`), labelled with the
+model's joint names: the general interface's inputs.
 
 A lab's own streams need only carry the channels ``synergy online`` reads, labelled with these
 names (:data:`REQUIRED`); the streams may be split or merged any way.
@@ -23,8 +29,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from toolkit.arm.subject import Subject
 from toolkit.protocol import TARGETS, TRACKER_SUFFIX
 from toolkit.recordings.log_format import COLUMNS, PLATFORM_DT, TRACKER_CHANNELS
+from toolkit.recordings.reconstruction_model import PELVIS_JOINTS
 from toolkit.recordings.trial import Trial
 
 PACING = "aDotUA"
@@ -36,12 +44,17 @@ reference at each switch-on); the button is asked for separately."""
 RATE = 1.0 / PLATFORM_DT
 """The logs' sample rate, Hz."""
 
+MARKERS = "markers"
+"""The suffix of the marker stream ``synergy stream`` publishes."""
+
 _OWN_STREAM = {"qE": "elbow", "qDotE": "elbow", "emgA": "emg", "emgB": "emg"}
 _TYPES = {"motion": "Mocap", "elbow": "Elbow", "emg": "EMG", "button": "Button"}
 
 
 def unit(column: str) -> str:
-    """The unit of a log column (or the button)."""
+    """The unit of a log column (or the button, or a joint of :func:`joint_columns`)."""
+    if column in PELVIS_JOINTS:
+        return "m"
     if column in ("loc", "button", "emgA", "emgB"):
         return ""
     if column == "t":
@@ -53,14 +66,27 @@ def unit(column: str) -> str:
     return "rad/s" if "Dot" in column else "rad"
 
 
-def streams(modality: str) -> list[tuple[str, str, tuple[str, ...]]]:
-    """``(suffix, type, channels)`` of each stream for a log of ``modality``, the pacing stream
-    last (created last, so that a consumer that sees it sees the others)."""
+def streams(modality: str, joints: tuple[str, ...] = ()) -> list[tuple[str, str, tuple[str, ...]]]:
+    """``(suffix, type, channels)`` of each stream for a log of ``modality`` (and the ``joints``
+    on the motion stream), the pacing stream last (created last, so that a consumer that sees it
+    sees the others)."""
     groups: dict[str, list[str]] = {"elbow": [], "emg": [], "button": [BUTTON], "motion": []}
     for column in COLUMNS[modality]:
         if column != "enable":
             groups[_OWN_STREAM.get(column, "motion")].append(column)
+    groups["motion"] += joints
     return [(suffix, _TYPES[suffix], tuple(cols)) for suffix, cols in groups.items() if cols]
+
+
+def joint_columns(trial: Trial, subject: Subject) -> dict[str, np.ndarray]:
+    """The joint angles of a prosthetic trial by joint name (rad; the pelvis translations in m),
+    reconstructed on ``subject``'s model (:func:`toolkit.recordings.reconstruct.reconstruct`);
+    the prosthetic elbow is the log's ``qE``, not among them."""
+    from toolkit.recordings.reconstruct import reconstruct
+
+    rec = reconstruct(trial, subject)
+    elbow = set(rec.model.groups["prosthesis"])
+    return {name: rec.q[:, k].copy() for k, name in enumerate(rec.model.joint_names) if name not in elbow}
 
 
 def button(enable: np.ndarray) -> np.ndarray:

@@ -1,19 +1,19 @@
 """An elbow interface stepped on live LSL streams (``synergy online``), its reference published
 as an LSL stream, the session recorded.
 
-Inputs are read as :mod:`toolkit.recordings.replay` reads a log, channel by label
-(:mod:`toolkit.streams.layout`): ``q_s = gUA + pi/2``, ``qd_s = -aDotUA`` (left arm:
-``q_s = -(gUA + pi/2)``, ``qd_s = +aDotUA``), ``q_e = -qE``, sEMG ``emgA``/``emgB``, the button
-``button > 0.5``. The interface steps once per sample of the pacing stream (the one carrying
-``aDotUA``) with ``dt`` its nominal period (or the period its samples say they stand for, when a
-log is published faster than real time); the other streams are aligned on its timestamps
-(:mod:`toolkit.streams.inputs`). At each switch-on the reference starts from the measured elbow
-(clamped to the elbow range), as in the replay, and so does the held reference at the first
-sample; EP rounds as the platform did.
+The interface (:mod:`toolkit.streams.drive`: TS, JS, EP; :mod:`toolkit.streams.general`: the
+general synergy) reads its channels by label and steps once per sample of the pacing stream with
+``dt`` its nominal period (or the period its samples say they stand for, when a log is published
+faster than real time); the other streams are aligned on its timestamps
+(:mod:`toolkit.streams.inputs`). Marker streams (LSL type ``Markers`` or string samples) are never
+inputs; ``markers`` names one that marks the trials of the session (:mod:`toolkit.streams.markers`).
 
 The output stream (``--out``, type ``ElbowReference``, stamped with the pacing sample's
 timestamp) carries ``ref`` (rad, the log's sign: negative = flexion), ``enabled``, ``limited``,
-``saturated`` and ``held``.
+``saturated`` and ``held``. It is pushed as soon as the step is done; the bookkeeping of the
+sample (the session row, markers, the viewer) follows the push. Python's garbage collector
+leaves the objects made during set-up alone while the loop runs (``gc.freeze``): a full
+collection of the toolkit's imports costs milliseconds.
 
 Safe by default: the elbow reference is *held* (not stepped; ``held`` = 1, one line on stderr
 per episode, a count at the end) when
@@ -34,6 +34,7 @@ s, or on Ctrl-C/SIGTERM; then the session is written (nothing on an error).
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -41,27 +42,28 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from toolkit.arm.prosthesis import VRPROEP_ELBOW
+from toolkit.arm.model import ArmModel
 from toolkit.arm.subject import Subject
 from toolkit.errors import SynergyInputError
 from toolkit.protocol import TARGETS
 from toolkit.recordings.log_format import DT_TOLERANCE, PLATFORM_DT
 from toolkit.streams import inputs as inputs_mod
 from toolkit.streams import layout, lsl, session
-from toolkit.synergy.interfaces import INTERFACES, EMGProportional, Measurement
+from toolkit.streams import markers as markers_mod
+from toolkit.streams.drive import INTERFACE_NAMES, MODALITY, Drive, make_drive, pacing_channel
 
-MODALITY = {"ts": "TS", "js": "JS", "ep": "EP"}
 OUTPUT_CHANNELS = ("ref", "enabled", "limited", "saturated", "held")
-HALF_PI = 0.5 * math.pi
 
 
 @dataclass
 class Run:
     """What a run did: rows stepped (``t, qE, ref or None, enabled`` for ``--reference-out``),
-    the recorded log columns, the held samples by cause, how it ended."""
+    the recorded log columns and, with markers, the rows of each marked trial; the held samples
+    by cause, how it ended."""
 
     reference: list[tuple[float, float, float | None, bool]] = field(default_factory=list)
     recorded: dict[str, np.ndarray] = field(default_factory=dict)
+    pieces: list[slice] | None = None
     held: dict[str, int] = field(default_factory=dict)
     ended: str = ""
     loop_s: list[float] = field(default_factory=list)
@@ -89,38 +91,50 @@ class _Reporter:
                 self.say(message)
 
 
-def make_interface(name: str, subject: Subject, dt: float):
-    if name not in MODALITY:
-        raise SynergyInputError(f"--interface: {name!r} is not one of {', '.join(MODALITY)}")
-    if name == "ep":
-        return EMGProportional(subject, VRPROEP_ELBOW, dt, quantize=True)
-    return INTERFACES[name](subject, VRPROEP_ELBOW, dt)
-
-
 def check_timeout(value, what: str = "--timeout") -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
         raise SynergyInputError(f"{what}: expected a finite time > 0 s, got {value!r}")
     return float(value)
 
 
-def run_online(interface: str, subject: Subject, patterns: Sequence[str], *, record: bool = True,
-               duration: float | None = None, timeout: float = 0.2, wait: float = 10.0, target: str | None = None,
+def _marker_stream(pylsl, name: str, seen: list):
+    """The one marker stream ``name`` names among the streams ``seen`` (its name, or a name prefix
+    or type among marker streams)."""
+    hits = [i for i in seen if lsl.matches(i, name) and (i.name() == name or markers_mod.is_marker_stream(i, pylsl))]
+    lsl.refuse_duplicates(hits)
+    if not hits:
+        names = ", ".join(sorted(i.name() for i in seen)) or "none"
+        raise SynergyInputError(f"--markers {name}: no marker stream of that name or type (LSL type "
+                                f"{markers_mod.TYPE} or string samples) among the streams found ({names})")
+    if len(hits) > 1:
+        raise SynergyInputError(f"--markers {name}: names {len(hits)} marker streams "
+                                f"({', '.join(sorted(i.name() for i in hits))}); name one")
+    if hits[0].channel_count() != 1:
+        raise SynergyInputError(f"--markers {name}: stream {hits[0].name()!r} has {hits[0].channel_count()} "
+                                "channels; a marker stream has one")
+    return hits[0]
+
+
+def run_online(interface: str, subject: Subject | None, patterns: Sequence[str], *, model: ArmModel | None = None,
+               markers: str | None = None, record: bool = True, duration: float | None = None,
+               timeout: float = 0.2, wait: float = 10.0, target: str | None = None,
                out_name: str = "synergy-online", network: str = "machine",
-               say: Callable[[str], None] = print, on_step: Callable[[float, float], None] | None = None) -> Run:
+               say: Callable[[str], None] = print, on_step: Callable[[Drive], None] | None = None) -> Run:
     """Follow the streams named by ``patterns`` (:func:`toolkit.streams.lsl.matches`) and step
-    ``interface`` on them (module notes) until they end, ``duration`` s pass or Ctrl-C. With
-    ``record`` the streams must carry every log column of the modality (``Run.recorded``).
-    ``on_step(q_s, reference)`` (rad, toolkit convention) is called after each step, its output
-    pushed (a viewer)."""
+    ``interface`` on them (module notes) until they end, ``duration`` s pass or Ctrl-C. ``model``:
+    the general interface's model (default: the subject's). With ``record`` the streams must
+    carry every log column of the modality (``Run.recorded``); ``markers`` names the stream that
+    marks its trials. ``on_step(drive)`` is called after each step, its output pushed (a viewer)."""
     timeout = check_timeout(timeout)
     if duration is not None:
         duration = check_timeout(duration, "--duration")
     if target is not None and target not in TARGETS:
         raise SynergyInputError(f"--target: {target!r} is not one of {', '.join(TARGETS)}")
-    modality = MODALITY.get(interface)
-    if modality is None:
-        raise SynergyInputError(f"--interface: {interface!r} is not one of {', '.join(MODALITY)}")
-    side = subject.trial_side(modality)
+    if interface not in INTERFACE_NAMES:
+        raise SynergyInputError(f"--interface: {interface!r} is not one of {', '.join(INTERFACE_NAMES)}")
+    if record and subject is None:
+        raise SynergyInputError("-o: a session is a subject's; pass its userInfo.json with --user")
+    modality = MODALITY[interface]
     pylsl = lsl.load(network)
     say(f"looking for LSL streams {', '.join(map(repr, patterns))} (up to {wait:g} s)")
     infos, seen = lsl.find(pylsl, patterns, wait)
@@ -128,43 +142,66 @@ def run_online(interface: str, subject: Subject, patterns: Sequence[str], *, rec
     if taken:
         raise SynergyInputError(f"--out {out_name}: a stream of that name is already published "
                                 f"({lsl.where(taken[0])}); stop it or choose another --out")
+    infos = [i for i in infos if not markers_mod.is_marker_stream(i, pylsl)]
     if not infos:
         raise SynergyInputError(f"--in {' '.join(patterns)}: no LSL stream of that name or type appeared within "
                                 f"{wait:g} s")
+    marker_info = _marker_stream(pylsl, markers, seen) if markers is not None else None
+    # The marker inlet first: subscribed before the inputs, it misses no marker that a publisher
+    # waiting for consumers on its data streams pushes.
+    marker_inlet = inputs_mod.open_inlet(pylsl, marker_info, network)[0] if marker_info is not None else None
     ins = inputs_mod.open_inputs(pylsl, infos, network)
     where = inputs_mod.channel_map(ins)
-    missing = [c for c in layout.REQUIRED[modality] if c not in where]
+    if interface == "general" and model is None:
+        from toolkit.streams.general import subject_model
+
+        assert subject is not None  # make_drive would refuse, after the streams
+        model = subject_model(subject)
+    pacing = pacing_channel(interface, model)
+    if pacing not in where:
+        raise SynergyInputError(f"--in {' '.join(patterns)}: no channel labelled {pacing} on the streams found "
+                                f"({inputs_mod.describe_inputs(ins)}); its stream paces the {interface} interface")
+    pace_index = where[pacing][0]
+    pace = ins[pace_index]
+    if pace.rate <= 0:
+        raise SynergyInputError(f"stream {pace.name!r}: irregular (nominal rate 0); the stream carrying "
+                                f"{pacing} paces the interface and needs a nominal rate")
+    assert pace.dt is not None
+    drive = make_drive(interface, subject, pace.dt, model, say)
+    missing = [c for c in drive.required if c not in where]
     if missing:
         raise SynergyInputError(f"--in {' '.join(patterns)}: no channel labelled {', '.join(missing)} on the streams "
                                 f"found ({inputs_mod.describe_inputs(ins)}); the {interface} interface needs "
-                                f"{', '.join(layout.REQUIRED[modality])}")
+                                f"{', '.join(drive.required)}")
+    drive.bind(set(where))
     columns = session.recorded_channels(modality) if record else ()
     missing = [c for c in columns if c not in where]
     if missing:
         raise SynergyInputError(f"-o: the session log of a {modality} trial needs channels {', '.join(missing)}, "
                                 f"not on the streams found ({inputs_mod.describe_inputs(ins)})")
-    if record and "loc" not in where and target is None:
+    if record and "loc" not in where and target is None and marker_info is None:
         raise SynergyInputError("-o: no stream carries the target (channel loc); name it with --target")
-    pace_index = where[layout.PACING][0]
-    pace = ins[pace_index]
-    if pace.rate <= 0:
-        raise SynergyInputError(f"stream {pace.name!r}: irregular (nominal rate 0); the stream carrying "
-                                f"{layout.PACING} paces the interface and needs a nominal rate")
     if layout.BUTTON not in where:
         say("no input stream has a 'button' channel: the interface stays off and the elbow held")
-    assert pace.dt is not None
     lo, hi = PLATFORM_DT / DT_TOLERANCE, PLATFORM_DT * DT_TOLERANCE
     if record and not lo <= pace.dt <= hi:
         raise SynergyInputError(f"-o: stream {pace.name!r} steps every {pace.dt:.4g} s; a VRProEP session log needs "
                                 f"the platform's step within {lo:.4g}..{hi:.4g} s (1/90 s); leave -o out")
-    iface = make_interface(interface, subject, pace.dt)
+    marks = None
+    if marker_inlet is not None and marker_info is not None:
+        need_target = record and "loc" not in where and target is None
+        marks = markers_mod.Markers(marker_inlet, marker_info.name(), need_target, say)
     out_info = pylsl.StreamInfo(out_name, "ElbowReference", len(OUTPUT_CHANNELS), pace.rate, pylsl.cf_double64,
                                 f"synergy-online-{out_name}")
     lsl.describe(out_info, OUTPUT_CHANNELS, ("rad", "", "", "", ""))
     outlet = pylsl.StreamOutlet(out_info, 0, 360)
-    say(f"following {', '.join(i.name for i in ins)}; interface {interface}, dt {pace.dt:.6g} s, "
-        f"at {pace.rate:g} Hz ({side} arm, subject {subject.name!r}); publishing {out_name}")
-    loop = _Loop(iface, ins, pace_index, where, side, columns, target, timeout, _Reporter(say), pylsl, outlet)
+    if subject is not None:
+        who = f"{subject.trial_side(modality)} arm, subject {subject.name!r}"
+    else:
+        who = f"model {model.model.name!r}" if model is not None else ""
+    say(f"following {', '.join(i.name for i in ins)}{f'; trials marked by {marks.name}' if marks else ''}; "
+        f"interface {interface}, dt {pace.dt:.6g} s, at {pace.rate:g} Hz ({who}); publishing {out_name}")
+    loop = _Loop(drive, ins, pace_index, where, columns, target, timeout, _Reporter(say), pylsl, outlet, marks)
     loop.on_step = on_step
     cpu = time.process_time()
     run = loop.follow(duration)
@@ -178,20 +215,22 @@ def run_online(interface: str, subject: Subject, patterns: Sequence[str], *, rec
 
 
 class _Loop:
-    def __init__(self, iface, ins, pace_index, where, side, columns, target, timeout, reporter, pylsl, outlet):
-        self.iface, self.ins, self.pace = iface, ins, ins[pace_index]
-        self.others = [inp for k, inp in enumerate(ins) if k != pace_index]
+    def __init__(self, drive: Drive, ins, pace_index, where, columns, target, timeout, reporter, pylsl, outlet,
+                 marks: markers_mod.Markers | None):
+        self.drive, self.ins, self.pace = drive, ins, ins[pace_index]
+        self.others = [(inp, f"stream {inp.name}", inp.rate <= 0 and inp.labels == [layout.BUTTON])
+                       for k, inp in enumerate(ins) if k != pace_index]
         self.where, self.columns, self.timeout, self.rep = where, columns, timeout, reporter
         self._recorded = [(ins[where[c][0]], where[c][1]) for c in columns]
-        self.sign = -1.0 if side == "left" else 1.0
-        self.target_loc = float(TARGETS.index(target)) if target is not None else None
-        self.pylsl, self.outlet = pylsl, outlet
-        self.lo, self.hi = iface.prosthesis.elbow_min, iface.prosthesis.elbow_max
+        self.target_loc = float(TARGETS.index(target)) if target is not None else (0.0 if marks else None)
+        self.pylsl, self.outlet, self.marks = pylsl, outlet, marks
         self.run = Run()
         self.rows: list[list[float]] = []
-        self.pressed = False
-        self.t0: float | None = None
-        self.on_step: Callable[[float, float], None] | None = None
+        self.stamps: list[float] = []
+        self.started = False
+        self.t0 = 0.0  # the first stepped sample's stamp
+        self.on_step: Callable[[Drive], None] | None = None
+        self._button = where.get(layout.BUTTON)
 
     def _value(self, label: str) -> float:
         i, k = self.where[label]
@@ -199,20 +238,23 @@ class _Loop:
         return 0.0 if latest is None else latest[k]  # None: an event stream not yet heard (checked)
 
     def _publish(self, stamp: float, held: bool) -> None:
-        i = self.iface
-        self.outlet.push_sample([-i.reference, float(i.enabled), float(i.limited), float(i.saturated), float(held)],
+        d = self.drive
+        self.outlet.push_sample([-d.reference, float(d.enabled), float(d.limited), float(d.saturated), float(held)],
                                 stamp)
 
     def _hold(self, kind: str, message: str, stamp: float) -> None:
         self.rep.hold(kind, message)
+        self.drive.hold()
         self._publish(stamp, True)
 
     def follow(self, duration: float | None) -> Run:
         clock, lost_error = self.pylsl.local_clock, lsl.lost_error(self.pylsl)
-        pace, timeout, rep = self.pace, self.timeout, self.rep
+        pace, timeout, rep, marks = self.pace, self.timeout, self.rep, self.marks
         end = clock() + duration if duration is not None else math.inf
         last_ts, last_arrival, silent_since = -math.inf, clock(), clock()
         tol = 0.5 / pace.rate
+        gc.collect()
+        gc.freeze()  # the set-up's objects: no collection walks them again while the loop runs
         try:
             while True:
                 now = clock()
@@ -226,13 +268,15 @@ class _Loop:
                     break
                 now = clock()
                 if sample is None:
-                    if self.t0 is None and now - silent_since >= timeout:
+                    if not self.started and now - silent_since >= timeout:
                         rep.hold("waiting", f"stream {pace.name!r}: connected, no sample yet; waiting")
                         rep.counts.pop("waiting")  # nothing held: no reference yet
                     elif now - silent_since >= timeout:
                         silent_since = now
                         self._hold("stale", f"stream {pace.name!r}: no sample for {timeout:g} s; elbow held at "
-                                   f"{math.degrees(-self.iface.reference):.1f} deg (qE) until samples return", now)
+                                   f"{math.degrees(-self.drive.reference):.1f} deg (qE) until samples return", now)
+                    if marks is not None:
+                        marks.poll(lost_error)
                     continue
                 if "stale" in rep.active:
                     rep.clear("stale", f"stream {pace.name!r}: samples again after {now - last_arrival:.2f} s; "
@@ -247,6 +291,7 @@ class _Loop:
                     self.rep.hold("clock jump", f"stream {pace.name!r}: timestamps jumped {ts - last_ts:.3f} s ahead "
                                   f"in {now - last_arrival:.3f} s; not integrated, elbow held")
                     last_ts, last_arrival = ts, now
+                    self.drive.hold()
                     self._publish(ts, True)
                     continue
                 rep.clear("out of order")
@@ -254,62 +299,61 @@ class _Loop:
                 last_ts, last_arrival = ts, now
                 pace.latest, pace.latest_ts = sample, ts
                 self._step(ts, tol, now, clock, lost_error)
+                if marks is not None:
+                    marks.poll(lost_error)
         except KeyboardInterrupt:
             self.run.ended = "interrupted"
+        finally:
+            gc.unfreeze()
+        if marks is not None:
+            marks.poll(lost_error)  # what arrived since the last pass
         self.run.held = dict(rep.counts)
         if self.rows and self.columns:
-            data = np.array(self.rows, dtype=float)
-            names = ["t", "loc", "enable", *self.columns]
-            self.run.recorded = {name: data[:, k].copy() for k, name in enumerate(names)}
+            self._session(tol)
         return self.run
 
     def _step(self, ts: float, tol: float, pulled: float, clock, lost_error) -> None:
         deadline = pulled + self.timeout
-        for inp in self.others:
+        for inp, kind, event_button in self.others:
             inp.advance(ts, tol, deadline, clock, lost_error)
-            if not inp.current(ts, self.timeout) and not (inp.rate <= 0 and inp.labels == [layout.BUTTON]):
+            if not inp.current(ts, self.timeout) and not event_button:
                 why = "lost" if inp.lost else f"no sample within {self.timeout:g} s of {ts:.3f}"
-                self._hold(f"stream {inp.name}", f"stream {inp.name!r}: {why}; elbow held", ts)
+                self._hold(kind, f"stream {inp.name!r}: {why}; elbow held", ts)
                 return
-            self.rep.clear(f"stream {inp.name}", f"stream {inp.name!r}: current again; resuming")
-        iface, value = self.iface, self._value
-        g, adot, qe = value("gUA"), value("aDotUA"), value("qE")
-        emg_a, emg_b = (value("emgA"), value("emgB")) if "emgA" in self.where else (0.0, 0.0)
-        pressed = value(layout.BUTTON) > 0.5 if layout.BUTTON in self.where else False
-        bad = [n for n, v in (("gUA", g), ("aDotUA", adot), ("qE", qe), ("emgA", emg_a), ("emgB", emg_b))
-               if not math.isfinite(v)]
+            if kind in self.rep.active:
+                self.rep.clear(kind, f"stream {inp.name!r}: current again; resuming")
+        drive, value = self.drive, self._value
+        bad = drive.read(value)
         if bad:
             self._hold("not finite", f"sample at {ts:.3f}: {', '.join(bad)} not finite; not integrated, elbow held", ts)
             return
         self.rep.clear("not finite")
-        m = _measurement(pressed, self.sign * (g + HALF_PI), -self.sign * adot, -qe, emg_a, emg_b)
-        before = iface.reference
-        was_on = iface.enabled
+        button = self._button
+        pressed = False
+        if button is not None:
+            latest = self.ins[button[0]].latest
+            pressed = latest is not None and latest[button[1]] > 0.5
+        was_on = drive.enabled
         try:
-            if self.t0 is None:
-                iface.set_reference(min(max(m.q_e, self.lo), self.hi))  # held where the elbow is
-            if pressed and not self.pressed and not iface.enabled:
-                iface.set_reference(min(max(m.q_e, self.lo), self.hi))
-            iface.step(m)
+            drive.step(pressed, not self.started)
         except SynergyInputError as exc:
-            iface.reference = before
             self._hold("refused", f"sample at {ts:.3f}: {exc}; not integrated, elbow held", ts)
             return
-        self.rep.clear("refused")
-        self.pressed = pressed
         self._publish(ts, False)
         self.run.loop_s.append(clock() - pulled)
-        on = iface.enabled
-        if self.t0 is None:
-            self.t0 = ts
+        self.rep.clear("refused")
+        on = drive.enabled
+        if not self.started:
+            self.started, self.t0 = True, ts
+        qe = value("qE")
         t = value("t") if "t" in self.where else ts - self.t0
-        self.run.reference.append((t, qe, -iface.reference if on else None, on))
+        self.run.reference.append((t, qe, -drive.reference if on else None, on))
         if self.on_step is not None:
-            self.on_step(m.q_s, iface.reference)
+            self.on_step(drive)
         if self.columns:
-            self._record(t, value("loc") if "loc" in self.where else self.target_loc, was_on)
+            self._record(ts, t, value("loc") if "loc" in self.where else self.target_loc, was_on)
 
-    def _record(self, t: float, loc, was_on: bool) -> None:
+    def _record(self, ts: float, t: float, loc, was_on: bool) -> None:
         """One session-log row (``enable`` lags the interface by one step, as the platform logged
         it); a row the log cannot hold (a channel not finite, ``loc`` not a target index) is left
         out of the log, and said."""
@@ -321,14 +365,24 @@ class _Loop:
             return
         self.rep.clear("not recorded")
         self.rows.append(row)
+        self.stamps.append(ts)
 
-
-def _measurement(button: bool, q_s: float, qd_s: float, q_e: float, emg_a: float, emg_b: float) -> Measurement:
-    """A measurement without the constructor's checks (the interface's ``step`` checks what it
-    reads), so that a value only EP reads cannot stop TS."""
-    m = Measurement()
-    m.button, m.q_s, m.qd_s, m.q_e, m.emg_a, m.emg_b = button, q_s, qd_s, q_e, emg_a, emg_b
-    return m
+    def _session(self, tol: float) -> None:
+        """``Run.recorded`` from the rows; with markers, the rows of each marked trial, its target
+        set and, without a ``t`` channel, its time from its first sample."""
+        data = np.array(self.rows, dtype=float)
+        names = ["t", "loc", "enable", *self.columns]
+        rec = {name: data[:, k].copy() for k, name in enumerate(names)}
+        if self.marks is not None:
+            stamps = np.array(self.stamps)
+            pieces = self.marks.pieces(stamps, tol)
+            for rows, target in pieces:
+                if target is not None:
+                    rec["loc"][rows] = float(target)
+                if "t" not in self.where:
+                    rec["t"][rows] = stamps[rows] - stamps[rows.start]
+            self.run.pieces = [rows for rows, _ in pieces]
+        self.run.recorded = rec
 
 
 def reference_csv(run: Run) -> str:

@@ -3,10 +3,11 @@ subject's files beside them, so that ``synergy analyze``, ``replay`` and ``repor
 any recording.
 
 A session is ``DIR/Raw/<subject>/Data/<Folder>/Motion/session_<k>/i_<n>.csv`` with ``k`` the
-first session number not yet in ``DIR`` and one log per trial (a new trial begins where the
-input's ``t`` channel starts again or its ``loc`` changes, else the run is one trial); ``userInfo.json`` (and any
-``avatarInfo*.json`` beside it) is copied to ``DIR/Raw/<subject>/``. The session folder appears
-as a whole or not at all (:func:`toolkit.io.atomic.publish_tree`).
+first session number not yet in ``DIR`` and one log per trial: per marked trial with a marker
+stream (:mod:`toolkit.streams.markers`), else a new trial begins where the input's ``t`` channel
+starts again or its ``loc`` changes (without either the run is one trial). ``userInfo.json`` (and
+any ``avatarInfo*.json`` beside it) is copied to ``DIR/Raw/<subject>/``. The session folder, every
+log of it, appears as a whole or not at all (:func:`toolkit.io.atomic.publish_tree`).
 """
 
 from __future__ import annotations
@@ -75,16 +76,18 @@ def check_subject_files(out_dir: Path, subject: Subject, subject_path: Path) -> 
 
 
 def write_session(out_dir: str | Path, rows: dict[str, np.ndarray], modality: str, subject: Subject,
-                  subject_path: Path, side: str) -> list[Path]:
+                  subject_path: Path, side: str, pieces: list[slice] | None = None) -> list[Path]:
     """Write the run ``rows`` (log columns, one row per stepped sample) as a session under
-    ``out_dir`` (module notes); returns the logs written."""
+    ``out_dir`` (module notes), one log per slice of ``pieces`` (default :func:`split`); returns
+    the logs written."""
     out_dir = Path(out_dir)
     check_subject_files(out_dir, subject, subject_path)
     motion = out_dir / "Raw" / subject.name / "Data" / MODALITY_FOLDERS[modality] / "Motion"
     k = 1
     while (motion / f"session_{k}").exists():
         k += 1
-    pieces = split(rows["t"], rows["loc"])
+    if pieces is None:
+        pieces = split(rows["t"], rows["loc"])
     trials = [trial({c: v[s] for c, v in rows.items()}, modality, subject, side, k, n)
               for n, s in enumerate(pieces, start=1)]
     with staged_output(out_dir) as stage:
