@@ -23,7 +23,10 @@ S1 = ROOT / "tests/data/vrproep/Raw/S1"
 USER = S1 / "userInfo.json"
 LOG = S1 / "Data/Jac/Motion/session_3/i_1.csv"
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
-SPEED = 8.0
+SPEED = 4.0
+WAIT = 60
+"""How long online waits for its streams: scenarios run side by side, and a stream's process may
+take seconds to start on a loaded machine."""
 
 
 def synergy(*args: str) -> list[str]:
@@ -31,8 +34,8 @@ def synergy(*args: str) -> list[str]:
 
 
 def online(out: Path, *extra: str, name: str = "T") -> subprocess.Popen:
-    return subprocess.Popen(synergy("online", "--interface", "ts", "--user", USER, "--in", name, *extra),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV, cwd=out)
+    cmd = synergy("online", "--interface", "ts", "--user", USER, "--in", name, "--wait", WAIT, *extra)
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV, cwd=out)
 
 
 def finish(proc: subprocess.Popen, timeout: float = 90.0) -> dict:
@@ -101,7 +104,8 @@ class Sensors:
             if channel in channels:
                 rows[k][channels.index(channel)] = value
 
-    def push(self, pause_at: int | None = None, pause: float = 0.0, stamp_of=None) -> None:
+    def push(self, pause_at: int | None = None, pause: float = 0.0, stamp_of=None, marker=None) -> None:
+        """The log's samples in turn; ``marker`` ``(outlet, k, text)`` pushes ``text`` at sample ``k``."""
         period = 1.0 / (90.0 * SPEED)
         start = self.pylsl.local_clock() + 0.05
         for k in range(self.n):
@@ -113,6 +117,8 @@ class Sensors:
                 stamp = stamp_of(k, stamp)
             for outlet, rows in zip(self.outlets, self.rows, strict=True):
                 outlet.push_sample(rows[k], stamp)
+            if marker is not None and k == marker[1]:
+                marker[0].push_sample([marker[2]], stamp)
         time.sleep(1.0)
         while self.outlets:
             self.outlets.pop()
@@ -120,8 +126,8 @@ class Sensors:
 
 def scenario_replay(tmp: Path, interface: str = "ts", log: str = str(LOG)) -> dict:
     """``synergy stream`` of a log into ``synergy online``, session and reference written."""
-    proc = subprocess.Popen(synergy("online", "--interface", interface, "--user", USER, "--in", "T", "-o",
-                                    tmp / "session", "--reference-out", tmp / "ref.csv"),
+    proc = subprocess.Popen(synergy("online", "--interface", interface, "--user", USER, "--in", "T", "--wait", WAIT,
+                                    "-o", tmp / "session", "--reference-out", tmp / "ref.csv"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV, cwd=tmp)
     stream = subprocess.run(synergy("stream", log, "--name", "T", "--speed", SPEED), capture_output=True, text=True,
                             env=ENV, timeout=90)
@@ -182,7 +188,8 @@ def scenario_general(tmp: Path, model: str = "user") -> dict:
         which = ("--urdf", str(tmp / "S1.urdf"))
     else:
         which = ("--user", str(USER))
-    proc = subprocess.Popen(synergy("online", "--interface", "general", *which, "--in", "T", "--reference-out",
+    proc = subprocess.Popen(synergy("online", "--interface", "general", *which, "--in", "T", "--wait", WAIT,
+                                    "--reference-out",
                                     tmp / "ref.csv"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV, cwd=tmp)
     stream = subprocess.run(synergy("stream", LOG, "--joints", "--name", "T", "--speed", SPEED), capture_output=True,
@@ -190,7 +197,7 @@ def scenario_general(tmp: Path, model: str = "user") -> dict:
     return {"online": finish(proc), "stream": {"rc": stream.returncode, "err": stream.stderr}}
 
 
-def _faulty(tmp: Path, button: bool = True, record: bool = False, **push) -> dict:
+def _faulty(tmp: Path, button: bool = True, record: bool = False, marker: str | None = None, **push) -> dict:
     from toolkit.streams import lsl
 
     pylsl = lsl.load("machine")
@@ -198,7 +205,12 @@ def _faulty(tmp: Path, button: bool = True, record: bool = False, **push) -> dic
     spoil = push.pop("spoil", None)
     if spoil is not None:
         sensors.spoil(*spoil)
-    proc = online(tmp, "--reference-out", tmp / "ref.csv", *(("-o", str(tmp / "session")) if record else ()))
+    extra = ("-o", str(tmp / "session")) if record else ()
+    if marker is not None:  # a marker stream that says `marker` at sample 300
+        info = pylsl.StreamInfo("T-markers", "Markers", 1, 0.0, pylsl.cf_string, "scenario-markers")
+        push["marker"] = (pylsl.StreamOutlet(info), 300, marker)
+        extra += ("--markers", "T")
+    proc = online(tmp, "--reference-out", tmp / "ref.csv", *extra)
     sensors.wait_for_consumers()
     output = Output(pylsl)
     sensors.push(**push)
@@ -208,8 +220,9 @@ def _faulty(tmp: Path, button: bool = True, record: bool = False, **push) -> dic
 
 
 def scenario_stall(tmp: Path) -> dict:
-    """The sensors stop for 0.6 s in the middle of an enabled stretch, then go on."""
-    return _faulty(tmp, pause_at=300, pause=0.6)
+    """The sensors stop for 1 s in the middle of an enabled stretch, then go on (a loop still
+    catching up on a backlog sees the rest of the silence)."""
+    return _faulty(tmp, pause_at=300, pause=1.0)
 
 
 def scenario_nan(tmp: Path) -> dict:
@@ -231,20 +244,31 @@ def scenario_jump(tmp: Path) -> dict:
     return _faulty(tmp, stamp_of=lambda k, stamp: stamp + 5.0 if k >= 300 else stamp)
 
 
+def scenario_bad_marker(tmp: Path) -> dict:
+    """The marker stream says something that is not a trial marker."""
+    return _faulty(tmp, record=True, marker="trial_begin")
+
+
 def scenario_no_button(tmp: Path) -> dict:
     return _faulty(tmp, button=False)
 
 
 def scenario_missing_channel(tmp: Path) -> dict:
+    """One stream with gUA and aDotUA only: ts needs qE, general its joints, and no stream
+    marks trials: three online runs against it at once."""
     from toolkit.streams import lsl
 
     pylsl = lsl.load("machine")
     info = pylsl.StreamInfo("T-motion", "Mocap", 2, 90.0, pylsl.cf_double64, "scenario-short")
     lsl.describe(info, ["gUA", "aDotUA"], ["rad", "rad/s"])
     outlet = pylsl.StreamOutlet(info)
-    result = finish(online(tmp, "--wait", "3"))
+    procs = {"ts": online(tmp, "--wait", "3"), "markers": online(tmp, "--wait", "3", "--markers", "M"),
+             "general": subprocess.Popen(synergy("online", "--interface", "general", "--user", USER, "--in", "T",
+                                                 "--wait", "3"),
+                                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)}
+    runs = {key: finish(proc) for key, proc in procs.items()}
     del outlet
-    return {"online": result}
+    return runs
 
 
 def scenario_duplicate(tmp: Path) -> dict:

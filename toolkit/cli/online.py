@@ -13,6 +13,7 @@ import argparse
 import contextlib
 import math
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -60,7 +61,9 @@ def add_parser(sub) -> None:
 def _viewer(args: argparse.Namespace, subject, model):
     """``on_step`` for :func:`toolkit.streams.online.run_online` that shows the interface's posture
     (:meth:`Drive.posture <toolkit.streams.drive.Drive.posture>`) on the subject's model (the
-    general interface's own model), or None without ``--view``."""
+    general interface's own model), or None without ``--view``. The frames are drawn in a thread
+    of their own, about 30 a second: a frame is a round trip per mesh to the meshcat server, which
+    the control loop never waits for (``on_step`` only hands the posture over)."""
     if not args.view:
         yield None
         return
@@ -72,19 +75,38 @@ def _viewer(args: argparse.Namespace, subject, model):
     q = arm.neutral()
     index = {name: int(arm.idx_q([name])[0]) for name in arm.joint_names}
     with LiveViewer(port=args.port) as viewer:
+        viewer.display(arm.model, arm.visual_model, q)  # the meshes sent now, not at the first sample
         print(f"live viewer at {viewer.url} (127.0.0.1 only)", flush=True)
+        posture: list[dict[str, float]] = []
+        ready, done = threading.Event(), threading.Event()
+
+        def draw() -> None:
+            while not done.is_set():
+                if not ready.wait(0.1):
+                    continue
+                ready.clear()
+                for name, angle in posture[-1].items():
+                    if name in index:
+                        q[index[name]] = angle
+                viewer.display(arm.model, arm.visual_model, q)
+                time.sleep(1 / 30)
+
         last = [-math.inf]
 
         def show(drive) -> None:
             now = time.monotonic()
-            if now - last[0] >= 1 / 30:  # a frame costs milliseconds: not every sample
+            if now - last[0] >= 1 / 30:
                 last[0] = now
-                for name, angle in drive.posture().items():
-                    if name in index:
-                        q[index[name]] = angle
-                viewer.display(arm.model, arm.visual_model, q)
+                posture[:] = [drive.posture()]
+                ready.set()
 
-        yield show
+        painter = threading.Thread(target=draw, name="synergy-viewer", daemon=True)
+        painter.start()
+        try:
+            yield show
+        finally:
+            done.set()
+            painter.join(5.0)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -5,9 +5,9 @@ frame-Jacobian synergy (:func:`make_drive` builds either).
 
 The planar inputs are read as :mod:`toolkit.recordings.replay` reads a log: ``q_s = gUA + pi/2``
 (modulo one turn, in [-pi, pi)), ``qd_s = -aDotUA`` (left arm: ``q_s = -(gUA + pi/2)``,
-``qd_s = +aDotUA``), ``q_e = -qE``, sEMG ``emgA``/``emgB``. At each switch-on the reference starts from the measured elbow (clamped to
-the elbow range), as in the replay, and so does the held reference at the first sample; EP rounds
-as the platform did.
+``qd_s = +aDotUA``), ``q_e = -qE``, sEMG ``emgA``/``emgB``. At each switch-on the reference
+starts from the measured elbow (clamped to the elbow range), as in the replay, and so does the
+held reference at the first sample; EP rounds as the platform did.
 """
 
 from __future__ import annotations

@@ -105,21 +105,21 @@ class Markers:
             self.add(sample[0], stamp)
 
     def add(self, value, stamp: float) -> None:
-        event, target = parse(value, stamp, f"--markers {self.name}")
+        event, target = parse(value, stamp, f"marker stream {self.name!r}")
         open_ = self.trials[-1] if self.trials and self.trials[-1].end is None and not self.trials[-1].cut else None
         if event == END:
             if open_ is None:
-                self.say(f"--markers {self.name}: {END} at {stamp:.3f} with no trial open; ignored")
+                self.say(f"marker stream {self.name!r}: {END} at {stamp:.3f} with no trial open; ignored")
             else:
                 open_.end = stamp
             return
         if target is None and self.need_target:
-            raise SynergyInputError(f"--markers {self.name}: marker {START!r} at {stamp:.3f} names no target and no "
-                                    f"stream carries loc; send '{START} <target>' or pass --target")
+            raise SynergyInputError(f"marker stream {self.name!r}: marker {START!r} at {stamp:.3f} names no target "
+                                    f"and no stream carries loc; send '{START} <target>' or pass --target")
         if open_ is not None:
             open_.cut = True
-            self.say(f"--markers {self.name}: {START} at {stamp:.3f} while the trial from {open_.start:.3f} is open; "
-                     "that trial ends before it")
+            self.say(f"marker stream {self.name!r}: {START} at {stamp:.3f} while the trial from {open_.start:.3f} is "
+                     "open; that trial ends before it")
         self.trials.append(Trial(stamp, target))
 
     def pieces(self, stamps: np.ndarray, tol: float) -> list[tuple[slice, int | None]]:
@@ -137,7 +137,7 @@ class Markers:
             else:
                 b = stamps.shape[0]
             if b <= a:
-                self.say(f"--markers {self.name}: the trial marked at {tr.start:.3f} holds no recorded sample; "
+                self.say(f"marker stream {self.name!r}: the trial marked at {tr.start:.3f} holds no recorded sample; "
                          "no log for it")
                 continue
             out.append((slice(a, b), tr.target))

@@ -22,8 +22,9 @@ per episode, a count at the end) when
   ``timeout``), until samples return (before its first sample there is no reference: nothing
   is published);
 - another input stream is not current (:class:`toolkit.streams.inputs.Input`) or was lost;
-- a pacing timestamp is not after the last one (out of order, a clock set back), or runs ahead
-  of the arrival times by more than ``timeout`` (a clock jump): reported, never integrated;
+- a pacing timestamp is not after the last one (out of order, a clock set back), or is more than
+  ``timeout`` ahead of this machine's clock (the sender's clock jumped; with ``network="lab"``
+  liblsl maps the other machines' stamps onto this clock): reported, never integrated;
 - a channel the interface reads is not finite, or the interface refuses the measurement.
 
 A session-log row that a channel the interface does not read makes unwritable (not finite) is
@@ -264,7 +265,7 @@ class _Loop:
                 try:
                     sample, ts = pace.inlet.pull_sample(timeout=min(timeout, end - now))
                 except lost_error:
-                    self.run.ended = f"stream {pace.name!r} ended"
+                    self.run.ended = f"stream {pace.name!r} ended" + _unread(pace.inlet)
                     break
                 now = clock()
                 if sample is None:
@@ -286,13 +287,16 @@ class _Loop:
                     self._hold("out of order", f"stream {pace.name!r}: timestamp {ts:.6f} is not after the last one "
                                f"({last_ts:.6f}): out of order or the clock was set back; not integrated, elbow held",
                                now)
+                    last_arrival = now
                     continue
-                if ts - last_ts - (now - last_arrival) > timeout and last_ts > -math.inf:
-                    self.rep.hold("clock jump", f"stream {pace.name!r}: timestamps jumped {ts - last_ts:.3f} s ahead "
-                                  f"in {now - last_arrival:.3f} s; not integrated, elbow held")
-                    last_ts, last_arrival = ts, now
-                    self.drive.hold()
-                    self._publish(ts, True)
+                # Stamped ahead of this clock: the sender's clock jumped. (Comparing the stamps'
+                # advance with the pulls' would mistake a loop catching up on a backlog for one.)
+                if ts - now > timeout:
+                    jump = ts - (last_ts if last_ts > -math.inf else now)
+                    self._hold("clock jump", f"stream {pace.name!r}: timestamps jumped {jump:.3f} s ahead, "
+                               f"{ts - now:.3f} s ahead of this machine's clock; not integrated, elbow held until "
+                               "they return", now)
+                    last_arrival = now
                     continue
                 rep.clear("out of order")
                 rep.clear("clock jump")
@@ -383,6 +387,15 @@ class _Loop:
                     rec["t"][rows] = stamps[rows] - stamps[rows.start]
             self.run.pieces = [rows for rows, _ in pieces]
         self.run.recorded = rec
+
+
+def _unread(inlet) -> str:
+    """What a lost inlet still held: liblsl reports the loss before the samples it buffered."""
+    try:
+        left = int(inlet.samples_available())
+    except Exception:  # noqa: BLE001 - a lost inlet's count is only informative
+        return ""
+    return f" ({left} samples it sent were not read before it closed)" if left > 0 else ""
 
 
 def reference_csv(run: Run) -> str:
