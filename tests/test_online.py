@@ -379,6 +379,8 @@ def test_online_and_stream_refuse_bad_options(capsys, tmp_path):
     assert "--urdf: the ts interface steps the subject's planar model" in capsys.readouterr().err
     assert main(["online", "--interface", "general", "--in", "T"]) == 2
     assert "--user: the subject's userInfo.json is needed" in capsys.readouterr().err
+    assert main(["online", "--interface", "ts", "--user", str(USER), "--in", "T", "--markers", "a b"]) == 2
+    assert "--markers: expected a stream name or type without spaces, got 'a b'" in capsys.readouterr().err
     wrist = tmp_path / "wrist.urdf"
     assert main(["urdf", "--user", str(USER), "--wrist", "-o", str(wrist)]) == 0
     capsys.readouterr()

@@ -119,6 +119,8 @@ def run(args: argparse.Namespace) -> int:
     if args.urdf is not None and args.interface != "general":
         raise SynergyInputError(f"--urdf: the {args.interface} interface steps the subject's planar model (--user); "
                                 "a URDF is read by --interface general only")
+    if args.markers is not None and (not args.markers or any(c.isspace() for c in args.markers)):
+        raise SynergyInputError(f"--markers: expected a stream name or type without spaces, got {args.markers!r}")
     if args.user is None and (args.interface != "general" or args.urdf is None or args.output is not None):
         raise SynergyInputError("--user: the subject's userInfo.json is needed (but with --interface general --urdf "
                                 "and no -o)")

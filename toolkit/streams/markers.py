@@ -92,13 +92,16 @@ class Markers:
         self.trials: list[Trial] = []
         self.lost = False
 
-    def poll(self, lost_error) -> None:
-        """Take every marker buffered now (no wait)."""
+    def poll(self, lost_error, last: bool = False) -> None:
+        """Take every marker buffered now (no wait); ``last``: the run has ended (the marker
+        stream closing then is its normal end)."""
         while not self.lost:
             try:
                 sample, stamp = self.inlet.pull_sample(timeout=0.0)
             except lost_error:
                 self.lost = True
+                if not last:
+                    self.say(f"marker stream {self.name!r}: lost; no later marker is read")
                 return
             if sample is None:
                 return

@@ -310,7 +310,7 @@ class _Loop:
         finally:
             gc.unfreeze()
         if marks is not None:
-            marks.poll(lost_error)  # what arrived since the last pass
+            marks.poll(lost_error, last=True)  # what arrived since the last pass
         self.run.held = dict(rep.counts)
         if self.rows and self.columns:
             self._session(tol)
