@@ -24,9 +24,11 @@ from toolkit.streams import layout, lsl
 
 
 def _latency(output: Output) -> tuple[list[float], int]:
-    """Push-to-pull latencies (s) of the samples not held, and how many were held."""
-    held = [len(x) > 6 and x[4] == 1.0 for x in output.samples]
-    return [x[-1] - x[-2] for x, h in zip(output.samples, held, strict=True) if not h], sum(held)
+    """Push-to-pull latencies (s) of the samples not held, and how many were held (of the samples
+    read so far: the reader thread goes on appending)."""
+    samples = output.samples[:]
+    held = [len(x) > 6 and x[4] == 1.0 for x in samples]
+    return [x[-1] - x[-2] for x, h in zip(samples, held, strict=True) if not h], sum(held)
 
 
 def _paced(pylsl, push, rate: float, seconds: float) -> int:

@@ -35,6 +35,7 @@ s, or on Ctrl-C/SIGTERM; then the session is written (nothing on an error).
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import math
 import time
@@ -135,7 +136,6 @@ def run_online(interface: str, subject: Subject | None, patterns: Sequence[str],
         raise SynergyInputError(f"--interface: {interface!r} is not one of {', '.join(INTERFACE_NAMES)}")
     if record and subject is None:
         raise SynergyInputError("-o: a session is a subject's; pass its userInfo.json with --user")
-    modality = MODALITY[interface]
     pylsl = lsl.load(network)
     say(f"looking for LSL streams {', '.join(map(repr, patterns))} (up to {wait:g} s)")
     infos, seen = lsl.find(pylsl, patterns, wait)
@@ -148,16 +148,40 @@ def run_online(interface: str, subject: Subject | None, patterns: Sequence[str],
         raise SynergyInputError(f"--in {' '.join(patterns)}: no LSL stream of that name or type appeared within "
                                 f"{wait:g} s")
     marker_info = _marker_stream(pylsl, markers, seen) if markers is not None else None
+    if interface == "general" and model is None:
+        from toolkit.streams.general import subject_model
+
+        assert subject is not None  # make_drive refuses a general interface without one
+        model = subject_model(subject)
+    with _frozen():
+        return _follow(pylsl, interface, subject, patterns, infos, marker_info, model, record=record,
+                       duration=duration, timeout=timeout, target=target, out_name=out_name, network=network,
+                       say=say, on_step=on_step)
+
+
+@contextlib.contextmanager
+def _frozen():
+    """Python's garbage collector leaves the objects made so far (the imports', the model's) alone:
+    a full collection walks them all, milliseconds. Collected and frozen before any inlet
+    subscribes, so that no sensor waiting for its consumer waits for the collection."""
+    gc.collect()
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+
+
+def _follow(pylsl, interface: str, subject: Subject | None, patterns: Sequence[str], infos: list, marker_info,
+            model: ArmModel | None, *, record: bool, duration: float | None, timeout: float, target: str | None,
+            out_name: str, network: str, say: Callable[[str], None], on_step: Callable[[Drive], None] | None) -> Run:
+    """:func:`run_online` from the streams found on: connect, check the channels, follow."""
+    modality = MODALITY[interface]
     # The marker inlet first: subscribed before the inputs, it misses no marker that a publisher
     # waiting for consumers on its data streams pushes.
     marker_inlet = inputs_mod.open_inlet(pylsl, marker_info, network)[0] if marker_info is not None else None
     ins = inputs_mod.open_inputs(pylsl, infos, network)
     where = inputs_mod.channel_map(ins)
-    if interface == "general" and model is None:
-        from toolkit.streams.general import subject_model
-
-        assert subject is not None  # make_drive would refuse, after the streams
-        model = subject_model(subject)
     pacing = pacing_channel(interface, model)
     if pacing not in where:
         raise SynergyInputError(f"--in {' '.join(patterns)}: no channel labelled {pacing} on the streams found "
@@ -254,8 +278,6 @@ class _Loop:
         end = clock() + duration if duration is not None else math.inf
         last_ts, last_arrival, silent_since = -math.inf, clock(), clock()
         tol = 0.5 / pace.rate
-        gc.collect()
-        gc.freeze()  # the set-up's objects: no collection walks them again while the loop runs
         try:
             while True:
                 now = clock()
@@ -307,8 +329,6 @@ class _Loop:
                     marks.poll(lost_error)
         except KeyboardInterrupt:
             self.run.ended = "interrupted"
-        finally:
-            gc.unfreeze()
         if marks is not None:
             marks.poll(lost_error, last=True)  # what arrived since the last pass
         self.run.held = dict(rep.counts)
