@@ -250,7 +250,7 @@ class _Loop:
         self.target_loc = float(TARGETS.index(target)) if target is not None else (0.0 if marks else None)
         self.pylsl, self.outlet, self.marks = pylsl, outlet, marks
         self.run = Run()
-        self.rows: list[list[float]] = []
+        self.rows: list[tuple[float, ...]] = []
         self.stamps: list[float] = []
         self.started = False
         self.t0 = 0.0  # the first stepped sample's stamp
@@ -381,7 +381,8 @@ class _Loop:
         """One session-log row (``enable`` lags the interface by one step, as the platform logged
         it); a row the log cannot hold (a channel not finite, ``loc`` not a target index) is left
         out of the log, and said."""
-        row = [t, loc, float(was_on), *[inp.latest[k] for inp, k in self._recorded]]
+        # A tuple of floats: the collector stops tracking it, so that no collection walks the rows.
+        row = (t, loc, float(was_on), *[inp.latest[k] for inp, k in self._recorded])
         bad = [name for name, v in zip(("t", "loc", "enable", *self.columns), row, strict=True) if not math.isfinite(v)]
         if bad or loc not in (0.0, 1.0, 2.0, 3.0):
             what = f"{', '.join(bad)} not finite" if bad else f"loc {loc!r} is not a target index 0..3"
