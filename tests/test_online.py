@@ -146,7 +146,6 @@ def test_a_data_set_streams_trial_after_trial_into_one_log_each(lsl):
 def test_marked_trials_become_one_log_each_that_analyses_and_replays_as_the_originals(lsl):
     # Four TS logs (tests/online_scenarios.py: marked_dataset): one ends with the interface on
     # (the stream switches it off between the trials, outside both), one starts with it on.
-    from tests.online_scenarios import CUT
     from toolkit.analysis.trial_metrics import trial_metrics
     from toolkit.recordings.replay import replay
     from toolkit.recordings.subject_files import read_subject
@@ -160,7 +159,7 @@ def test_marked_trials_become_one_log_each_that_analyses_and_replays_as_the_orig
     sources = [read_trial(f.path, subject=subject) for f in find_trials(folder / "data")]
     logs = find_trials(folder / "session")
     assert [(f.session, f.iteration) for f in logs] == [(1, k) for k in range(1, 5)]
-    assert [s.n for s in sources] == [685, CUT, 685 - CUT, 294]
+    assert [s.n for s in sources] == [685, 250, 435, 294]  # i_1, its first 250 rows, the rest, i_30
     assert sources[1].enable[-1] and sources[2].enable[1]  # i_2 ends with the interface on, i_3 starts on
     rows = (folder / "ref.csv").read_text().splitlines()[1:]
     assert len(rows) == sum(s.n for s in sources) + 2  # and the two rows that switch i_2's interface off
