@@ -279,11 +279,12 @@ def calibrate(
 ) -> PopulationModel:
     """Fit a :class:`PopulationModel` on the VRProEP data set at ``dataset_root`` (the last
     :data:`LAST_TRIALS` trials per subject, modality and target; ``subjects`` restricts the
-    subject folders; a case-study subject is left out, with a line in ``fallbacks``). What the data cannot support (no AB trials, a modality missing, one
-    subject: no spread) is taken from ``fallback`` (``"default"``: the shipped model; ``None``:
-    left out, then ``CalibrationError`` if a required parameter is missing) and listed in
-    ``fallbacks``. ``selected``: the data set's :func:`last_per_cell`, if already read (the logs
-    are then not read again). ``CalibrationError`` / ``LogFormatError`` name what is wrong."""
+    subject folders; a case-study subject is left out, with a line in ``fallbacks``). What the
+    data cannot support (no AB trials, a modality missing, one subject: no spread) is taken from
+    ``fallback`` (``"default"``: the shipped model; ``None``: left out, then ``CalibrationError``
+    if a required parameter is missing) and listed in ``fallbacks``. ``selected``: the data set's
+    :func:`last_per_cell`, if already read (the logs are then not read again).
+    ``CalibrationError`` / ``LogFormatError`` name what is wrong."""
     from toolkit.recordings.subject_files import find_user_info, read_subject
     from toolkit.recordings.trial_files import find_trials
 
