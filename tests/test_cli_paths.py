@@ -114,6 +114,20 @@ def test_an_error_naming_a_strange_path_is_one_ascii_line(tmp_path, env):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.parametrize("argv", [
+    ["simulate", "--user", "a\0b", "--target", "far", "--modality", "ts", "-o", "out"],
+    ["replay", "{trial}", "-o", "a\0b.csv"],
+    ["analyze", "data\0set", "-o", "out"],
+], ids=["simulate --user", "replay -o", "analyze DATASET_ROOT"])
+def test_a_path_with_a_nul_byte_is_a_usage_error(argv, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    trial = DATA / "vrproep/Raw/S1/Data/Jac/Motion/session_3/i_1.csv"
+    assert main([a.replace("{trial}", str(trial)) for a in argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert "holds a NUL byte; accepted: a file or folder path" in err and "Traceback" not in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_one_line_escapes_control_characters_only():
     assert one_line("a b\tc\nd\x1b\u00e4\udcff") == "a b\\tc\\nd\\x1b\u00e4\\udcff"
 

@@ -184,9 +184,12 @@ def comma_list(text: str) -> list[str]:
 
 def path(text: str) -> str:
     """A file or folder path on the command line (argparse ``type=``): the text as given, unless
-    it is empty or blank, which ``Path`` would read as the current folder (``-o ''`` wrote there)."""
+    it is empty or blank, which ``Path`` would read as the current folder (``-o ''`` wrote there),
+    or holds a NUL byte."""
     if not text.strip():
         raise argparse.ArgumentTypeError(f"{text!r} is empty; accepted: a file or folder path")
+    if "\0" in text:  # no file system takes one; os calls raise ValueError, not OSError
+        raise argparse.ArgumentTypeError(f"{text!r} holds a NUL byte; accepted: a file or folder path")
     return text
 
 
