@@ -194,17 +194,27 @@ def test_validation_is_linear_in_the_number_of_joints():
 def test_a_long_cycle_beside_a_chain_is_found_in_linear_time():
     import time
 
-    n = 15_000
-    ring = [f'<link name="r{i}"/>' for i in range(n)]
-    ring += [f'<joint name="k{i}" type="fixed"><parent link="r{i}"/><child link="r{(i + 1) % n}"/></joint>'
-             for i in range(n)]
-    text = _chain(n).replace("</robot>", "".join(ring) + "</robot>")  # one root (l0), and a ring of links
-    start = time.perf_counter()
-    with pytest.raises(ModelError, match="kinematic cycle through link 'r"):
-        validate_urdf(text)
-    assert time.perf_counter() - start <= 2.0
+    def ring(n: int) -> str:
+        links = [f'<link name="r{i}"/>' for i in range(n)]
+        links += [f'<joint name="k{i}" type="fixed"><parent link="r{i}"/><child link="r{(i + 1) % n}"/></joint>'
+                  for i in range(n)]
+        return "".join(links)
+
+    def best(n: int) -> float:
+        text = _chain(n).replace("</robot>", ring(n) + "</robot>")  # one root (l0), and a ring of links
+        times = []
+        for _ in range(3):
+            start = time.perf_counter()
+            with pytest.raises(ModelError, match="kinematic cycle through link 'r"):
+                validate_urdf(text)
+            times.append(time.perf_counter() - start)
+        return min(times)
+
+    # A ratio, as in the test above (an absolute 2 s bound failed on a loaded machine): ten times the
+    # links, about ten times the time; a walk around the ring per link would be ~100x.
+    assert best(15_000) / best(1_500) < 40
     with pytest.raises(ModelError, match="expected one root link, found none"):  # the ring alone: no root
-        validate_urdf('<robot name="ring">' + "".join(ring) + "</robot>")
+        validate_urdf('<robot name="ring">' + ring(1_500) + "</robot>")
 
 
 def test_urdf_text_of_a_wrong_type_is_a_model_error():
