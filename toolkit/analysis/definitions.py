@@ -3,10 +3,11 @@ analysis scripts (folder ``Scripts/`` and ``StatsAnalysis/GenerateTables.m`` of
 ``Rigaro/TaskSpaceSynergyData2019``), whose output is the authors' tables.
 
 Every per-trial table carries both variants as separate columns (so nothing is recomputed when
-the switch changes); ``definitions="paper"`` (the default: the definitions the paper's text gives
-and this toolkit's figures are made from) or ``"scripts"`` chooses which column *is* the metric
-in the statistics, the figures and the claims. The other metrics (completion time, release time,
-C7 displacement, joint path difference) have one definition.
+the switch changes); ``definitions="scripts"`` (the default, :data:`DEFAULT`: the authors' tables,
+from which the paper's figures and statistics were made) or ``"paper"`` (the paper's text)
+chooses which column *is* the metric in the statistics, the figures and the claims. The other
+metrics (completion time, release time, C7 displacement, joint path difference) have one
+definition.
 
 =====================  ==========================================  ==============================================
 metric                 paper (column)                              scripts (column)
@@ -54,6 +55,9 @@ from dataclasses import dataclass
 from toolkit.errors import SynergyInputError
 
 DEFINITION_SETS = ("paper", "scripts")
+DEFAULT = "scripts"
+"""The definitions a metric takes when none is named: the scripts', whose tables the paper's
+figures and statistics were made from (they reproduce those tables on S1-S9: docs/analysis.md)."""
 """The two readings; ``definitions`` arguments take one of them, or per-metric choices (``resolve``)."""
 
 
@@ -139,15 +143,15 @@ SWITCHED: dict[str, Definition] = {d.name: d for d in (
 def resolve(definitions) -> dict[str, str]:
     """Switched metric name -> ``"paper"`` or ``"scripts"``. ``definitions`` is ``"paper"``,
     ``"scripts"``, a mapping, or a comma-separated spec ``"name=scripts,..."`` (optionally led by a
-    default: ``"scripts,terminal_error=paper"``); names not given take the default (``paper``)."""
+    default: ``"paper,terminal_error=scripts"``); names not given take the default (:data:`DEFAULT`)."""
     if isinstance(definitions, dict):
-        items, default = list(definitions.items()), "paper"
+        items, default = list(definitions.items()), DEFAULT
     elif isinstance(definitions, str):
         parts = [p.strip() for p in definitions.split(",")]
         if not all(parts):  # "" or "scripts," is a mistake, not the paper's defaults
             raise SynergyInputError(f"definitions: {definitions!r} has an empty item; accepted: paper, scripts or "
                                     "NAME=paper|scripts, comma-separated")
-        default = "paper"
+        default = DEFAULT
         if parts and "=" not in parts[0]:
             default = parts.pop(0)
         items = []

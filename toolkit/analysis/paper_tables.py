@@ -191,7 +191,7 @@ def subject_number(subject: str, subjects: list[str]) -> int:
     return sorted(subjects, key=natural_key).index(subject) + 1
 
 
-def paper_tables(trials: pd.DataFrame, summary: pd.DataFrame, definitions="paper") -> dict[str, pd.DataFrame]:
+def paper_tables(trials: pd.DataFrame, summary: pd.DataFrame, definitions=defs.DEFAULT) -> dict[str, pd.DataFrame]:
     """The authors' tables of an analysis (``AnalysisResult.trials``, ``.summary``):
     ``<Population|CaseStudy>/<file>`` (``EXPORTS``, ``GROUP_FOLDERS``) -> table with the columns
     ``sub_num, case_nm, target, <metric>`` and the authors' row order: target (Close, Mid, Far,

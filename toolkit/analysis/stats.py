@@ -33,7 +33,7 @@ What is computed, exactly:
   transformed scale (log ratios for logged metrics).
 - Subjects: rows whose ``group`` is ``population`` (``analysis``: the able-bodied subjects by
   default; case studies are reported apart). The ``subjects`` column lists the subjects of each test.
-- Definitions: ``definitions="paper"`` (default) or ``"scripts"`` picks, for the five switched
+- Definitions: ``definitions="scripts"`` (default) or ``"paper"`` picks, for the five switched
   metrics of ``toolkit.analysis.definitions``, which column is tested (``stat_metrics``); the ``metric``
   column names the column used.
 - Exports: ``pairs_table`` (``pairs.csv``: one row per tested metric, target and pair, the
@@ -137,7 +137,7 @@ def describe_model(model: str) -> str:
     return f"Statistics (model {check_model(model)}): {MODELS[model]}."
 
 
-def stat_metrics(definitions: str = "paper") -> dict[str, tuple[str, bool]]:
+def stat_metrics(definitions: str = defs.DEFAULT) -> dict[str, tuple[str, bool]]:
     """``STAT_METRICS`` with each switched metric replaced by its column under ``definitions``,
     in the same order."""
     every = STAT_METRICS | SCRIPTS_METRICS
@@ -272,7 +272,7 @@ def population_rows(table: pd.DataFrame) -> pd.DataFrame:
 
 
 def glm_tests(trials: pd.DataFrame, summary: pd.DataFrame, alpha: float = 0.05,
-              metrics: dict[str, tuple[str, bool]] | None = None, definitions: str = "paper",
+              metrics: dict[str, tuple[str, bool]] | None = None, definitions: str = defs.DEFAULT,
               workers: int = 1, model: str = "means") -> pd.DataFrame:
     """The paper's tests for every target and metric (``stat_metrics(definitions)`` by default) on
     the population rows of the tables of ``analysis.analyze``, fitting ``model`` (``MODELS``);

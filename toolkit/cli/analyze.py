@@ -12,6 +12,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
+from toolkit.analysis.definitions import DEFAULT as DEFAULT_DEFINITIONS
 from toolkit.cli import checks
 from toolkit.cli.printing import one_line
 
@@ -28,10 +29,11 @@ def add_selection_options(p) -> None:
     """``--subjects``, ``--exclude``, ``--pool-case-studies``, ``--definitions`` (shared with ``report``)."""
     checks.add_subject_options(p, "count case-study subjects (userInfo type 0) in the population statistics",
                                subjects_help="analyse only these subjects (comma-separated)")
-    p.add_argument("--definitions", default="paper", metavar="paper|scripts|NAME=VALUE,...",
-                   help="the paper's text or the authors' scripts for smoothness, shoulder_displacement, "
-                        "path_variability, path_difference and terminal_error: all at once (paper, scripts) or "
-                        "per metric, e.g. terminal_error=scripts (default: paper)")
+    p.add_argument("--definitions", default=DEFAULT_DEFINITIONS, metavar="scripts|paper|NAME=VALUE,...",
+                   help="the authors' scripts (their tables, from which the paper's figures were made) or the "
+                        "paper's text for smoothness, shoulder_displacement, path_variability, path_difference "
+                        "and terminal_error: all at once (scripts, paper) or per metric, e.g. "
+                        f"terminal_error=paper (default: {DEFAULT_DEFINITIONS})")
 
 
 def add_model_option(p) -> None:

@@ -483,7 +483,7 @@ def _lowest(claim: dict, cells: Iterable[tuple[str, dict[str, float], str]], out
     return out
 
 
-def evaluate_claims(claims: list[dict], result: AnalysisResult, stats: pd.DataFrame, definitions: str = "paper",
+def evaluate_claims(claims: list[dict], result: AnalysisResult, stats: pd.DataFrame, definitions: str = defs.DEFAULT,
                     alpha: float = 0.05) -> pd.DataFrame:
     """One row per claim (``CLAIM_COLUMNS``), verdicts from ``result`` and ``stats`` (module notes)."""
     defs.check(definitions)

@@ -53,7 +53,7 @@ class Report:
     figures: dict[str, dict] = field(default_factory=dict)
     untestable: list[str] = field(default_factory=list)
     missing: list[str] = field(default_factory=list)
-    definitions: str | dict = "paper"
+    definitions: str | dict = defs.DEFAULT
     figure_cache_hits: int = 0
     model: str = "means"
 
@@ -188,7 +188,7 @@ def _html(blocks, fig_dir: Path) -> str:
             f"<style>{style}</style></head><body>\n" + "\n".join(body) + "\n</body></html>\n")
 
 
-def build_report(dataset_root: str | Path, out_dir: str | Path, *, force: bool = False, definitions: str = "paper",
+def build_report(dataset_root: str | Path, out_dir: str | Path, *, force: bool = False, definitions: str = defs.DEFAULT,
                  subjects: list[str] | None = None, exclude: list[str] | None = None,
                  pool_case_studies: bool = False, use_cache: bool = True, skip_bad: bool = False,
                  progress=None, workers: int | None = None, alpha: float = 0.05,

@@ -224,13 +224,14 @@ def plot_metric(summary: pd.DataFrame, column: str, path: str | Path, stats: pd.
             "subjects": subjects, "n_trials": n_trials, "caption": caption, "figure": fig}
 
 
-def figure_files(definitions: str = "paper") -> dict[str, str]:
+def figure_files(definitions: str = defs.DEFAULT) -> dict[str, str]:
     """Figure name -> the summary column it draws under ``definitions``."""
     return {name: defs.column_for(column, definitions) for name, (column, _) in FIGURES.items()}
 
 
 def plot_summary(summary: pd.DataFrame, out_dir: str | Path, force: bool = False,
-                 stats: pd.DataFrame | None = None, definitions: str = "paper", workers: int = 1) -> dict[str, dict]:
+                 stats: pd.DataFrame | None = None, definitions: str = defs.DEFAULT,
+                 workers: int = 1) -> dict[str, dict]:
     """Every figure of ``FIGURES`` as ``out_dir/<name>.png`` with ``.pdf`` and ``.svg`` beside it
     (atomic each; ``OutputExistsError`` on an existing file unless ``force``). Returns, per figure,
     what :func:`plot_metric` drew. ``workers`` > 1: drawn in that many local processes, the same
