@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import base64
 import html
+import importlib
 import math
 import os
 import shutil
@@ -38,8 +39,28 @@ if TYPE_CHECKING:
 # pandas, SciPy's statistics, statsmodels (toolkit.analysis.stats) and matplotlib (toolkit.viz.plots), about
 # a second and a half to import, are imported where they are used: after the trials, so that the
 # analysis's worker processes are forked without them (``synergy report`` imports them meanwhile).
-REPORT_LIBRARIES = ("pandas", "scipy.stats", "toolkit.analysis.stats", "toolkit.viz.plots")
+REPORT_LIBRARIES = ("pandas", "scipy.stats", "toolkit.analysis.stats")
 """The modules the report needs after the trials, for a caller to import while the workers compute."""
+FIGURE_LIBRARIES = ("toolkit.viz.plots",)
+"""Matplotlib's modules: imported by :func:`build_report` while the workers compute trials (whose
+figures are then drawn), not on a rerun from the cache, whose figures are copied."""
+
+
+def _importing_figure_libraries(progress: Callable[[int, int], None] | None) -> Callable[[int, int], None]:
+    """``progress`` for ``analyze`` that first imports ``FIGURE_LIBRARIES`` when trials remain to
+    compute (``done < total``: the workers are computing, or about to), not when every trial came
+    from the cache."""
+    from toolkit.runtime.executor import import_guard
+
+    pending = list(FIGURE_LIBRARIES)
+
+    def call(done: int, total: int) -> None:
+        while pending and done < total:
+            with import_guard():  # a Ctrl-C inside an extension's initialisation ends as a Ctrl-C
+                importlib.import_module(pending.pop(0))
+        if progress is not None:
+            progress(done, total)
+    return call
 
 
 @dataclass
@@ -192,9 +213,11 @@ def build_report(dataset_root: str | Path, out_dir: str | Path, *, force: bool =
                  subjects: list[str] | None = None, exclude: list[str] | None = None,
                  pool_case_studies: bool = False, use_cache: bool = True, skip_bad: bool = False,
                  progress=None, workers: int | None = None, alpha: float = 0.05,
-                 claims_file: str | Path | None = None, model: str = "means") -> Report:
+                 claims_file: str | Path | None = None, model: str = "means", keep_figures: bool = True) -> Report:
     """Analyse ``dataset_root`` and write the report set into ``out_dir`` (module notes). An existing
-    ``out_dir`` is an ``OutputExistsError`` unless ``force``, checked before any work."""
+    ``out_dir`` is an ``OutputExistsError`` unless ``force``, checked before any work.
+    ``keep_figures=False``: the figure records (``Report.figures``) leave out the drawn Matplotlib
+    figures, which the forked workers would otherwise send back (the files are the same)."""
     defs.check(definitions)
     claims_data = load_claims(claims_file)
     out_dir = Path(out_dir)
@@ -216,7 +239,8 @@ def build_report(dataset_root: str | Path, out_dir: str | Path, *, force: bool =
         cache = None
         if use_cache:
             cache = out_dir / ".cache" if (out_dir / ".cache").is_dir() else tmp / ".cache"
-        result = analyze(dataset_root, skip_bad=skip_bad, cache_dir=cache, progress=progress, workers=workers,
+        result = analyze(dataset_root, skip_bad=skip_bad, cache_dir=cache, workers=workers,
+                         progress=_importing_figure_libraries(progress),
                          subjects=subjects, exclude=exclude, pool_case_studies=pool_case_studies)
         from toolkit.analysis.stats import glm_tests
 
@@ -226,7 +250,8 @@ def build_report(dataset_root: str | Path, out_dir: str | Path, *, force: bool =
         claims = evaluate_claims(claims_data, result, stats, definitions, alpha)
         report = Report(out_dir, result, stats, claims, definitions=definitions, model=model)
         figure_cache = FigureCache(None if cache is None else cache / "figures")
-        report.figures = report_figures(result, stats, definitions, tmp / "figures", figure_cache, workers=forked)
+        report.figures = report_figures(result, stats, definitions, tmp / "figures", figure_cache, workers=forked,
+                                        keep_figures=keep_figures)
         report.figure_cache_hits = figure_cache.hits
         report.missing = missing_logs(result)
         report.untestable = untestable(result, stats, claims, report.missing)

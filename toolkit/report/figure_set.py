@@ -6,13 +6,15 @@ subject at Far (:func:`representative_subject`), the paper's box plots per metri
 figures with their regression lines (with more than one set per subject) and, per case-study
 subject, its metrics, its paths at Far and its learning against the population. Each figure (PNG,
 PDF, SVG: ``toolkit.viz.publication``) and its caption are kept in a :class:`FigureCache` keyed by
-a hash of the data the figure draws, so a rerun on unchanged data copies them instead of drawing
-again; the figures still to draw are drawn on forked worker processes when more than one is asked
-for. Captions go to the report, not into the images.
+a hash of the data the figure draws (tables by pandas' row hashes, :func:`frame_digest`), so a
+rerun on unchanged data copies them instead of drawing again, without importing Matplotlib; the
+figures still to draw are drawn on forked worker processes when more than one is asked for.
+Captions go to the report, not into the images.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import shutil
 from collections.abc import Collection
@@ -35,7 +37,7 @@ PATH_TARGETS = TARGETS
 """Targets with hand and joint path figures."""
 
 
-FIGURE_VERSION = "2"
+FIGURE_VERSION = "3"
 """Bumped whenever a figure's drawing changes: invalidates the figure cache."""
 
 
@@ -53,9 +55,7 @@ class FigureCache:
     def lookup(self, parts: list, path: Path) -> tuple[str, dict | None]:
         """The key of the figure ``path`` drawn from ``parts``, and its record if the cache has it
         (its files then copied beside ``path``), else ``None``: draw it, then :meth:`store` it."""
-        import matplotlib
-
-        digest = hashlib.sha1(f"{FIGURE_VERSION}|{matplotlib.__version__}|{path.name}".encode())
+        digest = hashlib.sha1(f"{FIGURE_VERSION}|{_matplotlib_version()}|{path.name}".encode())
         for part in parts:
             digest.update(part if isinstance(part, bytes) else str(part).encode())
         key = digest.hexdigest()
@@ -85,21 +85,51 @@ class FigureCache:
                 f.unlink()
 
 
+@functools.cache
+def _matplotlib_version() -> str:
+    """Matplotlib's version, from its package metadata: a rerun whose figures all come from the
+    cache does not import Matplotlib (about a second)."""
+    from importlib.metadata import version
+
+    return version("matplotlib")
+
+
+def frame_digest(frame: pd.DataFrame) -> bytes:
+    """Bytes that change with any label, dtype or value of ``frame`` (pandas' 64-bit hash of each
+    row, index included): a cache key part, some ten times cheaper than the table as CSV text."""
+    import pandas as pd
+
+    head = repr((list(frame.columns), [str(t) for t in frame.dtypes], frame.shape)).encode()
+    return head + pd.util.hash_pandas_object(frame, index=True).to_numpy().tobytes()
+
+
 _PENDING: list = []
-"""The figures :func:`_draw_figures` hands to forked workers: a worker finds them here, inherited
-at the fork (they are closures over the analysis, not picklable)."""
+"""The figures :func:`_draw_figures` hands to forked workers, with whether their records keep the
+Matplotlib figure: a worker finds them here, inherited at the fork (they are closures over the
+analysis, not picklable)."""
 
 
 def _draw_pending(i: int) -> dict:
-    return _PENDING[i]()  # its Matplotlib figure comes back pickled: about 20 ms, a draw takes 0.3-1 s
+    draw, keep = _PENDING[i]
+    return _drawn(draw, keep)
+
+
+def _drawn(draw, keep: bool) -> dict:
+    """The record of ``draw()``, without its Matplotlib figure unless ``keep`` (from a worker, the
+    figure comes back pickled: 20-100 ms each way, a tenth of the figure's drawing)."""
+    info = draw()
+    if not keep:
+        info.pop("figure", None)
+    return info
 
 
 def _draw_figures(jobs: dict[str, tuple], cache: FigureCache, workers: int,
-                  first: Collection[str] = ()) -> dict[str, dict]:
+                  first: Collection[str] = (), keep_figures: bool = True) -> dict[str, dict]:
     """``{name: (parts, path, draw)}`` -> ``{name: record}`` in the same order: each figure from
     the cache, or drawn (``draw()``, which writes ``path``), on ``workers`` forked processes when
     more than one. ``first``: names to start first, the slowest, so that no worker is left idle
-    at the end while another draws one of them."""
+    at the end while another draws one of them. ``keep_figures``: whether a drawn figure's record
+    keeps its Matplotlib ``figure``."""
     out: dict[str, dict] = {}
     todo = []
     for name, (parts, path, draw) in jobs.items():
@@ -110,14 +140,16 @@ def _draw_figures(jobs: dict[str, tuple], cache: FigureCache, workers: int,
             out[name] = cached
     todo.sort(key=lambda job: job[0] not in first)  # stable: the rest keep their order
     if workers > 1 and len(todo) > 1:
-        _PENDING[:] = [draw for *_, draw in todo]
+        import toolkit.viz.plots  # noqa: F401  Matplotlib, imported once here rather than in each worker
+
+        _PENDING[:] = [(draw, keep_figures) for *_, draw in todo]
         try:
             # keep=True (the default): map_tasks returns the list of results
             drawn = cast("list[dict]", map_tasks(_draw_pending, range(len(todo)), workers=workers, chunksize=1))
         finally:
             _PENDING.clear()
     else:
-        drawn = [draw() for *_, draw in todo]
+        drawn = [_drawn(draw, keep_figures) for *_, draw in todo]
     for (name, key, path, _), info in zip(todo, drawn, strict=True):
         cache.store(key, path, info)
         out[name] = info
@@ -152,9 +184,6 @@ def _path_jobs(result: AnalysisResult, fig_dir: Path, rows: np.ndarray, stem: st
     """Hand and joint path figures ``<kind>_paths_<stem>`` of the trials ``rows`` (indices into
     ``result.trials``), per modality, titled by ``who`` (``why``, in the caption only, says how it
     was chosen); ``reference``: the population's mean paths dashed beside."""
-    from toolkit.viz.plots import hand_paths_figure, joint_paths_figure
-    from toolkit.viz.publication import save_figure
-
     trials = result.trials
     by_mod: dict[str, list[int]] = {}
     for i in rows.tolist():
@@ -176,16 +205,19 @@ def _path_jobs(result: AnalysisResult, fig_dir: Path, rows: np.ndarray, stem: st
                 refs["hand"][m] = np.mean([result.paths[i].hand for i in idx], axis=0)
                 refs["joint"][m] = np.mean([result.paths[i].joint for i in idx], axis=0)
     out = {}
-    for kind, build, title in (
-            ("hand", hand_paths_figure, f"normalised hand paths, target {target}, {who}"),
-            ("joint", joint_paths_figure, f"shoulder and elbow angles, target {target}, {who}")):
+    for kind, title in (("hand", f"normalised hand paths, target {target}, {who}"),
+                        ("joint", f"shoulder and elbow angles, target {target}, {who}")):
         paths = {m: np.stack([getattr(result.paths[i], kind) for i in v]) for m, v in by_mod.items()}
         name = f"{kind}_paths_{stem}"
         path = fig_dir / f"{name}.png"
         parts = [caption, title, *(m.encode() + p.tobytes() for m, p in paths.items()),
                  *(m.encode() + p.tobytes() for m, p in refs[kind].items())]
 
-        def drawn(paths=paths, build=build, title=title, path=path, ref=refs[kind] or None):
+        def drawn(paths=paths, kind=kind, title=title, path=path, ref=refs[kind] or None):
+            from toolkit.viz import plots  # Matplotlib: only when a figure is drawn
+            from toolkit.viz.publication import save_figure
+
+            build = plots.hand_paths_figure if kind == "hand" else plots.joint_paths_figure
             data, fig = build(paths, title, ref)
             save_figure(fig, path)
             return {"path": path, "caption": caption, "data": data, "figure": fig}
@@ -220,11 +252,11 @@ def _path_figures(result: AnalysisResult, fig_dir: Path) -> dict[str, tuple]:
 
 
 def report_figures(result: AnalysisResult, stats: pd.DataFrame, definitions, fig_dir: Path,
-                   cache: FigureCache, workers: int = 1) -> dict[str, dict]:
+                   cache: FigureCache, workers: int = 1, keep_figures: bool = True) -> dict[str, dict]:
     """Every figure of the report (module notes) drawn into ``fig_dir`` or copied from ``cache``
     (pruned of the entries not used), on ``workers`` forked processes: ``{name: record}`` with
     the PNG's ``path`` (PDF and SVG beside it), its ``caption``, its Matplotlib ``figure`` when
-    drawn, and a case study's ``table``."""
+    drawn (and ``keep_figures``), and a case study's ``table``."""
     from toolkit.analysis.stats import population_rows
 
     fig_dir.mkdir(parents=True, exist_ok=True)
@@ -233,10 +265,10 @@ def report_figures(result: AnalysisResult, stats: pd.DataFrame, definitions, fig
     pop_trials = population_rows(result.trials)
     for name, column in rf.figure_files(definitions).items():
         path = fig_dir / f"{name}.png"
-        data = pop_summary[["subject", "modality", "target", "n_trials", column]].to_csv()
-        per_trial = (pop_trials.loc[pop_trials["in_last_10"], ["subject", "modality", "target", column]].to_csv()
-                     if column in pop_trials else "")
-        tests = stats[(stats["metric"] == column) & (stats["test"] == "tukey")].to_csv()
+        data = frame_digest(pop_summary[["subject", "modality", "target", "n_trials", column]])
+        per_trial = (frame_digest(pop_trials.loc[pop_trials["in_last_10"], ["subject", "modality", "target", column]])
+                     if column in pop_trials else b"")
+        tests = frame_digest(stats[(stats["metric"] == column) & (stats["test"] == "tukey")])
         jobs[name] = ([data, per_trial, tests], path,
                       lambda c=column, p=path: rf.plot_metric(result.summary, c, p, stats=stats, trials=result.trials))
     several = not pop_trials.empty and pop_trials.groupby("subject")["session"].nunique().max() > 1
@@ -247,10 +279,8 @@ def report_figures(result: AnalysisResult, stats: pd.DataFrame, definitions, fig
                 continue
             name = f"learning_{column}" + (f"_case_{subject}" if subject else "")
             path = fig_dir / f"{name}.png"
-            parts = [rf.iteration_table(rows.assign(group="population"), column).to_csv(),
-                     rows[["subject", "session", "iteration", "target", "modality", column]].to_csv(),
-                     pop_trials[["subject", "session", "iteration", "target", "modality", column]].to_csv()
-                     if subject else ""]
+            drawn = ["subject", "session", "iteration", "target", "modality", column]
+            parts = [frame_digest(rows[drawn]), frame_digest(pop_trials[drawn]) if subject else b""]
             jobs[name] = (parts, path, lambda c=column, p=path, s=subject: rf.plot_learning(result.trials, c, p,
                                                                                          subject=s))
     columns = list(rf.figure_files(definitions).values())
@@ -259,9 +289,10 @@ def report_figures(result: AnalysisResult, stats: pd.DataFrame, definitions, fig
         name = f"case_study_{subject}"
         path = fig_dir / f"{name}.png"
         tables[name] = rf.case_study_table(result.summary, subject, columns)
-        parts = [tables[name].to_csv(), pop_summary[["subject", "modality", "target", *columns]].to_csv()]
+        parts = [frame_digest(tables[name]), frame_digest(pop_summary[["subject", "modality", "target", *columns]])]
         jobs[name] = (parts, path, lambda s=subject, p=path: rf.plot_case_study(result.summary, s, columns, p))
-    figures = _draw_figures(jobs, cache, workers, first=tables)  # a case study: a panel per metric, 1-2 s
+    # a case study, a panel per metric, is the slowest
+    figures = _draw_figures(jobs, cache, workers, first=tables, keep_figures=keep_figures)
     for name, table in tables.items():
         figures[name]["table"] = table
     cache.prune()

@@ -99,13 +99,21 @@ def figure_data(summary: pd.DataFrame, column: str) -> tuple[np.ndarray, np.ndar
         raise SynergyInputError(f"summary: no column {column!r}")
     mean = np.full((len(MODALITIES), len(TARGETS)), np.nan)
     std = np.full_like(mean, np.nan)
+    cells = cell_values(summary, column)
     for i, m in enumerate(MODALITIES):
         for j, t in enumerate(TARGETS):
-            v = summary.loc[(summary["modality"] == m) & (summary["target"] == t), column].dropna()
-            if len(v):
+            v = cells.get((m, t))
+            if v is not None:
                 mean[i, j] = v.mean()
                 std[i, j] = v.std(ddof=1) if len(v) > 1 else np.nan
     return mean, std
+
+
+def cell_values(table: pd.DataFrame, column: str) -> dict[tuple[str, str], np.ndarray]:
+    """The values of ``column`` in ``table``, NaN left out, per (modality, target) that has any:
+    one grouping of the table instead of a mask per cell."""
+    rows = table[["modality", "target", column]].dropna(subset=[column])
+    return {(m, t): g[column].to_numpy(float) for (m, t), g in rows.groupby(["modality", "target"], sort=False)}
 
 
 def _population(table: pd.DataFrame) -> pd.DataFrame:
@@ -183,15 +191,16 @@ def plot_metric(summary: pd.DataFrame, column: str, path: str | Path, stats: pd.
     bottom = min((float(v.min()) for v in drawn), default=0.0)
     handles: dict[str, Any] = {}
     for m in MODALITIES:
-        for j, t in enumerate(TARGETS):
-            v = values.get((m, t))
-            if v is None or not len(v):
-                continue
-            box = ax.boxplot([v], positions=[j + offset[m]], widths=width * 0.85, patch_artist=True,
-                             medianprops={"color": "black", "linewidth": 1}, flierprops={"markersize": 2},
-                             manage_ticks=False)
-            box["boxes"][0].set(facecolor=COLORS[m], alpha=0.8, gid=f"box:{m}:{t}")
-            handles.setdefault(m, box["boxes"][0])
+        cells = [(j, t) for j, t in enumerate(TARGETS) if len(values.get((m, t), ()))]
+        if not cells:
+            continue
+        # one call per modality: the same artists, in the same order, as one call per box
+        box = ax.boxplot([values[(m, t)] for _, t in cells], positions=[j + offset[m] for j, _ in cells],
+                         widths=width * 0.85, patch_artist=True, medianprops={"color": "black", "linewidth": 1},
+                         flierprops={"markersize": 2}, manage_ticks=False)
+        for patch, (_, t) in zip(box["boxes"], cells, strict=True):
+            patch.set(facecolor=COLORS[m], alpha=0.8, gid=f"box:{m}:{t}")
+        handles.setdefault(m, box["boxes"][0])
     span = (top - bottom) or 1.0
     level: dict[str, float] = {}
     for target, g1, g2, p in marks:
@@ -369,13 +378,13 @@ def case_study_table(summary: pd.DataFrame, subject: str, columns: list[str]) ->
     case = summary[summary["subject"] == subject]
     rows = []
     for column in columns:
+        case_cells, pop_cells = cell_values(case, column), cell_values(pop, column)
         for m in MODALITIES:
             for t in TARGETS:
-                c = case.loc[(case["modality"] == m) & (case["target"] == t), column].dropna()
-                p = pop.loc[(pop["modality"] == m) & (pop["target"] == t), column].dropna()
-                if c.empty and p.empty:
+                c, p = case_cells.get((m, t), np.empty(0)), pop_cells.get((m, t), np.empty(0))
+                if not len(c) and not len(p):
                     continue
-                value = float(c.iloc[0]) if len(c) else np.nan
+                value = float(c[0]) if len(c) else np.nan
                 rows.append({"metric": column, "modality": m, "target": t, "case_value": value,
                              "population_mean": float(p.mean()) if len(p) else np.nan,
                              "population_sd": float(p.std(ddof=1)) if len(p) > 1 else np.nan,
@@ -401,18 +410,25 @@ def plot_case_study(summary: pd.DataFrame, subject: str, columns: list[str], pat
     axes = np.atleast_1d(fig.subplots(nrows, ncols)).ravel()
     width = 0.8 / len(MODALITIES)
     subjects = sorted(set(pop["subject"]), key=natural_key)
+    case_values = {(r.metric, r.modality, r.target): r.case_value for r in table.itertuples()}
     for ax, column in zip(axes, columns, strict=False):
+        cells = cell_values(pop, column)
         for i, m in enumerate(MODALITIES):
-            for j, t in enumerate(TARGETS):
-                xpos = j + (i - (len(MODALITIES) - 1) / 2) * width
-                p = pop.loc[(pop["modality"] == m) & (pop["target"] == t), column].dropna()
-                if len(p):
-                    ax.bar(xpos, p.mean(), width, yerr=p.std(ddof=1) if len(p) > 1 else None, color=COLORS[m],
-                           alpha=0.35, capsize=2)
-                    ax.plot(np.full(len(p), xpos), p, ".", color=COLORS[m], markersize=3)
-                row = table[(table["metric"] == column) & (table["modality"] == m) & (table["target"] == t)]
-                if len(row) and np.isfinite(row["case_value"].iloc[0]):
-                    (mk,) = ax.plot(xpos, row["case_value"].iloc[0], "D", color="black", markersize=4)
+            # one bar, error bar and dot artist per modality and panel (all its targets), drawn as
+            # one per cell would be; the diamonds stay one per cell, on top, for their gids
+            x = {t: j + (i - (len(MODALITIES) - 1) / 2) * width for j, t in enumerate(TARGETS)}
+            drawn = [t for t in TARGETS if (m, t) in cells]
+            if drawn:
+                values = [cells[(m, t)] for t in drawn]
+                sds = np.array([v.std(ddof=1) if len(v) > 1 else np.nan for v in values])
+                ax.bar([x[t] for t in drawn], [v.mean() for v in values], width,
+                       yerr=sds if np.isfinite(sds).any() else None, color=COLORS[m], alpha=0.35, capsize=2)
+                ax.plot(np.concatenate([np.full(len(v), x[t]) for t, v in zip(drawn, values, strict=True)]),
+                        np.concatenate(values), ".", color=COLORS[m], markersize=3)
+            for t in TARGETS:
+                value = case_values.get((column, m, t), np.nan)
+                if np.isfinite(value):
+                    (mk,) = ax.plot(x[t], value, "D", color="black", markersize=4)
                     mk.set_gid(f"case:{column}:{m}:{t}")
         quantity, unit, _ = COLUMN_LABELS.get(column, (column, "", ""))
         ax.set_title(f"{quantity} ({unit})", fontsize=8)

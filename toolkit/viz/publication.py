@@ -1,6 +1,11 @@
 """Publication output of a figure: a PNG of ``DPI`` dots per inch beside vector PDF and SVG files
 of the same name, each written atomically and byte-for-byte reproducible (no dates, a fixed SVG
 id salt), so a figure cache can compare them.
+
+A figure is laid out once (its layout engine run, then removed: ``savefig`` would otherwise lay
+it out again before each file) and drawn once per file: the PNG from one Agg draw at ``DPI``,
+stored as RGB when the figure is opaque (the same pixels as Matplotlib's RGBA PNG, a tenth
+smaller and quicker to compress), the PDF with one TrueType subset per font.
 """
 
 from __future__ import annotations
@@ -9,16 +14,19 @@ import io
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from toolkit.io.atomic import write_atomic
 
 if TYPE_CHECKING:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
 DPI = 300
 """Resolution of the PNG."""
 FORMATS = ("png", "pdf", "svg")
 """The files written per figure, ``<stem>.<format>``; the PNG is the one a report embeds."""
-_METADATA = {"pdf": {"CreationDate": None}, "svg": {"Date": None}, "png": {}}
+_METADATA = {"pdf": {"CreationDate": None}, "svg": {"Date": None}}
 
 
 def figure_paths(path: str | Path) -> dict[str, Path]:
@@ -27,23 +35,57 @@ def figure_paths(path: str | Path) -> dict[str, Path]:
     return {fmt: path.with_suffix(f".{fmt}") for fmt in FORMATS}
 
 
+def lay_out(fig: Figure) -> None:
+    """Run ``fig``'s layout engine once and remove it, keeping the positions it set (in inches
+    and points, the same at every dpi)."""
+    import matplotlib
+
+    engine = fig.get_layout_engine()
+    if engine is None:
+        return
+    engine.execute(fig)
+    with matplotlib.rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
+        fig.set_layout_engine(None)
+
+
+def png_bytes(fig: Figure, canvas: FigureCanvasAgg) -> bytes:
+    """``fig`` (laid out) as a PNG of ``DPI`` dots per inch, from one draw of its Agg ``canvas``."""
+    import matplotlib
+    from PIL import Image, PngImagePlugin
+
+    dpi = fig.dpi
+    fig.set_dpi(DPI)
+    try:
+        canvas.draw()
+        rgba = np.asarray(canvas.buffer_rgba())
+        pixels = rgba[..., :3] if (rgba[..., 3] == 255).all() else rgba
+        image = Image.fromarray(np.ascontiguousarray(pixels))
+    finally:
+        fig.set_dpi(dpi)
+    info = PngImagePlugin.PngInfo()
+    info.add_text("Software", f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/")
+    buf = io.BytesIO()
+    image.save(buf, format="png", dpi=(DPI, DPI), pnginfo=info)
+    return buf.getvalue()
+
+
 def save_figure(fig: Figure, path: str | Path, force: bool = False) -> Path:
     """Write ``fig`` as every format of ``FORMATS`` beside ``path`` (the PNG); ``OutputExistsError``
     on an existing file unless ``force``. Returns the PNG's path."""
     import matplotlib
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-    if fig.canvas is None or not isinstance(fig.canvas, FigureCanvasAgg):
-        FigureCanvasAgg(fig)
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
     out = figure_paths(path)
-    if fig.get_layout_engine() is not None:
-        # Lay the figure out once (in inches and points, the same at every dpi) and keep it: each
-        # savefig would otherwise run the constrained layout again.
-        fig.draw_without_rendering()
-        fig.set_layout_engine("none")
-    with matplotlib.rc_context({"svg.hashsalt": "synergy", "svg.fonttype": "none", "pdf.fonttype": 42}):
-        for fmt, file in out.items():
+    lay_out(fig)
+    write_atomic(out["png"], png_bytes(fig, canvas), force=force)
+    # ps.fonttype: Matplotlib sizes the PDF's font subsets by it; under its default (3) a glyph
+    # beyond the first 256 code points (the minus sign of a negative tick) starts a second subset
+    # of the same font, which costs a second TrueType subsetting.
+    with matplotlib.rc_context({"svg.hashsalt": "synergy", "svg.fonttype": "none", "pdf.fonttype": 42,
+                                "ps.fonttype": 42}):
+        for fmt in ("pdf", "svg"):
             buf = io.BytesIO()
             fig.savefig(buf, format=fmt, dpi=DPI, metadata=_METADATA[fmt])
-            write_atomic(file, buf.getvalue(), force=force)
+            write_atomic(out[fmt], buf.getvalue(), force=force)
     return out["png"]
