@@ -24,9 +24,18 @@ from toolkit.viz.publication import DPI, FORMATS
 SMALL = Path(__file__).resolve().parent / "data" / "vrproep"
 
 
+def _renderer(fig):
+    """``fig`` laid out and drawn (no pixels) by an Agg canvas at its dpi, and that renderer: a
+    figure drawn on a worker process comes back pickled with a bare canvas."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    fig.draw_without_rendering()  # every artist placed as a draw would place it
+    return canvas.get_renderer()
+
+
 def _drawn_texts(fig) -> list[Text]:
     """Every non-empty visible text the renderer draws: tick labels only of the ticks drawn."""
-    fig.canvas.draw()
     ticks = set()
     for ax in fig.axes:
         for axis in (ax.xaxis, ax.yaxis):
@@ -45,7 +54,7 @@ def _drawn_texts(fig) -> list[Text]:
 
 def overlapping_texts(fig) -> list[tuple[str, str]]:
     """Pairs of drawn texts whose window extents intersect by more than a pixel."""
-    renderer = fig.canvas.get_renderer()
+    renderer = _renderer(fig)
     boxes = [(t.get_text(), t.get_window_extent(renderer)) for t in _drawn_texts(fig)]
     out = []
     for i, (a, box_a) in enumerate(boxes):
@@ -81,8 +90,9 @@ def _tree(tmp_path: Path, subjects: dict[str, int]) -> Path:
 
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
+    """The figures drawn on two worker processes (their Matplotlib figures sent back)."""
     tmp = tmp_path_factory.mktemp("figures")
-    return build_report(_tree(tmp, {"S1": 2, "S2": 2, "S9": 0}), tmp / "rep", workers=1, use_cache=False)
+    return build_report(_tree(tmp, {"S1": 2, "S2": 2, "S9": 0}), tmp / "rep", workers=2, use_cache=False)
 
 
 def test_every_figure_is_a_300_dpi_png_beside_pdf_and_svg_without_caption_text(report):

@@ -210,7 +210,9 @@ def test_each_definition_switch_changes_exactly_its_metric(shared_report, far_pa
 # --- small data sets: case study, one subject, one modality, bad input ---------------------
 
 def _tree(tmp_path: Path, subjects: dict[str, int | None], folders=("Able", "EMG", "Jac", "Lin")) -> Path:
-    """The small S1 copy under several subject names, ``type`` set as given (None: no field)."""
+    """The small S1 copy under several subject names, ``type`` set as given (None: no field), with
+    its logs of ``folders`` (Able: AB at Close; EMG: EP at Mid; Jac: TS at Far and High; Lin: JS at
+    Close)."""
     root = tmp_path / "data"
     for name, kind in subjects.items():
         dst = root / "Raw" / name
@@ -225,10 +227,16 @@ def _tree(tmp_path: Path, subjects: dict[str, int | None], folders=("Able", "EMG
     return root
 
 
+def _logs(root: Path) -> int:
+    return len(list(root.rglob("i_*.csv")))
+
+
 @pytest.fixture(scope="module")
 def case_tree(tmp_path_factory) -> Path:
-    """S1 and S2 in the population, S9 a case study: read, never changed, by the tests below."""
-    return _tree(tmp_path_factory.mktemp("case"), {"S1": 2, "S2": 2, "S9": 0})
+    """S1 and S2 in the population, S9 a case study: read, never changed, by the tests below. Their
+    AB and JS logs only, all at Close (13 figures to draw instead of 23, the same kinds but the
+    path figures at Far, which tests/test_figure_text.py checks)."""
+    return _tree(tmp_path_factory.mktemp("case"), {"S1": 2, "S2": 2, "S9": 0}, folders=("Able", "Lin"))
 
 
 @pytest.fixture(scope="module")
@@ -270,7 +278,7 @@ def test_case_study_subject_is_reported_apart_from_the_population(case_tree, cas
 
 
 def test_one_subject_report_says_what_it_could_not_test(tmp_path):
-    root = _tree(tmp_path, {"S1": 2})
+    root = _tree(tmp_path, {"S1": 2}, folders=("Able", "Jac"))
     report = build_report(root, tmp_path / "rep")
     text = " ".join(report.untestable)
     assert "The population has 1 subject(s)" in text
@@ -326,13 +334,15 @@ class _Terminal(io.StringIO):
 
 
 def test_cli_report_is_written_as_a_set_and_never_clobbered(tmp_path, capsys, monkeypatch):
-    """Also the progress bar of ``report``: none on captured stderr, the bar on a terminal."""
-    root = _tree(tmp_path, {"S1": 2, "S2": 2})
+    """Also the progress bar of ``report``: none on captured stderr, the bar on a terminal. One
+    modality of two subjects: what is checked is how the set is written, not what it says."""
+    root = _tree(tmp_path, {"S1": 2, "S2": 2}, folders=("Jac",))
+    n = _logs(root)
     out = tmp_path / "rep"
     assert main(["report", str(root), "-o", str(out)]) == 0
     captured = capsys.readouterr()
     assert "definitions paper" in captured.out
-    assert "/12 trials" not in captured.err  # stderr is captured: not a terminal
+    assert f"/{n} trials" not in captured.err  # stderr is captured: not a terminal
     before = (out / "claims.csv").read_bytes()
     assert main(["report", str(root), "-o", str(out)]) == 2
     assert "exists; pass --force" in capsys.readouterr().err
@@ -341,9 +351,9 @@ def test_cli_report_is_written_as_a_set_and_never_clobbered(tmp_path, capsys, mo
         terminal = _Terminal()
         m.setattr(sys, "stderr", terminal)
         assert main(["report", str(root), "-o", str(out), "--force", "--definitions", "scripts"]) == 0
-    assert "] 12/12 trials\n" in terminal.getvalue()
+    assert f"] {n}/{n} trials\n" in terminal.getvalue()
     printed = capsys.readouterr().out
-    assert "12 trials (12 from cache)" in printed and "definitions scripts" in printed and (out / ".cache").is_dir()
+    assert f"{n} trials ({n} from cache)" in printed and "definitions scripts" in printed and (out / ".cache").is_dir()
     assert "acromion_minus_c7_m" in (out / "claims.csv").read_text()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["data", "rep"]
     with pytest.raises(OutputExistsError):
@@ -367,8 +377,9 @@ def test_claims_data_names_known_metrics_modalities_and_targets():
 
 
 def test_rerun_on_unchanged_data_reuses_figures_and_redraws_changed_ones(tmp_path):
-    """Also: the report lists the files the scan did not read (a stray file beside the logs)."""
-    root = _tree(tmp_path, {"S1": 2, "S2": 2})
+    """Also: the report lists the files the scan did not read (a stray file beside the logs). AB
+    (Close) and TS (Far, High) logs only: the figures at Far and High do not draw the changed log."""
+    root = _tree(tmp_path, {"S1": 2, "S2": 2}, folders=("Able", "Jac"))
     stray = root / "Raw" / "S2" / "notes.txt"
     stray.write_text("not a log")
     out = tmp_path / "rep"
@@ -408,12 +419,15 @@ def test_figures_drawn_on_two_processes_are_those_of_one(case_tree, case_report,
 
 
 def test_analyze_and_plot_leave_the_case_study_out_of_the_population(case_tree, tmp_path, capsys):
+    """Also: ``analyze`` draws no progress bar on a captured stderr (the terminal's: below)."""
     from toolkit.viz import plots
 
     root = case_tree
     out = tmp_path / "a"
     assert main(["analyze", str(root), "-o", str(out)]) == 0
-    assert "case studies: S9" in capsys.readouterr().out
+    captured = capsys.readouterr()
+    assert "case studies: S9" in captured.out
+    assert f"/{_logs(root)} trials" not in captured.err  # stderr is captured: not a terminal
     subjects = pd.read_csv(out / "subjects.csv").set_index("subject")
     assert subjects.loc["S9", "group"] == "case study" and subjects.loc["S1", "group"] == "population"
     stats = pd.read_csv(out / "stats.csv")
@@ -436,13 +450,11 @@ def test_a_failed_report_leaves_nothing_behind(tmp_path, capsys):
     assert not (tmp_path / "new").exists()
 
 
-def test_progress_bar_only_on_a_terminal(tmp_path, capsys, monkeypatch):
-    """``analyze``'s bar (``report``'s: in the test of the CLI report above)."""
-    command = "analyze"
-    root = _tree(tmp_path, {"S1": 2, "S2": 2})
-    assert main([command, str(root), "-o", str(tmp_path / "piped")]) == 0
-    assert "/12 trials" not in capsys.readouterr().err  # stderr is captured: not a terminal
+def test_progress_bar_only_on_a_terminal(case_tree, tmp_path, monkeypatch):
+    """``analyze``'s bar on a terminal (none on a captured stderr: in the test above; ``report``'s:
+    in the test of the CLI report)."""
+    n = _logs(case_tree)
     terminal = _Terminal()
     monkeypatch.setattr(sys, "stderr", terminal)
-    assert main([command, str(root), "-o", str(tmp_path / "tty")]) == 0
-    assert "] 12/12 trials\n" in terminal.getvalue()
+    assert main(["analyze", str(case_tree), "-o", str(tmp_path / "tty")]) == 0
+    assert f"] {n}/{n} trials\n" in terminal.getvalue()

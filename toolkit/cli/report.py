@@ -49,7 +49,8 @@ def run(args: argparse.Namespace) -> int:
                           subjects=args.subjects, exclude=args.exclude, pool_case_studies=args.pool_case_studies,
                           use_cache=not args.no_cache, skip_bad=args.skip_bad,
                           progress=importing_meanwhile(REPORT_LIBRARIES, progress_bar()),
-                          claims_file=args.claims, workers=args.processes, model=args.model)
+                          claims_file=args.claims, workers=args.processes, model=args.model,
+                          keep_figures=False)  # the command writes the files; no Matplotlib figure is read back
     r = report.result
     counts = report.claims["verdict"].value_counts()
     print(f"{len(r.trials)} trials ({r.cache_hits} from cache); population {' '.join(r.population) or 'none'}; "
