@@ -218,13 +218,28 @@ def _tukey_row(stats: dict, column: str, target: str, a: str, b: str):
     return (diff, p, transform), None
 
 
-def _pop_means(summary: pd.DataFrame, column: str, target: str) -> dict[str, float]:
-    rows = summary[(summary["target"] == target)].dropna(subset=[column])
-    return rows.groupby("modality")[column].mean().to_dict()
+class _PopMeans:
+    """The population's mean of a summary column per modality at a target, ``means(column,
+    target)``: each column grouped once for all the claims that read it."""
+
+    def __init__(self, summary: pd.DataFrame):
+        from toolkit.analysis.stats import population_rows
+
+        self.summary = population_rows(summary)
+        self._by_column: dict[str, dict[str, dict[str, float]]] = {}
+
+    def __call__(self, column: str, target: str) -> dict[str, float]:
+        if column not in self._by_column:
+            rows = self.summary.dropna(subset=[column])
+            grouped = rows.groupby(["target", "modality"])[column].mean()
+            self._by_column[column] = {}
+            for (t, m), v in grouped.items():
+                self._by_column[column].setdefault(t, {})[m] = float(v)
+        return dict(self._by_column[column].get(target, {}))
 
 
 def _evaluate(claim: dict, result: AnalysisResult, stats: dict, definitions: str,
-              alpha: float) -> dict:
+              alpha: float, pop_means: _PopMeans) -> dict:
     from scipy.stats import spearmanr
 
     from toolkit.analysis.stats import population_rows
@@ -234,7 +249,6 @@ def _evaluate(claim: dict, result: AnalysisResult, stats: dict, definitions: str
     out = {"claim_id": claim["claim_id"], "claim": claim["claim"], "metric": column,
            "target": " ".join(claim["targets"]), "paper_value": claim["paper_value"], "measured_value": "",
            "p_value": math.nan, "verdict": "not comparable", "reason": ""}
-    pop_summary = population_rows(result.summary)
     if claim.get("untestable"):
         out["comparison"] = "cannot be tested from the logs"
         out["reason"] = claim["untestable"]
@@ -263,19 +277,19 @@ def _evaluate(claim: dict, result: AnalysisResult, stats: dict, definitions: str
         out["verdict"] = _verdict(all(oks))
         return out
     if kind == "reduction":
-        return _reduction(claim, out, _pop_means(pop_summary, column, claim["targets"][0]), stats, column)
+        return _reduction(claim, out, pop_means(column, claim["targets"][0]), stats, column)
     if kind == "lowest":
         if claim.get("pooled"):
             out["comparison"] = (f"{claim['a']} lowest among {', '.join(claim['among'])} (population means, "
                                  f"averaged over {', '.join(claim['targets'])})")
-            per_target = [_pop_means(pop_summary, column, t) for t in claim["targets"]]
+            per_target = [pop_means(column, t) for t in claim["targets"]]
             pooled = {m: float(np.mean([v[m] for v in per_target])) for m in claim["among"]
                       if all(m in v for v in per_target)}
             cells: Iterable = [(" ".join(claim["targets"]), pooled,
                                 f"no population values of {column} at every target")]
         else:
             out["comparison"] = f"{claim['a']} lowest among {', '.join(claim['among'])} (population means)"
-            cells = ((target, _pop_means(pop_summary, column, target), f"no population values of {column} at {target}")
+            cells = ((target, pop_means(column, target), f"no population values of {column} at {target}")
                      for target in claim["targets"])
         return _lowest(claim, cells, out, with_value=True)
     if kind == "slope":
@@ -292,7 +306,7 @@ def _evaluate(claim: dict, result: AnalysisResult, stats: dict, definitions: str
         worst = -math.inf
         where = ""
         for target in claim["targets"]:
-            for m, v in _pop_means(pop_summary, column, target).items():
+            for m, v in pop_means(column, target).items():
                 if v > worst:
                     worst, where = v, f"{m} at {target}"
         if not math.isfinite(worst):
@@ -488,7 +502,8 @@ def evaluate_claims(claims: list[dict], result: AnalysisResult, stats: pd.DataFr
     """One row per claim (``CLAIM_COLUMNS``), verdicts from ``result`` and ``stats`` (module notes)."""
     defs.check(definitions)
     by_test = _index_stats(stats)
-    rows = [_evaluate(c, result, by_test, definitions, alpha) for c in claims]
+    pop_means = _PopMeans(result.summary)
+    rows = [_evaluate(c, result, by_test, definitions, alpha, pop_means) for c in claims]
     import pandas as pd
 
     return pd.DataFrame(rows, columns=list(CLAIM_COLUMNS))
