@@ -5,12 +5,16 @@ id salt), so a figure cache can compare them.
 A figure is laid out once (its layout engine run, then removed: ``savefig`` would otherwise lay
 it out again before each file) and drawn once per file: the PNG from one Agg draw at ``DPI``,
 stored as RGB when the figure is opaque (the same pixels as Matplotlib's RGBA PNG, a tenth
-smaller and quicker to compress), the PDF with one TrueType subset per font.
+smaller and quicker to compress), the PDF with one TrueType subset per font, made without the
+font's OpenType layout tables (:func:`lean_font_subsets`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import inspect
 import io
+from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -69,6 +73,41 @@ def png_bytes(fig: Figure, canvas: FigureCanvasAgg) -> bytes:
     return buf.getvalue()
 
 
+@contextlib.contextmanager
+def lean_font_subsets() -> Iterator[None]:
+    """Matplotlib's TrueType subsetting for a PDF (``pdf.fonttype`` 42) without the font's
+    OpenType layout tables (GSUB, GPOS, GDEF, kern) and the glyphs they would reach: a PDF places
+    every glyph itself (kerning included) and never reads them, and their closure was a third to
+    half of a small figure's PDF time. The same glyph outlines and widths are embedded. Used only
+    where Matplotlib's subsetting function is the one this was written against (3.11's
+    ``get_glyphs_subset(fontfile, glyphs)``); elsewhere Matplotlib's own runs."""
+    from matplotlib.backends import _backend_pdf_ps as pdf_ps
+
+    original = getattr(pdf_ps, "get_glyphs_subset", None)
+    if (original is None or not hasattr(pdf_ps, "SubsetResults")
+            or list(inspect.signature(original).parameters) != ["fontfile", "glyphs"]):
+        yield
+        return
+
+    def subset_glyphs(fontfile, glyphs):
+        from fontTools import subset
+
+        options = subset.Options(glyph_names=True, recommended_glyphs=True, layout_closure=False)
+        options.drop_tables += ["FFTM", "PfEd", "BDF", "meta", "MERG", "GSUB", "GPOS", "GDEF", "kern"]
+        options.font_number = fontfile.face_index
+        font = subset.load_font(fontfile, options)
+        subsetter = subset.Subsetter(options=options)
+        subsetter.populate(gids=glyphs)
+        subsetter.subset(font)
+        return pdf_ps.SubsetResults(font, subsetter.glyph_index_map)._as_cm()
+
+    pdf_ps.get_glyphs_subset = subset_glyphs
+    try:
+        yield
+    finally:
+        pdf_ps.get_glyphs_subset = original
+
+
 def save_figure(fig: Figure, path: str | Path, force: bool = False) -> Path:
     """Write ``fig`` as every format of ``FORMATS`` beside ``path`` (the PNG); ``OutputExistsError``
     on an existing file unless ``force``. Returns the PNG's path."""
@@ -86,6 +125,7 @@ def save_figure(fig: Figure, path: str | Path, force: bool = False) -> Path:
                                 "ps.fonttype": 42}):
         for fmt in ("pdf", "svg"):
             buf = io.BytesIO()
-            fig.savefig(buf, format=fmt, dpi=DPI, metadata=_METADATA[fmt])
+            with lean_font_subsets() if fmt == "pdf" else contextlib.nullcontext():
+                fig.savefig(buf, format=fmt, dpi=DPI, metadata=_METADATA[fmt])
             write_atomic(out[fmt], buf.getvalue(), force=force)
     return out["png"]
