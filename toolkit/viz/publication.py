@@ -61,9 +61,8 @@ def png_bytes(fig: Figure, canvas: FigureCanvasAgg) -> bytes:
     fig.set_dpi(DPI)
     try:
         canvas.draw()
-        rgba = np.asarray(canvas.buffer_rgba())
-        pixels = rgba[..., :3] if (rgba[..., 3] == 255).all() else rgba
-        image = Image.fromarray(np.ascontiguousarray(pixels))
+        image = Image.fromarray(np.asarray(canvas.buffer_rgba()))  # the canvas' memory
+        image = image.convert("RGB") if image.getchannel("A").getextrema() == (255, 255) else image.copy()
     finally:
         fig.set_dpi(dpi)
     info = PngImagePlugin.PngInfo()
