@@ -67,12 +67,13 @@ def overlapping_texts(fig) -> list[tuple[str, str]]:
 
 
 def _tree(tmp_path: Path, subjects: dict[str, int]) -> Path:
-    """The small S1 copy under several subject names; each log also as two perturbed repetitions
-    (other iteration numbers of its set), so every cell has a spread."""
+    """The small S1 copy under several subject names, without its one EP log (alone at Mid: no
+    comparison, two path figures more to draw); each log also as two perturbed repetitions (other
+    iteration numbers of its set), so every cell has a spread."""
     root = tmp_path / "data"
     for n, (name, kind) in enumerate(subjects.items()):
         dst = root / "Raw" / name
-        shutil.copytree(SMALL / "Raw" / "S1", dst)
+        shutil.copytree(SMALL / "Raw" / "S1", dst, ignore=lambda folder, names: ["EMG"] if "EMG" in names else [])
         info = json.loads((dst / "userInfo.json").read_text())
         info["type"] = kind
         (dst / "userInfo.json").write_text(json.dumps(info))

@@ -1,8 +1,8 @@
 """``synergy analyze`` and ``synergy report`` on a synthetic data set the size of the published one
 (7,680 logs, ``synthetic_dataset.py``), as a user runs them: a fresh process each, 2 workers.
 
-Targets (issue 13): ``analyze`` cold <= 8 s; ``report`` cold <= 30 s; ``report`` rerun from its
-cache <= 5 s, on 2 cores. The machine the benchmarks run on is shared, so each line also gives the
+Targets on 2 cores: ``analyze`` cold <= 8 s (issue 13); ``report`` cold <= 20 s and rerun from its
+cache <= 5 s (issue 24: its figures are 300-dpi PNG, PDF and SVG files). The machine the benchmarks run on is shared, so each line also gives the
 CPU time of the command (its own and its workers'), the load average, and the ratio of the wall
 time to a fixed numpy reference workload timed in the same run (``reference``), so runs on a loaded
 machine can be compared.
@@ -80,9 +80,9 @@ def test_analyze_and_report_speed(dataset, tmp_path):
     print()
     print(f"{n} logs; reference workload {ref:.2f} s")
     print(line("synergy analyze, cold", *analyzed, ref, 8))
-    print(line("synergy report, cold", *cold, ref, 30))
+    print(line("synergy report, cold", *cold, ref, 20))
     print(line("synergy report, from its cache", *cached, ref, 5))
-    print(line("  (trial cache only, figures drawn)", *tables_cached, ref, 30))
+    print(line("  (trial cache only, figures drawn)", *tables_cached, ref, 20))
 
 
 def test_analyze_speed(dataset, tmp_path):
