@@ -341,7 +341,7 @@ def test_cli_report_is_written_as_a_set_and_never_clobbered(tmp_path, capsys, mo
     out = tmp_path / "rep"
     assert main(["report", str(root), "-o", str(out)]) == 0
     captured = capsys.readouterr()
-    assert "definitions paper" in captured.out
+    assert "definitions scripts" in captured.out  # the default
     assert f"/{n} trials" not in captured.err  # stderr is captured: not a terminal
     before = (out / "claims.csv").read_bytes()
     assert main(["report", str(root), "-o", str(out)]) == 2
@@ -350,11 +350,11 @@ def test_cli_report_is_written_as_a_set_and_never_clobbered(tmp_path, capsys, mo
     with monkeypatch.context() as m:
         terminal = _Terminal()
         m.setattr(sys, "stderr", terminal)
-        assert main(["report", str(root), "-o", str(out), "--force", "--definitions", "scripts"]) == 0
+        assert main(["report", str(root), "-o", str(out), "--force", "--definitions", "paper"]) == 0
     assert f"] {n}/{n} trials\n" in terminal.getvalue()
     printed = capsys.readouterr().out
-    assert f"{n} trials ({n} from cache)" in printed and "definitions scripts" in printed and (out / ".cache").is_dir()
-    assert "acromion_minus_c7_m" in (out / "claims.csv").read_text()
+    assert f"{n} trials ({n} from cache)" in printed and "definitions paper" in printed and (out / ".cache").is_dir()
+    assert "acromion_displacement_m" in (out / "claims.csv").read_text()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["data", "rep"]
     with pytest.raises(OutputExistsError):
         build_report(root, out)

@@ -2,10 +2,10 @@
 (7,680 logs, ``synthetic_dataset.py``), as a user runs them: a fresh process each, 2 workers.
 
 Targets on 2 cores: ``analyze`` cold <= 8 s (issue 13); ``report`` cold <= 20 s and rerun from its
-cache <= 5 s (issue 24: its figures are 300-dpi PNG, PDF and SVG files). The machine the benchmarks run on is shared, so each line also gives the
-CPU time of the command (its own and its workers'), the load average, and the ratio of the wall
-time to a fixed numpy reference workload timed in the same run (``reference``), so runs on a loaded
-machine can be compared.
+cache <= 5 s (issue 24: its figures are 300-dpi PNG, PDF and SVG files). The machine the
+benchmarks run on is shared, so each line also gives the CPU time of the command (its own and its
+workers'), the load average, and the ratio of the wall time to a fixed numpy reference workload
+timed in the same run (``reference``), so runs on a loaded machine can be compared.
 
 Set ``SYNERGY_BENCH_DATA=/some/folder`` to keep the generated data set between runs (it takes a
 few minutes to write).
