@@ -116,3 +116,16 @@ def dask_cluster():
             n_workers=1, threads_per_worker=2, processes=True, host="127.0.0.1", dashboard_address=None,
             protocol="tcp") as cluster:
         yield cluster
+
+
+# The slowest files, slowest first (seconds per file in `make test`'s durations). pytest-xdist's
+# ``--dist loadfile`` hands a whole file to one worker and, unless told not to
+# (``--no-loadscope-reorder`` in pyproject's addopts), orders the files by their number of tests: a
+# slow file of few tests then starts last and the other worker waits for it.
+SLOW_FILES = ("test_report.py", "test_calibrate.py", "test_online.py", "test_analysis.py", "test_interrupt.py",
+              "test_paper_stats.py", "test_figure_text.py", "test_reach.py", "test_browser.py", "test_examples.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(SLOW_FILES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order

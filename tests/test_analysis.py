@@ -18,7 +18,7 @@ from toolkit.analysis.dataset import analyze, print_progress
 from toolkit.analysis.tables import TRIAL_COLUMNS
 from toolkit.cli import main
 from toolkit.errors import LogFormatError
-from toolkit.viz.figures import FIGURES, figure_data, plot_summary
+from toolkit.viz.figures import FIGURES, figure_data, figure_files, plot_summary
 from toolkit.viz.publication import FORMATS
 
 HERE = Path(__file__).resolve().parent
@@ -235,7 +235,7 @@ def small_figures(tmp_path_factory):
 
 def test_figures_plot_exactly_the_summary_values(small_figures):
     summary, drawn = small_figures
-    for name, (column, _) in FIGURES.items():
+    for name, column in figure_files().items():  # the column each figure draws by default
         info = drawn[name]
         assert info["path"].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         for _, row in summary.iterrows():

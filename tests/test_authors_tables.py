@@ -148,7 +148,7 @@ def test_paper_tables_order_rows_as_the_authors_and_split_the_groups():
     for col in ("c7_displacement_m", "acromion_displacement_m", "hand_sparc", "joint_sparc"):
         trials[col] = 1.0
     summary["joint_path_variability_rad"] = 0.2
-    tables = paper_tables(trials, summary)
+    tables = paper_tables(trials, summary, definitions="paper")
     assert set(tables) == {f"{g}/{name}" for g in ("Population", "CaseStudy") for name, _ in EXPORTS}
     time = tables["Population/time_full_table_cat.csv"]
     assert list(time.columns) == ["sub_num", "case_nm", "target", "time"]
@@ -160,5 +160,5 @@ def test_paper_tables_order_rows_as_the_authors_and_split_the_groups():
     for name in ("hdiff_full_table_cat.csv",):  # per cell under the paper's definitions; no AB rows
         h = tables[f"Population/{name}"]
         assert list(h.columns)[-1] == "h_diff" and "AB" not in set(h["case_nm"]) and len(h) == 12
-    scripts = paper_tables(trials, summary, definitions="path_difference=scripts")
+    scripts = paper_tables(trials, summary, definitions="paper,path_difference=scripts")
     assert len(scripts["Population/hdiff_full_table_cat.csv"]) == 3 * 4 * 2  # per trial, EP/TS/JS only

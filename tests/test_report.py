@@ -25,7 +25,7 @@ from toolkit.errors import LogFormatError, OutputExistsError, SynergyInputError
 from toolkit.protocol import MODALITIES, TARGETS
 from toolkit.report.claims import CLAIM_COLUMNS, VERDICTS, evaluate_claims, load_claims
 from toolkit.report.document import build_report
-from toolkit.viz.figures import FIGURES
+from toolkit.viz.figures import FIGURES, figure_files
 
 HERE = Path(__file__).resolve().parent
 SMALL = HERE / "data" / "vrproep"
@@ -86,7 +86,7 @@ def test_box_figures_carry_the_numbers_of_trials_summary_and_stats_csv(shared_re
     stats = pd.read_csv(out / "stats.csv")
     population = summary[summary["group"] == "population"]
     last = trials[(trials["group"] == "population") & trials["in_last_10"]]
-    for name, (column, _) in FIGURES.items():
+    for name, column in figure_files(shared_report.definitions).items():  # the column each draws
         info = shared_report.figures[name]
         fig = info["figure"]
         rows = last if column in last and last[column].notna().any() else population
@@ -130,7 +130,7 @@ def test_report_html_is_offline_with_figures_embedded(shared_report):
     assert text.count("data:image/png;base64,") == len(list((shared_report.out_dir / "figures").glob("*.png")))
     assert not re.search(r"""(src|href)=["']?(https?:|//)""", text)
     md = (shared_report.out_dir / "report.md").read_text()
-    assert "Definitions: **paper**" in md
+    assert f"Definitions: **{defs.DEFAULT}**" in md
     for subject in shared_report.result.population:
         assert subject in md
     for line in shared_report.untestable:
@@ -180,8 +180,8 @@ def far_paper(shared_report):
     the claims evaluated on those: the reference every definition switch is compared with."""
     result = shared_report.result
     far = result.trials[result.trials["target"] == "far"], result.summary[result.summary["target"] == "far"]
-    paper = glm_tests(*far)
-    return far, paper, evaluate_claims(load_claims(), result, paper)
+    paper = glm_tests(*far, definitions="paper")
+    return far, paper, evaluate_claims(load_claims(), result, paper, definitions="paper")
 
 
 @pytest.mark.realdata
@@ -189,7 +189,8 @@ def far_paper(shared_report):
 def test_each_definition_switch_changes_exactly_its_metric(shared_report, far_paper, name):
     result = shared_report.result
     far, paper, c_paper = far_paper
-    switched = glm_tests(*far, definitions={name: "scripts"})
+    one = f"paper,{name}=scripts"  # the paper's definitions but this one
+    switched = glm_tests(*far, definitions=one)
     d = defs.SWITCHED[name]
     assert set(paper["metric"]) - set(switched["metric"]) == set(d.paper_columns)
     assert set(switched["metric"]) - set(paper["metric"]) == set(d.scripts_columns)
@@ -201,7 +202,7 @@ def test_each_definition_switch_changes_exactly_its_metric(shared_report, far_pa
         a = paper[(paper["metric"] == old) & (paper["test"] != "none")]["statistic"].to_numpy()
         b = switched[(switched["metric"] == new) & (switched["test"] != "none")]["statistic"].to_numpy()
         assert a.shape != b.shape or not np.allclose(a, b), (old, new)
-    c_switch = evaluate_claims(load_claims(), result, switched, definitions={name: "scripts"})
+    c_switch = evaluate_claims(load_claims(), result, switched, definitions=one)
     moved = c_paper["metric"] != c_switch["metric"]
     assert set(c_paper.loc[moved, "metric"]) <= set(d.paper_columns)
     assert set(c_switch.loc[moved, "metric"]) <= set(d.scripts_columns)
