@@ -43,16 +43,8 @@ import numpy as np
 
 from toolkit.arm.subject import Subject
 from toolkit.errors import PlannerError
-from toolkit.protocol import TARGETS
+from toolkit.protocol import TARGET_TABLE, TARGETS
 
-TABLE: dict[str, tuple[float, float, float]] = {
-    "start": (0.5, 0.5, 0.0),
-    "close": (0.75, 0.65, 0.12),
-    "mid": (1.0, 0.65, -0.12),
-    "far": (1.5, 0.65, 0.0),
-    "high": (1.0, 0.9, 0.0),
-}
-"""Per target: (x / arm length, y / height, z in metres), method.md section 5."""
 TARGET_NAMES = TARGETS
 """The four reach targets, in the log's ``loc`` order (0 close, 1 mid, 2 far, 3 high)."""
 ORIGIN_BEHIND_ACROMION = 0.088
@@ -97,9 +89,9 @@ def target_position(subject: Subject, name: str, origin: str = "vrproep") -> np.
     ``subject``. A left-side subject gets the mirror image (z -> -z), as the model does."""
     if not isinstance(subject, Subject):
         raise PlannerError(f"subject: expected a toolkit Subject, got {type(subject).__name__}")
-    if name not in TABLE:
-        raise PlannerError(f"target: {name!r} is not one of {', '.join(TABLE)}")
-    fx, fy, z = TABLE[name]
+    if name not in TARGET_TABLE:
+        raise PlannerError(f"target: {name!r} is not one of {', '.join(TARGET_TABLE)}")
+    fx, fy, z = TARGET_TABLE[name]
     side = -1.0 if subject.side == "left" else 1.0
     return target_origin(subject, origin) + np.array(
         [fx * arm_length(subject), fy * subject.height, side * z]
@@ -108,7 +100,7 @@ def target_position(subject: Subject, name: str, origin: str = "vrproep") -> np.
 
 def targets(subject: Subject, origin: str = "vrproep") -> dict[str, np.ndarray]:
     """All table positions (start and the four targets) in the standing frame, m."""
-    return {name: target_position(subject, name, origin) for name in TABLE}
+    return {name: target_position(subject, name, origin) for name in TARGET_TABLE}
 
 
 def in_reference(model, q, point) -> np.ndarray:

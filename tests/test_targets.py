@@ -8,9 +8,10 @@ from conftest import require_shared
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from planners.targets import TABLE, arm_length, in_reference, parse_targets, target_position, targets
+from planners.targets import arm_length, in_reference, parse_targets, target_position, targets
 from toolkit.arm.subject import Subject
 from toolkit.errors import PlannerError
+from toolkit.protocol import TARGET_TABLE
 
 
 @settings(max_examples=30, deadline=None)
@@ -19,12 +20,12 @@ def test_target_differences_follow_the_table_in_units_of_arm_length_and_height(h
     s = Subject.from_height(h, sex=sex)
     t = targets(s)
     l = s.upper_arm_length + s.forearm_length + 0.5 * s.hand_length
-    for a in TABLE:
-        for b in TABLE:
+    for a in TARGET_TABLE:
+        for b in TARGET_TABLE:
             d = t[a] - t[b]
-            assert d[0] == pytest.approx((TABLE[a][0] - TABLE[b][0]) * l, abs=1e-12)
-            assert d[1] == pytest.approx((TABLE[a][1] - TABLE[b][1]) * h, abs=1e-12)
-            assert d[2] == pytest.approx(TABLE[a][2] - TABLE[b][2], abs=1e-12)
+            assert d[0] == pytest.approx((TARGET_TABLE[a][0] - TARGET_TABLE[b][0]) * l, abs=1e-12)
+            assert d[1] == pytest.approx((TARGET_TABLE[a][1] - TARGET_TABLE[b][1]) * h, abs=1e-12)
+            assert d[2] == pytest.approx(TARGET_TABLE[a][2] - TARGET_TABLE[b][2], abs=1e-12)
 
 
 def test_close_is_to_the_prosthetic_side_and_left_subjects_mirror():
@@ -32,7 +33,7 @@ def test_close_is_to_the_prosthetic_side_and_left_subjects_mirror():
     left = Subject.from_height(1.7, side="left")
     assert target_position(right, "close")[2] == pytest.approx(0.12)
     assert target_position(right, "mid")[2] == pytest.approx(-0.12)
-    for name in TABLE:
+    for name in TARGET_TABLE:
         assert np.allclose(target_position(left, name), target_position(right, name) * [1, 1, -1])
 
 
@@ -73,7 +74,7 @@ def test_s1_release_positions_fit_arm_length_l_u_plus_l_l_and_a_midline_origin()
             continue
         tr = read_trial(f.path)
         end = tr.hand[max(tr.n - 28, 0)]  # the log runs ~0.3 s past the release
-        rows.append([1.0, -TABLE[tr.target][0]])
+        rows.append([1.0, -TARGET_TABLE[tr.target][0]])
         xs.append(end[0])
         ends.setdefault(tr.target, []).append(end)
         # Left-handed log: the right acromion is at larger z than C7.

@@ -10,6 +10,15 @@ MODALITY_FOLDERS = {"AB": "Able", "EP": "EMG", "TS": "Jac", "JS": "Lin"}
 """VRProEP folder name of each modality."""
 TARGETS = ("close", "mid", "far", "high")
 """Target names by the log's ``loc`` index (0 Close, 1 Mid, 2 Far, 3 High)."""
+TARGET_TABLE: dict[str, tuple[float, float, float]] = {
+    "start": (0.5, 0.5, 0.0),
+    "close": (0.75, 0.65, 0.12),
+    "mid": (1.0, 0.65, -0.12),
+    "far": (1.5, 0.65, 0.0),
+    "high": (1.0, 0.9, 0.0),
+}
+"""The protocol's positions (method.md section 5): forward in arm lengths, up in heights, to the
+right in metres, from the initial standing position; two decimals each."""
 TRACKERS = ("upper_arm", "forearm", "acromion", "c7")
 """Tracker names; log suffixes ``UA``, ``E``, ``SH``, ``UB``. ``forearm`` only in AB trials."""
 TRACKER_SUFFIX = {"upper_arm": "UA", "forearm": "E", "acromion": "SH", "c7": "UB"}

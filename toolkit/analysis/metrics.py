@@ -25,6 +25,7 @@ from functools import lru_cache
 import numpy as np
 
 from toolkit.errors import SynergyInputError
+from toolkit.protocol import TARGET_TABLE, TARGETS
 
 N_SAMPLES = 200
 """Samples per resampled path (the paper)."""
@@ -341,17 +342,15 @@ def path_difference(path_a, path_b) -> float:
     return float(np.abs(d).sum() if d.ndim == 1 else np.linalg.norm(d, axis=1).sum())
 
 
-SCRIPTS_TARGETS = {
-    "close": (0.25, 0.10, 0.12),
-    "mid": (0.5, 0.10, -0.12),
-    "far": (1.0, 0.10, 0.0),
-    "high": (0.5, 0.35, 0.0),
-}
+SCRIPTS_START = (0.5, 0.55, 0.0)
+"""Where the authors' scripts start a reach, in the units of ``toolkit.protocol.TARGET_TABLE``: the
+table's Start but 0.55 heights up, not 0.5 (found from the authors' tables: ``target_frame_path``)."""
+# Rounded to the table's two decimals: 0.65 - 0.55 is 0.10000000000000009 in floats.
+SCRIPTS_TARGETS = {t: tuple(round(p - s, 2) for p, s in zip(TARGET_TABLE[t], SCRIPTS_START, strict=True))
+                   for t in TARGETS}
 """Each target's offset from the start of the reach as the authors' scripts place it: forward in arm
-lengths (upper arm + forearm + hand / 2), up in heights, to the right in metres. The protocol's
-target positions (``../shared/docs/method.md`` section 5: forward 0.75, 1.0, 1.5, 1.0 arm lengths,
-up 0.65 or 0.9 heights, right +-0.12 m) less a start at 0.5 arm lengths and 0.55 heights; found
-from the authors' tables (``target_frame_path``)."""
+lengths (upper arm + forearm + hand / 2), up in heights, to the right in metres; the protocol's
+positions less :data:`SCRIPTS_START`."""
 
 
 def _length(name: str, value) -> float:
